@@ -1,0 +1,30 @@
+# Every target sets itself up: it creates .venv and installs dtmgen with its test tools
+# when that has not been done (or pyproject.toml changed since).
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint regenerate bench clean
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "dtmgen needs Python 3.11 or newer"'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+demo: $(STAMP)  ## the main job: regenerate the shipped example solvers and print what was derived
+	$(BIN)/dtmgen generate --shipped --out generated
+
+test: $(STAMP)  ## the test suite (under 10 minutes)
+	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check dtmgen tests generated
+
+bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
+	$(BIN)/python benchmarks/codegen_speed.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

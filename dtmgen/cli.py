@@ -1,0 +1,157 @@
+"""Command line: ``dtmgen generate``, ``dtmgen show``, ``dtmgen scenes``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import sympy as sp
+
+from . import __version__
+from .api import as_scene, generate, write_module
+from .codegen import default_cache_dir
+from .expansion import FAMILIES, LocalExpansion
+from .scene import SceneError, shipped_scene_names
+from .shipped import SHIPPED_MODULES
+from .transform import transform, transform_boundary_general
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except SceneError as exc:
+        print(f"dtmgen: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dtmgen", description="DTM-based meshless solver generator")
+    parser.add_argument("--version", action="version", version=f"dtmgen {__version__}")
+    sub = parser.add_subparsers(required=True, metavar="COMMAND")
+
+    gen = sub.add_parser("generate", help="derive the relations and write the generated module")
+    gen.add_argument("scene", nargs="?", help="a scene file or the name of a shipped scene")
+    gen.add_argument("--order", type=int, help="total degree p of the local expansion (default: PDE order, at least 2)")
+    gen.add_argument("--terms", type=int, help="keep the first n free coefficients (dtm family)")
+    gen.add_argument("--family", choices=FAMILIES, default="dtm", help="dtm: reduced basis; ssph: full basis")
+    gen.add_argument("--out", type=Path, help="output folder (default: the cache folder)")
+    gen.add_argument("--latex", action="store_true", help="print relations as LaTeX")
+    gen.add_argument("--shipped", action="store_true", help="regenerate every shipped module (see dtmgen/shipped.py)")
+    gen.set_defaults(run=_generate)
+
+    show = sub.add_parser("show", help="print the transformed equations without writing anything")
+    show.add_argument("scene")
+    show.add_argument("--order", type=int, help="also instantiate the relations within this truncation")
+    show.add_argument("--latex", action="store_true")
+    show.set_defaults(run=_show)
+
+    scenes = sub.add_parser("scenes", help="list the shipped scenes")
+    scenes.set_defaults(run=lambda args: print("\n".join(shipped_scene_names())) or 0)
+    return parser
+
+
+def _fmt(expr, latex: bool) -> str:
+    return sp.latex(expr) if latex else sp.sstr(expr)
+
+
+def _generate(args) -> int:
+    if args.shipped:
+        if args.scene or args.order or args.terms:
+            raise SceneError("--shipped regenerates the shipped modules; give no scene, --order or --terms")
+        out = args.out or Path("generated")
+        total = len(SHIPPED_MODULES)
+        for i, (name, family, order, terms) in enumerate(SHIPPED_MODULES, 1):
+            start = time.perf_counter()
+            generated = generate(name, order, terms, family)
+            path = write_module(generated, out)
+            print(f"[{i}/{total}] {path} ({time.perf_counter() - start:.2f} s)")
+            _print_expansion(generated.expansion, args.latex, brief=True)
+        return 0
+    if not args.scene:
+        raise SceneError("give a scene file or a shipped scene name (or --shipped)")
+    scene = as_scene(args.scene)
+    order = args.order if args.order is not None else max(2, transform(scene).order)
+    start = time.perf_counter()
+    generated = generate(scene, order, args.terms, args.family)
+    _print_expansion(generated.expansion, args.latex, brief=False)
+    path = write_module(generated, args.out or default_cache_dir())
+    print(f"wrote {path} ({time.perf_counter() - start:.2f} s)")
+    return 0
+
+
+def _print_expansion(le: LocalExpansion, latex: bool, brief: bool) -> None:
+    scene = le.transform.scene
+    offsets = sp.symbols(("dx", "dy", "dz")[: scene.dimension])
+    indent = "    "
+    print(f"{indent}scene {scene.name}: family {le.family}, order {le.order}, terms {le.terms or 'all'}")
+    for eq in le.transform.pde:
+        print(f"{indent}PDE {eq.label}: {_fmt(eq.symbolic(), latex)}")
+    if not brief:
+        print(f"{indent}relations within the truncation ({len(le.constraints)}):")
+        for rel in le.constraints:
+            print(f"{indent * 2}k = {rel.index}: {_fmt(_relation_expr(le, rel), latex)}")
+    if le.family == "dtm":
+        print(f"{indent}free coefficients ({len(le.free)}): {[_coef_name(le, c) for c in le.free]}")
+        for name, field in zip(scene.field_names, le.basis_expressions(offsets), strict=True):
+            print(f"{indent}reduced basis of {name}: {_fmt(sp.Matrix([field]), latex) if latex else field}")
+        if le.sources and not brief:
+            for name, field in zip(scene.field_names, le.known_expressions(offsets), strict=True):
+                part = sum((e * sp.Symbol(f"F{s.key[3:]}{list(s.exponent)}") for e, s in zip(field, le.sources, strict=True)), sp.Integer(0))
+                print(f"{indent}known part of {name}: {_fmt(part, latex)}")
+    if not brief:
+        for part, blocks in le.boundary.items():
+            for block in blocks:
+                print(f"{indent}boundary {block.label} ({block.kind}): {len(block.relations)} relation(s)")
+
+
+def _coef_name(le: LocalExpansion, c) -> str:
+    base = le.transform.pde[0].coefficient_bases()[c.field]
+    return f"{base}{c.exponent}".replace(",)", ")")
+
+
+def _relation_expr(le: LocalExpansion, rel) -> sp.Eq:
+    bases = le.transform.pde[0].coefficient_bases()
+    lhs = sum((v * bases[c.field][c.exponent] for c, v in rel.linear.items()), sp.Integer(0))
+    rhs = sp.IndexedBase("F" + rel.source.key[3:])[rel.source.exponent] if rel.source else sp.Integer(0)
+    return sp.Eq(lhs, rhs, evaluate=False)
+
+
+def _show(args) -> int:
+    scene = as_scene(args.scene)
+    st = transform(scene)
+    print(f"scene {scene.name} ({scene.origin}): coordinates {[c.name for c in scene.coordinates]}, "
+          f"fields {list(scene.field_names)}")
+    for eq in st.pde:
+        print(f"PDE {eq.label}: {_fmt(eq.symbolic(), args.latex)}")
+        for base, c in eq.coefficient_transforms().items():
+            print(f"    {base} = transform of {c}")
+        if eq.has_source:
+            print(f"    {eq.source_base()} = transform of {_fmt(eq.source, args.latex)}")
+    for i, j, eq in transform_boundary_general(scene):
+        parts = ", ".join(scene.boundary[i].parts)
+        print(f"boundary[{i}].equations[{j}] on {parts}: {_fmt(eq.symbolic(), args.latex)}")
+        if eq.has_source:
+            print(f"    {eq.source_base()} = transform of {_fmt(eq.source, args.latex)}")
+    if args.order is not None:
+        numeric = transform(scene, numeric=True)
+        if numeric.order > args.order:
+            raise SceneError(f"the PDE has order {numeric.order}; --order must be at least that")
+        for eq in numeric.pde:
+            for alpha in eq.indices(args.order):
+                rel = eq.instantiate(alpha)
+                bases = eq.coefficient_bases()
+                lhs = sum((v * bases[c.field][c.exponent] for c, v in rel.linear.items()), sp.Integer(0))
+                for key, v in rel.nonlinear.items():
+                    lhs += v * sp.Mul(*(bases[c.field][c.exponent] for c in key))
+                rhs = eq.source_coefficient(alpha) if eq.has_source else 0
+                print(f"    {eq.label} at k = {alpha}: {_fmt(sp.Eq(lhs, rhs, evaluate=False), args.latex)}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,15 @@
+"""Codegen: jinja2 templates render the local expansion as a numpy module (fourth stage)."""
+
+from .render import GeneratedModule, module_filename, render, template_text
+from .store import DamagedModuleError, default_cache_dir, load_module, write_atomic
+
+__all__ = [
+    "DamagedModuleError",
+    "GeneratedModule",
+    "default_cache_dir",
+    "load_module",
+    "module_filename",
+    "render",
+    "template_text",
+    "write_atomic",
+]

@@ -1,0 +1,147 @@
+"""Render a local expansion into a numpy module with the jinja2 template ``module.py.j2``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+
+import jinja2
+import sympy as sp
+
+from .._version import __version__
+from ..expansion.reduction import LocalExpansion
+from ..transform.taylor import node_symbols
+from . import printer
+from .hashing import request_key, scene_hash
+from .seal import seal
+
+TEMPLATE_NAME = "module.py.j2"
+OFFSET_NAMES = ("dx", "dy", "dz")
+
+
+def template_text() -> str:
+    return resources.files("dtmgen.templates").joinpath(TEMPLATE_NAME).read_text(encoding="utf-8")
+
+
+@dataclass(frozen=True)
+class GeneratedModule:
+    """Source text of one generated module and what it was made from."""
+
+    expansion: LocalExpansion
+    text: str
+    key: str
+
+    @property
+    def filename(self) -> str:
+        return module_filename(self.expansion.transform.scene.name, self.expansion.family,
+                               self.expansion.order, self.expansion.terms)
+
+
+def module_filename(scene_name: str, family: str, order: int, terms: int | None) -> str:
+    suffix = f"_n{terms}" if terms is not None else ""
+    return f"{scene_name}_{family}_p{order}{suffix}.py"
+
+
+def render(expansion: LocalExpansion) -> GeneratedModule:
+    """Deterministic module text (same expansion, same bytes), sealed with its checksum."""
+    text = template_text()
+    env = jinja2.Environment(
+        trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined, autoescape=False,
+    )
+    body = env.from_string(text).render(**_context(expansion))
+    scene = expansion.transform.scene
+    key = request_key(scene, expansion.family, expansion.order, expansion.terms, text)
+    return GeneratedModule(expansion, seal(body), key)
+
+
+def _context(le: LocalExpansion) -> dict:
+    scene = le.transform.scene
+    dim = scene.dimension
+    offsets = sp.symbols(OFFSET_NAMES[:dim])
+    nodes = node_symbols(scene.coordinates)
+    to_coords = dict(zip(nodes, scene.coordinates, strict=True))
+
+    def flat_index(e: tuple[int, ...]) -> str:
+        return repr(tuple(int(v) for v in e))
+
+    def column(expr: sp.Expr) -> str:
+        return printer.expression(sp.sympify(expr).xreplace(to_coords))
+
+    def basis_entry(expr: sp.Expr) -> str:
+        if expr.is_number:
+            return "one" if expr == 1 else f"{printer.number(expr)} * one"
+        return printer.expression(expr)
+
+    boundary = []
+    for part, blocks in le.boundary.items():
+        rows, index, kinds, data = [], [], [], []
+        for block in blocks:
+            rows += printer.matrix_rows(block.rows)
+            for rel, value in zip(block.relations, block.data, strict=True):
+                index.append(flat_index(rel.index))
+                kinds.append(block.kind)
+                data.append(column(value) + ",")
+        has_data = any(d != "0," for d in data)
+        boundary.append({"name": part, "rows": rows, "index": _tuple(index),
+                         "kinds": _tuple(f'"{k}"' for k in kinds),
+                         "data": data if has_data else []})
+
+    context = {
+        "scene_name": scene.name,
+        "scene_hash": scene_hash(scene),
+        "version": __version__,
+        "family": le.family,
+        "order": le.order,
+        "terms": le.terms,
+        "summary": _summary(le),
+        "coordinates": [c.name for c in scene.coordinates],
+        "fields": list(scene.field_names),
+        "offsets": list(OFFSET_NAMES[:dim]),
+        "zero_index": ", ".join("0" for _ in range(dim)) + ("," if dim == 1 else ""),
+        "exponents": [repr(list(e)) for e in le.exponents],
+        "free": [f"({c.field}, {flat_index(c.exponent)})" for c in le.free],
+        "dependent": [f"({c.field}, {flat_index(c.exponent)})" for c in le.dependent],
+        "reduction": printer.matrix_rows(le.reduction),
+        "known": printer.matrix_rows(le.known),
+        "constraint_equation": _tuple(str(int(r.label.split("[")[1].rstrip("]"))) for r in le.constraints),
+        "coordinates_literal": _tuple(f'"{c.name}"' for c in scene.coordinates),
+        "fields_literal": _tuple(f'"{f}"' for f in scene.field_names),
+        "parts_literal": _tuple(f'"{p}"' for p in le.boundary),
+        "constraint_index": [flat_index(r.index) for r in le.constraints],
+        "constraints": printer.matrix_rows(le.constraint_matrix),
+        "constraint_sources": printer.matrix_rows(le.constraint_sources),
+        "sources": [f"({int(s.key[3:])}, {flat_index(s.exponent)})" for s in le.sources],
+        "source_columns": [f"{column(d)},  # {_source_name(s)}" for s, d in zip(le.sources, le.source_data, strict=True)],
+        "boundary": boundary,
+        "basis": [[basis_entry(e) for e in field] for field in le.basis_expressions(offsets)]
+        if le.family == "dtm" else [],
+    }
+    return context
+
+
+def _source_name(s) -> str:
+    return f"F{int(s.key[3:])}{tuple(s.exponent)}"
+
+
+def _tuple(items) -> str:
+    """A Python tuple literal of already-printed items: ``()``, ``(a,)``, ``(a, b)``."""
+    items = list(items)
+    if len(items) == 1:
+        return f"({items[0]},)"
+    return "(" + ", ".join(items) + ")"
+
+
+def _summary(le: LocalExpansion) -> str:
+    lines = ["Transformed PDEs (DTM theorems, §4.2.4):"]
+    for eq in le.transform.pde:
+        lines.append(f"    {eq.symbolic()}")
+    if le.family == "dtm":
+        scene = le.transform.scene
+        offsets = sp.symbols(OFFSET_NAMES[: scene.dimension])
+        lines.append(f"Reduced basis ({len(le.free)} free coefficients of {len(le.coefficients)}):")
+        for name, field in zip(scene.field_names, le.basis_expressions(offsets), strict=True):
+            lines.append(f"    {name}: {field}")
+    else:
+        lines.append(f"Full Taylor basis ({len(le.coefficients)} coefficients), PDE collocated.")
+    return "\n".join(lines)

@@ -1,0 +1,21 @@
+"""Checksums that let a reader tell a complete generated module from a damaged one."""
+
+from __future__ import annotations
+
+import hashlib
+
+PREFIX = "# dtmgen-checksum: sha256:"
+
+
+def seal(body: str) -> str:
+    """Append a last line with the checksum of everything above it."""
+    return body + f"{PREFIX}{hashlib.sha256(body.encode()).hexdigest()}\n"
+
+
+def is_intact(text: str) -> bool:
+    """True when ``text`` ends with a checksum line that matches the text above it."""
+    head, sep, tail = text.rstrip("\n").rpartition("\n" + PREFIX)
+    if not sep:
+        return False
+    body = head + "\n"
+    return hashlib.sha256(body.encode()).hexdigest() == tail.strip()

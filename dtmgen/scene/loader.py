@@ -1,0 +1,172 @@
+"""The TOML front door: read a scene file (or a shipped scene by name) into a :class:`Scene`."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import sympy as sp
+
+from .errors import SceneError
+from .expressions import Namespace, parse_equation, parse_expression
+from .model import NORMALS, Box, BoundaryCondition, Scene, _check_name
+
+KNOWN_KEYS = {"name", "coordinates", "fields", "parameters", "equations", "domain", "boundary", "exact", "description"}
+
+
+def shipped_scene_names() -> tuple[str, ...]:
+    """Names of the scenes shipped inside the package (``dtmgen/scenes/*.toml``)."""
+    folder = resources.files("dtmgen.scenes")
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
+
+
+def resolve_scene_path(spec: str | Path) -> Path:
+    """A path to a scene file, or the bare name of a shipped scene."""
+    path = Path(spec)
+    if path.suffix == ".toml" or path.exists() or "/" in str(spec):
+        if not path.is_file():
+            raise SceneError(f"scene file {str(path)!r} does not exist")
+        return path
+    shipped = shipped_scene_names()
+    if str(spec) in shipped:
+        return Path(str(resources.files("dtmgen.scenes").joinpath(f"{spec}.toml")))
+    raise SceneError(f"{str(spec)!r} is neither a scene file nor a shipped scene; shipped scenes are {list(shipped)}")
+
+
+def load_scene(spec: str | Path) -> Scene:
+    """Load a scene from a TOML file path or a shipped scene name."""
+    path = resolve_scene_path(spec)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"cannot read scene file: {exc}", where=str(path)) from None
+    return scene_from_toml(text, origin=path.name)
+
+
+def scene_from_toml(text: str, origin: str = "<toml>") -> Scene:
+    """Build a scene from TOML text (the shape documented in the README)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"not valid TOML: {exc}", where=origin) from None
+    return scene_from_mapping(data, origin)
+
+
+def scene_from_mapping(data: dict, origin: str) -> Scene:
+    unknown = set(data) - KNOWN_KEYS
+    if unknown:
+        raise SceneError(f"unknown top-level keys {sorted(unknown)}; known keys are {sorted(KNOWN_KEYS)}", where=origin)
+    for key in ("name", "coordinates", "fields", "equations", "domain", "boundary"):
+        if key not in data:
+            raise SceneError(f"missing required key {key!r}", where=origin)
+
+    coordinates = _string_list(data["coordinates"], f"{origin}: coordinates")
+    fields = _string_list(data["fields"], f"{origin}: fields")
+    for n in coordinates:
+        _check_name(n, f"{origin}: coordinates")
+    for n in fields:
+        _check_name(n, f"{origin}: fields")
+    coords = tuple(sp.Symbol(c) for c in coordinates)
+    params_raw = data.get("parameters", {})
+    if not isinstance(params_raw, dict):
+        raise SceneError("parameters must be a table name = number", where=f"{origin}: parameters")
+    for n in params_raw:
+        _check_name(n, f"{origin}: parameters")
+    params = {sp.Symbol(k): v for k, v in params_raw.items()}
+    for k, v in params_raw.items():
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise SceneError(f"parameter {k!r} must be a number, got {v!r}", where=f"{origin}: parameters.{k}")
+
+    symbols = {c.name: c for c in coords} | {p.name: p for p in params}
+    applied = {f: sp.Function(f)(*coords) for f in fields}
+    pde_ns = Namespace(symbols=symbols, fields=applied, coordinates=coords)
+    bc_ns = Namespace(
+        symbols=symbols | {n.name: n for n in NORMALS[: len(coords)]}, fields=applied, coordinates=coords
+    )
+    exact_ns = Namespace(symbols=symbols, coordinates=coords)
+
+    eq_texts = data["equations"]
+    if not isinstance(eq_texts, list):
+        raise SceneError("equations must be a list of strings", where=f"{origin}: equations")
+    equations = [
+        parse_equation(t, pde_ns, where=f"{origin}: equations[{i}]") for i, t in enumerate(eq_texts)
+    ]
+    domain = _domain(data["domain"], f"{origin}: domain")
+    boundary = _boundary(data["boundary"], bc_ns, applied, origin)
+    exact_raw = data.get("exact", {})
+    if not isinstance(exact_raw, dict):
+        raise SceneError("exact must be a table field = expression", where=f"{origin}: exact")
+    exact = {}
+    for k, v in exact_raw.items():
+        if k not in applied:
+            raise SceneError(f"exact solution for unknown field {k!r}; fields are {fields}", where=f"{origin}: exact")
+        exact[applied[k]] = parse_expression(v, exact_ns, where=f"{origin}: exact.{k}")
+    return Scene(
+        name=data["name"],
+        coordinates=coords,
+        fields=tuple(applied.values()),
+        equations=tuple(equations),
+        domain=domain,
+        boundary=tuple(boundary),
+        parameters=params,
+        exact=exact,
+        origin=origin,
+    )
+
+
+def _domain(raw: object, where: str) -> Box:
+    if not isinstance(raw, dict):
+        raise SceneError("domain must be a table with kind and bounds", where=where)
+    kind = raw.get("kind")
+    if kind != "box":
+        raise SceneError(f"unknown domain kind {kind!r}; supported: 'box'", where=f"{where}.kind")
+    bounds = raw.get("bounds")
+    if not isinstance(bounds, list) or not all(isinstance(b, list) for b in bounds):
+        raise SceneError("bounds must be a list of [low, high] pairs", where=f"{where}.bounds")
+    return Box(bounds)
+
+
+def _boundary(raw: object, ns: Namespace, applied: dict, origin: str) -> list[BoundaryCondition]:
+    if not isinstance(raw, list) or not raw:
+        raise SceneError("boundary must be a non-empty array of [[boundary]] tables", where=f"{origin}: boundary")
+    out = []
+    for i, entry in enumerate(raw):
+        key = f"{origin}: boundary[{i}]"
+        if not isinstance(entry, dict):
+            raise SceneError("each [[boundary]] entry must be a table", where=key)
+        where = entry.get("where")
+        parts = (where,) if isinstance(where, str) else where
+        if not isinstance(parts, list | tuple) or not parts or not all(isinstance(p, str) for p in parts):
+            raise SceneError("where must name a boundary part or a list of parts", where=f"{key}.where")
+        kind = entry.get("kind")
+        if kind == "dirichlet":
+            extra = set(entry) - {"where", "kind", "field", "value", "label"}
+            if extra:
+                raise SceneError(f"unknown keys {sorted(extra)} for a dirichlet entry", where=key)
+            name = entry.get("field")
+            if name not in applied:
+                raise SceneError(f"field {name!r} is not declared; fields are {list(applied)}", where=f"{key}.field")
+            if "value" not in entry:
+                raise SceneError("a dirichlet entry needs a value", where=key)
+            value_ns = Namespace(symbols=ns.symbols, coordinates=ns.coordinates)
+            value = parse_expression(entry["value"], value_ns, where=f"{key}.value")
+            eqs = (sp.Eq(applied[name], value, evaluate=False),)
+        elif kind == "equation":
+            extra = set(entry) - {"where", "kind", "equations", "label"}
+            if extra:
+                raise SceneError(f"unknown keys {sorted(extra)} for an equation entry", where=key)
+            texts = entry.get("equations")
+            if not isinstance(texts, list) or not texts:
+                raise SceneError("an equation entry needs a list of equations", where=f"{key}.equations")
+            eqs = tuple(parse_equation(t, ns, where=f"{key}.equations[{j}]") for j, t in enumerate(texts))
+        else:
+            raise SceneError(f"unknown boundary kind {kind!r}; use 'dirichlet' or 'equation'", where=f"{key}.kind")
+        out.append(BoundaryCondition(tuple(parts), kind, eqs, str(entry.get("label", ""))))
+    return out
+
+
+def _string_list(raw: object, where: str) -> list[str]:
+    if not isinstance(raw, list) or not raw or not all(isinstance(s, str) for s in raw):
+        raise SceneError("expected a non-empty list of names", where=where)
+    return raw

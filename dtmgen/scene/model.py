@@ -1,0 +1,353 @@
+"""The scene: what a user writes (coordinates, fields, PDEs, domain, boundary conditions).
+
+Both front doors, Python (:class:`Scene` built from SymPy objects) and TOML
+(:func:`dtmgen.scene.load_scene`), end in the same validated, immutable object. Validation
+happens at construction, so a :class:`Scene` that exists is one the pipeline can process.
+"""
+
+from __future__ import annotations
+
+import keyword
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import sympy as sp
+from sympy.core.function import AppliedUndef, UndefinedFunction
+
+from .errors import SceneError
+from .expressions import RESERVED
+
+#: Components of the outward unit normal, usable in boundary equations (Eq. 5.27).
+NORMALS: tuple[sp.Symbol, ...] = sp.symbols("nx ny nz")
+
+SCENE_NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
+IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+#: Names used by generated modules; user names must not shadow them.
+GENERATED_NAMES = frozenset(
+    {"np", "math", "shape", "one", "columns", "dx", "dy", "dz", "derivative", "sources"}
+)
+
+#: Faces of a box: name -> (axis, side). Axis 0 is the first coordinate.
+FACES: dict[str, tuple[int, int]] = {
+    "left": (0, -1),
+    "right": (0, 1),
+    "bottom": (1, -1),
+    "top": (1, 1),
+    "front": (2, -1),
+    "back": (2, 1),
+}
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box ``[a0, b0] x [a1, b1] x ...`` (1, 2 or 3 dimensions)."""
+
+    bounds: tuple[tuple[sp.Rational, sp.Rational], ...]
+
+    def __init__(self, bounds: Sequence[Sequence[object]]):
+        rows = []
+        for axis, pair in enumerate(bounds):
+            if len(pair) != 2:
+                raise SceneError(f"domain bounds[{axis}] must be [low, high]", where="domain")
+            low, high = (_exact_number(v, f"domain bounds[{axis}]") for v in pair)
+            if not low < high:
+                raise SceneError(
+                    f"domain bounds[{axis}] = [{low}, {high}]: low must be below high",
+                    where="domain",
+                )
+            rows.append((low, high))
+        if not 1 <= len(rows) <= 3:
+            raise SceneError("a box has 1, 2 or 3 pairs of bounds", where="domain")
+        object.__setattr__(self, "bounds", tuple(rows))
+
+    @property
+    def dimension(self) -> int:
+        return len(self.bounds)
+
+    @property
+    def parts(self) -> tuple[str, ...]:
+        """Names of the boundary parts (faces), in a fixed order."""
+        return tuple(name for name, (axis, _) in FACES.items() if axis < self.dimension)
+
+    def face(self, part: str) -> tuple[int, int]:
+        """``(axis, side)`` of a face; side is -1 for the low end, +1 for the high end."""
+        return FACES[part]
+
+    def normal(self, part: str) -> tuple[int, ...]:
+        """Outward unit normal of a face."""
+        axis, side = FACES[part]
+        return tuple(side if d == axis else 0 for d in range(self.dimension))
+
+
+@dataclass(frozen=True)
+class BoundaryCondition:
+    """One ``[[boundary]]`` entry: equations that hold on some boundary parts.
+
+    A Dirichlet condition ``T = g`` is stored as the equation ``T = g``; natural
+    conditions (Neumann, Robin, traction, Eq. 5.27) are general linear equations in the
+    fields, their derivatives and the outward normal ``nx, ny, nz``.
+    """
+
+    parts: tuple[str, ...]
+    kind: str
+    equations: tuple[sp.Eq, ...]
+    label: str = ""
+
+    def fields(self, scene_fields: Sequence[sp.Expr]) -> frozenset[int]:
+        """Indices of the scene fields that these equations constrain."""
+        found = set()
+        for eq in self.equations:
+            atoms = eq.lhs.atoms(AppliedUndef) | eq.rhs.atoms(AppliedUndef)
+            for i, f in enumerate(scene_fields):
+                if f in atoms:
+                    found.add(i)
+        return frozenset(found)
+
+
+def dirichlet(where: str | Sequence[str], field: sp.Expr, value: object, label: str = "") -> BoundaryCondition:
+    """Essential condition ``field = value`` on the given parts."""
+    return BoundaryCondition(
+        _parts(where), "dirichlet", (sp.Eq(field, sp.sympify(value), evaluate=False),), label
+    )
+
+
+def boundary_equations(
+    where: str | Sequence[str], equations: Iterable[sp.Eq], label: str = ""
+) -> BoundaryCondition:
+    """General linear boundary equations (Neumann, Robin, traction) on the given parts."""
+    return BoundaryCondition(_parts(where), "equation", tuple(equations), label)
+
+
+def _parts(where: str | Sequence[str]) -> tuple[str, ...]:
+    return (where,) if isinstance(where, str) else tuple(where)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A boundary value problem, validated on construction.
+
+    ``fields`` may be given as undefined SymPy functions (``Function('T')``) or applied ones
+    (``T(x, y)``); they are stored applied to the coordinates. ``parameters`` map symbols to
+    numbers (kept symbolic in the derived relations, substituted for code generation).
+    """
+
+    name: str
+    coordinates: tuple[sp.Symbol, ...]
+    fields: tuple[sp.Expr, ...]
+    equations: tuple[sp.Eq, ...]
+    domain: Box
+    boundary: tuple[BoundaryCondition, ...]
+    parameters: Mapping[sp.Symbol, sp.Rational] = field(default_factory=dict)
+    exact: Mapping[sp.Expr, sp.Expr] = field(default_factory=dict)
+    origin: str = "<python>"
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "coordinates", tuple(self.coordinates))
+        coords = self.coordinates
+        set_(self, "fields", tuple(_applied(f, coords, self.origin) for f in self.fields))
+        set_(self, "equations", tuple(self.equations))
+        set_(self, "boundary", tuple(self.boundary))
+        params = {
+            _as_symbol(k, self.origin): _exact_number(v, f"parameters.{k}", self.origin)
+            for k, v in dict(self.parameters).items()
+        }
+        set_(self, "parameters", MappingProxyType(params))
+        exact = {_applied(k, coords, self.origin): sp.sympify(v) for k, v in dict(self.exact).items()}
+        set_(self, "exact", MappingProxyType(exact))
+        _validate(self)
+
+    # -- derived views -------------------------------------------------------------
+    @property
+    def dimension(self) -> int:
+        return len(self.coordinates)
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        return tuple(f.func.__name__ for f in self.fields)
+
+    def conditions_on(self, part: str) -> tuple[BoundaryCondition, ...]:
+        """The conditions in force on one part after later entries override earlier ones.
+
+        A later entry replaces, on the parts it names, every earlier entry that constrains
+        one of the same fields; ``all`` names every part.
+        """
+        active: list[BoundaryCondition] = []
+        for bc in self.boundary:
+            if part not in bc.parts and "all" not in bc.parts:
+                continue
+            mine = bc.fields(self.fields)
+            active = [a for a in active if not (a.fields(self.fields) & mine)]
+            active.append(bc)
+        return tuple(active)
+
+    def substitute_parameters(self, expr: sp.Expr) -> sp.Expr:
+        return expr.xreplace(dict(self.parameters)) if self.parameters else expr
+
+
+# -- validation --------------------------------------------------------------------
+def _validate(scene: Scene) -> None:
+    where = scene.origin
+    if not isinstance(scene.name, str) or not SCENE_NAME.match(scene.name):
+        raise SceneError(
+            "scene name must match [a-z][a-z0-9_]* (it names the generated module)",
+            where=f"{where}: name",
+            text=str(scene.name),
+        )
+    coords = scene.coordinates
+    if not 1 <= len(coords) <= 3:
+        raise SceneError("a scene has 1, 2 or 3 coordinates", where=f"{where}: coordinates")
+    names: dict[str, str] = {}
+    for kind, items in (
+        ("coordinates", [c.name for c in coords]),
+        ("fields", list(scene.field_names)),
+        ("parameters", [p.name for p in scene.parameters]),
+    ):
+        for n in items:
+            _check_name(n, f"{where}: {kind}")
+            if n in names:
+                raise SceneError(
+                    f"name {n!r} is declared twice (as {names[n]} and as {kind})",
+                    where=f"{where}: {kind}",
+                )
+            names[n] = kind
+    if not scene.fields:
+        raise SceneError("a scene needs at least one field", where=f"{where}: fields")
+    if len(scene.equations) != len(scene.fields):
+        raise SceneError(
+            f"{len(scene.equations)} equation(s) for {len(scene.fields)} field(s) "
+            f"{list(scene.field_names)}: give one PDE per field",
+            where=f"{where}: equations",
+        )
+    if not isinstance(scene.domain, Box) or scene.domain.dimension != len(coords):
+        raise SceneError(
+            f"the domain must be a box with {len(coords)} pair(s) of bounds, one per coordinate",
+            where=f"{where}: domain",
+        )
+    allowed = set(coords) | set(scene.parameters)
+    for i, eq in enumerate(scene.equations):
+        _check_expression(scene, eq, allowed, f"{where}: equations[{i}]", need_field=True)
+    _check_boundary(scene, allowed | set(NORMALS[: len(coords)]))
+    for fld, value in scene.exact.items():
+        if fld not in scene.fields:
+            raise SceneError(f"exact solution given for unknown field {fld}", where=f"{where}: exact")
+        if value.atoms(AppliedUndef):
+            raise SceneError("an exact solution may not contain fields", where=f"{where}: exact")
+        bad = value.free_symbols - allowed
+        if bad:
+            raise SceneError(
+                f"exact solution uses undeclared names {sorted(map(str, bad))}",
+                where=f"{where}: exact.{fld.func.__name__}",
+            )
+
+
+def _check_boundary(scene: Scene, allowed: set[sp.Symbol]) -> None:
+    where = scene.origin
+    parts = scene.domain.parts
+    for i, bc in enumerate(scene.boundary):
+        key = f"{where}: boundary[{i}]"
+        if bc.kind not in ("dirichlet", "equation"):
+            raise SceneError(f"unknown boundary kind {bc.kind!r}; use 'dirichlet' or 'equation'", where=key)
+        if not bc.parts:
+            raise SceneError("boundary entry names no part", where=key)
+        for p in bc.parts:
+            if p != "all" and p not in parts:
+                raise SceneError(
+                    f"unknown boundary part {p!r}; parts of this box are {['all', *parts]}",
+                    where=f"{key}.where",
+                )
+        if not bc.equations:
+            raise SceneError("boundary entry has no equation", where=key)
+        for j, eq in enumerate(bc.equations):
+            _check_expression(scene, eq, allowed, f"{key}.equations[{j}]", need_field=True)
+    for part in parts:
+        active = scene.conditions_on(part)
+        covered: set[int] = set()
+        count = 0
+        for bc in active:
+            covered |= bc.fields(scene.fields)
+            count += len(bc.equations)
+        missing = [scene.field_names[i] for i in range(len(scene.fields)) if i not in covered]
+        if missing:
+            raise SceneError(
+                f"field(s) {missing} have no boundary condition on part {part!r}; "
+                "add a [[boundary]] entry for it (or use where = \"all\")",
+                where=f"{where}: boundary",
+            )
+        if count != len(scene.fields):
+            raise SceneError(
+                f"part {part!r} carries {count} boundary equation(s) for {len(scene.fields)} "
+                "field(s); give exactly one condition per field",
+                where=f"{where}: boundary",
+            )
+
+
+def _check_expression(scene: Scene, eq: object, allowed: set[sp.Symbol], key: str, need_field: bool) -> None:
+    if not isinstance(eq, sp.Equality):
+        raise SceneError("expected an equation (sympy.Eq)", where=key, text=str(eq))
+    expr = eq.lhs - eq.rhs
+    applied = expr.atoms(AppliedUndef)
+    for a in applied:
+        if a not in scene.fields:
+            raise SceneError(
+                f"{a} is not a declared field applied to the coordinates {scene.coordinates}",
+                where=key,
+                text=str(eq),
+            )
+    for d in expr.atoms(sp.Derivative):
+        if not set(d.variables) <= set(scene.coordinates):
+            raise SceneError("derivatives may only be taken with respect to coordinates", where=key)
+    bad = expr.free_symbols - allowed
+    if bad:
+        raise SceneError(f"undeclared names {sorted(map(str, bad))}", where=key, text=str(eq))
+    if need_field and not applied:
+        raise SceneError("the equation contains no field", where=key, text=str(eq))
+
+
+def _check_name(name: str, where: str) -> None:
+    if not IDENTIFIER.match(name) or keyword.iskeyword(name):
+        raise SceneError(
+            "names must be identifiers [A-Za-z][A-Za-z0-9_]* and not Python keywords",
+            where=where,
+            text=name,
+        )
+    if name in RESERVED or name in GENERATED_NAMES:
+        raise SceneError(f"name {name!r} is reserved; choose another", where=where)
+
+
+def _applied(f: object, coords: tuple[sp.Symbol, ...], origin: str) -> sp.Expr:
+    if isinstance(f, UndefinedFunction):
+        return f(*coords)
+    if isinstance(f, AppliedUndef):
+        if f.args != coords:
+            raise SceneError(f"field {f} must be applied to the coordinates {coords}", where=origin)
+        return f
+    if isinstance(f, str):
+        return sp.Function(f)(*coords)
+    raise SceneError(f"a field must be a sympy Function, got {f!r}", where=origin)
+
+
+def _as_symbol(k: object, origin: str) -> sp.Symbol:
+    if isinstance(k, sp.Symbol):
+        return k
+    if isinstance(k, str):
+        return sp.Symbol(k)
+    raise SceneError(f"parameter names must be symbols or strings, got {k!r}", where=origin)
+
+
+def _exact_number(v: object, key: str, origin: str | None = None) -> sp.Rational:
+    where = f"{origin}: {key}" if origin else key
+    if isinstance(v, bool):
+        raise SceneError("expected a number, got a boolean", where=where)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise SceneError("expected a finite number", where=where)
+        return sp.Rational(repr(v))
+    if isinstance(v, int):
+        return sp.Integer(v)
+    if isinstance(v, sp.Basic) and v.is_number and v.is_finite and v.is_real:
+        return sp.nsimplify(v) if not v.is_Rational else v
+    raise SceneError(f"expected a number, got {v!r}", where=where)
