@@ -5,7 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from types import ModuleType
 
-from .codegen import DamagedModuleError, GeneratedModule, default_cache_dir, load_module, render, write_atomic
+from .codegen import (
+    DamagedModuleError,
+    GeneratedModule,
+    default_cache_dir,
+    load_module,
+    render,
+    write_atomic,
+)
 from .expansion import LocalExpansion, expand
 from .scene import Scene, load_scene
 from .transform import transform
@@ -15,7 +22,9 @@ def as_scene(scene: Scene | str | Path) -> Scene:
     return scene if isinstance(scene, Scene) else load_scene(scene)
 
 
-def local_expansion(scene: Scene | str | Path, order: int, terms: int | None = None, family: str = "dtm") -> LocalExpansion:
+def local_expansion(
+    scene: Scene | str | Path, order: int, terms: int | None = None, family: str = "dtm"
+) -> LocalExpansion:
     """The reduced (``dtm``) or full (``ssph``) local expansion of a scene."""
     return expand(transform(as_scene(scene), numeric=True), order, terms, family)
 

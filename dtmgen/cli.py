@@ -36,12 +36,20 @@ def _parser() -> argparse.ArgumentParser:
 
     gen = sub.add_parser("generate", help="derive the relations and write the generated module")
     gen.add_argument("scene", nargs="?", help="a scene file or the name of a shipped scene")
-    gen.add_argument("--order", type=int, help="total degree p of the local expansion (default: PDE order, at least 2)")
+    gen.add_argument(
+        "--order",
+        type=int,
+        help="total degree p of the local expansion (default: PDE order, at least 2)",
+    )
     gen.add_argument("--terms", type=int, help="keep the first n free coefficients (dtm family)")
     gen.add_argument("--family", choices=FAMILIES, default="dtm", help="dtm: reduced basis; ssph: full basis")
     gen.add_argument("--out", type=Path, help="output folder (default: the cache folder)")
     gen.add_argument("--latex", action="store_true", help="print relations as LaTeX")
-    gen.add_argument("--shipped", action="store_true", help="regenerate every shipped module (see dtmgen/shipped.py)")
+    gen.add_argument(
+        "--shipped",
+        action="store_true",
+        help="regenerate every shipped module (see dtmgen/shipped.py)",
+    )
     gen.set_defaults(run=_generate)
 
     show = sub.add_parser("show", help="print the transformed equations without writing anything")
@@ -101,10 +109,13 @@ def _print_expansion(le: LocalExpansion, latex: bool, brief: bool) -> None:
             print(f"{indent}reduced basis of {name}: {_fmt(sp.Matrix([field]), latex) if latex else field}")
         if le.sources and not brief:
             for name, field in zip(scene.field_names, le.known_expressions(offsets), strict=True):
-                part = sum((e * sp.Symbol(f"F{s.key[3:]}{list(s.exponent)}") for e, s in zip(field, le.sources, strict=True)), sp.Integer(0))
+                part = sum(
+                    (e * sp.Symbol(f"F{s.key[3:]}{list(s.exponent)}") for e, s in zip(field, le.sources, strict=True)),
+                    sp.Integer(0),
+                )
                 print(f"{indent}known part of {name}: {_fmt(part, latex)}")
     if not brief:
-        for part, blocks in le.boundary.items():
+        for blocks in le.boundary.values():
             for block in blocks:
                 print(f"{indent}boundary {block.label} ({block.kind}): {len(block.relations)} relation(s)")
 
@@ -124,8 +135,10 @@ def _relation_expr(le: LocalExpansion, rel) -> sp.Eq:
 def _show(args) -> int:
     scene = as_scene(args.scene)
     st = transform(scene)
-    print(f"scene {scene.name} ({scene.origin}): coordinates {[c.name for c in scene.coordinates]}, "
-          f"fields {list(scene.field_names)}")
+    print(
+        f"scene {scene.name} ({scene.origin}): coordinates {[c.name for c in scene.coordinates]}, "
+        f"fields {list(scene.field_names)}"
+    )
     for eq in st.pde:
         print(f"PDE {eq.label}: {_fmt(eq.symbolic(), args.latex)}")
         for base, c in eq.coefficient_transforms().items():

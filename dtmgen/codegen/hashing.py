@@ -21,7 +21,11 @@ def normalised_scene(scene: Scene) -> dict:
         "equations": [sp.srepr(e) for e in scene.equations],
         "domain": [[str(a), str(b)] for a, b in scene.domain.bounds],
         "boundary": [
-            {"parts": list(bc.parts), "kind": bc.kind, "equations": [sp.srepr(e) for e in bc.equations]}
+            {
+                "parts": list(bc.parts),
+                "kind": bc.kind,
+                "equations": [sp.srepr(e) for e in bc.equations],
+            }
             for bc in scene.boundary
         ],
         "exact": {f.func.__name__: sp.srepr(v) for f, v in scene.exact.items()},
@@ -36,8 +40,14 @@ def scene_hash(scene: Scene) -> str:
 def request_key(scene: Scene, family: str, order: int, terms: int | None, template_text: str) -> str:
     """Cache key: the normalised scene, the options, the template text and the version."""
     payload = json.dumps(
-        {"scene": scene_hash(scene), "family": family, "order": order, "terms": terms,
-         "template": hashlib.sha256(template_text.encode()).hexdigest(), "version": __version__},
+        {
+            "scene": scene_hash(scene),
+            "family": family,
+            "order": order,
+            "terms": terms,
+            "template": hashlib.sha256(template_text.encode()).hexdigest(),
+            "version": __version__,
+        },
         sort_keys=True,
     )
     return hashlib.sha256(payload.encode()).hexdigest()

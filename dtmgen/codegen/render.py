@@ -33,8 +33,12 @@ class GeneratedModule:
 
     @property
     def filename(self) -> str:
-        return module_filename(self.expansion.transform.scene.name, self.expansion.family,
-                               self.expansion.order, self.expansion.terms)
+        return module_filename(
+            self.expansion.transform.scene.name,
+            self.expansion.family,
+            self.expansion.order,
+            self.expansion.terms,
+        )
 
 
 def module_filename(scene_name: str, family: str, order: int, terms: int | None) -> str:
@@ -46,8 +50,11 @@ def render(expansion: LocalExpansion) -> GeneratedModule:
     """Deterministic module text (same expansion, same bytes), sealed with its checksum."""
     text = template_text()
     env = jinja2.Environment(
-        trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
-        undefined=jinja2.StrictUndefined, autoescape=False,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined,
+        autoescape=False,
     )
     body = env.from_string(text).render(**_context(expansion))
     scene = expansion.transform.scene
@@ -83,9 +90,15 @@ def _context(le: LocalExpansion) -> dict:
                 kinds.append(block.kind)
                 data.append(column(value) + ",")
         has_data = any(d != "0," for d in data)
-        boundary.append({"name": part, "rows": rows, "index": _tuple(index),
-                         "kinds": _tuple(f'"{k}"' for k in kinds),
-                         "data": data if has_data else []})
+        boundary.append(
+            {
+                "name": part,
+                "rows": rows,
+                "index": _tuple(index),
+                "kinds": _tuple(f'"{k}"' for k in kinds),
+                "data": data if has_data else [],
+            }
+        )
 
     context = {
         "scene_name": scene.name,
@@ -112,10 +125,13 @@ def _context(le: LocalExpansion) -> dict:
         "constraints": printer.matrix_rows(le.constraint_matrix),
         "constraint_sources": printer.matrix_rows(le.constraint_sources),
         "sources": [f"({int(s.key[3:])}, {flat_index(s.exponent)})" for s in le.sources],
-        "source_columns": [f"{column(d)},  # {_source_name(s)}" for s, d in zip(le.sources, le.source_data, strict=True)],
+        "source_columns": [
+            f"{column(d)},  # {_source_name(s)}" for s, d in zip(le.sources, le.source_data, strict=True)
+        ],
         "boundary": boundary,
         "basis": [[basis_entry(e) for e in field] for field in le.basis_expressions(offsets)]
-        if le.family == "dtm" else [],
+        if le.family == "dtm"
+        else [],
     }
     return context
 

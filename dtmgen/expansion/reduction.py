@@ -102,9 +102,7 @@ def _preference(coef: Coef, position: Mapping[tuple[int, ...], int]) -> tuple[in
     return (coef.degree, position[coef.exponent], coef.field)
 
 
-def expand(
-    st: SceneTransform, order: int, terms: int | None = None, family: str = "dtm"
-) -> LocalExpansion:
+def expand(st: SceneTransform, order: int, terms: int | None = None, family: str = "dtm") -> LocalExpansion:
     """Truncate at total degree ``order`` and (family ``dtm``) reduce by the PDE relations."""
     scene = st.scene
     where = f"{scene.origin}"
@@ -161,13 +159,24 @@ def expand(
     else:
         free, dependent, reduction, known = _reduce(a_mat, b_mat, coefficients, position, terms, where)
 
-    boundary = {
-        part: tuple(_boundary_block(be, order, column) for be in items)
-        for part, items in st.boundary.items()
-    }
+    boundary = {part: tuple(_boundary_block(be, order, column) for be in items) for part, items in st.boundary.items()}
     return LocalExpansion(
-        st, family, order, terms, exponents, coefficients, constraints, a_mat, b_mat,
-        sources, source_data, free, dependent, reduction, known, boundary,
+        st,
+        family,
+        order,
+        terms,
+        exponents,
+        coefficients,
+        constraints,
+        a_mat,
+        b_mat,
+        sources,
+        source_data,
+        free,
+        dependent,
+        reduction,
+        known,
+        boundary,
     )
 
 
@@ -182,7 +191,10 @@ def _reduce(a_mat, b_mat, coefficients, position, terms, where):
         raise SceneError("the PDE relations are inconsistent (a source term without unknowns)", where=where)
     pivot_row = {order_desc[p]: r for r, p in enumerate(pivots)}
     dependent_idx = set(pivot_row)
-    free_all = sorted((i for i in range(n_full) if i not in dependent_idx), key=lambda i: _preference(coefficients[i], position))
+    free_all = sorted(
+        (i for i in range(n_full) if i not in dependent_idx),
+        key=lambda i: _preference(coefficients[i], position),
+    )
     if terms is None:
         kept = free_all
     else:
@@ -203,7 +215,9 @@ def _reduce(a_mat, b_mat, coefficients, position, terms, where):
         for s in range(b_mat.cols):
             known[i, s] = rref[r, n_full + s]
     free = tuple(coefficients[i] for i in kept)
-    dependent = tuple(coefficients[i] for i in sorted(dependent_idx, key=lambda i: _preference(coefficients[i], position)))
+    dependent = tuple(
+        coefficients[i] for i in sorted(dependent_idx, key=lambda i: _preference(coefficients[i], position))
+    )
     return free, dependent, reduction, known
 
 

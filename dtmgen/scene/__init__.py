@@ -3,7 +3,7 @@
 from .errors import SceneError
 from .expressions import Namespace, parse_equation, parse_expression
 from .loader import load_scene, resolve_scene_path, scene_from_toml, shipped_scene_names
-from .model import NORMALS, Box, BoundaryCondition, Scene, boundary_equations, dirichlet
+from .model import NORMALS, BoundaryCondition, Box, Scene, boundary_equations, dirichlet
 
 __all__ = [
     "NORMALS",

@@ -62,9 +62,7 @@ def parse_expression(text: object, namespace: Namespace, *, where: str) -> sp.Ex
     if isinstance(text, int | float):
         text = repr(text)
     if not isinstance(text, str):
-        raise SceneError(
-            f"expected an expression string, got {type(text).__name__}", where=where
-        )
+        raise SceneError(f"expected an expression string, got {type(text).__name__}", where=where)
     if len(text) > MAX_TEXT:
         raise SceneError(f"expression longer than {MAX_TEXT} characters", where=where)
     if not text.strip():
@@ -83,9 +81,7 @@ def parse_equation(text: object, namespace: Namespace, *, where: str) -> sp.Eq:
     if not isinstance(text, str):
         raise SceneError("an equation must be a string 'lhs = rhs'", where=where)
     if any(op in text for op in ("==", "<=", ">=", "!=")) or text.count("=") != 1:
-        raise SceneError(
-            "an equation needs exactly one '=' between its two sides", where=where, text=text
-        )
+        raise SceneError("an equation needs exactly one '=' between its two sides", where=where, text=text)
     lhs, rhs = text.split("=")
     return sp.Eq(
         parse_expression(lhs, namespace, where=where),

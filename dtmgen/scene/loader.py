@@ -10,9 +10,19 @@ import sympy as sp
 
 from .errors import SceneError
 from .expressions import Namespace, parse_equation, parse_expression
-from .model import NORMALS, Box, BoundaryCondition, Scene, _check_name
+from .model import NORMALS, BoundaryCondition, Box, Scene, _check_name
 
-KNOWN_KEYS = {"name", "coordinates", "fields", "parameters", "equations", "domain", "boundary", "exact", "description"}
+KNOWN_KEYS = {
+    "name",
+    "coordinates",
+    "fields",
+    "parameters",
+    "equations",
+    "domain",
+    "boundary",
+    "exact",
+    "description",
+}
 
 
 def shipped_scene_names() -> tuple[str, ...]:
@@ -56,7 +66,10 @@ def scene_from_toml(text: str, origin: str = "<toml>") -> Scene:
 def scene_from_mapping(data: dict, origin: str) -> Scene:
     unknown = set(data) - KNOWN_KEYS
     if unknown:
-        raise SceneError(f"unknown top-level keys {sorted(unknown)}; known keys are {sorted(KNOWN_KEYS)}", where=origin)
+        raise SceneError(
+            f"unknown top-level keys {sorted(unknown)}; known keys are {sorted(KNOWN_KEYS)}",
+            where=origin,
+        )
     for key in ("name", "coordinates", "fields", "equations", "domain", "boundary"):
         if key not in data:
             raise SceneError(f"missing required key {key!r}", where=origin)
@@ -67,6 +80,18 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
         _check_name(n, f"{origin}: coordinates")
     for n in fields:
         _check_name(n, f"{origin}: fields")
+    seen: dict[str, str] = {}
+    for kind, names in (
+        ("coordinates", coordinates),
+        ("fields", fields),
+        ("parameters", list(data.get("parameters", {}) or {})),
+    ):
+        for n in names:
+            if n in seen:
+                raise SceneError(
+                    f"name {n!r} is declared twice (as {seen[n]} and as {kind})", where=f"{origin}: {kind}"
+                )
+            seen[n] = kind
     coords = tuple(sp.Symbol(c) for c in coordinates)
     params_raw = data.get("parameters", {})
     if not isinstance(params_raw, dict):
@@ -82,16 +107,16 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
     applied = {f: sp.Function(f)(*coords) for f in fields}
     pde_ns = Namespace(symbols=symbols, fields=applied, coordinates=coords)
     bc_ns = Namespace(
-        symbols=symbols | {n.name: n for n in NORMALS[: len(coords)]}, fields=applied, coordinates=coords
+        symbols=symbols | {n.name: n for n in NORMALS[: len(coords)]},
+        fields=applied,
+        coordinates=coords,
     )
     exact_ns = Namespace(symbols=symbols, coordinates=coords)
 
     eq_texts = data["equations"]
     if not isinstance(eq_texts, list):
         raise SceneError("equations must be a list of strings", where=f"{origin}: equations")
-    equations = [
-        parse_equation(t, pde_ns, where=f"{origin}: equations[{i}]") for i, t in enumerate(eq_texts)
-    ]
+    equations = [parse_equation(t, pde_ns, where=f"{origin}: equations[{i}]") for i, t in enumerate(eq_texts)]
     domain = _domain(data["domain"], f"{origin}: domain")
     boundary = _boundary(data["boundary"], bc_ns, applied, origin)
     exact_raw = data.get("exact", {})
@@ -100,7 +125,10 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
     exact = {}
     for k, v in exact_raw.items():
         if k not in applied:
-            raise SceneError(f"exact solution for unknown field {k!r}; fields are {fields}", where=f"{origin}: exact")
+            raise SceneError(
+                f"exact solution for unknown field {k!r}; fields are {fields}",
+                where=f"{origin}: exact",
+            )
         exact[applied[k]] = parse_expression(v, exact_ns, where=f"{origin}: exact.{k}")
     return Scene(
         name=data["name"],
@@ -146,7 +174,10 @@ def _boundary(raw: object, ns: Namespace, applied: dict, origin: str) -> list[Bo
                 raise SceneError(f"unknown keys {sorted(extra)} for a dirichlet entry", where=key)
             name = entry.get("field")
             if name not in applied:
-                raise SceneError(f"field {name!r} is not declared; fields are {list(applied)}", where=f"{key}.field")
+                raise SceneError(
+                    f"field {name!r} is not declared; fields are {list(applied)}",
+                    where=f"{key}.field",
+                )
             if "value" not in entry:
                 raise SceneError("a dirichlet entry needs a value", where=key)
             value_ns = Namespace(symbols=ns.symbols, coordinates=ns.coordinates)
@@ -161,7 +192,10 @@ def _boundary(raw: object, ns: Namespace, applied: dict, origin: str) -> list[Bo
                 raise SceneError("an equation entry needs a list of equations", where=f"{key}.equations")
             eqs = tuple(parse_equation(t, ns, where=f"{key}.equations[{j}]") for j, t in enumerate(texts))
         else:
-            raise SceneError(f"unknown boundary kind {kind!r}; use 'dirichlet' or 'equation'", where=f"{key}.kind")
+            raise SceneError(
+                f"unknown boundary kind {kind!r}; use 'dirichlet' or 'equation'",
+                where=f"{key}.kind",
+            )
         out.append(BoundaryCondition(tuple(parts), kind, eqs, str(entry.get("label", ""))))
     return out
 

@@ -26,9 +26,7 @@ NORMALS: tuple[sp.Symbol, ...] = sp.symbols("nx ny nz")
 SCENE_NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
 IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 #: Names used by generated modules; user names must not shadow them.
-GENERATED_NAMES = frozenset(
-    {"np", "math", "shape", "one", "columns", "dx", "dy", "dz", "derivative", "sources"}
-)
+GENERATED_NAMES = frozenset({"np", "math", "shape", "one", "columns", "dx", "dy", "dz", "derivative", "sources"})
 
 #: Faces of a box: name -> (axis, side). Axis 0 is the first coordinate.
 FACES: dict[str, tuple[int, int]] = {
@@ -109,14 +107,10 @@ class BoundaryCondition:
 
 def dirichlet(where: str | Sequence[str], field: sp.Expr, value: object, label: str = "") -> BoundaryCondition:
     """Essential condition ``field = value`` on the given parts."""
-    return BoundaryCondition(
-        _parts(where), "dirichlet", (sp.Eq(field, sp.sympify(value), evaluate=False),), label
-    )
+    return BoundaryCondition(_parts(where), "dirichlet", (sp.Eq(field, sp.sympify(value), evaluate=False),), label)
 
 
-def boundary_equations(
-    where: str | Sequence[str], equations: Iterable[sp.Eq], label: str = ""
-) -> BoundaryCondition:
+def boundary_equations(where: str | Sequence[str], equations: Iterable[sp.Eq], label: str = "") -> BoundaryCondition:
     """General linear boundary equations (Neumann, Robin, traction) on the given parts."""
     return BoundaryCondition(_parts(where), "equation", tuple(equations), label)
 
@@ -274,7 +268,7 @@ def _check_boundary(scene: Scene, allowed: set[sp.Symbol]) -> None:
         if missing:
             raise SceneError(
                 f"field(s) {missing} have no boundary condition on part {part!r}; "
-                "add a [[boundary]] entry for it (or use where = \"all\")",
+                'add a [[boundary]] entry for it (or use where = "all")',
                 where=f"{where}: boundary",
             )
         if count != len(scene.fields):

@@ -95,7 +95,12 @@ def transform_boundary_general(scene: Scene) -> list[tuple[int, int, Transformed
             where = f"{scene.origin}: boundary[{i}].equations[{j}]"
             terms, source = decompose(eq.lhs - eq.rhs, scene.coordinates, scene.fields, where=where)
             te = TransformedEquation(
-                f"boundary[{i}].equations[{j}]", f"bc{i}_{j}", terms, source, scene.coordinates, scene.field_names
+                f"boundary[{i}].equations[{j}]",
+                f"bc{i}_{j}",
+                terms,
+                source,
+                scene.coordinates,
+                scene.field_names,
             )
             out.append((i, j, te))
     return out

@@ -17,11 +17,7 @@ def exponents_of_degree(dimension: int, degree: int) -> list[tuple[int, ...]]:
     if degree == 0:
         return [(0,) * dimension]
     pure = [tuple(degree if d == axis else 0 for d in range(dimension)) for axis in range(dimension)]
-    mixed = [
-        e
-        for e in itertools.product(range(degree + 1), repeat=dimension)
-        if sum(e) == degree and e not in pure
-    ]
+    mixed = [e for e in itertools.product(range(degree + 1), repeat=dimension) if sum(e) == degree and e not in pure]
     mixed.sort(key=lambda e: (sum(1 for a in e if a), tuple(-a for a in e)))
     return pure + mixed
 

@@ -148,9 +148,7 @@ class TransformedEquation:
             constant = term.is_constant(self.coordinates)
             shifts = [(0,) * self.dimension] if constant else list(box(index))
             for r in shifts:
-                c = term.coefficient if constant else taylor_coefficient(
-                    term.coefficient, self.coordinates, r, node
-                )
+                c = term.coefficient if constant else taylor_coefficient(term.coefficient, self.coordinates, r, node)
                 if c == 0:
                     continue
                 rest = tuple(i - s for i, s in zip(index, r, strict=True))
@@ -214,10 +212,7 @@ class TransformedEquation:
         constant = term.is_constant(self.coordinates)
         parts = len(term.factors) + (0 if constant else 1)
         # Dummy multi-indices R_1..R_{parts-1}; the last part takes what is left of k.
-        dummies = [
-            tuple(sp.Symbol(_dummy_name(p, d, dim), integer=True) for d in range(dim))
-            for p in range(parts - 1)
-        ]
+        dummies = [tuple(sp.Symbol(_dummy_name(p, d, dim), integer=True) for d in range(dim)) for p in range(parts - 1)]
         pieces = list(dummies)
         remaining = tuple(k[d] - sum(p[d] for p in dummies) for d in range(dim))
         pieces.append(remaining)
@@ -228,7 +223,8 @@ class TransformedEquation:
             offset = 1
         for f, piece in zip(term.factors, pieces[offset:], strict=True):
             weight = prod(
-                (piece[d] + m for d in range(dim) for m in range(1, f.derivative[d] + 1)), start=sp.Integer(1)
+                (piece[d] + m for d in range(dim) for m in range(1, f.derivative[d] + 1)),
+                start=sp.Integer(1),
             )
             expr *= weight * bases[f.field][tuple(piece[d] + f.derivative[d] for d in range(dim))]
         limits = []
@@ -251,4 +247,12 @@ def _rising(s: tuple[int, ...], a: tuple[int, ...]) -> int:
     return prod(factorial(si + ai) // factorial(si) for si, ai in zip(s, a, strict=True))
 
 
-__all__ = ["Coef", "FieldFactor", "Relation", "SourceCoef", "Term", "TransformedEquation", "index_symbols"]
+__all__ = [
+    "Coef",
+    "FieldFactor",
+    "Relation",
+    "SourceCoef",
+    "Term",
+    "TransformedEquation",
+    "index_symbols",
+]

@@ -73,9 +73,7 @@ def decompose(
             grouped[key] += coefficient
         else:
             source -= coefficient
-    terms = tuple(
-        Term(sp.factor_terms(c), key) for key, c in sorted(grouped.items(), key=_term_key) if c != 0
-    )
+    terms = tuple(Term(sp.factor_terms(c), key) for key, c in sorted(grouped.items(), key=_term_key) if c != 0)
     return terms, source
 
 

@@ -1,0 +1,134 @@
+"""Generated modules: byte-identical regeneration, contents, numerics, cache behaviour."""
+
+import ast
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from dtmgen import cached_module, generate, load_scene
+from dtmgen.codegen import DamagedModuleError, load_module
+from dtmgen.shipped import SHIPPED_MODULES
+from dtmgen.transform import taylor_coefficient
+
+from .conftest import ROOT
+
+GENERATED = ROOT / "generated"
+
+
+@pytest.mark.parametrize("entry", SHIPPED_MODULES, ids=lambda e: "_".join(map(str, e)))
+def test_regeneration_is_byte_identical(entry):
+    name, family, order, terms = entry
+    generated = generate(name, order, terms, family)
+    committed = (GENERATED / generated.filename).read_bytes()
+    assert generated.text.encode() == committed
+
+
+def test_generated_folder_holds_exactly_the_shipped_modules():
+    expected = {generate(n, o, t, f).filename for n, f, o, t in SHIPPED_MODULES}
+    assert {p.name for p in GENERATED.glob("*.py")} == expected
+
+
+def test_generated_modules_are_ruff_clean():
+    ruff = shutil.which("ruff") or str(ROOT / ".venv" / "bin" / "ruff")
+    result = subprocess.run([ruff, "check", str(GENERATED)], capture_output=True, text=True, cwd=ROOT)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize("path", sorted(GENERATED.glob("*.py")), ids=lambda p: p.name)
+def test_generated_modules_import_only_numpy(path):
+    tree = ast.parse(path.read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(node.module)
+    assert imported <= {"numpy", "math"}
+
+
+def test_header_names_scene_hash_and_version():
+    module = load_module(GENERATED / "poisson2d_dtm_p8.py")
+    text = (GENERATED / "poisson2d_dtm_p8.py").read_text()
+    assert module.SCENE_HASH in text.split('"""')[1]
+    assert "dtmgen 0.1.0" in text.split('"""')[1]
+    assert (module.ORDER, module.TERMS, module.FAMILY) == (8, None, "dtm")
+
+
+def test_module_holds_only_what_the_scene_uses():
+    laplace = (GENERATED / "laplace2d_dtm_p3_n6.py").read_text()
+    assert "def source_coefficients" not in laplace and "KNOWN" not in laplace  # homogeneous
+    bvp = (GENERATED / "bvp1d_dtm_p5.py").read_text()
+    assert "dy" not in bvp and '"y"' not in bvp  # 1D: no y
+    ssph = (GENERATED / "poisson2d_ssph_p2.py").read_text()
+    assert "REDUCTION" not in ssph and "def basis(" not in ssph  # full basis only
+    plate = load_module(GENERATED / "plate_dtm_p2.py")
+    assert plate.BOUNDARY_DATA["top"] is None and plate.BOUNDARY_DATA["right"] is not None
+
+
+def test_reduced_basis_matches_eq_5_12_numerically():
+    m = load_module(GENERATED / "laplace2d_dtm_p3_n6.py")
+    dx, dy = np.random.default_rng(1).normal(size=(2, 7))
+    expected = np.stack([np.ones(7), dx, dy, dx**2 - dy**2, dx * dy, dx**3 - 3 * dx * dy**2], -1)
+    assert np.allclose(m.basis(dx, dy)[:, 0, :], expected)
+    assert np.allclose(m.basis_derivative((0, 0), dx, dy), m.basis(dx, dy))
+    # d/dx of the basis against the exact derivative
+    d_expected = np.stack([0 * dx, np.ones(7), 0 * dx, 2 * dx, dy, 3 * dx**2 - 3 * dy**2], -1)
+    assert np.allclose(m.basis_derivative((1, 0), dx, dy)[:, 0, :], d_expected)
+
+
+def test_exact_taylor_coefficients_are_reproduced_by_the_reduced_expansion():
+    """c = R a + K s holds for the exact solution's coefficients about a node (order 8)."""
+    m = load_module(GENERATED / "poisson2d_dtm_p8.py")
+    scene = load_scene("poisson2d")
+    x, y = scene.coordinates
+    node = (sp.Rational(13, 10), sp.Rational(-7, 10))
+    exact = np.array([float(taylor_coefficient(sp.sin(x) * sp.cos(y), (x, y), tuple(e), node)) for e in m.EXPONENTS])
+    free = np.array([exact[list(map(tuple, m.EXPONENTS)).index(e)] for _, e in m.FREE])
+    sources = m.source_coefficients(float(node[0]), float(node[1]))
+    rebuilt = m.REDUCTION @ free + m.KNOWN @ sources
+    assert np.allclose(rebuilt, exact, atol=1e-14)
+    assert np.allclose(m.CONSTRAINTS @ exact, m.CONSTRAINT_SOURCES @ sources, atol=1e-13)
+
+
+def test_boundary_relations_hold_for_the_exact_solution():
+    m = load_module(GENERATED / "plate_ssph_p2.py")
+    scene = load_scene("plate")
+    x, y = scene.coordinates
+    params = dict(scene.parameters)
+    exact = [scene.exact[f].xreplace(params) for f in scene.fields]
+    for part, point in {"right": (1, sp.Rational(1, 20)), "top": (sp.Rational(3, 10), sp.Rational(1, 5))}.items():
+        coeffs = np.array([float(taylor_coefficient(u, (x, y), tuple(e), point)) for u in exact for e in m.EXPONENTS])
+        data = m.BOUNDARY_DATA[part]
+        rhs = data(float(point[0]), float(point[1])) if data else np.zeros(len(m.BOUNDARY_INDEX[part]))
+        scale = np.abs(m.BOUNDARY_ROWS[part]).max() * np.abs(coeffs).max()
+        assert np.allclose(m.BOUNDARY_ROWS[part] @ coeffs, rhs, atol=1e-12 * scale), part
+
+
+def test_cache_generates_once_and_regenerates_damaged_entries(tmp_path):
+    first = cached_module("poisson2d", 2, cache_dir=tmp_path)
+    files = list(tmp_path.glob("*.py"))
+    assert len(files) == 1
+    mtime = files[0].stat().st_mtime_ns
+    again = cached_module("poisson2d", 2, cache_dir=tmp_path)
+    assert again.SCENE_HASH == first.SCENE_HASH and files[0].stat().st_mtime_ns == mtime
+    files[0].write_text(files[0].read_text()[:500])  # a killed writer, a truncated file
+    with pytest.raises(DamagedModuleError):
+        load_module(files[0])
+    repaired = cached_module("poisson2d", 2, cache_dir=tmp_path)
+    assert repaired.ORDER == 2 and load_module(files[0]).ORDER == 2
+    cached_module("poisson2d", 3, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("*.py"))) == 2  # a different option is a different key
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporaries
+
+
+def test_generating_poisson2d_at_order_8_is_deterministic_across_processes(tmp_path):
+    code = "from dtmgen import generate; import sys; sys.stdout.write(generate('poisson2d', 8).text)"
+    outs = {
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+        for _ in range(2)
+    }
+    assert len(outs) == 1
