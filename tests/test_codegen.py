@@ -132,3 +132,15 @@ def test_generating_poisson2d_at_order_8_is_deterministic_across_processes(tmp_p
         for _ in range(2)
     }
     assert len(outs) == 1
+
+
+def test_concurrent_generators_leave_one_intact_module(tmp_path):
+    code = (
+        "import sys; from dtmgen import cached_module; "
+        "m = cached_module('poisson2d', 4, cache_dir=sys.argv[1]); print(m.ORDER)"
+    )
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+             for _ in range(4)]
+    assert [p.communicate()[0].strip() for p in procs] == ["4"] * 4
+    (path,) = tmp_path.glob("*.py")
+    assert load_module(path).ORDER == 4 and not list(tmp_path.glob(".*.tmp"))
