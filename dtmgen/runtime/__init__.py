@@ -1,0 +1,25 @@
+"""Runtime: nodes, neighbours, kernels, local systems, assembly, solve (fifth pipeline stage)."""
+
+from .kernels import KERNELS, Kernel, KernelError
+from .local import METHODS, LocalSystemError
+from .nodes import NodeError, NodeSet, classify, jittered_grid, quasi_random, uniform_grid
+from .solver import SolveError, SolveResult, exact_values, l2_error_percent, solve
+
+__all__ = [
+    "KERNELS",
+    "METHODS",
+    "Kernel",
+    "KernelError",
+    "LocalSystemError",
+    "NodeError",
+    "NodeSet",
+    "SolveError",
+    "SolveResult",
+    "classify",
+    "exact_values",
+    "jittered_grid",
+    "l2_error_percent",
+    "quasi_random",
+    "solve",
+    "uniform_grid",
+]

@@ -1,0 +1,132 @@
+"""The global sparse system: one row per node and field, imposed by the "direct method".
+
+Unknowns are the nodal values ``T[i, f]`` (global index ``i * F + f``). Rows:
+
+* interior node, full Taylor basis (``ssph`` family): the PDE collocated at the node, i.e.
+  the generated ``CONSTRAINTS`` rows at index 0 applied to the fitted coefficients (Eq. 5.33);
+* interior node, reduced basis (``dtm`` family, PDE built in): the nodal value equals the
+  node's own fitted expansion at the node, ``T_i = u_i(x_i)``;
+* boundary node: a Dirichlet condition sets the nodal value directly (Eq. 5.35); a natural
+  condition applies the generated ``BOUNDARY_ROWS`` at index 0 to the fitted coefficients
+  (Eq. 5.36).
+
+The fitted (physical) coefficients of node ``i`` are ``c_i = U (R~ (H_i T + o_i) + K~ s_i)``
+with ``U`` the unscaling ``1 / h^degree``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sps
+
+from .local import LocalFits, ScaledBasis
+from .neighbours import Neighbourhood
+from .nodes import NodeSet
+
+
+@dataclass(frozen=True)
+class GlobalSystem:
+    matrix: sps.csr_matrix
+    rhs: np.ndarray
+
+
+def _coefficient_operator(basis: ScaledBasis, L: np.ndarray):
+    """For rows ``L`` over physical full coefficients: ``L U R~`` (over free) and ``L U K~``."""
+    F, ne, nfree = basis.reduction.shape
+    lu = L * basis.unscale[None, :]
+    on_free = lu @ basis.reduction.reshape(F * ne, nfree)
+    on_src = None if basis.known is None else lu @ basis.known.reshape(F * ne, -1)
+    return on_free, on_src
+
+
+def assemble(
+    module,
+    basis: ScaledBasis,
+    nodes: NodeSet,
+    nb: Neighbourhood,
+    fits: LocalFits,
+    sources: np.ndarray | None,
+) -> GlobalSystem:
+    N, F = nodes.count, basis.fields
+    ne = len(basis.exponents)
+    nfree = basis.reduction.shape[-1]
+    rows_i, cols_i, vals = [], [], []
+    rhs = np.zeros(N * F)
+    H = fits.H
+
+    def fit_rows(node_ids: np.ndarray, row_ids: np.ndarray, L: np.ndarray, data: np.ndarray):
+        """Rows ``L c_i = data`` for nodes ``node_ids`` (one L row per node)."""
+        on_free, on_src = _coefficient_operator(basis, L)  # (n, n_free), (n, n_s)
+        select = sps.csr_matrix(
+            (
+                on_free.ravel(),
+                (np.repeat(np.arange(len(node_ids)), nfree), (node_ids[:, None] * nfree + np.arange(nfree)).ravel()),
+            ),
+            shape=(len(node_ids), N * nfree),
+        )
+        block = (select @ H).tocoo()
+        rows_i.append(row_ids[block.row])
+        cols_i.append(block.col)
+        vals.append(block.data)
+        const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
+        if on_src is not None and sources is not None:
+            const += np.einsum("ns,ns->n", on_src, sources[node_ids])
+        rhs[row_ids] = data - const
+
+    def direct_rows(node_ids: np.ndarray, row_ids: np.ndarray, data: np.ndarray, fields: np.ndarray):
+        rows_i.append(row_ids)
+        cols_i.append(node_ids * F + fields)
+        vals.append(np.ones(len(row_ids)))
+        rhs[row_ids] = data
+
+    interior = nodes.interior
+    if module.FAMILY == "ssph":
+        index0 = [r for r, idx in enumerate(module.CONSTRAINT_INDEX) if not any(idx)]
+        for r in index0:
+            e = module.CONSTRAINT_EQUATION[r]
+            L = np.tile(np.asarray(module.CONSTRAINTS[r], dtype=float), (len(interior), 1))
+            data = np.zeros(len(interior))
+            if hasattr(module, "CONSTRAINT_SOURCES"):
+                data = sources[interior] @ np.asarray(module.CONSTRAINT_SOURCES[r], dtype=float)
+            fit_rows(interior, interior * F + e, L, data)
+    else:
+        for f in range(F):
+            # T_i - u_i(x_i) = 0: the nodal value equals the node's own fit at the node
+            L = np.zeros((len(interior), F * ne))
+            L[:, f * ne] = -1.0
+            fit_rows(interior, interior * F + f, L, np.zeros(len(interior)))
+            rows_i.append(interior * F + f)
+            cols_i.append(interior * F + f)
+            vals.append(np.ones(len(interior)))
+
+    for p_index, part in enumerate(nodes.parts):
+        ids = np.flatnonzero(nodes.part == p_index)
+        if not ids.size:
+            continue
+        index = module.BOUNDARY_INDEX[part]
+        rows0 = [r for r, idx in enumerate(index) if not any(idx)]
+        data_fn = module.BOUNDARY_DATA[part]
+        data_all = data_fn(*nodes.points[ids].T) if data_fn is not None else np.zeros((len(ids), len(index)))
+        table = np.asarray(module.BOUNDARY_ROWS[part], dtype=float)
+        taken: list[int] = []
+        natural = []
+        for r in rows0:
+            kind = module.BOUNDARY_KIND[part][r]
+            row = table[r]
+            nz = np.flatnonzero(row)
+            if kind == "dirichlet" and len(nz) == 1 and nz[0] % ne == 0:
+                f = nz[0] // ne
+                direct_rows(ids, ids * F + f, data_all[:, r] / row[nz[0]], np.full(len(ids), f))
+                taken.append(f)
+            else:
+                natural.append(r)
+        free_fields = [f for f in range(F) if f not in taken]
+        for r, f in zip(natural, free_fields, strict=True):
+            fit_rows(ids, ids * F + f, np.tile(table[r], (len(ids), 1)), data_all[:, r])
+
+    matrix = sps.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(N * F, N * F)
+    )
+    return GlobalSystem(matrix, rhs)

@@ -1,0 +1,276 @@
+"""Local systems of the five methods, built and solved batched over all nodes.
+
+Each node ``i`` fits its local expansion (the generated module's basis, in offsets scaled by
+the smoothing length, ``X = (x_j - x_i) / h``) to the nodal values of its neighbours. Every
+method yields, per node, ``a_i = H_i T_nbr + o_i``: the free coefficients as a linear map of
+the neighbours' nodal values plus a known offset (from the source terms built into the basis).
+
+* ``ssph`` (Eq. 3.5-3.10) and ``dtm4`` (the "fourth approach" of §4.3.3): weighted least
+  squares, ``min sum_j W_j |T_j - P_j a|^2``; solved by SVD of the weighted basis (default)
+  or by the thesis's normal equations ``C a = D T`` (``local_solve="normal"``), which square
+  the condition number.
+* ``dtm3`` (Eq. 4.39, 4.44): test functions ``D^b W`` paired with the free coefficients ``b``:
+  ``sum_j D^b W_j P_j a = sum_j D^b W_j T_j``.
+* ``dtm2`` (Eq. 4.23-4.35): the fit equation (4.22) differentiated with respect to the
+  evaluation point, nodal values held fixed: ``sum_j D^b (W P)_j a = sum_j D^b W_j T_j``
+  (Leibniz rule on ``W P``; the neighbours' nodal values have no derivative).
+* ``dtm1`` (Eq. 4.14-4.21): the basis derivatives weighted by W, ``sum_j W_j D^b P_j a``,
+  against the derivatives of the data moved onto the kernel by parts,
+  ``(-1)^|b| sum_j D^b W_j T_j``.
+
+See docs/methods.md for the reading of each formulation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+import scipy.sparse as sps
+
+from .kernels import Kernel
+from .neighbours import Neighbourhood
+
+METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
+LOCAL_SOLVES = ("svd", "normal")
+
+
+class LocalSystemError(RuntimeError):
+    """A local system that cannot be solved reliably; names the node and what to change."""
+
+
+@dataclass(frozen=True)
+class ScaledBasis:
+    """The module's expansion in offsets scaled by h: ``c~ = R~ a + K~ s`` (scaled coefficients)."""
+
+    exponents: np.ndarray  # (n_e, dim)
+    fields: int
+    reduction: np.ndarray  # (F, n_e, n_free)
+    known: np.ndarray | None  # (F, n_e, n_s)
+    free: tuple[tuple[int, tuple[int, ...]], ...]  # (field, exponent) of each free coefficient
+    unscale: np.ndarray  # (F * n_e,): physical coefficient = scaled / h^degree
+
+    @classmethod
+    def from_module(cls, module, h: float) -> ScaledBasis:
+        exps = np.asarray(module.EXPONENTS)
+        nf, ne = len(module.FIELDS), len(exps)
+        degree = exps.sum(axis=1)
+        scale = np.tile(float(h) ** degree, nf)
+        if module.FAMILY == "dtm":
+            red = np.asarray(module.REDUCTION, dtype=float)
+            free = tuple((f, tuple(e)) for f, e in module.FREE)
+            free_scale = np.array([float(h) ** sum(e) for _, e in free])
+            red = scale[:, None] * red / free_scale[None, :]
+            known = getattr(module, "KNOWN", None)
+            known = None if known is None else (scale[:, None] * np.asarray(known, dtype=float)).reshape(nf, ne, -1)
+        else:
+            red = np.eye(nf * ne)
+            free = tuple((f, tuple(e)) for f in range(nf) for e in exps)
+            known = None
+        return cls(exps, nf, red.reshape(nf, ne, -1), known, free, 1.0 / scale)
+
+    def values(self, module, offsets: np.ndarray, derivative: tuple[int, ...]):
+        """Basis ``(..., F, n_free)`` and monomials ``(..., n_e)`` at scaled offsets."""
+        mono = module.monomials(*np.moveaxis(offsets, -1, 0), derivative=derivative)
+        return np.einsum("...e,fen->...fn", mono, self.reduction), mono
+
+    def known_values(self, mono: np.ndarray, sources: np.ndarray | None) -> np.ndarray:
+        """Known part ``(N, m, F)`` for node source transforms ``sources (N, n_s)``."""
+        if self.known is None or sources is None:
+            return np.zeros(mono.shape[:-1] + (self.fields,))
+        return np.einsum("nme,fes,ns->nmf", mono, self.known, sources)
+
+
+@dataclass(frozen=True)
+class LocalFits:
+    """``a = H T + o`` for all nodes at once, with the local condition numbers.
+
+    ``H`` is sparse, ``(N * n_free, N * F)``: row ``i * n_free + k`` gives free coefficient
+    ``k`` of node ``i`` in terms of the nodal values ``T[j, f]`` (column ``j * F + f``).
+    """
+
+    H: sps.csr_matrix
+    offset: np.ndarray  # (N, n_free)
+    condition: np.ndarray  # (N,)
+
+
+def _sparse_from_dense(H: np.ndarray, index: np.ndarray) -> sps.csr_matrix:
+    """``(N, n_free, m, F)`` per-node maps over neighbours -> sparse ``(N n_free, N F)``."""
+    N, nfree, m, F = H.shape
+    rows = np.broadcast_to(np.arange(N * nfree).reshape(N, nfree, 1, 1), H.shape)
+    cols = np.broadcast_to((index[:, None, :, None] * F + np.arange(F)), H.shape)
+    return sps.csr_matrix((H.ravel(), (rows.ravel(), cols.ravel())), shape=(N * nfree, N * F))
+
+
+def local_fits(
+    module,
+    basis: ScaledBasis,
+    method: str,
+    points: np.ndarray,
+    nb: Neighbourhood,
+    kernel: Kernel,
+    h: float,
+    sources: np.ndarray | None,
+    local_solve: str = "svd",
+    max_condition: float = 1e12,
+) -> LocalFits:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    if local_solve not in LOCAL_SOLVES:
+        raise ValueError(f"unknown local solve {local_solve!r}; choose one of {list(LOCAL_SOLVES)}")
+    offsets = (points[nb.index] - points[:, None, :]) / h  # (N, m, dim)
+    mask = nb.mask.astype(float)
+    n_free = basis.reduction.shape[-1]
+    counts = nb.count
+    fields = basis.fields
+    # Too few neighbours for the number of unknowns is a clear error before any algebra.
+    few = np.flatnonzero(counts * fields < n_free)
+    if few.size:
+        i = few[0]
+        raise LocalSystemError(
+            f"node {i} at {points[i].tolist()} has {counts[i]} neighbour(s) for {n_free} local unknowns; "
+            "increase rho (or the shape parameter d), the h factor, or lower the order/terms"
+        )
+    zero = (0,) * points.shape[1]
+    phi0, mono0 = basis.values(module, offsets, zero)
+    kappa0 = basis.known_values(mono0, sources)
+    if method in ("ssph", "dtm4"):
+        weights = kernel(offsets) * mask
+        root = np.sqrt(np.maximum(weights, 0.0))  # (N, m)
+        design = (root[:, :, None, None] * phi0).reshape(len(points), -1, n_free)  # rows (j, f)
+        rhs_scale = np.repeat(root, fields, axis=1).reshape(len(points), nb.width, fields)
+        if local_solve == "svd":
+            u, s, vt = np.linalg.svd(design, full_matrices=False)
+            condition = _ratio(s)
+            inv = np.where(s > s[:, :1] * 1e-300, 1.0 / np.where(s == 0, 1, s), 0.0)
+            pinv = np.einsum("nkr,nr,njr->nkj", vt.transpose(0, 2, 1), inv, u)  # (N, n_free, m*F)
+            H = pinv.reshape(len(points), n_free, nb.width, fields) * rhs_scale[:, None, :, :]
+        else:
+            normal = np.einsum("njk,njl->nkl", design, design)
+            condition = np.linalg.cond(normal)
+            moment = np.einsum("njk,nj->nkj", design, np.repeat(root, fields, axis=1).reshape(len(points), -1))
+            H = np.linalg.solve(normal, moment).reshape(len(points), n_free, nb.width, fields)
+        _check(condition, points, counts, max_condition, method)
+        offset = -np.einsum("nkmf,nmf->nk", H, kappa0)
+        return LocalFits(_sparse_from_dense(H, nb.index), offset, condition)
+
+    rows = []
+    data_w = []
+    const = []
+    derivative_terms = []  # dtm2: (row, field, gamma, weights over neighbours)
+    for field, beta in basis.free:
+        beta = tuple(beta)
+        wb = kernel(offsets, beta) * mask  # D^b W at the neighbours
+        if method == "dtm3":
+            row = np.einsum("nm,nmk->nk", wb, phi0[:, :, field, :])
+            c = -np.einsum("nm,nm->n", wb, kappa0[:, :, field])
+            dw = wb
+        elif method == "dtm1":
+            w0 = kernel(offsets) * mask
+            phib, monob = basis.values(module, offsets, beta)
+            row = np.einsum("nm,nmk->nk", w0, phib[:, :, field, :])
+            c = -np.einsum("nm,nm->n", w0, basis.known_values(monob, sources)[:, :, field])
+            dw = (-1) ** sum(beta) * wb
+        else:  # dtm2: D^b (W T) = D^b (W P) a by Leibniz; D^g T at neighbours from estimates
+            row = np.zeros((len(points), n_free))
+            c = np.zeros(len(points))
+            for gamma in _below(beta):
+                weight = _binomial(beta, gamma) * kernel(offsets, tuple(b - g for b, g in zip(beta, gamma))) * mask
+                phig, monog = basis.values(module, offsets, gamma)
+                row += np.einsum("nm,nmk->nk", weight, phig[:, :, field, :])
+                c -= np.einsum("nm,nm->n", weight, basis.known_values(monog, sources)[:, :, field])
+                if any(gamma):
+                    derivative_terms.append((len(rows), field, gamma, weight))
+            dw = _binomial(beta, zero) * kernel(offsets, beta) * mask
+        rows.append(row)
+        coupling = np.zeros((len(points), nb.width, fields))
+        coupling[:, :, field] = dw
+        data_w.append(coupling)
+        const.append(c)
+    A = np.stack(rows, axis=1)  # (N, n_free, n_free)
+    B = np.stack(data_w, axis=1)  # (N, n_free, m, F)
+    C = np.stack(const, axis=1)  # (N, n_free)
+    s = np.linalg.svd(A, compute_uv=False)
+    condition = _ratio(s)
+    _check(condition, points, counts, max_condition, method)
+    Ainv = np.linalg.inv(A)
+    H = _sparse_from_dense(np.einsum("nkr,nrmf->nkmf", Ainv, B), nb.index)
+    offset = np.einsum("nkr,nr->nk", Ainv, C)
+    if derivative_terms:
+        # D^g T at the neighbours (Eq. 4.24-4.28): each neighbour's own DTM-III fit of the same
+        # expansion, so the test rows are exact whenever the expansion is.
+        estimate = derivative_estimator(module, basis, points, nb, kernel, h, sources, max_condition)
+        N, F = len(points), fields
+        extra = sps.csr_matrix((N * n_free, N * F))
+        for r, field, gamma, weight in derivative_terms:
+            G, g = estimate(gamma, field)  # D^g T_field (scaled) at every node = G T + g
+            coupling = np.zeros((N, n_free, nb.width, 1))
+            coupling[:, :, :, 0] = Ainv[:, :, r][:, :, None] * weight[:, None, :]
+            spread = _sparse_from_dense(coupling, nb.index)  # (N n_free, N): A^-1 sum_j w_j (.)_j
+            extra = extra + spread @ G
+            offset = offset + (spread @ g).reshape(N, n_free)
+        H = (H + extra).tocsr()
+    return LocalFits(H, offset, condition)
+
+
+def derivative_estimator(
+    module, basis: ScaledBasis, points, nb: Neighbourhood, kernel: Kernel, h: float, sources, max_condition: float
+):
+    """Scaled derivatives ``h^|g| D^g T = G T + g`` at every node from its DTM-III fit."""
+    fits = local_fits(module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition)
+    exps = [tuple(e) for e in basis.exponents]
+    N = len(points)
+    n_free = basis.reduction.shape[-1]
+
+    def estimate(gamma, field):
+        k = exps.index(tuple(gamma))
+        vec = _factorial(gamma) * basis.reduction[field, k, :]  # (n_free,)
+        select = sps.csr_matrix(
+            (np.tile(vec, N), (np.repeat(np.arange(N), n_free), np.arange(N * n_free))), shape=(N, N * n_free)
+        )
+        g = fits.offset @ vec
+        if basis.known is not None and sources is not None:
+            g = g + _factorial(gamma) * sources @ basis.known[field, k, :]
+        return (select @ fits.H).tocsr(), g
+
+    return estimate
+
+
+def _factorial(gamma) -> float:
+    from math import factorial
+
+    out = 1
+    for g in gamma:
+        out *= factorial(g)
+    return float(out)
+
+
+def _ratio(s: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = s[:, 0] / s[:, -1]
+    return np.where(np.isfinite(cond), cond, np.inf)
+
+
+def _check(condition: np.ndarray, points, counts, limit: float, method: str) -> None:
+    worst = int(np.argmax(np.where(np.isfinite(condition), condition, np.inf)))
+    if not np.isfinite(condition[worst]) or condition[worst] > limit:
+        raise LocalSystemError(
+            f"{method}: the local system of node {worst} at {points[worst].tolist()} "
+            f"({counts[worst]} neighbours) has condition number {condition[worst]:.3g} "
+            f"(limit {limit:.0e}); increase rho (or d) or the h factor so more neighbours enter, "
+            "lower the order or terms, or use the svd local solve"
+        )
+
+
+def _below(beta: tuple[int, ...]):
+    import itertools
+
+    return itertools.product(*(range(b + 1) for b in beta))
+
+
+def _binomial(beta, gamma) -> float:
+    out = 1
+    for b, g in zip(beta, gamma, strict=True):
+        out *= comb(b, g)
+    return float(out)

@@ -1,0 +1,143 @@
+"""Node sets on box domains: uniform grids, jittered grids, quasi-random interiors.
+
+Every node knows its boundary part (``-1`` for interior) and, on the boundary, its outward
+normal. A node on several faces (an edge or a corner) takes the face whose condition comes
+from the latest ``[[boundary]]`` entry, following the scene's override order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.stats import qmc
+
+from ..scene.model import Scene
+
+
+class NodeError(ValueError):
+    """A node set the runtime refuses (duplicates, outside points, NaN, too few nodes)."""
+
+
+@dataclass(frozen=True)
+class NodeSet:
+    """Node coordinates with their boundary parts and outward normals."""
+
+    points: np.ndarray  # (N, dim)
+    part: np.ndarray  # (N,) index into parts, -1 for interior
+    parts: tuple[str, ...]
+    normals: np.ndarray  # (N, dim), zero for interior nodes
+    spacing: float  # the smallest grid spacing (h = h_factor * spacing)
+
+    @property
+    def count(self) -> int:
+        return len(self.points)
+
+    @property
+    def dimension(self) -> int:
+        return self.points.shape[1]
+
+    def on(self, part: str) -> np.ndarray:
+        return np.flatnonzero(self.part == self.parts.index(part))
+
+    @property
+    def interior(self) -> np.ndarray:
+        return np.flatnonzero(self.part < 0)
+
+
+def grid_counts(scene: Scene, spacing: float | None = None, nodes: int | None = None) -> tuple[int, ...]:
+    """Nodes per axis: from a spacing (rounded to whole intervals) or a total count."""
+    lengths = np.array([float(b - a) for a, b in scene.domain.bounds])
+    if (spacing is None) == (nodes is None):
+        raise NodeError("give exactly one of spacing or nodes")
+    if spacing is not None:
+        if not np.isfinite(spacing) or spacing <= 0:
+            raise NodeError(f"spacing must be positive, got {spacing!r}")
+        return tuple(int(max(1, round(length / spacing))) + 1 for length in lengths)
+    if nodes is None or nodes < 2 ** len(lengths):
+        raise NodeError(f"a grid needs at least {2 ** len(lengths)} nodes, got {nodes!r}")
+    best = None
+    # search spacings around the estimate for the grid whose total count is closest to N
+    guess = (np.prod(lengths) / nodes) ** (1 / len(lengths))
+    for s in guess * np.geomspace(0.5, 2.0, 400):
+        counts = tuple(int(max(1, round(length / s))) + 1 for length in lengths)
+        total = int(np.prod(counts))
+        if best is None or abs(total - nodes) < abs(best[0] - nodes):
+            best = (total, counts)
+    return best[1]
+
+
+def uniform_grid(scene: Scene, spacing: float | None = None, nodes: int | None = None) -> NodeSet:
+    """The scene's uniform grid (``--spacing D`` or ``--nodes N``)."""
+    counts = grid_counts(scene, spacing, nodes)
+    axes = [np.linspace(float(a), float(b), n) for (a, b), n in zip(scene.domain.bounds, counts, strict=True)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    points = np.stack([m.ravel(order="F") for m in mesh], axis=-1)
+    steps = [float(b - a) / (n - 1) for (a, b), n in zip(scene.domain.bounds, counts, strict=True)]
+    return classify(scene, points, min(steps))
+
+
+def jittered_grid(scene: Scene, spacing: float, jitter: float, seed: int = 0) -> NodeSet:
+    """A uniform grid whose interior nodes move by up to ``jitter * spacing`` per axis."""
+    if not 0 <= jitter < 0.5:
+        raise NodeError(f"jitter must be in [0, 0.5) of the spacing, got {jitter!r}")
+    base = uniform_grid(scene, spacing=spacing)
+    rng = np.random.default_rng(seed)
+    points = base.points.copy()
+    inner = base.part < 0
+    points[inner] += rng.uniform(-jitter, jitter, size=(int(inner.sum()), base.dimension)) * base.spacing
+    return classify(scene, points, base.spacing)
+
+
+def quasi_random(scene: Scene, spacing: float, seed: int = 0) -> NodeSet:
+    """Boundary nodes of the uniform grid plus a scrambled Sobol interior of similar density."""
+    base = uniform_grid(scene, spacing=spacing)
+    boundary = base.points[base.part >= 0]
+    count = int((base.part < 0).sum())
+    lows = np.array([float(a) for a, _ in scene.domain.bounds])
+    highs = np.array([float(b) for _, b in scene.domain.bounds])
+    margin = 0.25 * base.spacing
+    sample = qmc.Sobol(d=base.dimension, scramble=True, seed=seed).random(count)
+    interior = lows + margin + sample * (highs - lows - 2 * margin)
+    return classify(scene, np.vstack([boundary, interior]), base.spacing)
+
+
+def classify(scene: Scene, points: np.ndarray, spacing: float) -> NodeSet:
+    """Validate points and give each its boundary part and normal."""
+    points = np.asarray(points, dtype=float)
+    dim = scene.dimension
+    if points.ndim != 2 or points.shape[1] != dim:
+        raise NodeError(f"points must have shape (N, {dim})")
+    bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
+    if bad.size:
+        raise NodeError(f"node {bad[0]} has a non-finite coordinate {points[bad[0]].tolist()}")
+    lows = np.array([float(a) for a, _ in scene.domain.bounds])
+    highs = np.array([float(b) for _, b in scene.domain.bounds])
+    tol = 1e-9 * max(1.0, float(np.max(highs - lows)))
+    outside = np.flatnonzero(((points < lows - tol) | (points > highs + tol)).any(axis=1))
+    if outside.size:
+        i = outside[0]
+        raise NodeError(f"node {i} at {points[i].tolist()} lies outside the domain {scene.domain.bounds}")
+    pairs = cKDTree(points).query_pairs(r=1e-9 * spacing)
+    if pairs:
+        i, j = sorted(next(iter(pairs)))
+        raise NodeError(f"nodes {i} and {j} coincide at {points[i].tolist()}; remove duplicates")
+    parts = scene.domain.parts
+    # which [[boundary]] entry governs each face: the latest one that names it
+    rank = {}
+    for p in parts:
+        active = scene.conditions_on(p)
+        rank[p] = max(scene.boundary.index(bc) for bc in active)
+    part = np.full(len(points), -1)
+    best = np.full(len(points), -1)
+    normals = np.zeros_like(points)
+    for index, p in enumerate(parts):
+        axis, side = scene.domain.face(p)
+        target = lows[axis] if side < 0 else highs[axis]
+        on = np.abs(points[:, axis] - target) <= tol
+        take = on & (rank[p] > best)
+        part[take] = index
+        best[take] = rank[p]
+        normals[take] = np.array(scene.domain.normal(p), dtype=float)
+    return NodeSet(points, part, parts, normals, float(spacing))

@@ -1,0 +1,188 @@
+"""``solve``: nodes, neighbours, local systems, assembly and the global solve of one scene."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse.linalg as spla
+import sympy as sp
+
+from ..api import as_scene, cached_module
+from ..scene.model import Scene
+from .assembly import assemble
+from .kernels import Kernel
+from .local import METHODS, LocalFits, ScaledBasis, local_fits
+from .neighbours import find_neighbours
+from .nodes import NodeSet, uniform_grid
+
+
+class SolveError(RuntimeError):
+    """The global system could not be solved to a trustworthy answer."""
+
+
+@dataclass
+class SolveResult:
+    """Everything a solve produced; ``as_dict()`` is what ``--json`` writes."""
+
+    scene: Scene
+    method: str
+    order: int
+    terms: int | None
+    kernel: Kernel
+    h: float
+    nodes: NodeSet
+    values: np.ndarray  # (N, F) nodal values
+    coefficients: np.ndarray  # (N, F * n_e) fitted physical Taylor coefficients per node
+    exponents: np.ndarray
+    max_local_condition: float
+    residual: float
+    timings: dict[str, float]
+    l2_error_percent: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        return self.scene.field_names
+
+    def evaluate(self, points: np.ndarray, derivative: tuple[int, ...] | None = None) -> np.ndarray:
+        """Solution (or a derivative) at arbitrary points from the nearest node's expansion."""
+        from scipy.spatial import cKDTree
+
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        derivative = (0,) * self.nodes.dimension if derivative is None else tuple(derivative)
+        _, nearest = cKDTree(self.nodes.points).query(points)
+        offsets = points - self.nodes.points[nearest]
+        exps = self.exponents
+        factor = np.ones(len(exps))
+        for axis, count in enumerate(derivative):
+            for j in range(count):
+                factor = factor * (exps[:, axis] - j)
+        powers = np.maximum(exps - np.array(derivative), 0)
+        mono = factor * np.prod(offsets[:, None, :] ** powers[None, :, :], axis=-1)  # (P, n_e)
+        F, ne = len(self.field_names), len(exps)
+        coef = self.coefficients[nearest].reshape(len(points), F, ne)
+        return np.einsum("pe,pfe->pf", mono, coef)
+
+    def as_dict(self) -> dict:
+        return {
+            "scene": self.scene.name,
+            "nodes": int(self.nodes.count),
+            "unknowns": int(self.values.size),
+            "method": self.method,
+            "order": self.order,
+            "terms": self.terms,
+            "kernel": self.kernel.name,
+            "kernel_parameter": self.kernel.parameter,
+            "h": self.h,
+            "spacing": self.nodes.spacing,
+            "l2_error_percent": self.l2_error_percent,
+            "max_local_condition": self.max_local_condition,
+            "residual": self.residual,
+            "timings": self.timings,
+            **self.extra,
+        }
+
+
+def family_for(method: str) -> str:
+    """SSPH collocates the PDE on the full basis; the DTM methods build it into the basis."""
+    return "ssph" if method == "ssph" else "dtm"
+
+
+def solve(
+    scene: Scene | str,
+    method: str = "dtm3",
+    order: int = 2,
+    terms: int | None = None,
+    spacing: float | None = None,
+    nodes: int | NodeSet | None = None,
+    kernel: str = "rsgf",
+    parameter: float | None = None,
+    h_factor: float = 1.0,
+    local_solve: str = "svd",
+    max_condition: float = 1e12,
+    residual_tolerance: float = 1e-8,
+) -> SolveResult:
+    """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    timings: dict[str, float] = {}
+    start = tick = time.perf_counter()
+    scene = as_scene(scene)
+    module = cached_module(scene, order, terms, family_for(method))
+    timings["generate"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    node_set = nodes if isinstance(nodes, NodeSet) else uniform_grid(scene, spacing=spacing, nodes=nodes)
+    ker = Kernel.make(kernel, parameter)
+    h = h_factor * node_set.spacing
+    nb = find_neighbours(node_set.points, ker.radius * h)
+    timings["neighbours"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    basis = ScaledBasis.from_module(module, h)
+    sources = module.source_coefficients(*node_set.points.T) if hasattr(module, "source_coefficients") else None
+    fits = local_fits(module, basis, method, node_set.points, nb, ker, h, sources, local_solve, max_condition)
+    system = assemble(module, basis, node_set, nb, fits, sources)
+    timings["assemble"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    values = spla.spsolve(system.matrix.tocsc(), system.rhs)
+    timings["solve"] = time.perf_counter() - tick
+    if not np.all(np.isfinite(values)):
+        raise SolveError("the global system is singular (non-finite solution); check the boundary conditions")
+    scale = max(np.linalg.norm(system.rhs), np.finfo(float).tiny)
+    residual = float(np.linalg.norm(system.matrix @ values - system.rhs) / scale)
+    if residual > residual_tolerance:
+        raise SolveError(f"global residual {residual:.3g} exceeds {residual_tolerance:g}; the system is ill-posed")
+    F = basis.fields
+    values = values.reshape(node_set.count, F)
+    coefficients = _coefficients(basis, fits, values, sources)
+    timings["total"] = time.perf_counter() - start
+    result = SolveResult(
+        scene,
+        method,
+        order,
+        terms,
+        ker,
+        h,
+        node_set,
+        values,
+        coefficients,
+        basis.exponents,
+        float(np.max(fits.condition)),
+        residual,
+        timings,
+    )
+    result.l2_error_percent = l2_error_percent(result)
+    return result
+
+
+def _coefficients(basis: ScaledBasis, fits: LocalFits, values, sources) -> np.ndarray:
+    free = (fits.H @ values.ravel()).reshape(values.shape[0], -1) + fits.offset
+    F, ne, _ = basis.reduction.shape
+    scaled = np.einsum("ck,nk->nc", basis.reduction.reshape(F * ne, -1), free)
+    if basis.known is not None and sources is not None:
+        scaled += np.einsum("cs,ns->nc", basis.known.reshape(F * ne, -1), sources)
+    return scaled * basis.unscale[None, :]
+
+
+def exact_values(scene: Scene, points: np.ndarray) -> np.ndarray | None:
+    """The scene's exact solution at points, or None (parsed and checked expressions only)."""
+    if not scene.exact or len(scene.exact) != len(scene.fields):
+        return None
+    cols = []
+    for f in scene.fields:
+        expr = scene.substitute_parameters(scene.exact[f])
+        func = sp.lambdify(scene.coordinates, expr, modules="numpy")
+        cols.append(np.broadcast_to(np.asarray(func(*points.T), dtype=float), (len(points),)))
+    return np.stack(cols, axis=-1)
+
+
+def l2_error_percent(result: SolveResult) -> float | None:
+    """Global L2 error norm of Eq. 5.4 / 5.10 / 5.32, in percent, over all nodes and fields."""
+    exact = exact_values(result.scene, result.nodes.points)
+    if exact is None:
+        return None
+    return float(100 * np.linalg.norm(result.values - exact) / np.linalg.norm(exact))
