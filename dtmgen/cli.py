@@ -58,9 +58,107 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("--latex", action="store_true")
     show.set_defaults(run=_show)
 
+    sol = sub.add_parser("solve", help="solve a scene with one of the meshless methods")
+    sol.add_argument("scene")
+    sol.add_argument("--method", required=True, choices=("ssph", "dtm1", "dtm2", "dtm3", "dtm4"))
+    sol.add_argument("--order", type=int, required=True, help="total degree p of the local expansion")
+    sol.add_argument("--terms", type=int, help="keep the first n free coefficients (DTM methods)")
+    grid = sol.add_mutually_exclusive_group(required=True)
+    grid.add_argument("--spacing", type=_fraction, help="uniform grid with this spacing (e.g. 0.25 or 1/15)")
+    grid.add_argument("--nodes", type=int, help="uniform grid whose total count is closest to N")
+    sol.add_argument("--kernel", default="rsgf", help="weight function (default: rsgf, revised super Gauss)")
+    sol.add_argument("--rho", type=float, help="support radius in units of h (rsgf and Eq. 2.7-2.11 kernels)")
+    sol.add_argument("--shape-d", type=float, help="shape parameter d of the Table 6.1 CSRBFs")
+    sol.add_argument("--h-factor", type=float, default=1.0, help="smoothing length h = C x spacing")
+    sol.add_argument(
+        "--local-solve",
+        choices=("svd", "normal"),
+        default="svd",
+        help="weighted least squares by SVD (default) or the thesis's normal equations",
+    )
+    sol.add_argument("--json", type=Path, help="write the result as JSON")
+    sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
+    sol.set_defaults(run=_solve)
+
+    rep = sub.add_parser("reproduce", help="recompute the thesis tables beside its numbers")
+    rep.add_argument("--out", type=Path, default=Path("docs"), help="folder for reproduction.md and figures")
+    rep.set_defaults(run=_reproduce)
+
     scenes = sub.add_parser("scenes", help="list the shipped scenes")
     scenes.set_defaults(run=lambda args: print("\n".join(shipped_scene_names())) or 0)
     return parser
+
+
+def _fraction(text: str) -> float:
+    from fractions import Fraction
+
+    try:
+        value = float(Fraction(text))
+    except (ValueError, ZeroDivisionError):
+        raise argparse.ArgumentTypeError(f"not a number or fraction: {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError("the spacing must be positive")
+    return value
+
+
+def _solve(args) -> int:
+    import json
+
+    from .runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
+    from .runtime.kernels import KERNELS
+
+    spec = KERNELS.get(args.kernel)
+    if spec is None:
+        raise SceneError(f"unknown kernel {args.kernel!r}; choose one of {sorted(KERNELS)}")
+    parameter = args.rho if spec.parameter == "rho" else args.shape_d
+    other = args.shape_d if spec.parameter == "rho" else args.rho
+    if other is not None:
+        wrong = "--shape-d" if spec.parameter == "rho" else "--rho"
+        raise SceneError(
+            f"{wrong} does not apply to kernel {args.kernel!r} (it takes --{spec.parameter.replace('d', 'shape-d')})"
+        )
+    try:
+        result = solve(
+            args.scene,
+            method=args.method,
+            order=args.order,
+            terms=args.terms,
+            spacing=args.spacing,
+            nodes=args.nodes,
+            kernel=args.kernel,
+            parameter=parameter,
+            h_factor=args.h_factor,
+            local_solve=args.local_solve,
+        )
+    except (KernelError, LocalSystemError, NodeError, SolveError) as exc:
+        print(f"dtmgen: error: {exc}", file=sys.stderr)
+        return 3
+    data = result.as_dict()
+    err = data["l2_error_percent"]
+    print(
+        f"{data['scene']}: {data['method']} order {data['order']} terms {data['terms'] or 'all'}, "
+        f"{data['nodes']} nodes, kernel {data['kernel']} ({data['kernel_parameter']:g})"
+    )
+    if err is not None:
+        print(f"  L2 error {err:.6g} %")
+    print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}")
+    print("  timings: " + ", ".join(f"{k} {v:.3f} s" for k, v in data["timings"].items()))
+    if args.json:
+        from .codegen import write_atomic
+
+        write_atomic(args.json, json.dumps(data, indent=2) + "\n")
+    if args.plot:
+        from .studies.plots import profile_plot
+
+        profile_plot(result, args.plot)
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .studies.reproduce import main as reproduce
+
+    reproduce(out=args.out)
+    return 0
 
 
 def _fmt(expr, latex: bool) -> str:

@@ -30,6 +30,7 @@ from .nodes import NodeSet
 class GlobalSystem:
     matrix: sps.csr_matrix
     rhs: np.ndarray
+    direct: np.ndarray  # (N * F,) bool: rows that set a nodal value directly (Dirichlet)
 
 
 def _coefficient_operator(basis: ScaledBasis, L: np.ndarray):
@@ -54,6 +55,7 @@ def assemble(
     nfree = basis.reduction.shape[-1]
     rows_i, cols_i, vals = [], [], []
     rhs = np.zeros(N * F)
+    direct = np.zeros(N * F, dtype=bool)
     H = fits.H
 
     def fit_rows(node_ids: np.ndarray, row_ids: np.ndarray, L: np.ndarray, data: np.ndarray):
@@ -80,6 +82,7 @@ def assemble(
         cols_i.append(node_ids * F + fields)
         vals.append(np.ones(len(row_ids)))
         rhs[row_ids] = data
+        direct[row_ids] = True
 
     interior = nodes.interior
     if module.FAMILY == "ssph":
@@ -129,4 +132,4 @@ def assemble(
     matrix = sps.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(N * F, N * F)
     )
-    return GlobalSystem(matrix, rhs)
+    return GlobalSystem(matrix, rhs, direct)

@@ -182,29 +182,52 @@ class Kernel:
         return values
 
 
-@lru_cache(maxsize=512)
-def _derivative_function(name: str, parameter: float, dim: int, derivative: tuple[int, ...]):
-    spec = KERNELS[name]
+def _expression(name: str, parameter: float, dim: int, derivative: tuple[int, ...]):
     xs = sp.symbols(f"X0:{dim}", real=True)
-    p = sp.nsimplify(parameter)
     r = sp.sqrt(sum(x**2 for x in xs))
-    expr = spec.profile(_q, p).subs(_q, r)
+    expr = KERNELS[name].profile(_q, sp.nsimplify(parameter)).subs(_q, r)
     for axis, count in enumerate(derivative):
         if count:
             expr = sp.diff(expr, xs[axis], count)
-    # The value at the node itself: the limit along a generic direction. A kink (odd powers
-    # of q below the derivative order) gives different one-sided limits: no derivative.
+    return xs, expr
+
+
+def _one_sided(xs, expr) -> tuple[sp.Expr, sp.Expr]:
+    """Limits of ``expr`` at the node along a generic direction and its opposite."""
     t = sp.Symbol("t", positive=True)
-    direction = [sp.Rational(3, 5), sp.Rational(4, 5), sp.Rational(0)][:dim] if dim > 1 else [sp.Integer(1)]
-    if dim == 3:
-        direction = [sp.Rational(2, 7), sp.Rational(3, 7), sp.Rational(6, 7)]
-    along = expr.subs(dict(zip(xs, [t * c for c in direction], strict=True)))
-    limit_plus = sp.limit(along, t, 0, "+")
-    limit_minus = sp.limit(expr.subs(dict(zip(xs, [-t * c for c in direction], strict=True))), t, 0, "+")
-    if not (limit_plus.is_finite and limit_minus.is_finite) or sp.simplify(limit_plus - limit_minus) != 0:
-        raise KernelError(
-            f"kernel {name!r} has no continuous derivative {derivative} at the node (its profile has a kink "
-            "at q = 0); the DTM I and II formulations need kernel derivatives: use rsgf, a spline or a CSRBF"
-        )
+    direction = {
+        1: [1],
+        2: [sp.Rational(3, 5), sp.Rational(4, 5)],
+        3: [sp.Rational(2, 7), sp.Rational(3, 7), sp.Rational(6, 7)],
+    }[len(xs)]
+    plus = sp.limit(expr.subs(dict(zip(xs, [t * c for c in direction], strict=True))), t, 0, "+")
+    minus = sp.limit(expr.subs(dict(zip(xs, [-t * c for c in direction], strict=True))), t, 0, "+")
+    return plus, minus
+
+
+@lru_cache(maxsize=512)
+def _derivative_function(name: str, parameter: float, dim: int, derivative: tuple[int, ...]):
+    """Numpy function for ``D^derivative W`` and its value at the node itself.
+
+    A kernel supplies derivatives only if it is C^1 at the node: the linear and quadratic
+    weights have a kink there and supply none (§5.1). Where a higher derivative has different
+    one-sided limits at the node (the third derivative of the C^2 kernels Wu-C2 and
+    Wendland-C2) the value there is their mean, zero for odd derivatives of a radial kernel;
+    this is the value the thesis's Table 6.2 implies (docs/methods.md).
+    """
+    xs, expr = _expression(name, parameter, dim, derivative)
+    plus, minus = _one_sided(xs, expr)
+    if not (plus.is_finite and minus.is_finite):
+        raise KernelError(f"kernel {name!r} has an unbounded derivative {derivative} at the node")
+    if sp.simplify(plus - minus) != 0 and any(derivative):
+        for axis in range(dim):
+            first = tuple(int(a == axis) for a in range(dim))
+            fp, fm = _one_sided(*_expression(name, parameter, dim, first))
+            if sp.simplify(fp - fm) != 0:
+                raise KernelError(
+                    f"kernel {name!r} has no continuous first derivative at the node (its profile has a kink "
+                    f"at q = 0), so it has no derivative {derivative}; the DTM methods need kernel derivatives: "
+                    "use rsgf, a spline or a CSRBF"
+                )
     func = sp.lambdify(xs, expr, modules="numpy")
-    return func, float(limit_plus)
+    return func, float((plus + minus) / 2)

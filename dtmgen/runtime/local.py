@@ -114,7 +114,11 @@ def local_fits(
     sources: np.ndarray | None,
     local_solve: str = "svd",
     max_condition: float = 1e12,
+    required: np.ndarray | None = None,
 ) -> LocalFits:
+    """Local fits of every node; ``required`` marks the nodes whose fit enters the global
+    system (the others, e.g. Dirichlet nodes, are fitted for post-processing only, so a poor
+    fit there is reported in ``condition`` but not refused)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     if local_solve not in LOCAL_SOLVES:
@@ -125,7 +129,8 @@ def local_fits(
     counts = nb.count
     fields = basis.fields
     # Too few neighbours for the number of unknowns is a clear error before any algebra.
-    few = np.flatnonzero(counts * fields < n_free)
+    required = np.ones(len(points), dtype=bool) if required is None else np.asarray(required, dtype=bool)
+    few = np.flatnonzero((counts * fields < n_free) & required)
     if few.size:
         i = few[0]
         raise LocalSystemError(
@@ -151,7 +156,7 @@ def local_fits(
             condition = np.linalg.cond(normal)
             moment = np.einsum("njk,nj->nkj", design, np.repeat(root, fields, axis=1).reshape(len(points), -1))
             H = np.linalg.solve(normal, moment).reshape(len(points), n_free, nb.width, fields)
-        _check(condition, points, counts, max_condition, method)
+        _check(condition, points, counts, max_condition, method, required)
         offset = -np.einsum("nkmf,nmf->nk", H, kappa0)
         return LocalFits(_sparse_from_dense(H, nb.index), offset, condition)
 
@@ -176,7 +181,7 @@ def local_fits(
             row = np.zeros((len(points), n_free))
             c = np.zeros(len(points))
             for gamma in _below(beta):
-                weight = _binomial(beta, gamma) * kernel(offsets, tuple(b - g for b, g in zip(beta, gamma))) * mask
+                weight = _binomial(beta, gamma) * kernel(offsets, _minus(beta, gamma)) * mask
                 phig, monog = basis.values(module, offsets, gamma)
                 row += np.einsum("nm,nmk->nk", weight, phig[:, :, field, :])
                 c -= np.einsum("nm,nm->n", weight, basis.known_values(monog, sources)[:, :, field])
@@ -193,14 +198,14 @@ def local_fits(
     C = np.stack(const, axis=1)  # (N, n_free)
     s = np.linalg.svd(A, compute_uv=False)
     condition = _ratio(s)
-    _check(condition, points, counts, max_condition, method)
-    Ainv = np.linalg.inv(A)
+    _check(condition, points, counts, max_condition, method, required)
+    Ainv = np.linalg.pinv(A)
     H = _sparse_from_dense(np.einsum("nkr,nrmf->nkmf", Ainv, B), nb.index)
     offset = np.einsum("nkr,nr->nk", Ainv, C)
     if derivative_terms:
         # D^g T at the neighbours (Eq. 4.24-4.28): each neighbour's own DTM-III fit of the same
         # expansion, so the test rows are exact whenever the expansion is.
-        estimate = derivative_estimator(module, basis, points, nb, kernel, h, sources, max_condition)
+        estimate = derivative_estimator(module, basis, points, nb, kernel, h, sources, max_condition, required)
         N, F = len(points), fields
         extra = sps.csr_matrix((N * n_free, N * F))
         for r, field, gamma, weight in derivative_terms:
@@ -215,10 +220,18 @@ def local_fits(
 
 
 def derivative_estimator(
-    module, basis: ScaledBasis, points, nb: Neighbourhood, kernel: Kernel, h: float, sources, max_condition: float
+    module,
+    basis: ScaledBasis,
+    points,
+    nb: Neighbourhood,
+    kernel: Kernel,
+    h: float,
+    sources,
+    max_condition: float,
+    required=None,
 ):
     """Scaled derivatives ``h^|g| D^g T = G T + g`` at every node from its DTM-III fit."""
-    fits = local_fits(module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition)
+    fits = local_fits(module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition, required)
     exps = [tuple(e) for e in basis.exponents]
     N = len(points)
     n_free = basis.reduction.shape[-1]
@@ -237,6 +250,10 @@ def derivative_estimator(
     return estimate
 
 
+def _minus(beta, gamma) -> tuple[int, ...]:
+    return tuple(b - g for b, g in zip(beta, gamma, strict=True))
+
+
 def _factorial(gamma) -> float:
     from math import factorial
 
@@ -252,8 +269,13 @@ def _ratio(s: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(cond), cond, np.inf)
 
 
-def _check(condition: np.ndarray, points, counts, limit: float, method: str) -> None:
-    worst = int(np.argmax(np.where(np.isfinite(condition), condition, np.inf)))
+def _check(condition: np.ndarray, points, counts, limit: float, method: str, required=None) -> None:
+    if required is not None and not required.any():
+        return
+    masked = np.where(np.isfinite(condition), condition, np.inf)
+    if required is not None:
+        masked = np.where(required, masked, -1.0)
+    worst = int(np.argmax(masked))
     if not np.isfinite(condition[worst]) or condition[worst] > limit:
         raise LocalSystemError(
             f"{method}: the local system of node {worst} at {points[worst].tolist()} "

@@ -81,7 +81,7 @@ class SolveResult:
             "max_local_condition": self.max_local_condition,
             "residual": self.residual,
             "timings": self.timings,
-            **self.extra,
+            **{k: v for k, v in self.extra.items() if not k.startswith("_")},
         }
 
 
@@ -123,7 +123,8 @@ def solve(
     tick = time.perf_counter()
     basis = ScaledBasis.from_module(module, h)
     sources = module.source_coefficients(*node_set.points.T) if hasattr(module, "source_coefficients") else None
-    fits = local_fits(module, basis, method, node_set.points, nb, ker, h, sources, local_solve, max_condition)
+    required = fit_used(module, node_set)
+    fits = local_fits(module, basis, method, node_set.points, nb, ker, h, sources, local_solve, max_condition, required)
     system = assemble(module, basis, node_set, nb, fits, sources)
     timings["assemble"] = time.perf_counter() - tick
 
@@ -151,12 +152,26 @@ def solve(
         values,
         coefficients,
         basis.exponents,
-        float(np.max(fits.condition)),
+        float(np.max(fits.condition[required])) if required.any() else 1.0,
         residual,
         timings,
     )
+    result.extra["_direct"] = system.direct.reshape(node_set.count, F)
     result.l2_error_percent = l2_error_percent(result)
     return result
+
+
+def fit_used(module, nodes: NodeSet) -> np.ndarray:
+    """Nodes whose local fit enters the global system: all but those where every field is
+    set directly by a Dirichlet row."""
+    used = nodes.part < 0
+    for p_index, part in enumerate(nodes.parts):
+        kinds = module.BOUNDARY_KIND[part]
+        index = module.BOUNDARY_INDEX[part]
+        natural = any(k != "dirichlet" for k, i in zip(kinds, index, strict=True) if not any(i))
+        if natural:
+            used |= nodes.part == p_index
+    return used
 
 
 def _coefficients(basis: ScaledBasis, fits: LocalFits, values, sources) -> np.ndarray:
@@ -181,8 +196,16 @@ def exact_values(scene: Scene, points: np.ndarray) -> np.ndarray | None:
 
 
 def l2_error_percent(result: SolveResult) -> float | None:
-    """Global L2 error norm of Eq. 5.4 / 5.10 / 5.32, in percent, over all nodes and fields."""
+    """Global L2 error norm of Eq. 5.4 / 5.10 / 5.32, in percent, over all nodes and fields.
+
+    At nodes whose values are set by Dirichlet rows the exact value is that data (which the
+    exact solution satisfies); this keeps truncated series solutions (Eq. 5.8), which converge
+    slowly on the boundary, from polluting the norm.
+    """
     exact = exact_values(result.scene, result.nodes.points)
     if exact is None:
         return None
+    direct = result.extra.get("_direct")
+    if direct is not None:
+        exact = np.where(direct, result.values, exact)
     return float(100 * np.linalg.norm(result.values - exact) / np.linalg.norm(exact))

@@ -1,0 +1,322 @@
+"""Recompute the thesis's Tables 5.1-5.5, 6.2 and 6.3 and Fig. 5.2-5.4, beside its numbers.
+
+The thesis's numbers come from ``thesis_tables.json`` (typed from the thesis and shipped with
+the package). Configurations (docs/reproduction.md):
+
+* bvp1d (Tables 5.1-5.4): "N terms" is the expansion of order N - 1; the thesis picked "the d
+  and h giving the best accuracy", so we search rho in {2, 3, 4, 5} with h = spacing and
+  report the pick; the node counts are 5, 20, 100 (the thesis's spacings 0.4, 0.1, 0.02
+  would give 6, 21, 101 nodes).
+* laplace2d (Table 5.5, 6.2): SSPH on the full quadratic basis (6 terms); the DTM methods on
+  the reduced 6-term basis of Eq. 5.12 (order 3, 6 terms).
+* poisson2d (Table 6.3): SSPH on the full quadratic basis; the DTM methods on the order-2
+  expansion reduced by Eq. 5.16 (5 free coefficients; Eq. 5.18 with the relation built in).
+* RSGF rows: revised super Gauss, rho = 4, h = spacing (Eq. 5.9). CSRBF rows: Table 6.1 with
+  d = 2 for DTM I and 2.1 for SSPH, h = spacing.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..runtime import LocalSystemError, solve
+from ..runtime.kernels import KernelError
+
+SPACINGS_2D = (1.0, 0.5, 0.25)
+NODES_1D = (5, 20, 100)
+CSRBFS = {
+    "Wu-C2": "wu-c2",
+    "Wu-C4": "wu-c4",
+    "Wendland-C2": "wendland-c2",
+    "Wendland-C4": "wendland-c4",
+    "Wendland-C6": "wendland-c6",
+    "Revised Gauss-I": "revised-gauss-i",
+    "Revised Gauss-II": "revised-gauss-ii",
+    "Revised Gauss-III": "revised-gauss-iii",
+    "Revised Gauss-IV": "revised-gauss-iv",
+}
+METHOD_NAMES = {"DTM-I": "dtm1", "DTM-II": "dtm2", "DTM-III": "dtm3", "SSPH": "ssph"}
+BVP_RHOS = (2.0, 3.0, 4.0, 5.0)
+
+
+def thesis_tables() -> dict:
+    return json.loads(resources.files("dtmgen.studies").joinpath("thesis_tables.json").read_text())
+
+
+@dataclass
+class Cell:
+    ours: float | None
+    thesis: float | None
+    note: str = ""
+
+    @property
+    def ratio(self) -> float | None:
+        if self.ours is None or not self.thesis:
+            return None
+        return self.ours / self.thesis
+
+
+@dataclass
+class Table:
+    key: str
+    title: str
+    columns: tuple[str, ...]
+    rows: dict[str, list[Cell]]
+    setup: str
+
+
+def _config_2d(scene: str, method: str) -> dict:
+    if method == "ssph":
+        return {"order": 2, "terms": None}
+    if scene == "laplace2d":
+        return {"order": 3, "terms": 6}
+    return {"order": 2, "terms": None}
+
+
+def _run(progress: Callable[[str], None], **kwargs) -> tuple[float | None, str]:
+    try:
+        result = solve(**kwargs)
+    except (LocalSystemError, KernelError) as exc:
+        return None, str(exc).split(";")[0]
+    progress(f"{kwargs['scene']} {kwargs['method']} {kwargs.get('kernel', 'rsgf')}")
+    return result.l2_error_percent, ""
+
+
+def bvp_tables(progress) -> list[Table]:
+    thesis = thesis_tables()
+    out = []
+    for terms, number in ((3, 1), (4, 2), (5, 3), (6, 4)):
+        key = f"table_5_{number}_bvp1d_{terms}_terms"
+        rows = {}
+        for label, method in METHOD_NAMES.items():
+            cells = []
+            for col, nodes in enumerate(NODES_1D):
+                best: tuple[float, float] | None = None
+                reason = ""
+                for rho in BVP_RHOS:
+                    err, why = _run(
+                        progress,
+                        scene="bvp1d",
+                        method=method,
+                        order=terms - 1,
+                        nodes=nodes,
+                        kernel="rsgf",
+                        parameter=rho,
+                    )
+                    if err is not None and (best is None or err < best[0]):
+                        best = (err, rho)
+                    reason = reason or why
+                ref = thesis[key][label][col]
+                cells.append(Cell(best[0], ref, f"rho={best[1]:g}") if best else Cell(None, ref, reason))
+            rows[label] = cells
+        out.append(
+            Table(
+                key,
+                f"Table 5.{number}: bvp1d, {terms} terms (order {terms - 1})",
+                tuple(f"{n} nodes" for n in NODES_1D),
+                rows,
+                "rsgf, best rho in {2, 3, 4, 5}, h = spacing",
+            )
+        )
+    return out
+
+
+def rsgf_table(scene: str, key: str, title: str, reference: dict, progress) -> Table:
+    rows = {}
+    for label, method in METHOD_NAMES.items():
+        cells = []
+        for col, spacing in enumerate(SPACINGS_2D):
+            err, why = _run(
+                progress,
+                scene=scene,
+                method=method,
+                spacing=spacing,
+                kernel="rsgf",
+                parameter=4.0,
+                **_config_2d(scene, method),
+            )
+            cells.append(Cell(err, reference[label][col], why))
+        rows[label] = cells
+    return Table(key, title, ("50 nodes", "171 nodes", "629 nodes"), rows, "rsgf, rho = 4, h = spacing")
+
+
+def csrbf_table(scene: str, key: str, title: str, reference: dict, progress) -> Table:
+    rows = {}
+    for label, kernel in CSRBFS.items():
+        for method, shape in (("DTM-I", 2.0), ("SSPH", 2.1)):
+            cells = []
+            for col, spacing in enumerate(SPACINGS_2D):
+                err, why = _run(
+                    progress,
+                    scene=scene,
+                    method=METHOD_NAMES[method],
+                    spacing=spacing,
+                    kernel=kernel,
+                    parameter=shape,
+                    **_config_2d(scene, METHOD_NAMES[method]),
+                )
+                cells.append(Cell(err, reference[method][label][col], why))
+            rows[f"{method} {label}"] = cells
+    return Table(
+        key,
+        title,
+        ("50 nodes", "171 nodes", "629 nodes"),
+        rows,
+        "Table 6.1 kernels, d = 2 (DTM I) and 2.1 (SSPH), h = spacing",
+    )
+
+
+def profile_figures(folder: Path, progress) -> list[Path]:
+    """Fig. 5.2-5.4: T along x = 2 for the four methods and the analytical solution."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..api import as_scene
+    from ..runtime import exact_values
+
+    scene = as_scene("laplace2d")
+    y = np.linspace(0, 9, 181)
+    line = np.stack([np.full_like(y, 2.0), y], axis=-1)
+    exact = exact_values(scene, line)[:, 0]
+    paths = []
+    for fig_no, (spacing, nodes) in zip((2, 3, 4), zip(SPACINGS_2D, (50, 171, 629), strict=True), strict=True):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        ax.plot(y, exact, "k-", lw=2, label="analytical (Eq. 5.8)")
+        for label, method in METHOD_NAMES.items():
+            result = solve(
+                "laplace2d",
+                method=method,
+                spacing=spacing,
+                kernel="rsgf",
+                parameter=4.0,
+                **_config_2d("laplace2d", method),
+            )
+            ax.plot(y, result.evaluate(line)[:, 0], "--", label=f"{label} ({result.l2_error_percent:.3g} %)")
+            progress(f"figure 5.{fig_no} {label}")
+        ax.set_xlabel("y (x = 2)")
+        ax.set_ylabel("T")
+        ax.set_title(f"Fig. 5.{fig_no}: laplace2d, {nodes} nodes")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = folder / f"fig5_{fig_no}_laplace2d_{nodes}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def all_tables(progress) -> list[Table]:
+    thesis = thesis_tables()
+    tables = bvp_tables(progress)
+    tables.append(
+        rsgf_table(
+            "laplace2d",
+            "table_5_5_laplace2d_6_terms",
+            "Table 5.5: laplace2d, 6 terms",
+            thesis["table_5_5_laplace2d_6_terms"],
+            progress,
+        )
+    )
+    tables.append(
+        csrbf_table(
+            "laplace2d",
+            "table_6_2_laplace2d_csrbf",
+            "Table 6.2: laplace2d, CSRBF kernels",
+            thesis["table_6_2_laplace2d_csrbf"],
+            progress,
+        )
+    )
+    tables.append(
+        rsgf_table(
+            "poisson2d",
+            "table_6_3_poisson2d_rsgf",
+            "Table 6.3 (RSGF rows): poisson2d",
+            thesis["table_6_3_poisson2d_csrbf"]["RSGF"],
+            progress,
+        )
+    )
+    tables.append(
+        csrbf_table(
+            "poisson2d",
+            "table_6_3_poisson2d_csrbf",
+            "Table 6.3: poisson2d, CSRBF kernels",
+            thesis["table_6_3_poisson2d_csrbf"],
+            progress,
+        )
+    )
+    return tables
+
+
+def _fmt(v: float | None) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.4g}" if abs(v) >= 1e-3 else f"{v:.2e}"
+
+
+def render_markdown(table: Table) -> str:
+    head = "| method | " + " | ".join(f"{c}: ours / thesis (ratio)" for c in table.columns) + " | note |"
+    lines = [f"### {table.title}", "", f"Set-up: {table.setup}.", "", head, "|" + "---|" * (len(table.columns) + 2)]
+    for name, cells in table.rows.items():
+        parts = []
+        notes = []
+        for c in cells:
+            ratio = f"{c.ratio:.3f}" if c.ratio is not None else "-"
+            parts.append(f"{_fmt(c.ours)} / {_fmt(c.thesis)} ({ratio})")
+            if c.note:
+                notes.append(c.note)
+        lines.append(f"| {name} | " + " | ".join(parts) + f" | {', '.join(dict.fromkeys(notes))} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(out: Path | None = Path("docs"), quiet: bool = False) -> list[Table]:
+    start = time.perf_counter()
+    count = [0]
+
+    def progress(what: str) -> None:
+        count[0] += 1
+        if not quiet:
+            print(f"\r[{count[0]} runs, {time.perf_counter() - start:.0f} s] {what:<60}", end="", file=sys.stderr)
+
+    tables = all_tables(progress)
+    figures = profile_figures(Path(out) / "figures", progress) if out is not None else []
+    if not quiet:
+        print(file=sys.stderr)
+    text = "".join(render_markdown(t) + "\n" for t in tables)
+    print(text)
+    if out is not None:
+        from ..codegen import write_atomic
+
+        (Path(out) / "figures").mkdir(parents=True, exist_ok=True)
+        body = _REPRODUCTION_HEAD.format(seconds=time.perf_counter() - start, runs=count[0]) + text
+        body += "\n## Fig. 5.2-5.4\n\n" + "".join(f"![{p.stem}](figures/{p.name})\n\n" for p in figures)
+        body += _REPRODUCTION_TAIL
+        write_atomic(Path(out) / "reproduction.md", body)
+    return tables
+
+
+_HEAD_PATH = "reproduction_text.md"
+
+
+def _text(name: str) -> str:
+    return resources.files("dtmgen.studies").joinpath(name).read_text()
+
+
+_REPRODUCTION_HEAD = """# Reproduction of the thesis tables
+
+Generated by `dtmgen reproduce` ({runs} solves, {seconds:.0f} s on the 2-core CI-class machine).
+Every cell is `ours / thesis (ours / thesis)`, global L2 error norm in percent (Eq. 5.4, 5.10).
+How each method is formulated is in `docs/methods.md`; the configuration choices are in the
+docstring of `dtmgen/studies/reproduce.py` and below.
+
+"""
+_REPRODUCTION_TAIL = ""
