@@ -14,8 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	@touch $(STAMP)
 
-demo: $(STAMP)  ## the main job: regenerate the shipped example solvers and print what was derived
+demo: $(STAMP)  ## the main job: regenerate the shipped solvers, recompute the thesis tables beside its numbers
 	$(BIN)/dtmgen generate --shipped --out generated
+	$(BIN)/dtmgen reproduce --out docs
 
 test: $(STAMP)  ## the test suite (under 10 minutes)
 	$(BIN)/python -m pytest
@@ -25,6 +26,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/codegen_speed.py
+	$(BIN)/python benchmarks/solve_scaling.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

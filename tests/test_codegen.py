@@ -139,8 +139,10 @@ def test_concurrent_generators_leave_one_intact_module(tmp_path):
         "import sys; from dtmgen import cached_module; "
         "m = cached_module('poisson2d', 4, cache_dir=sys.argv[1]); print(m.ORDER)"
     )
-    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
-             for _ in range(4)]
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+        for _ in range(4)
+    ]
     assert [p.communicate()[0].strip() for p in procs] == ["4"] * 4
     (path,) = tmp_path.glob("*.py")
     assert load_module(path).ORDER == 4 and not list(tmp_path.glob(".*.tmp"))

@@ -91,14 +91,14 @@ def jittered_grid(scene: Scene, spacing: float, jitter: float, seed: int = 0) ->
 
 
 def quasi_random(scene: Scene, spacing: float, seed: int = 0) -> NodeSet:
-    """Boundary nodes of the uniform grid plus a scrambled Sobol interior of similar density."""
+    """Boundary nodes of the uniform grid plus a scrambled Halton interior of similar density."""
     base = uniform_grid(scene, spacing=spacing)
     boundary = base.points[base.part >= 0]
     count = int((base.part < 0).sum())
     lows = np.array([float(a) for a, _ in scene.domain.bounds])
     highs = np.array([float(b) for _, b in scene.domain.bounds])
     margin = 0.25 * base.spacing
-    sample = qmc.Sobol(d=base.dimension, scramble=True, seed=seed).random(count)
+    sample = qmc.Halton(d=base.dimension, scramble=True, seed=seed).random(count)
     interior = lows + margin + sample * (highs - lows - 2 * margin)
     return classify(scene, np.vstack([boundary, interior]), base.spacing)
 

@@ -6,6 +6,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 import sympy as sp
 
@@ -129,10 +130,18 @@ def solve(
     timings["assemble"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
-    values = spla.spsolve(system.matrix.tocsc(), system.rhs)
+    # Row equilibration: traction rows carry E0 / (1 - nu0^2) beside unit Dirichlet rows; the
+    # solution is unchanged, the condition estimate and the residual become meaningful.
+    row_max = np.asarray(abs(system.matrix).max(axis=1).todense()).ravel()
+    if np.any(row_max == 0):
+        i = int(np.flatnonzero(row_max == 0)[0])
+        raise SolveError(
+            f"global row {i} (node {i // max(1, len(scene.fields))}) is empty; its local fit is degenerate"
+        )
+    scaling = sps.diags(1.0 / row_max)
+    system = type(system)((scaling @ system.matrix).tocsr(), system.rhs / row_max, system.direct)
+    values, global_condition = _direct_solve(system.matrix, system.rhs)
     timings["solve"] = time.perf_counter() - tick
-    if not np.all(np.isfinite(values)):
-        raise SolveError("the global system is singular (non-finite solution); check the boundary conditions")
     scale = max(np.linalg.norm(system.rhs), np.finfo(float).tiny)
     residual = float(np.linalg.norm(system.matrix @ values - system.rhs) / scale)
     if residual > residual_tolerance:
@@ -157,8 +166,31 @@ def solve(
         timings,
     )
     result.extra["_direct"] = system.direct.reshape(node_set.count, F)
+    result.extra["global_condition"] = global_condition
     result.l2_error_percent = l2_error_percent(result)
     return result
+
+
+def _direct_solve(matrix, rhs, limit: float = 1e14) -> tuple[np.ndarray, float]:
+    """Sparse LU solve with a 1-norm condition estimate (Hager/Higham, a few extra solves)."""
+    try:
+        lu = spla.splu(matrix.tocsc())
+    except RuntimeError as exc:  # exactly singular
+        raise SolveError(
+            f"the global system is singular ({exc}); the boundary conditions do not determine the "
+            "solution (a Neumann condition on every part leaves a constant free)"
+        ) from None
+    values = lu.solve(rhs)
+    n = matrix.shape[0]
+    inverse = spla.LinearOperator((n, n), matvec=lu.solve, rmatvec=lambda v: lu.solve(v, trans="T"))
+    condition = float(spla.norm(matrix, 1) * spla.onenormest(inverse))
+    if not np.all(np.isfinite(values)) or not np.isfinite(condition) or condition > limit:
+        raise SolveError(
+            f"the global system is singular to working precision (condition estimate {condition:.3g}); "
+            "the boundary conditions do not determine the solution (a Neumann condition on every part "
+            "leaves a constant free) or the local fits are degenerate"
+        )
+    return values, condition
 
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:

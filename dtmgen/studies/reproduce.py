@@ -188,6 +188,7 @@ def profile_figures(folder: Path, progress) -> list[Path]:
     y = np.linspace(0, 9, 181)
     line = np.stack([np.full_like(y, 2.0), y], axis=-1)
     exact = exact_values(scene, line)[:, 0]
+    folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for fig_no, (spacing, nodes) in zip((2, 3, 4), zip(SPACINGS_2D, (50, 171, 629), strict=True), strict=True):
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -201,9 +202,13 @@ def profile_figures(folder: Path, progress) -> list[Path]:
                 parameter=4.0,
                 **_config_2d("laplace2d", method),
             )
-            ax.plot(y, result.evaluate(line)[:, 0], "--", label=f"{label} ({result.l2_error_percent:.3g} %)")
+            (drawn,) = ax.plot(
+                y, result.evaluate(line)[:, 0], "--", lw=1, label=f"{label} ({result.l2_error_percent:.3g} %)"
+            )
+            on_line = np.isclose(result.nodes.points[:, 0], 2.0)
+            ax.plot(result.nodes.points[on_line, 1], result.values[on_line, 0], "o", ms=3, color=drawn.get_color())
             progress(f"figure 5.{fig_no} {label}")
-        ax.set_xlabel("y (x = 2)")
+        ax.set_xlabel("y (x = 2); markers: nodal values, dashed: local expansion of the nearest node")
         ax.set_ylabel("T")
         ax.set_title(f"Fig. 5.{fig_no}: laplace2d, {nodes} nodes")
         ax.legend(fontsize=8)
@@ -257,6 +262,27 @@ def all_tables(progress) -> list[Table]:
     return tables
 
 
+BEYOND = (
+    "dtmgen solve poisson2d --method dtm4 --order 8 --spacing 0.25 --rho 5",
+    dict(scene="poisson2d", method="dtm4", order=8, spacing=0.25, kernel="rsgf", parameter=5.0),
+)
+
+
+def beyond_thesis(progress) -> str:
+    """poisson2d at the thesis's 629 nodes with an order-8 reduced expansion."""
+    command, kwargs = BEYOND
+    result = solve(**kwargs)
+    progress("beyond the thesis")
+    best = thesis_tables()["table_6_3_poisson2d_csrbf"]["DTM-I"]["Revised Gauss-IV"][2]
+    return (
+        "### Beyond the thesis: poisson2d, 629 nodes, order 8\n\n"
+        f"`{command}` gives an L2 error of {result.l2_error_percent:.3g} % "
+        f"(max local condition {result.max_local_condition:.3g}, residual {result.residual:.1e}, "
+        f"{result.timings['total']:.2f} s); the thesis's best on this problem and node set is {best} % "
+        f"(Table 6.3, DTM I with Revised Gauss-IV), {best / result.l2_error_percent:.3g} times larger.\n\n"
+    )
+
+
 def _fmt(v: float | None) -> str:
     if v is None:
         return "-"
@@ -292,23 +318,16 @@ def main(out: Path | None = Path("docs"), quiet: bool = False) -> list[Table]:
     if not quiet:
         print(file=sys.stderr)
     text = "".join(render_markdown(t) + "\n" for t in tables)
+    text += beyond_thesis(progress)
     print(text)
     if out is not None:
         from ..codegen import write_atomic
 
-        (Path(out) / "figures").mkdir(parents=True, exist_ok=True)
         body = _REPRODUCTION_HEAD.format(seconds=time.perf_counter() - start, runs=count[0]) + text
         body += "\n## Fig. 5.2-5.4\n\n" + "".join(f"![{p.stem}](figures/{p.name})\n\n" for p in figures)
         body += _REPRODUCTION_TAIL
         write_atomic(Path(out) / "reproduction.md", body)
     return tables
-
-
-_HEAD_PATH = "reproduction_text.md"
-
-
-def _text(name: str) -> str:
-    return resources.files("dtmgen.studies").joinpath(name).read_text()
 
 
 _REPRODUCTION_HEAD = """# Reproduction of the thesis tables
@@ -319,4 +338,4 @@ How each method is formulated is in `docs/methods.md`; the configuration choices
 docstring of `dtmgen/studies/reproduce.py` and below.
 
 """
-_REPRODUCTION_TAIL = ""
+_REPRODUCTION_TAIL = resources.files("dtmgen.studies").joinpath("reproduction_notes.md").read_text()

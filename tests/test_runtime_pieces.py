@@ -1,0 +1,91 @@
+"""Runtime building blocks: kernels, node sets, neighbours."""
+
+import numpy as np
+import pytest
+
+from dtmgen import load_scene
+from dtmgen.runtime import Kernel, KernelError, NodeError, classify, jittered_grid, quasi_random, uniform_grid
+from dtmgen.runtime.kernels import KERNELS
+from dtmgen.runtime.neighbours import find_neighbours
+from dtmgen.runtime.nodes import grid_counts
+
+
+@pytest.mark.parametrize("name", ["rsgf", "wendland-c6", "revised-gauss-iii", "quartic-spline", "wu-c4"])
+@pytest.mark.parametrize("derivative", [(1, 0), (0, 1), (2, 0), (1, 1), (0, 2)])
+def test_kernel_derivatives_match_finite_differences(name, derivative):
+    k = Kernel.make(name, 4.0 if KERNELS[name].parameter == "rho" else 2.0)
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-1.2, 1.2, size=(20, 2))
+    step = 1e-4
+    e = [np.array([step, 0.0]), np.array([0.0, step])]
+    # central differences of the next lower derivative
+    axis = 0 if derivative[0] else 1
+    lower = tuple(d - (i == axis) for i, d in enumerate(derivative))
+    fd = (k(X + e[axis], lower) - k(X - e[axis], lower)) / (2 * step)
+    assert np.allclose(k(X, derivative), fd, rtol=1e-5, atol=1e-6)
+
+
+def test_kernels_vanish_outside_their_support_and_peak_at_the_node():
+    for name, spec in KERNELS.items():
+        k = Kernel.make(name)
+        r = k.radius
+        values = k(np.array([[0.0], [0.5 * r], [1.01 * r]]))
+        assert values[0] > values[1] > 0 and values[2] == 0, name
+
+
+def test_kinked_kernels_refuse_derivatives_and_c2_kernels_give_symmetric_values():
+    for name in ("linear", "quadratic"):
+        with pytest.raises(KernelError, match="no continuous first derivative"):
+            Kernel.make(name)(np.zeros((1, 2)), (1, 0))
+        assert Kernel.make(name)(np.zeros((1, 2)))[0] > 0  # the weight itself is fine (SSPH)
+    third = Kernel.make("wendland-c2", 2.0)(np.array([[0.0, 0.0], [0.3, 0.1]]), (3, 0))
+    assert third[0] == 0.0 and third[1] != 0.0
+    with pytest.raises(KernelError, match="unknown kernel"):
+        Kernel.make("gaussian-ish")
+
+
+def test_grid_counts_follow_the_issue_rules():
+    assert grid_counts(load_scene("plate"), spacing=1 / 15) == (16, 4)
+    assert grid_counts(load_scene("laplace2d"), spacing=0.25) == (17, 37)
+    assert uniform_grid(load_scene("laplace2d"), nodes=171).count == 171
+    assert uniform_grid(load_scene("bvp1d"), nodes=20).count == 20
+
+
+def test_corner_nodes_follow_the_override_order():
+    scene = load_scene("laplace2d")  # top (T = 100) first, then left/right/bottom (T = 0)
+    nodes = uniform_grid(scene, spacing=1.0)
+    corner = np.flatnonzero(np.all(nodes.points == [0.0, 9.0], axis=1))[0]
+    assert nodes.parts[nodes.part[corner]] == "left"
+    assert np.allclose(nodes.normals[corner], [-1, 0])
+    middle = np.flatnonzero(np.all(nodes.points == [2.0, 9.0], axis=1))[0]
+    assert nodes.parts[nodes.part[middle]] == "top" and np.allclose(nodes.normals[middle], [0, 1])
+
+
+def test_bad_node_sets_are_refused():
+    scene = load_scene("poisson2d")
+    with pytest.raises(NodeError, match="coincide"):
+        classify(scene, np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 1.0]]), 1.0)
+    with pytest.raises(NodeError, match="outside the domain"):
+        classify(scene, np.array([[0.0, 0.0], [5.0, 1.0]]), 1.0)
+    with pytest.raises(NodeError, match="non-finite"):
+        classify(scene, np.array([[0.0, 0.0], [np.nan, 1.0]]), 1.0)
+    with pytest.raises(NodeError, match="jitter"):
+        jittered_grid(scene, 0.5, 0.7)
+
+
+def test_scattered_node_sets_keep_boundary_and_fill_interior():
+    scene = load_scene("poisson2d")
+    for nodes in (jittered_grid(scene, 0.5, 0.3, seed=1), quasi_random(scene, 0.5, seed=2)):
+        assert (nodes.part >= 0).sum() == (uniform_grid(scene, spacing=0.5).part >= 0).sum()
+        inner = nodes.points[nodes.part < 0]
+        assert inner.min() > 0 and inner[:, 0].max() < 4 and inner[:, 1].max() < 9
+
+
+def test_neighbours_match_brute_force_and_start_with_the_node():
+    pts = np.random.default_rng(0).uniform(size=(200, 2))
+    nb = find_neighbours(pts, 0.15)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    assert np.array_equal(nb.count, (d <= 0.15 * (1 + 1e-9)).sum(axis=1))
+    assert np.array_equal(nb.index[:, 0], np.arange(200))
+    for i in (0, 57, 199):
+        assert set(nb.index[i, nb.mask[i]]) == set(np.flatnonzero(d[i] <= 0.15))

@@ -1,0 +1,205 @@
+"""Solving: manufactured solutions with observed rates, thesis cells, clear errors, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from dtmgen import Box, Scene, boundary_equations, dirichlet
+from dtmgen.cli import main
+from dtmgen.runtime import LocalSystemError, SolveError, solve
+
+
+def manufactured(dim: int, zeroth_order: bool = True) -> Scene:
+    xs = sp.symbols("x y z")[:dim]
+    u = sp.Function("u")(*xs)
+    exact = {
+        1: sp.sin(2 * xs[0]) + xs[0] ** 2,
+        2: sp.exp(xs[0]) * sp.sin(xs[-1]),
+        3: sp.sin(xs[0]) * sp.cos(xs[1 % dim]) * sp.exp(xs[-1]),
+    }[dim]
+    lhs = sum(u.diff(x, 2) for x in xs) + (u if zeroth_order else 0)
+    rhs = sum(exact.diff(x, 2) for x in xs) + (exact if zeroth_order else 0)
+    return Scene(
+        name=f"mms{dim}",
+        coordinates=xs,
+        fields=(u,),
+        equations=[sp.Eq(lhs, rhs)],
+        domain=Box([[0, 1]] * dim),
+        boundary=[dirichlet("all", u, exact)],
+        exact={u: exact},
+    )
+
+
+def rates(scene, spacings, **kwargs):
+    errors = [solve(scene, spacing=h, **kwargs).l2_error_percent for h in spacings]
+    return errors, [np.log2(errors[i] / errors[i + 1]) for i in range(len(errors) - 1)]
+
+
+@pytest.mark.parametrize(
+    "dim,spacings,method,order,minimum",
+    [
+        (1, (0.1, 0.05, 0.025), "ssph", 2, 1.7),
+        (1, (0.1, 0.05, 0.025), "dtm3", 2, 1.8),
+        (1, (0.1, 0.05, 0.025), "dtm2", 2, 1.8),
+        (1, (0.1, 0.05, 0.025), "dtm4", 4, 3.5),
+        (2, (0.2, 0.1, 0.05), "ssph", 2, 2.0),
+        (2, (0.2, 0.1, 0.05), "dtm3", 2, 2.0),
+        (2, (0.2, 0.1, 0.05), "dtm2", 2, 2.0),
+        (2, (0.2, 0.1, 0.05), "dtm4", 4, 4.0),
+        (3, (0.25, 0.125), "ssph", 2, 2.0),
+        (3, (0.25, 0.125), "dtm4", 2, 1.7),
+        (3, (0.25, 0.125), "dtm4", 4, 3.5),
+    ],
+)
+def test_manufactured_solutions_converge_at_the_expected_rate(dim, spacings, method, order, minimum):
+    errors, observed = rates(
+        manufactured(dim), spacings, method=method, order=order, kernel="rsgf", parameter=4.0 if dim < 3 else 3.0
+    )
+    assert min(observed) > minimum, (errors, observed)
+
+
+def test_dtm1_is_inconsistent_where_supports_are_cut_by_the_boundary():
+    """Moving the data's derivatives onto the kernel by parts drops a boundary term: with a
+    zeroth-order term in the PDE the DTM-I error does not decrease (docs/methods.md)."""
+    errors, observed = rates(manufactured(2), (0.2, 0.1, 0.05), method="dtm1", order=2)
+    assert errors[-1] > 0.3 and max(observed) < 0.5
+
+
+def test_thesis_cells_are_reproduced():
+    # SSPH within 5 % of Table 5.5 and Table 6.3 (RSGF); DTM-III within 30 %
+    assert solve("laplace2d", method="ssph", order=2, spacing=1.0).l2_error_percent == pytest.approx(8.4205, rel=0.05)
+    assert solve("poisson2d", method="ssph", order=2, spacing=0.25).l2_error_percent == pytest.approx(2.6664, rel=0.05)
+    assert solve("laplace2d", method="dtm3", order=3, terms=6, spacing=0.25).l2_error_percent == pytest.approx(
+        1.0541, rel=0.3
+    )
+    assert solve("poisson2d", method="dtm3", order=2, spacing=0.5).l2_error_percent == pytest.approx(5.6586, rel=0.3)
+    # the CSRBF tables: DTM I with Revised Gauss-IV, the thesis's best on poisson2d
+    assert solve(
+        "poisson2d", method="dtm1", order=2, spacing=0.25, kernel="revised-gauss-iv", parameter=2.0
+    ).l2_error_percent == pytest.approx(0.5553, rel=0.01)
+
+
+@pytest.mark.parametrize("nodes", [5, 20, 100])
+@pytest.mark.parametrize("method", ["dtm2", "dtm3"])
+def test_bvp1d_with_six_terms_is_exact_to_rounding(method, nodes):
+    result = solve("bvp1d", method=method, order=5, nodes=nodes, kernel="rsgf", parameter=2.0)
+    assert result.l2_error_percent < 1e-8
+
+
+def test_order_8_beats_the_thesis_best_on_poisson2d_by_far():
+    result = solve("poisson2d", method="dtm4", order=8, spacing=0.25, kernel="rsgf", parameter=5.0)
+    assert result.l2_error_percent < 1e-4 and result.nodes.count == 629
+
+
+def test_svd_and_normal_equations_agree_where_both_are_well_conditioned():
+    svd = solve("poisson2d", method="ssph", order=2, spacing=0.5, local_solve="svd")
+    normal = solve("poisson2d", method="ssph", order=2, spacing=0.5, local_solve="normal")
+    assert normal.l2_error_percent == pytest.approx(svd.l2_error_percent, rel=1e-6)
+    assert normal.max_local_condition == pytest.approx(svd.max_local_condition**2, rel=1e-6)
+
+
+def test_too_few_neighbours_names_the_node_and_the_remedy():
+    with pytest.raises(LocalSystemError) as err:
+        solve("poisson2d", method="ssph", order=4, spacing=1.0, kernel="rsgf", parameter=1.5)
+    text = str(err.value)
+    assert "node" in text and "neighbour" in text and "increase rho" in text and "[" in text
+
+
+def test_ill_conditioned_local_system_names_its_condition_number():
+    with pytest.raises(LocalSystemError, match=r"condition number .* \(limit 1e\+12\)"):
+        solve("poisson2d", method="dtm4", order=8, spacing=0.25, kernel="rsgf", parameter=4.0)
+
+
+def test_pure_neumann_problem_is_refused_as_singular():
+    x, y = sp.symbols("x y")
+    u = sp.Function("u")(x, y)
+    nx, ny = sp.symbols("nx ny")
+    scene = Scene(
+        name="neumann",
+        coordinates=(x, y),
+        fields=(u,),
+        equations=[sp.Eq(u.diff(x, 2) + u.diff(y, 2), 0)],
+        domain=Box([[0, 1], [0, 1]]),
+        boundary=[boundary_equations("all", [sp.Eq(nx * u.diff(x) + ny * u.diff(y), 0)])],
+    )
+    with pytest.raises(SolveError):
+        solve(scene, method="dtm4", order=2, spacing=0.25)
+
+
+def test_neumann_and_robin_manufactured_solutions_on_a_box():
+    x, y = sp.symbols("x y")
+    u = sp.Function("u")(x, y)
+    nx, ny = sp.symbols("nx ny")
+    exact = sp.exp(x) * sp.sin(y)
+    flux = nx * exact.diff(x) + ny * exact.diff(y)
+    scene = Scene(
+        name="robin",
+        coordinates=(x, y),
+        fields=(u,),
+        equations=[sp.Eq(u.diff(x, 2) + u.diff(y, 2), 0)],
+        domain=Box([[0, 1], [0, 1]]),
+        boundary=[
+            dirichlet("all", u, exact),
+            boundary_equations("right", [sp.Eq(nx * u.diff(x) + ny * u.diff(y), flux.subs({nx: 1, ny: 0}))]),
+            boundary_equations(
+                "top", [sp.Eq(nx * u.diff(x) + ny * u.diff(y) + 2 * u, (flux + 2 * exact).subs({nx: 0, ny: 1}))]
+            ),
+        ],
+        exact={u: exact},
+    )
+    errors, observed = rates(scene, (0.2, 0.1, 0.05), method="dtm4", order=3)
+    assert errors[-1] < 1e-3 and min(observed) > 1.5
+
+
+def test_solution_evaluates_between_nodes():
+    result = solve("poisson2d", method="dtm4", order=6, spacing=0.5, kernel="rsgf", parameter=4.0)
+    pts = np.array([[1.3, 2.2], [3.1, 7.7]])
+    assert np.allclose(result.evaluate(pts)[:, 0], np.sin(pts[:, 0]) * np.cos(pts[:, 1]), atol=1e-4)
+    dx = result.evaluate(pts, (1, 0))[:, 0]
+    assert np.allclose(dx, np.cos(pts[:, 0]) * np.cos(pts[:, 1]), atol=1e-3)
+
+
+def test_cli_solve_writes_the_json_the_issue_names(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    code = main(
+        [
+            "solve",
+            "poisson2d",
+            "--method",
+            "dtm3",
+            "--order",
+            "2",
+            "--spacing",
+            "0.5",
+            "--json",
+            str(out),
+            "--plot",
+            str(tmp_path / "p.png"),
+        ]
+    )
+    assert code == 0 and (tmp_path / "p.png").stat().st_size > 1000
+    data = json.loads(out.read_text())
+    for key in (
+        "nodes",
+        "unknowns",
+        "method",
+        "order",
+        "terms",
+        "kernel",
+        "l2_error_percent",
+        "max_local_condition",
+        "residual",
+        "timings",
+    ):
+        assert key in data
+    assert set(data["timings"]) >= {"generate", "neighbours", "assemble", "solve", "total"}
+    assert data["nodes"] == 171
+
+
+def test_cli_solve_spacing_fraction_and_clear_kernel_errors(capsys):
+    assert main(["solve", "plate", "--method", "ssph", "--order", "2", "--spacing", "1/15"]) == 0
+    assert "64 nodes" in capsys.readouterr().out
+    assert main(["solve", "poisson2d", "--method", "dtm3", "--order", "2", "--spacing", "1", "--kernel", "linear"]) == 3
+    assert "no continuous first derivative" in capsys.readouterr().err
