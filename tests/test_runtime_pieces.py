@@ -26,7 +26,7 @@ def test_kernel_derivatives_match_finite_differences(name, derivative):
 
 
 def test_kernels_vanish_outside_their_support_and_peak_at_the_node():
-    for name, spec in KERNELS.items():
+    for name in KERNELS:
         k = Kernel.make(name)
         r = k.radius
         values = k(np.array([[0.0], [0.5 * r], [1.01 * r]]))
