@@ -27,6 +27,7 @@ lint: $(STAMP)
 bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/codegen_speed.py
 	$(BIN)/python benchmarks/solve_scaling.py
+	$(BIN)/python benchmarks/local_solve.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -7,6 +7,7 @@ Pipeline: scene (what the user writes) -> transform (DTM theorems, §4.2.4) -> e
 from ._version import __version__
 from .api import cached_module, generate, local_expansion, write_module
 from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
+from .runtime import solve
 from .transform import transform
 
 __all__ = [
@@ -21,6 +22,7 @@ __all__ = [
     "generate",
     "load_scene",
     "local_expansion",
+    "solve",
     "transform",
     "write_module",
 ]

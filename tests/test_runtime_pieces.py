@@ -89,3 +89,10 @@ def test_neighbours_match_brute_force_and_start_with_the_node():
     assert np.array_equal(nb.index[:, 0], np.arange(200))
     for i in (0, 57, 199):
         assert set(nb.index[i, nb.mask[i]]) == set(np.flatnonzero(d[i] <= 0.15))
+
+
+def test_grid_by_counts_per_axis():
+    nodes = uniform_grid(load_scene("plate"), counts=(61, 13))
+    assert nodes.count == 793 and np.isclose(nodes.spacing, 1 / 60)
+    with pytest.raises(NodeError, match="exactly one"):
+        uniform_grid(load_scene("plate"), spacing=0.1, counts=(3, 3))

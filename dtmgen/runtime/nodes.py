@@ -46,11 +46,18 @@ class NodeSet:
         return np.flatnonzero(self.part < 0)
 
 
-def grid_counts(scene: Scene, spacing: float | None = None, nodes: int | None = None) -> tuple[int, ...]:
-    """Nodes per axis: from a spacing (rounded to whole intervals) or a total count."""
+def grid_counts(
+    scene: Scene, spacing: float | None = None, nodes: int | None = None, counts: tuple[int, ...] | None = None
+) -> tuple[int, ...]:
+    """Nodes per axis: from a spacing (rounded to whole intervals), a total count, or given per axis."""
     lengths = np.array([float(b - a) for a, b in scene.domain.bounds])
-    if (spacing is None) == (nodes is None):
-        raise NodeError("give exactly one of spacing or nodes")
+    if sum(v is not None for v in (spacing, nodes, counts)) != 1:
+        raise NodeError("give exactly one of spacing, nodes or counts per axis")
+    if counts is not None:
+        counts = tuple(int(c) for c in counts)
+        if len(counts) != len(lengths) or min(counts) < 2:
+            raise NodeError(f"counts per axis must be {len(lengths)} integers of at least 2, got {counts}")
+        return counts
     if spacing is not None:
         if not np.isfinite(spacing) or spacing <= 0:
             raise NodeError(f"spacing must be positive, got {spacing!r}")
@@ -68,9 +75,11 @@ def grid_counts(scene: Scene, spacing: float | None = None, nodes: int | None = 
     return best[1]
 
 
-def uniform_grid(scene: Scene, spacing: float | None = None, nodes: int | None = None) -> NodeSet:
-    """The scene's uniform grid (``--spacing D`` or ``--nodes N``)."""
-    counts = grid_counts(scene, spacing, nodes)
+def uniform_grid(
+    scene: Scene, spacing: float | None = None, nodes: int | None = None, counts: tuple[int, ...] | None = None
+) -> NodeSet:
+    """The scene's uniform grid (``--spacing D``, ``--nodes N`` or nodes per axis)."""
+    counts = grid_counts(scene, spacing, nodes, counts)
     axes = [np.linspace(float(a), float(b), n) for (a, b), n in zip(scene.domain.bounds, counts, strict=True)]
     mesh = np.meshgrid(*axes, indexing="ij")
     points = np.stack([m.ravel(order="F") for m in mesh], axis=-1)
