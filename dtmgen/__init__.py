@@ -6,8 +6,8 @@ Pipeline: scene (what the user writes) -> transform (DTM theorems, §4.2.4) -> e
 
 from ._version import __version__
 from .api import cached_module, generate, local_expansion, write_module
-from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
 from .runtime import solve
+from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
 from .transform import transform
 
 __all__ = [
