@@ -146,3 +146,12 @@ def test_concurrent_generators_leave_one_intact_module(tmp_path):
     assert [p.communicate()[0].strip() for p in procs] == ["4"] * 4
     (path,) = tmp_path.glob("*.py")
     assert load_module(path).ORDER == 4 and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_cache_key_changes_with_the_generator_source(monkeypatch):
+    from dtmgen.codegen import hashing
+
+    scene = load_scene("poisson2d")
+    before = hashing.request_key(scene, "dtm", 2, None, "t")
+    monkeypatch.setattr(hashing, "generator_fingerprint", lambda: "another derivation")
+    assert hashing.request_key(scene, "dtm", 2, None, "t") != before

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+from functools import lru_cache
+from pathlib import Path
+from functools import lru_cache
+from pathlib import Path
 
 import sympy as sp
 
@@ -29,6 +33,7 @@ def normalised_scene(scene: Scene) -> dict:
             for bc in scene.boundary
         ],
         "exact": {f.func.__name__: sp.srepr(v) for f, v in scene.exact.items()},
+        **({"derived": {k: sp.srepr(v) for k, v in scene.derived.items()}} if scene.derived else {}),
     }
 
 
@@ -37,8 +42,25 @@ def scene_hash(scene: Scene) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+@lru_cache(maxsize=1)
+def generator_fingerprint() -> str:
+    """Hash of the source of every stage that shapes a generated module.
+
+    Part of the cache key, so a changed derivation (not only a changed version number) never
+    serves a stale module from the cache.
+    """
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for stage in ("scene", "transform", "expansion", "codegen"):
+        for path in sorted((root / stage).glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def request_key(scene: Scene, family: str, order: int, terms: int | None, template_text: str) -> str:
-    """Cache key: the normalised scene, the options, the template text and the version."""
+    """Cache key: the normalised scene, the options, the template text, the version and the
+    generator's source fingerprint."""
     payload = json.dumps(
         {
             "scene": scene_hash(scene),
@@ -47,6 +69,7 @@ def request_key(scene: Scene, family: str, order: int, terms: int | None, templa
             "terms": terms,
             "template": hashlib.sha256(template_text.encode()).hexdigest(),
             "version": __version__,
+            "generator": generator_fingerprint(),
         },
         sort_keys=True,
     )

@@ -9,7 +9,8 @@ linear equations ``A c = B s`` between the Taylor coefficients ``c`` and the tra
 
 with ``a`` the free coefficients: the node's expansion is ``P(x - x_i) R a`` plus the known
 part ``P(x - x_i) K s``. Pivots are taken on the coefficient that comes *last* in the graded
-order (so ``T(0,2)`` is eliminated in favour of ``T(2,0)``, as the thesis does), and the
+order among the coefficients of the equation's own field (so ``T(0,2)`` is eliminated in
+favour of ``T(2,0)``, as the thesis does; for the plate, U(0,2) and V(0,2)), and the
 first ``terms`` free coefficients in graded order are kept (the others set to zero), which
 reproduces the thesis's configurations (Eq. 5.12 is order 3 with 6 terms).
 
@@ -23,7 +24,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import sympy as sp
-from sympy.polys.matrices import DomainMatrix
 
 from ..scene.errors import SceneError
 from ..transform.engine import SceneTransform
@@ -157,7 +157,8 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
         free, dependent = coefficients, ()
         reduction, known = sp.eye(len(coefficients)), sp.zeros(len(coefficients), len(sources))
     else:
-        free, dependent, reduction, known = _reduce(a_mat, b_mat, coefficients, position, terms, where)
+        row_fields = [int(r.label.split("[")[1].rstrip("]")) for r in constraints]  # equation i governs field i
+        free, dependent, reduction, known = _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields)
 
     boundary = {part: tuple(_boundary_block(be, order, column) for be in items) for part, items in st.boundary.items()}
     return LocalExpansion(
@@ -180,21 +181,39 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
     )
 
 
-def _reduce(a_mat, b_mat, coefficients, position, terms, where):
-    n_full = len(coefficients)
-    # Columns ordered latest-first, so row reduction pivots on the latest coefficient.
-    order_desc = sorted(range(n_full), key=lambda i: _preference(coefficients[i], position), reverse=True)
-    permuted = a_mat.extract(list(range(a_mat.rows)), order_desc).row_join(b_mat)
-    rref, pivots = DomainMatrix.from_Matrix(permuted).convert_to(sp.QQ).rref()
-    rref = rref.to_Matrix()
-    if any(p >= n_full for p in pivots):
-        raise SceneError("the PDE relations are inconsistent (a source term without unknowns)", where=where)
-    pivot_row = {order_desc[p]: r for r, p in enumerate(pivots)}
-    dependent_idx = set(pivot_row)
-    free_all = sorted(
-        (i for i in range(n_full) if i not in dependent_idx),
-        key=lambda i: _preference(coefficients[i], position),
-    )
+def _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields):
+    """Gauss-Jordan elimination with the pivot rule of the module docstring.
+
+    Row ``r`` (a relation of the PDE for field ``row_fields[r]``) is solved for a coefficient
+    of its own field when it has one, the latest in the graded order among them; otherwise for
+    the latest coefficient of any field. For one field this is "the latest coefficient"
+    (Eq. 5.6, 5.12); for systems it keeps each equation governing its own field, so the
+    elimination never removes the mixed terms that carry the coupling (Eq. 5.52).
+    """
+    n_full, n_src = len(coefficients), b_mat.cols
+    rank = {i: _preference(coefficients[i], position) for i in range(n_full)}
+    pivot_rows: dict[int, list] = {}  # pivot column -> row over [coefficients | sources]
+    for r in range(a_mat.rows):
+        row = [sp.Rational(a_mat[r, j]) for j in range(n_full)] + [sp.Rational(b_mat[r, j]) for j in range(n_src)]
+        for col, prow in pivot_rows.items():
+            if row[col] != 0:
+                factor = row[col]
+                row = [a - factor * b for a, b in zip(row, prow, strict=True)]
+        candidates = [j for j in range(n_full) if row[j] != 0]
+        if not candidates:
+            if any(row[n_full:]):
+                raise SceneError("the PDE relations are inconsistent (a source term without unknowns)", where=where)
+            continue  # a relation implied by the others
+        own = [j for j in candidates if coefficients[j].field == row_fields[r]]
+        col = max(own or candidates, key=lambda j: rank[j])
+        row = [v / row[col] for v in row]
+        for other, prow in pivot_rows.items():
+            if prow[col] != 0:
+                factor = prow[col]
+                pivot_rows[other] = [a - factor * b for a, b in zip(prow, row, strict=True)]
+        pivot_rows[col] = row
+    dependent_idx = set(pivot_rows)
+    free_all = sorted((i for i in range(n_full) if i not in dependent_idx), key=lambda i: rank[i])
     if terms is None:
         kept = free_all
     else:
@@ -204,20 +223,17 @@ def _reduce(a_mat, b_mat, coefficients, position, terms, where):
                 where=where,
             )
         kept = free_all[:terms]
-    perm_col = {orig: j for j, orig in enumerate(order_desc)}
     reduction = sp.zeros(n_full, len(kept))
-    known = sp.zeros(n_full, b_mat.cols)
+    known = sp.zeros(n_full, n_src)
     for j, i in enumerate(kept):
         reduction[i, j] = 1
-    for i, r in pivot_row.items():
+    for i, prow in pivot_rows.items():
         for j, f in enumerate(kept):
-            reduction[i, j] = -rref[r, perm_col[f]]
-        for s in range(b_mat.cols):
-            known[i, s] = rref[r, n_full + s]
+            reduction[i, j] = -prow[f]
+        for k in range(n_src):
+            known[i, k] = prow[n_full + k]
     free = tuple(coefficients[i] for i in kept)
-    dependent = tuple(
-        coefficients[i] for i in sorted(dependent_idx, key=lambda i: _preference(coefficients[i], position))
-    )
+    dependent = tuple(coefficients[i] for i in sorted(dependent_idx, key=lambda i: rank[i]))
     return free, dependent, reduction, known
 
 

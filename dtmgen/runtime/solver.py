@@ -104,14 +104,18 @@ def solve(
     local_solve: str = "svd",
     max_condition: float = 1e12,
     residual_tolerance: float = 1e-8,
+    family: str | None = None,
 ) -> SolveResult:
-    """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md)."""
+    """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
+
+    ``family`` picks the local basis: ``dtm`` (reduced, PDE built in; default for the DTM
+    methods) or ``ssph`` (full Taylor basis, PDE collocated; default for ssph)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     timings: dict[str, float] = {}
     start = tick = time.perf_counter()
     scene = as_scene(scene)
-    module = cached_module(scene, order, terms, family_for(method))
+    module = cached_module(scene, order, terms, family or family_for(method))
     timings["generate"] = time.perf_counter() - tick
 
     tick = time.perf_counter()

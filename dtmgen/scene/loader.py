@@ -17,6 +17,7 @@ KNOWN_KEYS = {
     "coordinates",
     "fields",
     "parameters",
+    "derived",
     "equations",
     "domain",
     "boundary",
@@ -130,6 +131,13 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
                 where=f"{origin}: exact",
             )
         exact[applied[k]] = parse_expression(v, exact_ns, where=f"{origin}: exact.{k}")
+    derived_raw = data.get("derived", {})
+    if not isinstance(derived_raw, dict):
+        raise SceneError("derived must be a table name = expression", where=f"{origin}: derived")
+    derived = {}
+    for k, v in derived_raw.items():
+        _check_name(k, f"{origin}: derived")
+        derived[k] = parse_expression(v, pde_ns, where=f"{origin}: derived.{k}")
     return Scene(
         name=data["name"],
         coordinates=coords,
@@ -139,6 +147,7 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
         boundary=tuple(boundary),
         parameters=params,
         exact=exact,
+        derived=derived,
         origin=origin,
     )
 

@@ -136,6 +136,7 @@ class Scene:
     boundary: tuple[BoundaryCondition, ...]
     parameters: Mapping[sp.Symbol, sp.Rational] = field(default_factory=dict)
     exact: Mapping[sp.Expr, sp.Expr] = field(default_factory=dict)
+    derived: Mapping[str, sp.Expr] = field(default_factory=dict)
     origin: str = "<python>"
 
     def __post_init__(self) -> None:
@@ -152,6 +153,7 @@ class Scene:
         set_(self, "parameters", MappingProxyType(params))
         exact = {_applied(k, coords, self.origin): sp.sympify(v) for k, v in dict(self.exact).items()}
         set_(self, "exact", MappingProxyType(exact))
+        set_(self, "derived", MappingProxyType({str(k): sp.sympify(v) for k, v in dict(self.derived).items()}))
         _validate(self)
 
     # -- derived views -------------------------------------------------------------
@@ -225,6 +227,11 @@ def _validate(scene: Scene) -> None:
     for i, eq in enumerate(scene.equations):
         _check_expression(scene, eq, allowed, f"{where}: equations[{i}]", need_field=True)
     _check_boundary(scene, allowed | set(NORMALS[: len(coords)]))
+    for name, expr in scene.derived.items():
+        _check_name(name, f"{where}: derived")
+        if name in names:
+            raise SceneError(f"derived quantity {name!r} clashes with a declared name", where=f"{where}: derived")
+        _check_expression(scene, sp.Eq(expr, 0), allowed, f"{where}: derived.{name}", need_field=True)
     for fld, value in scene.exact.items():
         if fld not in scene.fields:
             raise SceneError(f"exact solution given for unknown field {fld}", where=f"{where}: exact")

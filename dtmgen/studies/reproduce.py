@@ -174,6 +174,92 @@ def csrbf_table(scene: str, key: str, title: str, reference: dict, progress) -> 
     )
 
 
+PLATE_GRIDS = ((16, 4), (31, 7), (61, 13))
+PLATE_VARIANTS = (
+    ("DTM-II", dict(method="dtm2")),
+    ("DTM-III", dict(method="dtm3")),
+    ("SSPH", dict(method="ssph")),
+    ("DTM-III, full basis, PDE collocated", dict(method="dtm3", family="ssph")),
+    ("DTM-IV (dtm4)", dict(method="dtm4")),
+    ("SSPH, order 3", dict(method="ssph", order=3)),
+    ("DTM-IV (dtm4), order 3", dict(method="dtm4", order=3)),
+)
+
+
+def plate_table(progress) -> Table:
+    """Table 5.7: the plate on 16x4, 31x7 and 61x13 nodes (order 2, rsgf rho = 4, h = spacing)."""
+    from ..api import as_scene
+    from ..runtime import uniform_grid
+
+    scene = as_scene("plate")
+    reference = thesis_tables()["table_5_7_plate_l2"]
+    rows = {}
+    for label, options in PLATE_VARIANTS:
+        cells = []
+        for col, counts in enumerate(PLATE_GRIDS):
+            kwargs = {"order": 2, **options}
+            err, why = _run(
+                progress, scene=scene, nodes=uniform_grid(scene, counts=counts), kernel="rsgf", parameter=4.0, **kwargs
+            )
+            cells.append(Cell(err, reference.get(label, [None] * 3)[col], why))
+        rows[label] = cells
+    return Table(
+        "table_5_7_plate_l2",
+        "Table 5.7: plate, order 2 (and our variants)",
+        tuple(f"{a}x{b}" for a, b in PLATE_GRIDS),
+        rows,
+        "rsgf, rho = 4, h = spacing; the first three rows are the thesis's methods",
+    )
+
+
+def plate_figures(folder: Path, progress) -> list[Path]:
+    """Fig. 5.13-5.18: v and sigma_xx L2 / F0 along the top surface against the exact solution."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..api import as_scene
+    from ..runtime import exact_values, uniform_grid
+    from ..runtime.derived import derived_values, exact_derived
+
+    scene = as_scene("plate")
+    L2 = float(scene.parameters[next(p for p in scene.parameters if p.name == "L2")])
+    F0 = float(scene.parameters[next(p for p in scene.parameters if p.name == "F0")])
+    x = np.linspace(0, 1, 201)
+    top = np.stack([x, np.full_like(x, L2)], axis=-1)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k, counts in enumerate(PLATE_GRIDS):
+        nodes = uniform_grid(scene, counts=counts)
+        results = {
+            label: solve(scene, nodes=nodes, order=2, kernel="rsgf", parameter=4.0, **opts)
+            for label, opts in PLATE_VARIANTS[:3]
+        }
+        for what, fig_no in (("v", 13 + k), ("sxx", 16 + k)):
+            fig, ax = plt.subplots(figsize=(6, 4))
+            if what == "v":
+                exact = exact_values(scene, top)[:, 1]
+                ax.set_ylabel("v (m)")
+            else:
+                exact = exact_derived(next(iter(results.values())), "sxx", top) * L2 / F0
+                ax.set_ylabel("sigma_xx L2 / F0")
+            ax.plot(x, exact, "k-", lw=2, label="analytical (Eq. 5.29, 5.30)")
+            for label, result in results.items():
+                values = result.evaluate(top)[:, 1] if what == "v" else derived_values(result, "sxx", top) * L2 / F0
+                ax.plot(x, values, "--", label=f"{label} ({result.l2_error_percent:.3g} %)")
+            ax.set_xlabel("x (y = L2, top surface)")
+            ax.set_title(f"Fig. 5.{fig_no}: plate, {counts[0]}x{counts[1]} nodes")
+            ax.legend(fontsize=8)
+            fig.tight_layout()
+            path = folder / f"fig5_{fig_no}_plate_{counts[0]}x{counts[1]}_{what}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            paths.append(path)
+            progress(f"figure 5.{fig_no}")
+    return paths
+
+
 def profile_figures(folder: Path, progress) -> list[Path]:
     """Fig. 5.2-5.4: T along x = 2 for the four methods and the analytical solution."""
     import matplotlib
@@ -314,7 +400,9 @@ def main(out: Path | None = Path("docs"), quiet: bool = False) -> list[Table]:
             print(f"\r[{count[0]} runs, {time.perf_counter() - start:.0f} s] {what:<60}", end="", file=sys.stderr)
 
     tables = all_tables(progress)
-    figures = profile_figures(Path(out) / "figures", progress) if out is not None else []
+    figures = []
+    if out is not None:
+        figures = profile_figures(Path(out) / "figures", progress) + plate_figures(Path(out) / "figures", progress)
     if not quiet:
         print(file=sys.stderr)
     text = "".join(render_markdown(t) + "\n" for t in tables)
@@ -324,7 +412,7 @@ def main(out: Path | None = Path("docs"), quiet: bool = False) -> list[Table]:
         from ..codegen import write_atomic
 
         body = _REPRODUCTION_HEAD.format(seconds=time.perf_counter() - start, runs=count[0]) + text
-        body += "\n## Fig. 5.2-5.4\n\n" + "".join(f"![{p.stem}](figures/{p.name})\n\n" for p in figures)
+        body += "\n## Fig. 5.2-5.4 and 5.13-5.18\n\n" + "".join(f"![{p.stem}](figures/{p.name})\n\n" for p in figures)
         body += _REPRODUCTION_TAIL
         write_atomic(Path(out) / "reproduction.md", body)
     return tables
