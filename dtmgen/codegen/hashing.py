@@ -6,8 +6,6 @@ import hashlib
 import json
 from functools import lru_cache
 from pathlib import Path
-from functools import lru_cache
-from pathlib import Path
 
 import sympy as sp
 
