@@ -17,4 +17,6 @@ SHIPPED_MODULES: tuple[tuple[str, str, int, int | None], ...] = (
     ("poisson2d", "ssph", 2, None),
     ("plate", "dtm", 2, None),
     ("plate", "ssph", 2, None),
+    ("kirsch", "dtm", 4, None),
+    ("kirsch", "ssph", 2, None),
 )

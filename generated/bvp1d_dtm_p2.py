@@ -92,6 +92,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -191,4 +196,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:06fdbe5bb95f2cbd9a449be7b3e1c94464728dbba577a12b4466419dea391a4f
+# dtmgen-checksum: sha256:e2a35f64390c7704668b9c500ffce668c255bdfd7a3c49cb0851519f5c270ae7

@@ -100,6 +100,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -200,4 +205,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:b4d30023fb01bff0c5ef4443c4baad35d0da1ee5a9cb6b9d502720f457d0ffc2
+# dtmgen-checksum: sha256:89ba6bf89f3f54e241f1405adec272049d45e227f0331deb845e642431bdd475

@@ -108,6 +108,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -209,4 +214,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:e4c1ef904689056c23386da13442feb684df7977c2480d664a1e74e7ca8d3f5e
+# dtmgen-checksum: sha256:3c48de30df37d5b3729bc2d36ceb318e3b4171ee240cc9ee22be82260f8b1edc

@@ -116,6 +116,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -218,4 +223,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:2c6b0f76d36b20d1f161885d7d075721fe4cca9634bbe35b85f4f19dba2f3f65
+# dtmgen-checksum: sha256:21ac1b77c17ca5b118f0f68f1c58a7d9bf951e37e91d307a4edbda3274c9409a

@@ -66,6 +66,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -135,4 +140,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:2876610d224fc898477eb7d8154497b6e9ccaa677d373e1f85a51739b3143913
+# dtmgen-checksum: sha256:bc8d18f35ef744599218ca2fe4820505ba4e9933667fae20f36387878339536e

@@ -71,6 +71,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -141,4 +146,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:6b865863a36813742ecb1e5706e8fd39bc2f3e66c8cd6e67edc22610a9e668e3
+# dtmgen-checksum: sha256:1fc525940befc542cac71061a7ce7f71b9d4fd1084e43b2814a2a10f9cc5832d

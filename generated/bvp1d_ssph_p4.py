@@ -76,6 +76,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -147,4 +152,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:0e9621c203e7d1929cefdbb87d00c3db92745588d9a1286027821f4e1225dde4
+# dtmgen-checksum: sha256:0bdbcaccac62efd5eee0a6b48ae870db43394544a2fd0a3f928367b1cddcbc3c

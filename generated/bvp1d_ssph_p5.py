@@ -81,6 +81,11 @@ BOUNDARY_INDEX = {
     "left": ((0,),),
     "right": ((0,),),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -153,4 +158,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:aedfd4a753ccf6f57d6a14c8777e7545b32872bdc993d84876a596e67577e55d
+# dtmgen-checksum: sha256:398413b067aa57a88c9963f4362065e38f0e9b2435eacae7c67659c68f162193

@@ -88,6 +88,13 @@ BOUNDARY_INDEX = {
     "bottom": ((0, 0), (1, 0), (2, 0)),
     "top": ((0, 0), (1, 0), (2, 0)),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+    "bottom": False,
+    "top": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -184,4 +191,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:186cec6004fe10b5f7155e09a3fe5be79af900d9947c331c6f0b5a6a6e13638f
+# dtmgen-checksum: sha256:56a81a6ffbe55e2a93a37eaf5144173c399438f6ce98ecc9b31bbd6feba68df2

@@ -103,6 +103,13 @@ BOUNDARY_INDEX = {
     "bottom": ((0, 0), (1, 0), (2, 0), (3, 0)),
     "top": ((0, 0), (1, 0), (2, 0), (3, 0)),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+    "bottom": False,
+    "top": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -205,4 +212,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:765c8d1b1312272f74c5980183b5db0c54b220f1e4d4c8072100463a79a29a86
+# dtmgen-checksum: sha256:fddba4a5c3f8aaf9dd9f51e539a56a32829bd76bdf65c47f12cd2e0d0e8073de

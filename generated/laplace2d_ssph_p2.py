@@ -63,6 +63,13 @@ BOUNDARY_INDEX = {
     "bottom": ((0, 0), (1, 0), (2, 0)),
     "top": ((0, 0), (1, 0), (2, 0)),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+    "bottom": False,
+    "top": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -132,4 +139,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:c4a937d557f8a898921d299016593cbb73da0b385df8979312ff1e31f78e301c
+# dtmgen-checksum: sha256:f5dc77af63d57b6c8e8c33323ef3c559944ad10a0a3205a8f34014938842aa54

@@ -104,6 +104,13 @@ BOUNDARY_INDEX = {
     "bottom": ((0, 0), (1, 0), (0, 0), (1, 0)),
     "top": ((0, 0), (1, 0), (0, 0), (1, 0)),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+    "bottom": False,
+    "top": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -243,4 +250,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": None,
 }
-# dtmgen-checksum: sha256:4f1a7db219ffa3875db5355fd86b9f91a90736633af2d5b809a8e421c8566066
+# dtmgen-checksum: sha256:f458b91c7fa2441f06c0446f83cc3d5984cb0886606fa384262fe026196ae423

@@ -66,6 +66,13 @@ BOUNDARY_INDEX = {
     "bottom": ((0, 0), (1, 0), (0, 0), (1, 0)),
     "top": ((0, 0), (1, 0), (0, 0), (1, 0)),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+    "bottom": False,
+    "top": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -158,4 +165,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": None,
 }
-# dtmgen-checksum: sha256:87cff41943fc84c48b7c45a1164be01f7fdf8a24d4145b01338dbbc164f2a562
+# dtmgen-checksum: sha256:0a881fd9c4d63f093d0239fe05fdf7e9c0621472f4e238b84543f77772981031

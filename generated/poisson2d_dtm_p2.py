@@ -108,6 +108,13 @@ BOUNDARY_INDEX = {
     "bottom": ((0, 0), (1, 0), (2, 0)),
     "top": ((0, 0), (1, 0), (2, 0)),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+    "bottom": False,
+    "top": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -263,4 +270,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:977f0506539c7cd44cc1c456e16c43c68ba6b42c8bf54030109d771801ce7380
+# dtmgen-checksum: sha256:ddc5f0869bf1c93b07418bc05f3af9e8adfb7617d77929973d9ab421cd8f1607

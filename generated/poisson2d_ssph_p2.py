@@ -73,6 +73,13 @@ BOUNDARY_INDEX = {
     "bottom": ((0, 0), (1, 0), (2, 0)),
     "top": ((0, 0), (1, 0), (2, 0)),
 }
+# Parts whose normal varies from node to node: their rows and data take the normal too.
+BOUNDARY_CURVED = {
+    "left": False,
+    "right": False,
+    "bottom": False,
+    "top": False,
+}
 BOUNDARY_ROWS = {
     "left": np.array(
         [
@@ -195,4 +202,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:89edc08e4bcaf4227d77a6b5a6ac925c00d9be53da71d66dce0d60cf8ecabbcd
+# dtmgen-checksum: sha256:5e41f6198e5d70fe88236366718ca83ba2942b5336e5299b30b05588e184758a

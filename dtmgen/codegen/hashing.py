@@ -21,7 +21,7 @@ def normalised_scene(scene: Scene) -> dict:
         "fields": list(scene.field_names),
         "parameters": {p.name: str(v) for p, v in sorted(scene.parameters.items(), key=lambda kv: kv[0].name)},
         "equations": [sp.srepr(e) for e in scene.equations],
-        "domain": [[str(a), str(b)] for a, b in scene.domain.bounds],
+        "domain": _domain_description(scene),
         "boundary": [
             {
                 "parts": list(bc.parts),
@@ -33,6 +33,12 @@ def normalised_scene(scene: Scene) -> dict:
         "exact": {f.func.__name__: sp.srepr(v) for f, v in scene.exact.items()},
         **({"derived": {k: sp.srepr(v) for k, v in scene.derived.items()}} if scene.derived else {}),
     }
+
+
+def _domain_description(scene: Scene):
+    described = scene.domain.describe()
+    # boxes keep the form they were hashed with before other domain kinds existed
+    return described["bounds"] if described["kind"] == "box" else described
 
 
 def scene_hash(scene: Scene) -> str:

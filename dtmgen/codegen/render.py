@@ -10,6 +10,7 @@ import sympy as sp
 
 from .._version import __version__
 from ..expansion.reduction import LocalExpansion
+from ..scene.model import NORMALS
 from ..transform.taylor import node_symbols
 from . import printer
 from .hashing import request_key, scene_hash
@@ -81,22 +82,34 @@ def _context(le: LocalExpansion) -> dict:
         return printer.expression(expr)
 
     boundary = []
+    normals = [n.name for n in NORMALS[:dim]]
     for part, blocks in le.boundary.items():
-        rows, index, kinds, data = [], [], [], []
+        curved = any(b.curved for b in blocks)
+        index, kinds, data, entries = [], [], [], []
+        matrix = sp.Matrix.vstack(*(b.rows for b in blocks)) if blocks else sp.zeros(0, len(le.coefficients))
         for block in blocks:
-            rows += printer.matrix_rows(block.rows)
             for rel, value in zip(block.relations, block.data, strict=True):
                 index.append(flat_index(rel.index))
                 kinds.append(block.kind)
                 data.append(column(value) + ",")
+        if curved:
+            entries = [
+                (r, c, printer.expression(matrix[r, c]))
+                for r in range(matrix.rows)
+                for c in range(matrix.cols)
+                if matrix[r, c] != 0
+            ]
         has_data = any(d != "0," for d in data)
         boundary.append(
             {
                 "name": part,
-                "rows": rows,
+                "rows": [] if curved else printer.matrix_rows(matrix),
                 "index": _tuple(index),
                 "kinds": _tuple(f'"{k}"' for k in kinds),
                 "data": data if has_data else [],
+                "curved": curved,
+                "entries": entries,
+                "shape": (matrix.rows, matrix.cols),
             }
         )
 
@@ -121,6 +134,7 @@ def _context(le: LocalExpansion) -> dict:
         "coordinates_literal": _tuple(f'"{c.name}"' for c in scene.coordinates),
         "fields_literal": _tuple(f'"{f}"' for f in scene.field_names),
         "parts_literal": _tuple(f'"{p}"' for p in le.boundary),
+        "normals": normals,
         "constraint_index": [flat_index(r.index) for r in le.constraints],
         "constraints": printer.matrix_rows(le.constraint_matrix),
         "constraint_sources": printer.matrix_rows(le.constraint_sources),

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..scene.errors import SceneError
+from ..scene.model import NORMALS
 from ..transform.engine import SceneTransform
 from ..transform.multiindex import graded_exponents
 from ..transform.relations import Coef, Relation, SourceCoef
@@ -41,9 +42,10 @@ class BoundaryBlock:
     kind: str
     label: str
     relations: tuple[Relation, ...]
-    rows: sp.Matrix  # (n_relations, n_coefficients)
+    rows: sp.Matrix  # (n_relations, n_coefficients); on a curved part, functions of nx, ny, nz
     sources: tuple[SourceCoef | None, ...]  # one per relation (None: homogeneous)
-    data: tuple[sp.Expr, ...]  # the source transforms, functions of the node coordinates
+    data: tuple[sp.Expr, ...]  # the source transforms, functions of the node coordinates (and normal)
+    curved: bool = False
 
 
 @dataclass(frozen=True)
@@ -160,7 +162,10 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
         row_fields = [int(r.label.split("[")[1].rstrip("]")) for r in constraints]  # equation i governs field i
         free, dependent, reduction, known = _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields)
 
-    boundary = {part: tuple(_boundary_block(be, order, column) for be in items) for part, items in st.boundary.items()}
+    boundary = {
+        part: tuple(_boundary_block(be, order, column, not scene.domain.is_planar(part)) for be in items)
+        for part, items in st.boundary.items()
+    }
     return LocalExpansion(
         st,
         family,
@@ -237,7 +242,7 @@ def _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields):
     return free, dependent, reduction, known
 
 
-def _boundary_block(be, order: int, column: Mapping[Coef, int]) -> BoundaryBlock:
+def _boundary_block(be, order: int, column: Mapping[Coef, int], curved: bool) -> BoundaryBlock:
     eq = be.equation
     relations = tuple(eq.instantiate(a) for a in eq.indices(order, be.axes))
     rows = sp.zeros(len(relations), len(column))
@@ -245,7 +250,7 @@ def _boundary_block(be, order: int, column: Mapping[Coef, int]) -> BoundaryBlock
         for c, value in rel.linear.items():
             if c not in column:
                 continue  # cannot happen within the truncation; kept for safety of indices()
-            if value.free_symbols:
+            if value.free_symbols - set(NORMALS):
                 raise SceneError(
                     f"{eq.label}: boundary coefficients that depend on the coordinates are not "
                     "supported by code generation yet"
@@ -253,4 +258,4 @@ def _boundary_block(be, order: int, column: Mapping[Coef, int]) -> BoundaryBlock
             rows[r, column[c]] = value
     sources = tuple(rel.source for rel in relations)
     data = tuple(eq.source_coefficient(rel.index) if rel.source else sp.Integer(0) for rel in relations)
-    return BoundaryBlock(be.part, be.kind, eq.label, relations, rows, sources, data)
+    return BoundaryBlock(be.part, be.kind, eq.label, relations, rows, sources, data, curved)

@@ -110,14 +110,25 @@ def assemble(
             continue
         index = module.BOUNDARY_INDEX[part]
         rows0 = [r for r, idx in enumerate(index) if not any(idx)]
+        curved = module.BOUNDARY_CURVED[part]
+        coords = nodes.points[ids].T
+        normal = nodes.normals[ids].T
+        if curved:
+            tables = module.BOUNDARY_ROWS[part](*normal)  # (n, n_b, n_c): rows depend on the normal
+        else:
+            tables = np.broadcast_to(
+                np.asarray(module.BOUNDARY_ROWS[part], dtype=float), (len(ids), len(index), F * ne)
+            )
         data_fn = module.BOUNDARY_DATA[part]
-        data_all = data_fn(*nodes.points[ids].T) if data_fn is not None else np.zeros((len(ids), len(index)))
-        table = np.asarray(module.BOUNDARY_ROWS[part], dtype=float)
+        if data_fn is None:
+            data_all = np.zeros((len(ids), len(index)))
+        else:
+            data_all = data_fn(*coords, *normal) if curved else data_fn(*coords)
         taken: list[int] = []
         natural = []
         for r in rows0:
             kind = module.BOUNDARY_KIND[part][r]
-            row = table[r]
+            row = tables[0, r]
             nz = np.flatnonzero(row)
             if kind == "dirichlet" and len(nz) == 1 and nz[0] % ne == 0:
                 f = nz[0] // ne
@@ -127,7 +138,7 @@ def assemble(
                 natural.append(r)
         free_fields = [f for f in range(F) if f not in taken]
         for r, f in zip(natural, free_fields, strict=True):
-            fit_rows(ids, ids * F + f, np.tile(table[r], (len(ids), 1)), data_all[:, r])
+            fit_rows(ids, ids * F + f, np.ascontiguousarray(tables[:, r, :]), data_all[:, r])
 
     matrix = sps.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(N * F, N * F)

@@ -78,13 +78,38 @@ def grid_counts(
 def uniform_grid(
     scene: Scene, spacing: float | None = None, nodes: int | None = None, counts: tuple[int, ...] | None = None
 ) -> NodeSet:
-    """The scene's uniform grid (``--spacing D``, ``--nodes N`` or nodes per axis)."""
+    """The scene's uniform grid (``--spacing D``, ``--nodes N`` or nodes per axis).
+
+    On a domain with a curved part the grid covers the bounding box; grid points outside the
+    domain, or closer than half a spacing to a curved part, are dropped and the curved parts
+    get nodes about one spacing apart along them.
+    """
     counts = grid_counts(scene, spacing, nodes, counts)
     axes = [np.linspace(float(a), float(b), n) for (a, b), n in zip(scene.domain.bounds, counts, strict=True)]
     mesh = np.meshgrid(*axes, indexing="ij")
     points = np.stack([m.ravel(order="F") for m in mesh], axis=-1)
     steps = [float(b - a) / (n - 1) for (a, b), n in zip(scene.domain.bounds, counts, strict=True)]
-    return classify(scene, points, min(steps))
+    step = min(steps)
+    curved = [p for p in scene.domain.parts if not scene.domain.is_planar(p)]
+    if curved:
+        points = _carve(scene, points, step, curved)
+    return classify(scene, points, step)
+
+
+def _carve(scene: Scene, points: np.ndarray, step: float, curved: list[str]) -> np.ndarray:
+    """Grid points inside the domain and away from its curves, plus nodes on the curves."""
+    domain = scene.domain
+    tol = 1e-9 * step
+    keep = domain.contains(points, tol)
+    on_curve = np.zeros(len(points), dtype=bool)
+    for part in curved:
+        on_curve |= domain.on_part(part, points, tol)
+    curve_points = np.vstack([domain.boundary_points(part, step) for part in curved])
+    near = cKDTree(curve_points).query(points)[0] < 0.5 * step
+    points = points[keep & (~near | on_curve)]
+    # curve nodes that do not duplicate a kept grid point (where a curve meets a box face)
+    dist = cKDTree(points).query(curve_points)[0]
+    return np.vstack([points, curve_points[dist > 0.5 * step]])
 
 
 def jittered_grid(scene: Scene, spacing: float, jitter: float, seed: int = 0) -> NodeSet:
@@ -124,16 +149,16 @@ def classify(scene: Scene, points: np.ndarray, spacing: float) -> NodeSet:
     lows = np.array([float(a) for a, _ in scene.domain.bounds])
     highs = np.array([float(b) for _, b in scene.domain.bounds])
     tol = 1e-9 * max(1.0, float(np.max(highs - lows)))
-    outside = np.flatnonzero(((points < lows - tol) | (points > highs + tol)).any(axis=1))
+    outside = np.flatnonzero(~scene.domain.contains(points, tol))
     if outside.size:
         i = outside[0]
-        raise NodeError(f"node {i} at {points[i].tolist()} lies outside the domain {scene.domain.bounds}")
+        raise NodeError(f"node {i} at {points[i].tolist()} lies outside the domain {scene.domain.describe()}")
     pairs = cKDTree(points).query_pairs(r=1e-9 * spacing)
     if pairs:
         i, j = sorted(next(iter(pairs)))
         raise NodeError(f"nodes {i} and {j} coincide at {points[i].tolist()}; remove duplicates")
     parts = scene.domain.parts
-    # which [[boundary]] entry governs each face: the latest one that names it
+    # which [[boundary]] entry governs each part: the latest one that names it
     rank = {}
     for p in parts:
         active = scene.conditions_on(p)
@@ -141,12 +166,12 @@ def classify(scene: Scene, points: np.ndarray, spacing: float) -> NodeSet:
     part = np.full(len(points), -1)
     best = np.full(len(points), -1)
     normals = np.zeros_like(points)
+    curve_tol = 1e-6 * spacing  # curve nodes are computed with trigonometry
     for index, p in enumerate(parts):
-        axis, side = scene.domain.face(p)
-        target = lows[axis] if side < 0 else highs[axis]
-        on = np.abs(points[:, axis] - target) <= tol
+        on = scene.domain.on_part(p, points, tol if scene.domain.is_planar(p) else curve_tol)
         take = on & (rank[p] > best)
         part[take] = index
         best[take] = rank[p]
-        normals[take] = np.array(scene.domain.normal(p), dtype=float)
+        if take.any():
+            normals[take] = scene.domain.normals(p, points[take])
     return NodeSet(points, part, parts, normals, float(spacing))

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import sympy as sp
 
+from .domains import Box, Difference, Disk, Domain
 from .errors import SceneError
 from .expressions import Namespace, parse_equation, parse_expression
-from .model import NORMALS, BoundaryCondition, Box, Scene, _check_name
+from .model import NORMALS, BoundaryCondition, Scene, _check_name
 
 KNOWN_KEYS = {
     "name",
@@ -152,16 +153,30 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
     )
 
 
-def _domain(raw: object, where: str) -> Box:
+def _domain(raw: object, where: str) -> Domain:
+    """``kind = "box" | "disk" | "difference"`` (a box minus a disk, e.g. a plate with a hole)."""
     if not isinstance(raw, dict):
-        raise SceneError("domain must be a table with kind and bounds", where=where)
+        raise SceneError("domain must be a table with a kind", where=where)
     kind = raw.get("kind")
-    if kind != "box":
-        raise SceneError(f"unknown domain kind {kind!r}; supported: 'box'", where=f"{where}.kind")
-    bounds = raw.get("bounds")
-    if not isinstance(bounds, list) or not all(isinstance(b, list) for b in bounds):
-        raise SceneError("bounds must be a list of [low, high] pairs", where=f"{where}.bounds")
-    return Box(bounds)
+    if kind == "box":
+        bounds = raw.get("bounds")
+        if not isinstance(bounds, list) or not all(isinstance(b, list) for b in bounds):
+            raise SceneError("bounds must be a list of [low, high] pairs", where=f"{where}.bounds")
+        return Box(bounds)
+    if kind == "disk":
+        center, radius = raw.get("center"), raw.get("radius")
+        if not isinstance(center, list) or radius is None:
+            raise SceneError("a disk needs center = [x, y] and radius", where=where)
+        return Disk(center, radius, str(raw.get("part", "circle")))
+    if kind == "difference":
+        base = _domain(raw.get("base"), f"{where}.base")
+        hole = _domain(raw.get("hole"), f"{where}.hole")
+        if not isinstance(base, Box) or not isinstance(hole, Disk):
+            raise SceneError("a difference is a box (base) minus a disk (hole)", where=where)
+        if "part" not in raw.get("hole", {}):
+            hole = Disk(hole.center, hole.radius, "hole")
+        return Difference(base, hole)
+    raise SceneError(f"unknown domain kind {kind!r}; supported: 'box', 'disk', 'difference'", where=f"{where}.kind")
 
 
 def _boundary(raw: object, ns: Namespace, applied: dict, origin: str) -> list[BoundaryCondition]:

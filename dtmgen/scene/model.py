@@ -17,6 +17,7 @@ from types import MappingProxyType
 import sympy as sp
 from sympy.core.function import AppliedUndef, UndefinedFunction
 
+from .domains import FACES, Box, Difference, Disk, Domain  # noqa: F401  (re-exported)
 from .errors import SceneError
 from .expressions import RESERVED
 
@@ -27,57 +28,6 @@ SCENE_NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
 IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 #: Names used by generated modules; user names must not shadow them.
 GENERATED_NAMES = frozenset({"np", "math", "shape", "one", "columns", "dx", "dy", "dz", "derivative", "sources"})
-
-#: Faces of a box: name -> (axis, side). Axis 0 is the first coordinate.
-FACES: dict[str, tuple[int, int]] = {
-    "left": (0, -1),
-    "right": (0, 1),
-    "bottom": (1, -1),
-    "top": (1, 1),
-    "front": (2, -1),
-    "back": (2, 1),
-}
-
-
-@dataclass(frozen=True)
-class Box:
-    """An axis-aligned box ``[a0, b0] x [a1, b1] x ...`` (1, 2 or 3 dimensions)."""
-
-    bounds: tuple[tuple[sp.Rational, sp.Rational], ...]
-
-    def __init__(self, bounds: Sequence[Sequence[object]]):
-        rows = []
-        for axis, pair in enumerate(bounds):
-            if len(pair) != 2:
-                raise SceneError(f"domain bounds[{axis}] must be [low, high]", where="domain")
-            low, high = (_exact_number(v, f"domain bounds[{axis}]") for v in pair)
-            if not low < high:
-                raise SceneError(
-                    f"domain bounds[{axis}] = [{low}, {high}]: low must be below high",
-                    where="domain",
-                )
-            rows.append((low, high))
-        if not 1 <= len(rows) <= 3:
-            raise SceneError("a box has 1, 2 or 3 pairs of bounds", where="domain")
-        object.__setattr__(self, "bounds", tuple(rows))
-
-    @property
-    def dimension(self) -> int:
-        return len(self.bounds)
-
-    @property
-    def parts(self) -> tuple[str, ...]:
-        """Names of the boundary parts (faces), in a fixed order."""
-        return tuple(name for name, (axis, _) in FACES.items() if axis < self.dimension)
-
-    def face(self, part: str) -> tuple[int, int]:
-        """``(axis, side)`` of a face; side is -1 for the low end, +1 for the high end."""
-        return FACES[part]
-
-    def normal(self, part: str) -> tuple[int, ...]:
-        """Outward unit normal of a face."""
-        axis, side = FACES[part]
-        return tuple(side if d == axis else 0 for d in range(self.dimension))
 
 
 @dataclass(frozen=True)
@@ -132,7 +82,7 @@ class Scene:
     coordinates: tuple[sp.Symbol, ...]
     fields: tuple[sp.Expr, ...]
     equations: tuple[sp.Eq, ...]
-    domain: Box
+    domain: Domain
     boundary: tuple[BoundaryCondition, ...]
     parameters: Mapping[sp.Symbol, sp.Rational] = field(default_factory=dict)
     exact: Mapping[sp.Expr, sp.Expr] = field(default_factory=dict)
@@ -168,16 +118,24 @@ class Scene:
     def conditions_on(self, part: str) -> tuple[BoundaryCondition, ...]:
         """The conditions in force on one part after later entries override earlier ones.
 
-        A later entry replaces, on the parts it names, every earlier entry that constrains
-        one of the same fields; ``all`` names every part.
+        Entries naming the part (or ``all``) are taken in order; while the part then carries
+        more equations than there are fields, the earliest entry sharing a field with the new
+        one is dropped. So ``all`` then ``right`` replaces the Dirichlet condition on the right,
+        while ``u = 0`` and a shear-traction equation on the same edge (a symmetry condition)
+        stand side by side.
         """
         active: list[BoundaryCondition] = []
+        count = len(self.fields)
         for bc in self.boundary:
             if part not in bc.parts and "all" not in bc.parts:
                 continue
             mine = bc.fields(self.fields)
-            active = [a for a in active if not (a.fields(self.fields) & mine)]
             active.append(bc)
+            while sum(len(a.equations) for a in active) > count:
+                older = next((a for a in active[:-1] if a.fields(self.fields) & mine), None)
+                if older is None:
+                    break
+                active.remove(older)
         return tuple(active)
 
     def substitute_parameters(self, expr: sp.Expr) -> sp.Expr:
@@ -218,9 +176,9 @@ def _validate(scene: Scene) -> None:
             f"{list(scene.field_names)}: give one PDE per field",
             where=f"{where}: equations",
         )
-    if not isinstance(scene.domain, Box) or scene.domain.dimension != len(coords):
+    if not isinstance(scene.domain, Domain) or scene.domain.dimension != len(coords):
         raise SceneError(
-            f"the domain must be a box with {len(coords)} pair(s) of bounds, one per coordinate",
+            f"the domain must be {len(coords)}-dimensional, one dimension per coordinate",
             where=f"{where}: domain",
         )
     allowed = set(coords) | set(scene.parameters)
@@ -257,7 +215,7 @@ def _check_boundary(scene: Scene, allowed: set[sp.Symbol]) -> None:
         for p in bc.parts:
             if p != "all" and p not in parts:
                 raise SceneError(
-                    f"unknown boundary part {p!r}; parts of this box are {['all', *parts]}",
+                    f"unknown boundary part {p!r}; parts of this domain are {['all', *parts]}",
                     where=f"{key}.where",
                 )
         if not bc.equations:

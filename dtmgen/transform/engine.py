@@ -67,9 +67,14 @@ def transform(scene: Scene, *, numeric: bool = False) -> SceneTransform:
 
     boundary: dict[str, tuple[BoundaryEquation, ...]] = {}
     for part in scene.domain.parts:
-        axis, _ = scene.domain.face(part)
-        normal = dict(zip(NORMALS, scene.domain.normal(part), strict=False))
-        tangential = tuple(d for d in range(scene.dimension) if d != axis)
+        if scene.domain.is_planar(part):
+            # a face: constant normal, relations along the tangential axes (Eq. 5.17, 5.53)
+            axis, _ = scene.domain.face(part)
+            normal = dict(zip(NORMALS, scene.domain.normal(part), strict=False))
+            tangential = tuple(d for d in range(scene.dimension) if d != axis)
+        else:
+            # a curve: the normal stays symbolic (it varies along the part), only index 0 holds
+            normal, tangential = {}, ()
         items = []
         for bc in scene.conditions_on(part):
             i = scene.boundary.index(bc)
