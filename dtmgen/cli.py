@@ -78,6 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     sol.add_argument("--json", type=Path, help="write the result as JSON")
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
+    sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
     sol.set_defaults(run=_solve)
 
     rep = sub.add_parser("reproduce", help="recompute the thesis tables beside its numbers")
@@ -151,6 +152,10 @@ def _solve(args) -> int:
         from .studies.plots import profile_plot
 
         profile_plot(result, args.plot)
+    if args.vtk:
+        from .runtime.vtk_output import write_vtk
+
+        print(f"  wrote {write_vtk(result, args.vtk)}")
     return 0
 
 

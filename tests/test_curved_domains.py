@@ -136,3 +136,17 @@ value = "0"
         scene_from_toml(base + '[domain]\nkind = "torus"\n')
     with pytest.raises(SceneError, match="radius must be positive"):
         scene_from_toml(base + '[domain]\nkind = "disk"\ncenter = [0, 0]\nradius = -1\n')
+
+
+def test_vtk_output_holds_fields_derived_quantities_and_errors(tmp_path):
+    import meshio
+
+    from dtmgen.cli import main
+
+    path = tmp_path / "k.vtu"
+    assert main(["solve", "kirsch", "--method", "dtm4", "--order", "2", "--spacing", "0.5", "--vtk", str(path)]) == 0
+    mesh = meshio.read(path)
+    for key in ("u", "v", "u_exact", "u_error", "sxx", "sxx_exact", "sxx_error", "part", "normal"):
+        assert key in mesh.point_data
+    assert mesh.points.shape[1] == 3 and len(mesh.points) == len(mesh.point_data["u"])
+    assert not list(tmp_path.glob(".*"))  # written through a temporary file and renamed

@@ -176,6 +176,7 @@ def csrbf_table(scene: str, key: str, title: str, reference: dict, progress) -> 
 
 PLATE_GRIDS = ((16, 4), (31, 7), (61, 13))
 PLATE_VARIANTS = (
+    ("DTM-I", dict(method="dtm1")),
     ("DTM-II", dict(method="dtm2")),
     ("DTM-III", dict(method="dtm3")),
     ("SSPH", dict(method="ssph")),
@@ -208,7 +209,7 @@ def plate_table(progress) -> Table:
         "Table 5.7: plate, order 2 (and our variants)",
         tuple(f"{a}x{b}" for a, b in PLATE_GRIDS),
         rows,
-        "rsgf, rho = 4, h = spacing; the first three rows are the thesis's methods",
+        "rsgf, rho = 4, h = spacing; the first four rows are the thesis's methods",
     )
 
 
@@ -234,7 +235,7 @@ def plate_figures(folder: Path, progress) -> list[Path]:
         nodes = uniform_grid(scene, counts=counts)
         results = {
             label: solve(scene, nodes=nodes, order=2, kernel="rsgf", parameter=4.0, **opts)
-            for label, opts in PLATE_VARIANTS[:3]
+            for label, opts in PLATE_VARIANTS[1:4]
         }
         for what, fig_no in (("v", 13 + k), ("sxx", 16 + k)):
             fig, ax = plt.subplots(figsize=(6, 4))
@@ -345,6 +346,7 @@ def all_tables(progress) -> list[Table]:
             progress,
         )
     )
+    tables.append(plate_table(progress))
     return tables
 
 
@@ -366,6 +368,97 @@ def beyond_thesis(progress) -> str:
         f"(max local condition {result.max_local_condition:.3g}, residual {result.residual:.1e}, "
         f"{result.timings['total']:.2f} s); the thesis's best on this problem and node set is {best} % "
         f"(Table 6.3, DTM I with Revised Gauss-IV), {best / result.l2_error_percent:.3g} times larger.\n\n"
+    )
+
+
+KIRSCH_RUNS = (
+    ("dtm4, order 4", dict(method="dtm4", order=4)),
+    ("ssph, order 4, rho = 5", dict(method="ssph", order=4, parameter=5.0)),
+    ("dtm4, order 2", dict(method="dtm4", order=2)),
+    ("ssph, order 2", dict(method="ssph", order=2)),
+)
+KIRSCH_SPACINGS = (0.25, 0.125, 0.0625)
+
+
+def kirsch_section(folder: Path | None, progress) -> str:
+    """Refinement of the Kirsch plate with a hole and the stress concentration factor."""
+    from ..runtime import LocalSystemError
+    from ..runtime.derived import derived_values
+
+    lines = [
+        "### Beyond the thesis: the plate with a hole (Kirsch)\n",
+        "`dtmgen solve kirsch --method dtm4 --order 4 --spacing 0.0625` and the rows below: L2 error (%) and the",
+        "stress concentration factor sigma_xx(0, a) / S (exactly 3), spacings 0.25 / 0.125 / 0.0625",
+        "(the finest is the finest shipped resolution).\n",
+        "| method | " + " | ".join(f"h = {s}: L2 %, SCF" for s in KIRSCH_SPACINGS) + " | observed rate |",
+        "|---|" + "---|" * (len(KIRSCH_SPACINGS) + 1),
+    ]
+    finest = None
+    for label, options in KIRSCH_RUNS:
+        cells, errors = [], []
+        for spacing in KIRSCH_SPACINGS:
+            try:
+                result = solve("kirsch", spacing=spacing, **options)
+            except LocalSystemError as exc:
+                cells.append(f"refused ({str(exc).split(';')[0][:50]})")
+                errors.append(None)
+                continue
+            scf = derived_values(result, "sxx", np.array([[0.0, 1.0]]))[0]
+            cells.append(f"{result.l2_error_percent:.3g}, {scf:.4f}")
+            errors.append(result.l2_error_percent)
+            if label == KIRSCH_RUNS[0][0] and spacing == KIRSCH_SPACINGS[-1]:
+                finest = result
+            progress(f"kirsch {label} {spacing}")
+        rate = f"{np.log2(errors[-2] / errors[-1]):.2f}" if all(e is not None for e in errors[-2:]) else "-"
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {rate} |")
+    text = "\n".join(lines) + "\n\n"
+    if folder is not None and finest is not None:
+        text += _kirsch_figure(finest, folder) + "\n"
+    return text
+
+
+def _kirsch_figure(result, folder: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..runtime.derived import derived_values, exact_derived
+
+    p = result.nodes.points
+    sxx = derived_values(result, "sxx", p)
+    err = np.abs(sxx - exact_derived(result, "sxx", p))
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
+    s0 = ax[0].scatter(p[:, 0], p[:, 1], c=sxx, s=3, cmap="viridis")
+    fig.colorbar(s0, ax=ax[0])
+    ax[0].set_title("sigma_xx / S (dtm4, order 4)")
+    s1 = ax[1].scatter(p[:, 0], p[:, 1], c=np.maximum(err, 1e-12), s=3, cmap="magma", norm=matplotlib.colors.LogNorm())
+    fig.colorbar(s1, ax=ax[1])
+    ax[1].set_title("|sigma_xx error|")
+    for a in ax:
+        a.set_aspect("equal")
+    fig.tight_layout()
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "kirsch_sxx.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return f"![kirsch_sxx](figures/{path.name})\n"
+
+
+def plate_beyond(progress) -> str:
+    from ..api import as_scene
+    from ..runtime import uniform_grid
+
+    scene = as_scene("plate")
+    nodes = uniform_grid(scene, counts=(61, 13))
+    result = solve(scene, method="dtm4", order=3, nodes=nodes)
+    progress("plate order 3")
+    best = min(thesis_tables()["table_5_7_plate_l2"]["DTM-III"])
+    return (
+        "### Beyond the thesis: the plate at 61x13, order 3\n\n"
+        f"`dtmgen solve plate --method dtm4 --order 3 --spacing 1/60` gives {result.l2_error_percent:.3g} % "
+        f"against the thesis's best {best} % (DTM-III, Table 5.7): the exact solution (Eq. 5.29) is a cubic, "
+        "which an order-3 expansion carries exactly, so the error is rounding.\n\n"
     )
 
 
@@ -407,6 +500,8 @@ def main(out: Path | None = Path("docs"), quiet: bool = False) -> list[Table]:
         print(file=sys.stderr)
     text = "".join(render_markdown(t) + "\n" for t in tables)
     text += beyond_thesis(progress)
+    text += plate_beyond(progress)
+    text += kirsch_section(Path(out) / "figures" if out is not None else None, progress)
     print(text)
     if out is not None:
         from ..codegen import write_atomic

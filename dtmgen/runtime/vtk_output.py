@@ -1,0 +1,47 @@
+"""VTK output of a solve (meshio): nodes, fields, derived quantities, exact values and errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+from .derived import derived_values, exact_derived
+from .solver import SolveResult, exact_values
+
+
+def write_vtk(result: SolveResult, path: Path) -> Path:
+    """Write the nodes as VTK vertices with point data ParaView can colour by.
+
+    Point data: every field, every derived quantity of the scene, the boundary part index
+    (-1 inside) and the outward normal; with an exact solution also ``<name>_exact`` and
+    ``<name>_error`` for fields and derived quantities.
+    """
+    nodes = result.nodes
+    points = np.zeros((nodes.count, 3))
+    points[:, : nodes.dimension] = nodes.points
+    data: dict[str, np.ndarray] = {"part": nodes.part.astype(np.int32)}
+    normals = np.zeros((nodes.count, 3))
+    normals[:, : nodes.dimension] = nodes.normals
+    data["normal"] = normals
+    exact = exact_values(result.scene, nodes.points)
+    for f, name in enumerate(result.field_names):
+        data[name] = result.values[:, f]
+        if exact is not None:
+            data[f"{name}_exact"] = exact[:, f]
+            data[f"{name}_error"] = result.values[:, f] - exact[:, f]
+    for name in result.scene.derived:
+        values = derived_values(result, name, nodes.points)
+        data[name] = values
+        reference = exact_derived(result, name, nodes.points)
+        if reference is not None:
+            data[f"{name}_exact"] = reference
+            data[f"{name}_error"] = values - reference
+    mesh = meshio.Mesh(points, [("vertex", np.arange(nodes.count).reshape(-1, 1))], point_data=data)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    meshio.write(tmp, mesh, file_format="vtu")
+    tmp.replace(path)
+    return path
