@@ -150,3 +150,15 @@ def test_vtk_output_holds_fields_derived_quantities_and_errors(tmp_path):
         assert key in mesh.point_data
     assert mesh.points.shape[1] == 3 and len(mesh.points) == len(mesh.point_data["u"])
     assert not list(tmp_path.glob(".*"))  # written through a temporary file and renamed
+
+
+def test_scattered_nodes_on_the_plate_with_a_hole_stay_in_the_domain_and_solve():
+    from dtmgen.runtime import jittered_grid, quasi_random
+
+    scene = load_scene("kirsch")
+    for nodes in (jittered_grid(scene, 0.125, 0.4, seed=3), quasi_random(scene, 0.125, seed=4)):
+        inner = nodes.points[nodes.part < 0]
+        assert np.all(np.linalg.norm(inner, axis=1) > 1 + 0.2 * 0.125)
+        assert len(nodes.on("hole")) == len(uniform_grid(scene, spacing=0.125).on("hole"))
+        result = solve(scene, method="dtm4", order=4, nodes=nodes)
+        assert result.l2_error_percent < 1.0, result.l2_error_percent

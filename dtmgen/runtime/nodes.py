@@ -113,28 +113,53 @@ def _carve(scene: Scene, points: np.ndarray, step: float, curved: list[str]) -> 
 
 
 def jittered_grid(scene: Scene, spacing: float, jitter: float, seed: int = 0) -> NodeSet:
-    """A uniform grid whose interior nodes move by up to ``jitter * spacing`` per axis."""
+    """A uniform grid whose interior nodes move by up to ``jitter * spacing`` per axis.
+
+    A move that would leave the domain or come within a quarter spacing of its boundary is
+    not made (that node keeps its grid position).
+    """
     if not 0 <= jitter < 0.5:
         raise NodeError(f"jitter must be in [0, 0.5) of the spacing, got {jitter!r}")
     base = uniform_grid(scene, spacing=spacing)
     rng = np.random.default_rng(seed)
     points = base.points.copy()
-    inner = base.part < 0
-    points[inner] += rng.uniform(-jitter, jitter, size=(int(inner.sum()), base.dimension)) * base.spacing
+    inner = np.flatnonzero(base.part < 0)
+    moved = points[inner] + rng.uniform(-jitter, jitter, size=(len(inner), base.dimension)) * base.spacing
+    ok = _well_inside(scene, moved, base.points[base.part >= 0], 0.25 * base.spacing)
+    points[inner[ok]] = moved[ok]
     return classify(scene, points, base.spacing)
 
 
 def quasi_random(scene: Scene, spacing: float, seed: int = 0) -> NodeSet:
-    """Boundary nodes of the uniform grid plus a scrambled Halton interior of similar density."""
+    """Boundary nodes of the uniform grid plus a scrambled Halton interior of similar density.
+
+    Interior points are drawn over the bounding box and kept when they lie inside the domain at
+    least a quarter spacing from its boundary, until there are as many as the grid's interior.
+    """
     base = uniform_grid(scene, spacing=spacing)
     boundary = base.points[base.part >= 0]
     count = int((base.part < 0).sum())
     lows = np.array([float(a) for a, _ in scene.domain.bounds])
     highs = np.array([float(b) for _, b in scene.domain.bounds])
-    margin = 0.25 * base.spacing
-    sample = qmc.Halton(d=base.dimension, scramble=True, seed=seed).random(count)
-    interior = lows + margin + sample * (highs - lows - 2 * margin)
-    return classify(scene, np.vstack([boundary, interior]), base.spacing)
+    sampler = qmc.Halton(d=base.dimension, scramble=True, seed=seed)
+    kept = np.empty((0, base.dimension))
+    while len(kept) < count:
+        sample = lows + sampler.random(2 * count) * (highs - lows)
+        kept = np.vstack([kept, sample[_well_inside(scene, sample, boundary, 0.25 * base.spacing)]])
+    return classify(scene, np.vstack([boundary, kept[:count]]), base.spacing)
+
+
+def _well_inside(scene: Scene, points: np.ndarray, boundary: np.ndarray, margin: float) -> np.ndarray:
+    """Inside the domain and at least ``margin`` from every boundary node and box face."""
+    lows = np.array([float(a) for a, _ in scene.domain.bounds])
+    highs = np.array([float(b) for _, b in scene.domain.bounds])
+    inside = scene.domain.contains(points, 0.0) & np.all((points > lows + margin) & (points < highs - margin), axis=1)
+    if len(boundary):
+        inside &= cKDTree(boundary).query(points)[0] > margin
+    for part in scene.domain.parts:
+        if not scene.domain.is_planar(part):
+            inside &= ~scene.domain.on_part(part, points, margin)
+    return inside
 
 
 def classify(scene: Scene, points: np.ndarray, spacing: float) -> NodeSet:
