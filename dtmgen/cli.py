@@ -71,6 +71,9 @@ def _parser() -> argparse.ArgumentParser:
     sol.add_argument("--shape-d", type=float, help="shape parameter d of the Table 6.1 CSRBFs")
     sol.add_argument("--h-factor", type=float, default=1.0, help="smoothing length h = C x spacing")
     sol.add_argument(
+        "--jitter", type=float, default=0.0, help="move interior nodes by up to this fraction of the spacing"
+    )
+    sol.add_argument(
         "--local-solve",
         choices=("svd", "normal"),
         default="svd",
@@ -80,6 +83,35 @@ def _parser() -> argparse.ArgumentParser:
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
     sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
     sol.set_defaults(run=_solve)
+
+    tr = sub.add_parser("trade", help="sweep configurations and measure the speed-accuracy trade (Dask)")
+    tr.add_argument("scene")
+    tr.add_argument("--methods", type=_names, help="comma-separated (default ssph,dtm3,dtm4)")
+    tr.add_argument("--orders", type=_ints, help="comma-separated (default 2,4,6,8)")
+    tr.add_argument("--spacings", type=_floats, help="comma-separated (default: 1/4, 1/8, 1/16 of the shortest side)")
+    tr.add_argument("--kernels", type=_names, help="comma-separated (default rsgf)")
+    tr.add_argument("--params", type=_floats, dest="parameters", help="rho or shape d values (default 4,5)")
+    tr.add_argument("--h-factors", type=_floats, dest="h_factors", help="comma-separated (default 1,1.5,2)")
+    tr.add_argument("--target", type=float, help="name the fastest configuration with error <= E percent")
+    tr.add_argument("--out", type=Path, help="folder for runs.csv, runs.json, pareto.png, recommendation.json")
+    tr.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
+    tr.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
+    tr.add_argument("--resume", action="store_true", help="skip runs already in OUT/runs.json")
+    tr.set_defaults(run=_trade)
+
+    st = sub.add_parser("stability", help="stability maps at the extremes of h, rho, order, jitter and node count")
+    st.add_argument("scene")
+    st.add_argument("--methods", type=_names, help="comma-separated (default: all five)")
+    st.add_argument("--out", type=Path, required=True, help="folder for the heat maps and stability.json")
+    st.add_argument("--quick", action="store_true", help="a coarse sub-grid of every map")
+    st.set_defaults(run=_stability)
+
+    ver = sub.add_parser("verify", help="refinement study: errors and observed convergence rates")
+    ver.add_argument("scene")
+    ver.add_argument("--methods", type=_names, default=("ssph", "dtm3", "dtm4"))
+    ver.add_argument("--orders", type=_ints, default=(2, 4))
+    ver.add_argument("--levels", type=int, default=3, help="number of refinements (spacing halves each time)")
+    ver.set_defaults(run=_verify)
 
     rep = sub.add_parser("reproduce", help="recompute the thesis tables beside its numbers")
     rep.add_argument("--out", type=Path, default=Path("docs"), help="folder for reproduction.md and figures")
@@ -119,13 +151,21 @@ def _solve(args) -> int:
             f"{wrong} does not apply to kernel {args.kernel!r} (it takes --{spec.parameter.replace('d', 'shape-d')})"
         )
     try:
+        nodes = args.nodes
+        if args.jitter:
+            from .api import as_scene
+            from .runtime import jittered_grid
+
+            if args.spacing is None:
+                raise SceneError("--jitter needs --spacing")
+            nodes = jittered_grid(as_scene(args.scene), args.spacing, args.jitter, seed=0)
         result = solve(
             args.scene,
             method=args.method,
             order=args.order,
             terms=args.terms,
-            spacing=args.spacing,
-            nodes=args.nodes,
+            spacing=None if nodes is not None else args.spacing,
+            nodes=nodes,
             kernel=args.kernel,
             parameter=parameter,
             h_factor=args.h_factor,
@@ -156,6 +196,75 @@ def _solve(args) -> int:
         from .runtime.vtk_output import write_vtk
 
         print(f"  wrote {write_vtk(result, args.vtk)}")
+    return 0
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(t.strip() for t in text.split(",") if t.strip())
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(t) for t in _names(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    return tuple(_fraction(t) for t in _names(text))
+
+
+def _trade(args) -> int:
+    from .studies.trade import format_front, trade
+
+    if args.resume and not args.out:
+        raise SceneError("--resume needs --out (the folder whose runs.json to continue)")
+    records, recommendation = trade(
+        args.scene,
+        args.out,
+        args.target,
+        args.scheduler,
+        args.workers,
+        args.resume,
+        methods=args.methods,
+        orders=args.orders,
+        spacings=args.spacings,
+        kernels=args.kernels,
+        parameters=args.parameters,
+        h_factors=args.h_factors,
+    )
+    solved = sum(r["status"] == "solved" for r in records)
+    print(f"{len(records)} runs: {solved} solved, {len(records) - solved} refused or failed")
+    print("Pareto set (fastest first):")
+    print(format_front(records))
+    if args.target is not None:
+        if recommendation is None:
+            print(f"no configuration reached {args.target} %")
+        else:
+            print(
+                f"fastest to {args.target} %: {recommendation['l2_error_percent']:.3g} % in "
+                f"{recommendation['time_s']:.3f} s: {recommendation['command']}"
+            )
+    return 0
+
+
+def _stability(args) -> int:
+    from .studies.stability import METHODS, stability
+
+    summary = stability(args.scene, args.out, methods=args.methods or METHODS, quick=args.quick)
+    print(f"stability of {args.scene}: largest stable h-factor (error below 10x its value at h = spacing)")
+    for key, item in summary["stable_h"].items():
+        print(f"  {key:<12} h <= {item['max_stable_h_factor']}  (error at h = spacing: {item['error_at_h1']})")
+    for method, codes in summary["refusals"].items():
+        print(f"  {method}: refusals {codes or 'none'}")
+    print("heat maps: " + ", ".join(summary["figures"]))
+    return 0
+
+
+def _verify(args) -> int:
+    from .studies.verify import format_study, verify
+
+    print(format_study(verify(args.scene, args.methods, args.orders, args.levels)))
     return 0
 
 

@@ -1,0 +1,195 @@
+"""Sweeps of solver configurations on dask.distributed (``dtmgen trade``, ``dtmgen stability``).
+
+A sweep is a list of :class:`Config`; each runs as one task (``run_config``) on a Dask cluster:
+an in-process ``LocalCluster`` sized to the machine by default, or a real cluster given by its
+scheduler address. A run that raises is recorded with its reason (``refused`` for the clear
+refusals of the runtime, ``failed`` otherwise); a worker that dies takes only its run with it
+(``failed: worker died``); results are written after every completed run, so ``resume`` skips
+what is already there.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+import time
+import tracemalloc
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from ..codegen import write_atomic
+
+
+@dataclass(frozen=True)
+class Config:
+    """One solver configuration (the options of ``dtmgen solve``)."""
+
+    scene: str
+    method: str
+    order: int
+    spacing: float | None = None
+    nodes: int | None = None
+    terms: int | None = None
+    kernel: str = "rsgf"
+    parameter: float | None = None
+    h_factor: float = 1.0
+    jitter: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+
+    def solve_options(self) -> list[str]:
+        """The ``dtmgen solve`` command-line options that rerun this configuration."""
+        from ..runtime.kernels import KERNELS
+
+        opts = ["--method", self.method, "--order", str(self.order)]
+        if self.terms is not None:
+            opts += ["--terms", str(self.terms)]
+        opts += ["--spacing", repr(self.spacing)] if self.spacing is not None else ["--nodes", str(self.nodes)]
+        opts += ["--kernel", self.kernel]
+        if self.parameter is not None:
+            flag = "--rho" if KERNELS[self.kernel].parameter == "rho" else "--shape-d"
+            opts += [flag, repr(self.parameter)]
+        if self.h_factor != 1.0:
+            opts += ["--h-factor", repr(self.h_factor)]
+        if self.jitter:
+            opts += ["--jitter", repr(self.jitter)]
+        return opts
+
+
+def run_config(config: Config) -> dict:
+    """Solve one configuration and return its record (never raises for a bad configuration)."""
+    from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, jittered_grid, solve
+    from ..scene.errors import SceneError
+
+    record = {"key": config.key, "config": asdict(config)}
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        nodes = config.nodes
+        if config.jitter:
+            from ..api import as_scene
+
+            nodes = jittered_grid(as_scene(config.scene), config.spacing, config.jitter, seed=0)
+        result = solve(
+            config.scene,
+            method=config.method,
+            order=config.order,
+            terms=config.terms,
+            spacing=None if nodes is not None else config.spacing,
+            nodes=nodes,
+            kernel=config.kernel,
+            parameter=config.parameter,
+            h_factor=config.h_factor,
+            **config.extra,
+        )
+        record.update(status="solved", reason="", **result.as_dict())
+    except (SceneError, KernelError, LocalSystemError, NodeError, SolveError) as exc:
+        record.update(status="refused", reason=f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # noqa: BLE001 - a sweep records every failure and goes on
+        record.update(status="failed", reason=f"{type(exc).__name__}: {exc}")
+    finally:
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    record["wall"] = time.perf_counter() - start
+    record["peak_memory_mb"] = peak / 2**20
+    record["options"] = config.solve_options()
+    return record
+
+
+def local_client(workers: int | None = None):
+    """A ``dask.distributed`` client on an in-process ``LocalCluster`` (one thread per worker)."""
+    import os
+
+    from distributed import Client, LocalCluster
+
+    workers = workers or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster)
+
+
+def run_sweep(
+    configs: Sequence[Config],
+    client,
+    out: Path | None = None,
+    resume: bool = False,
+    run: Callable[[Config], dict] = run_config,
+    progress: bool = True,
+) -> list[dict]:
+    """Run every configuration on ``client``; returns one record per configuration."""
+    from distributed import as_completed
+
+    done: dict[str, dict] = {}
+    runs_json = Path(out) / "runs.json" if out is not None else None
+    if resume and runs_json is not None and runs_json.exists():
+        done = {r["key"]: r for r in json.loads(runs_json.read_text())}
+    todo = [c for c in configs if c.key not in done]
+    start = time.perf_counter()
+    futures = {client.submit(run, c, key=f"dtmgen-run-{c.key}", pure=False): c for c in todo}
+    failed = sum(r["status"] != "solved" for r in done.values())
+    finished = 0
+    for future in as_completed(futures):
+        config = futures[future]
+        try:
+            record = future.result()
+        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the worker died under this run
+            record = {
+                "key": config.key,
+                "config": asdict(config),
+                "status": "failed",
+                "reason": f"worker died ({type(exc).__name__}: {exc})",
+                "options": config.solve_options(),
+            }
+        done[config.key] = record
+        finished += 1
+        failed += record["status"] != "solved"
+        if runs_json is not None:
+            write_atomic(runs_json, json.dumps(list(done.values()), indent=1, default=str) + "\n")
+        if progress:
+            elapsed = time.perf_counter() - start
+            left = elapsed / finished * (len(todo) - finished)
+            print(
+                f"\r[{finished}/{len(todo)} runs, {failed} not solved, {elapsed:.0f} s, about {left:.0f} s left]",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+    if progress and todo:
+        print(file=sys.stderr)
+    return [done[c.key] for c in configs]
+
+
+def run_time(record: dict) -> float:
+    """The time a run is ranked by: the whole solve less code generation (cached after the first
+    run of a module, so a sweep's first run of each module would otherwise look slower)."""
+    t = record["timings"]
+    return t["total"] - t.get("generate", 0.0)
+
+
+def pareto_front(records: Iterable[dict]) -> list[dict]:
+    """Solved runs that no other solved run beats in both time and error."""
+    solved = sorted(
+        (r for r in records if r["status"] == "solved" and r.get("l2_error_percent") is not None),
+        key=lambda r: (run_time(r), r["l2_error_percent"]),
+    )
+    front, best = [], math.inf
+    for r in solved:
+        if r["l2_error_percent"] < best:
+            front.append(r)
+            best = r["l2_error_percent"]
+    return front
+
+
+def recommend(records: Iterable[dict], target: float) -> dict | None:
+    """The fastest solved run whose error is at most ``target`` percent."""
+    ok = [
+        r
+        for r in records
+        if r["status"] == "solved" and r.get("l2_error_percent") is not None and r["l2_error_percent"] <= target
+    ]
+    return min(ok, key=run_time) if ok else None
