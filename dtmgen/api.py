@@ -10,9 +10,12 @@ from .codegen import (
     GeneratedModule,
     default_cache_dir,
     load_module,
+    module_filename,
     render,
+    template_text,
     write_atomic,
 )
+from .codegen.hashing import request_key
 from .expansion import LocalExpansion, expand
 from .scene import Scene, load_scene
 from .transform import transform
@@ -41,6 +44,9 @@ def write_module(generated: GeneratedModule, out_dir: Path) -> Path:
     return path
 
 
+_LOADED: dict[str, tuple[ModuleType, int, int]] = {}  # memo -> (module, mtime_ns, size) of its file
+
+
 def cached_module(
     scene: Scene | str | Path,
     order: int,
@@ -50,16 +56,31 @@ def cached_module(
 ) -> ModuleType:
     """Import the generated module for these options, generating it once per cache key.
 
-    The key hashes the normalised scene, the options, the template text and the dtmgen
-    version; an entry whose checksum fails is regenerated, never imported.
+    The key hashes the normalised scene, the options, the template text, the dtmgen version
+    and the generator's source fingerprint; it is computed without running the pipeline, so a
+    warm start costs a hash and a dictionary lookup (or one import). An entry whose checksum
+    fails is regenerated, never imported.
     """
-    generated = generate(scene, order, terms, family)
+    scene = as_scene(scene)
+    key = request_key(scene, family, order, terms, template_text())
     folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = folder / f"{Path(generated.filename).stem}_{generated.key[:16]}.py"
+    path = folder / f"{Path(module_filename(scene.name, family, order, terms)).stem}_{key[:16]}.py"
+    memo = f"{path}:{key}"
+    if memo in _LOADED and path.exists():
+        module, mtime, size = _LOADED[memo]
+        stat = path.stat()
+        if (stat.st_mtime_ns, stat.st_size) == (mtime, size):
+            return module  # the same process, the same untouched file
+    module = None
     if path.exists():
         try:
-            return load_module(path)
+            module = load_module(path)
         except DamagedModuleError:
-            pass
-    write_atomic(path, generated.text)
-    return load_module(path)
+            module = None
+    if module is None:
+        generated = generate(scene, order, terms, family)
+        write_atomic(path, generated.text)
+        module = load_module(path)
+    stat = path.stat()
+    _LOADED[memo] = (module, stat.st_mtime_ns, stat.st_size)
+    return module

@@ -79,6 +79,13 @@ def _parser() -> argparse.ArgumentParser:
         default="svd",
         help="weighted least squares by SVD (default) or the thesis's normal equations",
     )
+    sol.add_argument(
+        "--solver",
+        choices=("auto", "direct", "gmres", "bicgstab", "amg"),
+        default="auto",
+        help="global solver: auto = sparse LU up to 5e4 unknowns, GMRES + AMG above",
+    )
+    sol.add_argument("--profile", action="store_true", help="print where the time goes (stages and hot functions)")
     sol.add_argument("--json", type=Path, help="write the result as JSON")
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
     sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
@@ -151,6 +158,12 @@ def _solve(args) -> int:
             f"{wrong} does not apply to kernel {args.kernel!r} (it takes --{spec.parameter.replace('d', 'shape-d')})"
         )
     try:
+        profiler = None
+        if args.profile:
+            import cProfile
+
+            profiler = cProfile.Profile()
+            profiler.enable()
         nodes = args.nodes
         if args.jitter:
             from .api import as_scene
@@ -170,10 +183,13 @@ def _solve(args) -> int:
             parameter=parameter,
             h_factor=args.h_factor,
             local_solve=args.local_solve,
+            solver=args.solver,
         )
     except (KernelError, LocalSystemError, NodeError, SolveError) as exc:
         print(f"dtmgen: error: {exc}", file=sys.stderr)
         return 3
+    if profiler is not None:
+        profiler.disable()
     data = result.as_dict()
     err = data["l2_error_percent"]
     print(
@@ -184,6 +200,8 @@ def _solve(args) -> int:
         print(f"  L2 error {err:.6g} %")
     print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}")
     print("  timings: " + ", ".join(f"{k} {v:.3f} s" for k, v in data["timings"].items()))
+    if profiler is not None:
+        _print_profile(data, profiler)
     if args.json:
         from .codegen import write_atomic
 
@@ -266,6 +284,23 @@ def _verify(args) -> int:
 
     print(format_study(verify(args.scene, args.methods, args.orders, args.levels)))
     return 0
+
+
+def _print_profile(data: dict, profiler) -> None:
+    import io
+    import pstats
+
+    t = data["timings"]
+    total = t["total"]
+    print("  where the time goes:")
+    for stage in ("generate", "neighbours", "kernel", "local_solve", "assembly", "solve"):
+        print(f"    {stage:<12} {t.get(stage, 0.0):9.3f} s  {100 * t.get(stage, 0.0) / total:5.1f} %")
+    if data.get("solver"):
+        print(f"    global solver: {data['solver']}, iterations: {data.get('iterations')}")
+    stream = io.StringIO()
+    pstats.Stats(profiler, stream=stream).sort_stats("cumulative").print_stats(15)
+    print("  hot functions (cumulative):")
+    print("\n".join("    " + line for line in stream.getvalue().splitlines()[4:24] if line.strip()))
 
 
 def _reproduce(args) -> int:

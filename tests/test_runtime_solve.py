@@ -203,3 +203,21 @@ def test_cli_solve_spacing_fraction_and_clear_kernel_errors(capsys):
     assert "64 nodes" in capsys.readouterr().out
     assert main(["solve", "poisson2d", "--method", "dtm3", "--order", "2", "--spacing", "1", "--kernel", "linear"]) == 3
     assert "no continuous first derivative" in capsys.readouterr().err
+
+
+def test_blocked_local_fits_match_one_block(monkeypatch):
+    from dtmgen.runtime import local
+
+    whole = {m: solve("poisson2d", method=m, order=4, spacing=0.5) for m in ("ssph", "dtm1", "dtm3", "dtm4")}
+    monkeypatch.setattr(local, "CHUNK", 37)  # 171 nodes in five blocks
+    for m, reference in whole.items():
+        blocked = solve("poisson2d", method=m, order=4, spacing=0.5)
+        assert np.allclose(blocked.values, reference.values, rtol=1e-12, atol=1e-14)
+        assert blocked.max_local_condition == pytest.approx(reference.max_local_condition)
+
+
+def test_timings_split_the_local_work():
+    t = solve("poisson2d", method="dtm3", order=2, spacing=0.5).timings
+    for key in ("generate", "neighbours", "kernel", "local_solve", "assembly", "assemble", "solve", "total"):
+        assert key in t and t[key] >= 0
+    assert t["assemble"] == pytest.approx(t["kernel"] + t["local_solve"] + t["assembly"], rel=0.05, abs=2e-3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from importlib import resources
 
 import jinja2
@@ -20,6 +21,7 @@ TEMPLATE_NAME = "module.py.j2"
 OFFSET_NAMES = ("dx", "dy", "dz")
 
 
+@lru_cache(maxsize=1)
 def template_text() -> str:
     return resources.files("dtmgen.templates").joinpath(TEMPLATE_NAME).read_text(encoding="utf-8")
 

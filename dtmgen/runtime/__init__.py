@@ -1,9 +1,10 @@
 """Runtime: nodes, neighbours, kernels, local systems, assembly, solve (fifth pipeline stage)."""
 
 from .kernels import KERNELS, Kernel, KernelError
+from .linear import SOLVERS, SolveError
 from .local import METHODS, LocalSystemError
 from .nodes import NodeError, NodeSet, classify, jittered_grid, quasi_random, uniform_grid
-from .solver import SolveError, SolveResult, exact_values, l2_error_percent, solve
+from .solver import SolveResult, exact_values, l2_error_percent, solve
 
 __all__ = [
     "KERNELS",
@@ -13,6 +14,7 @@ __all__ = [
     "LocalSystemError",
     "NodeError",
     "NodeSet",
+    "SOLVERS",
     "SolveError",
     "SolveResult",
     "classify",

@@ -23,6 +23,7 @@ See docs/methods.md for the reading of each formulation.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from math import comb
 
@@ -95,12 +96,30 @@ class LocalFits:
     condition: np.ndarray  # (N,)
 
 
-def _sparse_from_dense(H: np.ndarray, index: np.ndarray) -> sps.csr_matrix:
-    """``(N, n_free, m, F)`` per-node maps over neighbours -> sparse ``(N n_free, N F)``."""
-    N, nfree, m, F = H.shape
-    rows = np.broadcast_to(np.arange(N * nfree).reshape(N, nfree, 1, 1), H.shape)
+def _sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
+    """``(n, n_free, m, F)`` per-node maps over neighbours -> sparse ``(n n_free, n_nodes F)``."""
+    n, nfree, m, F = H.shape
+    rows = np.broadcast_to(np.arange(n * nfree).reshape(n, nfree, 1, 1), H.shape)
     cols = np.broadcast_to((index[:, None, :, None] * F + np.arange(F)), H.shape)
-    return sps.csr_matrix((H.ravel(), (rows.ravel(), cols.ravel())), shape=(N * nfree, N * F))
+    return sps.csr_matrix((H.ravel(), (rows.ravel(), cols.ravel())), shape=(n * nfree, n_nodes * F))
+
+
+#: Nodes fitted per block: bounds the memory of the dense per-node arrays at large N.
+CHUNK = 20_000
+
+
+class _TimedKernel:
+    """A kernel that adds the seconds spent evaluating it to ``timings['kernel']``."""
+
+    def __init__(self, kernel: Kernel, timings: dict):
+        self.kernel, self.timings = kernel, timings
+
+    def __call__(self, offsets, derivative=None):
+        start = time.perf_counter()
+        try:
+            return self.kernel(offsets, derivative)
+        finally:
+            self.timings["kernel"] = self.timings.get("kernel", 0.0) + time.perf_counter() - start
 
 
 def local_fits(
@@ -115,50 +134,93 @@ def local_fits(
     local_solve: str = "svd",
     max_condition: float = 1e12,
     required: np.ndarray | None = None,
+    timings: dict | None = None,
 ) -> LocalFits:
     """Local fits of every node; ``required`` marks the nodes whose fit enters the global
     system (the others, e.g. Dirichlet nodes, are fitted for post-processing only, so a poor
-    fit there is reported in ``condition`` but not refused)."""
+    fit there is reported in ``condition`` but not refused).
+
+    Nodes are fitted in blocks of :data:`CHUNK` (DTM-II, whose tests couple neighbouring fits,
+    in one block); ``timings`` receives the seconds spent in kernel evaluations (``kernel``)
+    and in the rest of the local work (``local_solve``).
+    """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     if local_solve not in LOCAL_SOLVES:
         raise ValueError(f"unknown local solve {local_solve!r}; choose one of {list(LOCAL_SOLVES)}")
-    offsets = (points[nb.index] - points[:, None, :]) / h  # (N, m, dim)
-    mask = nb.mask.astype(float)
+    timings = {} if timings is None else timings
+    start = time.perf_counter()
+    kernel_before = timings.get("kernel", 0.0)
+    timed = _TimedKernel(kernel, timings)
+    N = len(points)
+    required = np.ones(N, dtype=bool) if required is None else np.asarray(required, dtype=bool)
+    step = N if method == "dtm2" else CHUNK
+    blocks = []
+    for lo in range(0, N, step):
+        centers = np.arange(lo, min(N, lo + step))
+        blocks.append(
+            _fit_block(
+                module, basis, method, points, nb, centers, timed, h, sources, local_solve, max_condition, required
+            )
+        )
+    H = sps.vstack([b[0] for b in blocks]).tocsr() if len(blocks) > 1 else blocks[0][0]
+    offset = np.concatenate([b[1] for b in blocks])
+    condition = np.concatenate([b[2] for b in blocks])
+    if method == "dtm2":
+        H, offset = _dtm2_coupling(
+            module, basis, points, nb, kernel, h, sources, max_condition, required, H, offset, *blocks[0][3:]
+        )
+    timings["local_solve"] = (
+        timings.get("local_solve", 0.0) + (time.perf_counter() - start) - (timings.get("kernel", 0.0) - kernel_before)
+    )
+    return LocalFits(H, offset, condition)
+
+
+def _fit_block(
+    module, basis, method, points, nb, centers, kernel, h, sources, local_solve, max_condition, required_all
+):
+    """Fits of the nodes ``centers``: sparse rows of H, offsets, conditions (and DTM-II extras)."""
+    index = nb.index[centers]
+    n, width = len(centers), nb.width
+    N = len(points)
+    offsets = (points[index] - points[centers][:, None, :]) / h  # (n, m, dim)
+    mask = nb.mask[centers].astype(float)
+    counts = nb.count[centers]
+    required = required_all[centers]
+    src = None if sources is None else sources[centers]
     n_free = basis.reduction.shape[-1]
-    counts = nb.count
     fields = basis.fields
+    where = points[centers]
     # Too few neighbours for the number of unknowns is a clear error before any algebra.
-    required = np.ones(len(points), dtype=bool) if required is None else np.asarray(required, dtype=bool)
     few = np.flatnonzero((counts * fields < n_free) & required)
     if few.size:
         i = few[0]
         raise LocalSystemError(
-            f"node {i} at {points[i].tolist()} has {counts[i]} neighbour(s) for {n_free} local unknowns; "
+            f"node {centers[i]} at {where[i].tolist()} has {counts[i]} neighbour(s) for {n_free} local unknowns; "
             "increase rho (or the shape parameter d), the h factor, or lower the order/terms"
         )
     zero = (0,) * points.shape[1]
     phi0, mono0 = basis.values(module, offsets, zero)
-    kappa0 = basis.known_values(mono0, sources)
+    kappa0 = basis.known_values(mono0, src)
     if method in ("ssph", "dtm4"):
         weights = kernel(offsets) * mask
-        root = np.sqrt(np.maximum(weights, 0.0))  # (N, m)
-        design = (root[:, :, None, None] * phi0).reshape(len(points), -1, n_free)  # rows (j, f)
-        rhs_scale = np.repeat(root, fields, axis=1).reshape(len(points), nb.width, fields)
+        root = np.sqrt(np.maximum(weights, 0.0))  # (n, m)
+        design = (root[:, :, None, None] * phi0).reshape(n, -1, n_free)  # rows (j, f)
+        rhs_scale = np.repeat(root, fields, axis=1).reshape(n, width, fields)
         if local_solve == "svd":
             u, s, vt = np.linalg.svd(design, full_matrices=False)
             condition = _ratio(s)
             inv = np.where(s > s[:, :1] * 1e-300, 1.0 / np.where(s == 0, 1, s), 0.0)
-            pinv = np.einsum("nkr,nr,njr->nkj", vt.transpose(0, 2, 1), inv, u)  # (N, n_free, m*F)
-            H = pinv.reshape(len(points), n_free, nb.width, fields) * rhs_scale[:, None, :, :]
+            pinv = np.einsum("nkr,nr,njr->nkj", vt.transpose(0, 2, 1), inv, u)  # (n, n_free, m*F)
+            Hd = pinv.reshape(n, n_free, width, fields) * rhs_scale[:, None, :, :]
         else:
             normal = np.einsum("njk,njl->nkl", design, design)
             condition = np.linalg.cond(normal)
-            moment = np.einsum("njk,nj->nkj", design, np.repeat(root, fields, axis=1).reshape(len(points), -1))
-            H = np.linalg.solve(normal, moment).reshape(len(points), n_free, nb.width, fields)
-        _check(condition, points, counts, max_condition, method, required)
-        offset = -np.einsum("nkmf,nmf->nk", H, kappa0)
-        return LocalFits(_sparse_from_dense(H, nb.index), offset, condition)
+            moment = np.einsum("njk,nj->nkj", design, np.repeat(root, fields, axis=1).reshape(n, -1))
+            Hd = np.linalg.solve(normal, moment).reshape(n, n_free, width, fields)
+        _check(condition, where, counts, max_condition, method, required, centers)
+        offset = -np.einsum("nkmf,nmf->nk", Hd, kappa0)
+        return _sparse_from_dense(Hd, index, N), offset, condition
 
     rows = []
     data_w = []
@@ -175,48 +237,55 @@ def local_fits(
             w0 = kernel(offsets) * mask
             phib, monob = basis.values(module, offsets, beta)
             row = np.einsum("nm,nmk->nk", w0, phib[:, :, field, :])
-            c = -np.einsum("nm,nm->n", w0, basis.known_values(monob, sources)[:, :, field])
+            c = -np.einsum("nm,nm->n", w0, basis.known_values(monob, src)[:, :, field])
             dw = (-1) ** sum(beta) * wb
         else:  # dtm2: D^b (W T) = D^b (W P) a by Leibniz; D^g T at neighbours from estimates
-            row = np.zeros((len(points), n_free))
-            c = np.zeros(len(points))
+            row = np.zeros((n, n_free))
+            c = np.zeros(n)
             for gamma in _below(beta):
                 weight = _binomial(beta, gamma) * kernel(offsets, _minus(beta, gamma)) * mask
                 phig, monog = basis.values(module, offsets, gamma)
                 row += np.einsum("nm,nmk->nk", weight, phig[:, :, field, :])
-                c -= np.einsum("nm,nm->n", weight, basis.known_values(monog, sources)[:, :, field])
+                c -= np.einsum("nm,nm->n", weight, basis.known_values(monog, src)[:, :, field])
                 if any(gamma):
                     derivative_terms.append((len(rows), field, gamma, weight))
             dw = _binomial(beta, zero) * kernel(offsets, beta) * mask
         rows.append(row)
-        coupling = np.zeros((len(points), nb.width, fields))
+        coupling = np.zeros((n, width, fields))
         coupling[:, :, field] = dw
         data_w.append(coupling)
         const.append(c)
-    A = np.stack(rows, axis=1)  # (N, n_free, n_free)
-    B = np.stack(data_w, axis=1)  # (N, n_free, m, F)
-    C = np.stack(const, axis=1)  # (N, n_free)
+    A = np.stack(rows, axis=1)  # (n, n_free, n_free)
+    B = np.stack(data_w, axis=1)  # (n, n_free, m, F)
+    C = np.stack(const, axis=1)  # (n, n_free)
     s = np.linalg.svd(A, compute_uv=False)
     condition = _ratio(s)
-    _check(condition, points, counts, max_condition, method, required)
+    _check(condition, where, counts, max_condition, method, required, centers)
     Ainv = np.linalg.pinv(A)
-    H = _sparse_from_dense(np.einsum("nkr,nrmf->nkmf", Ainv, B), nb.index)
+    H = _sparse_from_dense(np.einsum("nkr,nrmf->nkmf", Ainv, B), index, N)
     offset = np.einsum("nkr,nr->nk", Ainv, C)
-    if derivative_terms:
-        # D^g T at the neighbours (Eq. 4.24-4.28): each neighbour's own DTM-III fit of the same
-        # expansion, so the test rows are exact whenever the expansion is.
-        estimate = derivative_estimator(module, basis, points, nb, kernel, h, sources, max_condition, required)
-        N, F = len(points), fields
-        extra = sps.csr_matrix((N * n_free, N * F))
-        for r, field, gamma, weight in derivative_terms:
-            G, g = estimate(gamma, field)  # D^g T_field (scaled) at every node = G T + g
-            coupling = np.zeros((N, n_free, nb.width, 1))
-            coupling[:, :, :, 0] = Ainv[:, :, r][:, :, None] * weight[:, None, :]
-            spread = _sparse_from_dense(coupling, nb.index)  # (N n_free, N): A^-1 sum_j w_j (.)_j
-            extra = extra + spread @ G
-            offset = offset + (spread @ g).reshape(N, n_free)
-        H = (H + extra).tocsr()
-    return LocalFits(H, offset, condition)
+    return H, offset, condition, derivative_terms, Ainv
+
+
+def _dtm2_coupling(
+    module, basis, points, nb, kernel, h, sources, max_condition, required, H, offset, derivative_terms, Ainv
+):
+    """D^g T at the neighbours (Eq. 4.24-4.28) from each neighbour's own DTM-III fit of the same
+    expansion, so the DTM-II test rows are exact whenever the expansion is."""
+    if not derivative_terms:
+        return H, offset
+    estimate = derivative_estimator(module, basis, points, nb, kernel, h, sources, max_condition, required)
+    N, F = len(points), basis.fields
+    n_free = basis.reduction.shape[-1]
+    extra = sps.csr_matrix((N * n_free, N * F))
+    for r, _field, gamma, weight in derivative_terms:
+        G, g = estimate(gamma, _field)  # D^g T_field (scaled) at every node = G T + g
+        coupling = np.zeros((N, n_free, nb.width, 1))
+        coupling[:, :, :, 0] = Ainv[:, :, r][:, :, None] * weight[:, None, :]
+        spread = _sparse_from_dense(coupling, nb.index, N)  # (N n_free, N): A^-1 sum_j w_j (.)_j
+        extra = extra + spread @ G
+        offset = offset + (spread @ g).reshape(N, n_free)
+    return (H + extra).tocsr(), offset
 
 
 def derivative_estimator(
@@ -269,7 +338,7 @@ def _ratio(s: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(cond), cond, np.inf)
 
 
-def _check(condition: np.ndarray, points, counts, limit: float, method: str, required=None) -> None:
+def _check(condition: np.ndarray, points, counts, limit: float, method: str, required=None, labels=None) -> None:
     if required is not None and not required.any():
         return
     masked = np.where(np.isfinite(condition), condition, np.inf)
@@ -277,8 +346,9 @@ def _check(condition: np.ndarray, points, counts, limit: float, method: str, req
         masked = np.where(required, masked, -1.0)
     worst = int(np.argmax(masked))
     if not np.isfinite(condition[worst]) or condition[worst] > limit:
+        label = worst if labels is None else int(labels[worst])
         raise LocalSystemError(
-            f"{method}: the local system of node {worst} at {points[worst].tolist()} "
+            f"{method}: the local system of node {label} at {points[worst].tolist()} "
             f"({counts[worst]} neighbours) has condition number {condition[worst]:.3g} "
             f"(limit {limit:.0e}); increase rho (or d) or the h factor so more neighbours enter, "
             "lower the order or terms, or use the svd local solve"

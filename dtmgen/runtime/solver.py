@@ -7,20 +7,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sps
-import scipy.sparse.linalg as spla
 import sympy as sp
 
 from ..api import as_scene, cached_module
 from ..scene.model import Scene
 from .assembly import assemble
 from .kernels import Kernel
+from .linear import SolveError, solve_linear
 from .local import METHODS, LocalFits, ScaledBasis, local_fits
 from .neighbours import find_neighbours
 from .nodes import NodeSet, uniform_grid
-
-
-class SolveError(RuntimeError):
-    """The global system could not be solved to a trustworthy answer."""
 
 
 @dataclass
@@ -105,6 +101,7 @@ def solve(
     max_condition: float = 1e12,
     residual_tolerance: float = 1e-8,
     family: str | None = None,
+    solver: str = "auto",
 ) -> SolveResult:
     """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
 
@@ -129,9 +126,27 @@ def solve(
     basis = ScaledBasis.from_module(module, h)
     sources = module.source_coefficients(*node_set.points.T) if hasattr(module, "source_coefficients") else None
     required = fit_used(module, node_set)
-    fits = local_fits(module, basis, method, node_set.points, nb, ker, h, sources, local_solve, max_condition, required)
+    local_times: dict[str, float] = {}
+    fits = local_fits(
+        module,
+        basis,
+        method,
+        node_set.points,
+        nb,
+        ker,
+        h,
+        sources,
+        local_solve,
+        max_condition,
+        required,
+        timings=local_times,
+    )
+    timings["kernel"] = local_times.get("kernel", 0.0)
+    timings["local_solve"] = local_times.get("local_solve", 0.0)
+    tick_assembly = time.perf_counter()
     system = assemble(module, basis, node_set, nb, fits, sources)
-    timings["assemble"] = time.perf_counter() - tick
+    timings["assembly"] = time.perf_counter() - tick_assembly
+    timings["assemble"] = time.perf_counter() - tick  # kernel + local_solve + assembly
 
     tick = time.perf_counter()
     # Row equilibration: traction rows carry E0 / (1 - nu0^2) beside unit Dirichlet rows; the
@@ -144,10 +159,9 @@ def solve(
         )
     scaling = sps.diags(1.0 / row_max)
     system = type(system)((scaling @ system.matrix).tocsr(), system.rhs / row_max, system.direct)
-    values, global_condition = _direct_solve(system.matrix, system.rhs)
+    linear = solve_linear(system.matrix, system.rhs, solver, tol=min(1e-10, residual_tolerance / 100))
+    values, global_condition, residual = linear.values, linear.condition, linear.residual
     timings["solve"] = time.perf_counter() - tick
-    scale = max(np.linalg.norm(system.rhs), np.finfo(float).tiny)
-    residual = float(np.linalg.norm(system.matrix @ values - system.rhs) / scale)
     if residual > residual_tolerance:
         raise SolveError(f"global residual {residual:.3g} exceeds {residual_tolerance:g}; the system is ill-posed")
     F = basis.fields
@@ -171,30 +185,10 @@ def solve(
     )
     result.extra["_direct"] = system.direct.reshape(node_set.count, F)
     result.extra["global_condition"] = global_condition
+    result.extra["solver"] = linear.solver
+    result.extra["iterations"] = linear.iterations
     result.l2_error_percent = l2_error_percent(result)
     return result
-
-
-def _direct_solve(matrix, rhs, limit: float = 1e14) -> tuple[np.ndarray, float]:
-    """Sparse LU solve with a 1-norm condition estimate (Hager/Higham, a few extra solves)."""
-    try:
-        lu = spla.splu(matrix.tocsc())
-    except RuntimeError as exc:  # exactly singular
-        raise SolveError(
-            f"the global system is singular ({exc}); the boundary conditions do not determine the "
-            "solution (a Neumann condition on every part leaves a constant free)"
-        ) from None
-    values = lu.solve(rhs)
-    n = matrix.shape[0]
-    inverse = spla.LinearOperator((n, n), matvec=lu.solve, rmatvec=lambda v: lu.solve(v, trans="T"))
-    condition = float(spla.norm(matrix, 1) * spla.onenormest(inverse))
-    if not np.all(np.isfinite(values)) or not np.isfinite(condition) or condition > limit:
-        raise SolveError(
-            f"the global system is singular to working precision (condition estimate {condition:.3g}); "
-            "the boundary conditions do not determine the solution (a Neumann condition on every part "
-            "leaves a constant free) or the local fits are degenerate"
-        )
-    return values, condition
 
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:

@@ -132,7 +132,7 @@ def summarise(scene_name: str, maps: dict, by_key: dict) -> dict:
             stable = [h for h, r in scan if _value(r) is not None and ref is not None and _value(r) <= 10 * ref]
             # the largest h-factor up to which every scanned value was stable
             limit = None
-            for h, r in sorted(scan, key=lambda t: t[0]):
+            for h, _r in sorted(scan, key=lambda t: t[0]):
                 if h < 1.0:
                     continue
                 if h in stable:

@@ -106,10 +106,13 @@ def local_client(workers: int | None = None):
     """A ``dask.distributed`` client on an in-process ``LocalCluster`` (one thread per worker)."""
     import os
 
+    import dask
     from distributed import Client, LocalCluster
 
     workers = workers or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    # a run that kills its worker is retried once, then recorded as failed (not retried on every worker)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
     return Client(cluster)
 
 

@@ -1,0 +1,220 @@
+"""Side by side with FEM (scikit-fem P1-P4) and RBF-FD (treverhines-rbf) on poisson2d.
+
+Same box [0, 4] x [0, 9], same source (-Lap T = 2 sin x cos y), same Dirichlet data, same error
+measure: the relative L2 error in percent over the solution's nodal values (FEM: all Lagrange
+degrees of freedom; meshless: all nodes). Times are wall seconds of mesh/nodes + assembly +
+solve in this process, after a warm-up run of each configuration (dtmgen: module cache warm).
+For each target error the least time each family needs to reach it is reported.
+
+Writes docs/figures/fem_compare.png and prints the tables that docs/benchmarks.md quotes.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+TARGETS = (1e-2, 1e-4, 1e-6)
+
+
+def exact(x, y):
+    return np.sin(x) * np.cos(y)
+
+
+def fem_runs() -> list[dict]:
+    import skfem
+    from skfem.helpers import dot, grad
+
+    @skfem.BilinearForm
+    def laplace(u, v, _):
+        return dot(grad(u), grad(v))
+
+    @skfem.LinearForm
+    def load(v, w):
+        return 2 * np.sin(w.x[0]) * np.cos(w.x[1]) * v
+
+    elements = {1: skfem.ElementTriP1, 2: skfem.ElementTriP2, 3: skfem.ElementTriP3, 4: skfem.ElementTriP4}
+    sizes = {
+        1: (8, 16, 32, 64, 128, 256, 512),
+        2: (4, 8, 16, 32, 64, 128, 256),
+        3: (4, 8, 16, 32, 64, 128),
+        4: (4, 8, 16, 32, 64, 96),
+    }
+    runs = []
+    for p, element in elements.items():
+        for n in sizes[p]:
+
+            def run():
+                start = time.perf_counter()
+                mesh = skfem.MeshTri.init_tensor(np.linspace(0, 4, n + 1), np.linspace(0, 9, int(9 / 4 * n) + 1))
+                basis = skfem.Basis(mesh, element(), intorder=2 * p + 2)
+                A = laplace.assemble(basis)
+                b = load.assemble(basis)
+                x_d = exact(*basis.doflocs)
+                u = skfem.solve(*skfem.condense(A, b, x=x_d, D=basis.get_dofs()))
+                wall = time.perf_counter() - start
+                ref = exact(*basis.doflocs)
+                return wall, 100 * np.linalg.norm(u - ref) / np.linalg.norm(ref), basis.N
+
+            run()  # warm-up
+            wall, err, dofs = min((run() for _ in range(2)), key=lambda t: t[0])
+            runs.append({"family": f"FEM P{p}", "size": dofs, "time": wall, "error": err, "label": f"P{p} n={n}"})
+            print(f"FEM P{p} n={n:4d} dofs={dofs:8d} {wall:8.3f} s  {err:.3e} %", file=sys.stderr)
+            if wall > 20:
+                break
+    return runs
+
+
+def dtmgen_runs() -> list[dict]:
+    from dtmgen.runtime import LocalSystemError, solve
+
+    configs = []
+    for method in ("ssph", "dtm3", "dtm4"):
+        for order, rho in ((2, 4.0), (4, 4.0), (6, 5.0), (8, 5.0)):
+            for spacing in (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125):
+                configs.append((method, order, rho, spacing))
+    runs = []
+    for method, order, rho, spacing in configs:
+        kwargs = dict(method=method, order=order, spacing=spacing, kernel="rsgf", parameter=rho)
+        try:
+            solve("poisson2d", **kwargs)  # warm-up (module cache, kernel derivatives)
+            best = min((solve("poisson2d", **kwargs) for _ in range(2)), key=lambda r: r.timings["total"])
+        except LocalSystemError:
+            continue
+        wall = best.timings["total"] - best.timings["generate"]
+        runs.append(
+            {
+                "family": f"dtmgen {method}",
+                "size": best.nodes.count,
+                "time": wall,
+                "error": best.l2_error_percent,
+                "label": f"{method} p={order} h={spacing}",
+            }
+        )
+        print(
+            f"{method} p={order} rho={rho} h={spacing}: {best.nodes.count} nodes {wall:.3f} s "
+            f"{best.l2_error_percent:.3e} %",
+            file=sys.stderr,
+        )
+    return runs
+
+
+def rbffd_runs() -> list[dict]:
+    try:
+        from rbf.pde.fd import weight_matrix
+    except ImportError as exc:
+        print(f"treverhines-rbf not available ({exc}); RBF-FD rows left out", file=sys.stderr)
+        return []
+    import scipy.sparse.linalg as spla
+
+    from dtmgen.runtime import uniform_grid
+    from dtmgen.scene import load_scene
+
+    scene = load_scene("poisson2d")
+    runs = []
+    for spacing in (0.5, 0.25, 0.125, 0.0625, 0.03125):
+        for degree, stencil in ((2, 21), (4, 45), (6, 70)):
+
+            def run():
+                start = time.perf_counter()
+                nodes = uniform_grid(scene, spacing=spacing)
+                p = nodes.points
+                inner = nodes.part < 0
+                L = weight_matrix(p[inner], p, stencil, [[2, 0], [0, 2]], coeffs=[1.0, 1.0], phi="phs3", order=degree)
+                n = len(p)
+                import scipy.sparse as sps
+
+                rows = sps.lil_matrix((n, n))
+                A = sps.vstack([L, sps.eye(n, format="csr")[~inner]]).tocsr()
+                order_rows = np.concatenate([np.flatnonzero(inner), np.flatnonzero(~inner)])
+                A = A[np.argsort(order_rows)]
+                b = np.where(inner, -2 * exact(*p.T), exact(*p.T))
+                del rows
+                u = spla.spsolve(A.tocsc(), b)
+                wall = time.perf_counter() - start
+                ref = exact(*p.T)
+                return wall, 100 * np.linalg.norm(u - ref) / np.linalg.norm(ref), n
+
+            try:
+                run()
+                wall, err, n = min((run() for _ in range(2)), key=lambda t: t[0])
+            except Exception as exc:  # noqa: BLE001
+                print(f"RBF-FD failed at h={spacing}, degree {degree}: {exc}", file=sys.stderr)
+                continue
+            runs.append(
+                {
+                    "family": "RBF-FD (phs3 + poly)",
+                    "size": n,
+                    "time": wall,
+                    "error": err,
+                    "label": f"deg {degree} h={spacing}",
+                }
+            )
+            print(f"RBF-FD deg={degree} h={spacing}: {n} nodes {wall:.3f} s {err:.3e} %", file=sys.stderr)
+    return runs
+
+
+def least_time(runs: list[dict], family: str, target: float) -> dict | None:
+    ok = [r for r in runs if r["family"] == family and r["error"] <= target]
+    return min(ok, key=lambda r: r["time"]) if ok else None
+
+
+def main() -> None:
+    runs = fem_runs() + dtmgen_runs() + rbffd_runs()
+    families = sorted({r["family"] for r in runs}, key=lambda f: (not f.startswith("dtmgen"), f))
+    print(f"{'family':<22}" + "".join(f" | {'to ' + format(t, 'g') + ' %':>28}" for t in TARGETS))
+    for family in families:
+        cells = []
+        for t in TARGETS:
+            best = least_time(runs, family, t)
+            cells.append(f"{best['time']:8.3f} s ({best['label']})" if best else "not reached")
+        print(f"{family:<22}" + "".join(f" | {c:>28}" for c in cells))
+    print()
+    fem = [f for f in families if f.startswith("FEM")]
+    ours = [f for f in families if f.startswith("dtmgen")]
+    for t in TARGETS:
+        best_ours = min((b for f in ours if (b := least_time(runs, f, t))), key=lambda r: r["time"], default=None)
+        best_fem = min((b for f in fem if (b := least_time(runs, f, t))), key=lambda r: r["time"], default=None)
+        if best_ours and best_fem:
+            print(
+                f"target {t:g} %: dtmgen {best_ours['time']:.3f} s ({best_ours['label']}), "
+                f"scikit-fem {best_fem['time']:.3f} s ({best_fem['label']}): FEM / dtmgen = "
+                f"{best_fem['time'] / best_ours['time']:.1f}"
+            )
+        else:
+            print(
+                f"target {t:g} %: dtmgen {'%.3f s' % best_ours['time'] if best_ours else 'not reached'}, "
+                f"scikit-fem {'%.3f s' % best_fem['time'] if best_fem else 'not reached'}"
+            )
+    plot(runs, families)
+
+
+def plot(runs, families) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    for family in families:
+        pts = sorted((r["time"], r["error"]) for r in runs if r["family"] == family)
+        ax.plot(*zip(*pts, strict=True), "o-" if family.startswith("FEM") else "s--", ms=3, label=family)
+    for t in TARGETS:
+        ax.axhline(t, color="0.7", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time (s): nodes or mesh + assembly + solve")
+    ax.set_ylabel("L2 error at the nodes (%)")
+    ax.set_title("poisson2d: error against time")
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    Path("docs/figures").mkdir(parents=True, exist_ok=True)
+    fig.savefig("docs/figures/fem_compare.png", dpi=110)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,100 @@
+"""The default ``dtmgen trade`` grid on poisson2d, and the thesis's qualitative findings checked.
+
+Writes docs/trade.md and docs/figures/trade_pareto.png (runs in docs/trade-runs/). Findings:
+error grows with the smoothing length for all methods (§5.3, Fig. 5.9-5.11); SSPH is the least
+accurate at equal terms; and a configuration at least 1000 times more accurate than the
+thesis's best (0.5553 %, Table 6.3) at no more than its 629 nodes.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from dtmgen.studies.sweep import run_time
+from dtmgen.studies.trade import format_front, trade
+
+THESIS_BEST = 0.5553
+
+
+def main() -> None:
+    out = Path("docs/trade-runs")
+    start = time.perf_counter()
+    records, rec = trade(
+        "poisson2d",
+        out,
+        1e-3,
+        None,
+        None,
+        False,
+        methods=None,
+        orders=None,
+        spacings=None,
+        kernels=None,
+        parameters=None,
+        h_factors=None,
+    )
+    wall = time.perf_counter() - start
+    solved = [r for r in records if r["status"] == "solved"]
+    groups = defaultdict(dict)
+    for r in solved:
+        c = r["config"]
+        groups[(c["method"], c["order"], c["spacing"], c["parameter"])][c["h_factor"]] = r["l2_error_percent"]
+    rising = [g for g in groups.values() if len(g) == 3]
+    grows = sum(g[1.0] <= g[1.5] <= g[2.0] for g in rising)
+    by_method = defaultdict(lambda: [0, 0])
+    for g_key, g in groups.items():
+        if len(g) == 3:
+            by_method[g_key[0]][0] += g[1.0] <= g[1.5] <= g[2.0]
+            by_method[g_key[0]][1] += 1
+    equal = defaultdict(dict)
+    for r in solved:
+        c = r["config"]
+        equal[(c["order"], c["spacing"], c["parameter"], c["h_factor"])][c["method"]] = r["l2_error_percent"]
+    comparable = [e for e in equal.values() if len(e) == 3]
+    ssph_worst = sum(max(e, key=e.get) == "ssph" for e in comparable)
+    best = min((r for r in solved if r["nodes"] <= 629), key=lambda r: r["l2_error_percent"])
+    text = [
+        "# The speed-accuracy trade on poisson2d",
+        "",
+        f"Command: `.venv/bin/python benchmarks/trade_poisson2d.py` (the default `dtmgen trade poisson2d` grid: "
+        f"{len(records)} runs, {len(solved)} solved, {wall:.0f} s wall on a 2-worker local Dask cluster, 2026-12-12).",
+        "",
+        "![pareto](figures/trade_pareto.png)",
+        "",
+        "## The thesis's qualitative findings",
+        "",
+        f"* **Error grows with the smoothing length** (h = 1, 1.5, 2 spacings, every other option fixed): "
+        f"{grows} of {len(rising)} groups grow monotonically; per method: "
+        + ", ".join(f"{m} {a}/{b}" for m, (a, b) in sorted(by_method.items()))
+        + ".",
+        f"* **SSPH is the least accurate at equal terms** (same order, nodes, rho and h): worst in "
+        f"{ssph_worst} of {len(comparable)} comparisons.",
+        f"* **Beyond the thesis**: {best['method']} at order {best['config']['order']} on {best['nodes']} nodes "
+        f"(rho {best['config']['parameter']}, h = {best['config']['h_factor']} spacing) reaches "
+        f"{best['l2_error_percent']:.3g} %, {THESIS_BEST / best['l2_error_percent']:.3g} times below the thesis's "
+        f"best {THESIS_BEST} % (Table 6.3), in {run_time(best):.3f} s.",
+        "",
+        "## Pareto set (fastest first)",
+        "",
+        "```",
+        format_front(records),
+        "```",
+        "",
+    ]
+    if rec is not None:
+        text += [
+            f"Fastest configuration at or below 1e-3 %: `{rec['command']}` "
+            f"({rec['l2_error_percent']:.3g} %, {rec['time_s']:.3f} s).",
+            "",
+        ]
+    Path("docs/figures").mkdir(parents=True, exist_ok=True)
+    shutil.copy(out / "pareto.png", "docs/figures/trade_pareto.png")
+    Path("docs/trade.md").write_text("\n".join(text))
+    print("\n".join(text))
+
+
+if __name__ == "__main__":
+    main()
