@@ -47,7 +47,7 @@ def fem_runs() -> list[dict]:
     for p, element in elements.items():
         for n in sizes[p]:
 
-            def run():
+            def run(n=n, element=element, p=p):
                 start = time.perf_counter()
                 mesh = skfem.MeshTri.init_tensor(np.linspace(0, 4, n + 1), np.linspace(0, 9, int(9 / 4 * n) + 1))
                 basis = skfem.Basis(mesh, element(), intorder=2 * p + 2)
@@ -108,6 +108,7 @@ def rbffd_runs() -> list[dict]:
     except ImportError as exc:
         print(f"treverhines-rbf not available ({exc}); RBF-FD rows left out", file=sys.stderr)
         return []
+    import scipy.sparse as sps
     import scipy.sparse.linalg as spla
 
     from dtmgen.runtime import uniform_grid
@@ -118,21 +119,17 @@ def rbffd_runs() -> list[dict]:
     for spacing in (0.5, 0.25, 0.125, 0.0625, 0.03125):
         for degree, stencil in ((2, 21), (4, 45), (6, 70)):
 
-            def run():
+            def run(spacing=spacing, stencil=stencil, degree=degree):
                 start = time.perf_counter()
                 nodes = uniform_grid(scene, spacing=spacing)
                 p = nodes.points
                 inner = nodes.part < 0
                 L = weight_matrix(p[inner], p, stencil, [[2, 0], [0, 2]], coeffs=[1.0, 1.0], phi="phs3", order=degree)
                 n = len(p)
-                import scipy.sparse as sps
-
-                rows = sps.lil_matrix((n, n))
                 A = sps.vstack([L, sps.eye(n, format="csr")[~inner]]).tocsr()
                 order_rows = np.concatenate([np.flatnonzero(inner), np.flatnonzero(~inner)])
                 A = A[np.argsort(order_rows)]
                 b = np.where(inner, -2 * exact(*p.T), exact(*p.T))
-                del rows
                 u = spla.spsolve(A.tocsc(), b)
                 wall = time.perf_counter() - start
                 ref = exact(*p.T)
