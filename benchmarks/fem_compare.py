@@ -182,10 +182,9 @@ def main() -> None:
                 f"{best_fem['time'] / best_ours['time']:.1f}"
             )
         else:
-            print(
-                f"target {t:g} %: dtmgen {'%.3f s' % best_ours['time'] if best_ours else 'not reached'}, "
-                f"scikit-fem {'%.3f s' % best_fem['time'] if best_fem else 'not reached'}"
-            )
+            ours_text = f"{best_ours['time']:.3f} s" if best_ours else "not reached"
+            fem_text = f"{best_fem['time']:.3f} s" if best_fem else "not reached"
+            print(f"target {t:g} %: dtmgen {ours_text}, scikit-fem {fem_text}")
     plot(runs, families)
 
 
