@@ -56,22 +56,32 @@ def assemble(
     rows_i, cols_i, vals = [], [], []
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
-    H = fits.H
+    chunk = 20_000
 
     def fit_rows(node_ids: np.ndarray, row_ids: np.ndarray, L: np.ndarray, data: np.ndarray):
         """Rows ``L c_i = data`` for nodes ``node_ids`` (one L row per node)."""
         on_free, on_src = _coefficient_operator(basis, L)  # (n, n_free), (n, n_s)
-        select = sps.csr_matrix(
-            (
-                on_free.ravel(),
-                (np.repeat(np.arange(len(node_ids)), nfree), (node_ids[:, None] * nfree + np.arange(nfree)).ravel()),
-            ),
-            shape=(len(node_ids), N * nfree),
-        )
-        block = (select @ H).tocoo()
-        rows_i.append(row_ids[block.row])
-        cols_i.append(block.col)
-        vals.append(block.data)
+        for lo in range(0, len(node_ids), chunk):
+            ids, rows = node_ids[lo : lo + chunk], row_ids[lo : lo + chunk]
+            coeff = np.einsum("nk,nkmf->nmf", on_free[lo : lo + chunk], fits.local[ids])
+            rows_i.append(np.repeat(rows, coeff.shape[1] * F))
+            cols_i.append((fits.index[ids][:, :, None] * F + np.arange(F)).ravel())
+            vals.append(coeff.ravel())
+        if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling
+            select = sps.csr_matrix(
+                (
+                    on_free.ravel(),
+                    (
+                        np.repeat(np.arange(len(node_ids)), nfree),
+                        (node_ids[:, None] * nfree + np.arange(nfree)).ravel(),
+                    ),
+                ),
+                shape=(len(node_ids), N * nfree),
+            )
+            block = (select @ fits.extra).tocoo()
+            rows_i.append(row_ids[block.row])
+            cols_i.append(block.col)
+            vals.append(block.data)
         const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
         if on_src is not None and sources is not None:
             const += np.einsum("ns,ns->n", on_src, sources[node_ids])

@@ -87,13 +87,34 @@ class ScaledBasis:
 class LocalFits:
     """``a = H T + o`` for all nodes at once, with the local condition numbers.
 
-    ``H`` is sparse, ``(N * n_free, N * F)``: row ``i * n_free + k`` gives free coefficient
-    ``k`` of node ``i`` in terms of the nodal values ``T[j, f]`` (column ``j * F + f``).
+    ``local[i, k, j, f]`` is the weight of the nodal value ``T[index[i, j], f]`` in free
+    coefficient ``k`` of node ``i`` (dense over the padded neighbours: no per-node objects,
+    memory ``N n_free m F`` floats). DTM-II adds a sparse coupling ``extra``
+    ``(N n_free, N F)`` from its neighbour-derivative estimates.
     """
 
-    H: sps.csr_matrix
+    local: np.ndarray  # (N, n_free, m, F)
+    index: np.ndarray  # (N, m)
     offset: np.ndarray  # (N, n_free)
     condition: np.ndarray  # (N,)
+    extra: sps.csr_matrix | None = None
+
+    @property
+    def H(self) -> sps.csr_matrix:
+        """The whole map as one sparse ``(N n_free, N F)`` matrix (small problems, DTM-II)."""
+        H = _sparse_from_dense(self.local, self.index, len(self.index))
+        return H if self.extra is None else (H + self.extra).tocsr()
+
+    def apply(self, values: np.ndarray, chunk: int = 20_000) -> np.ndarray:
+        """Free coefficients ``(N, n_free)`` for nodal values ``(N, F)``."""
+        out = np.empty(self.offset.shape)
+        for lo in range(0, len(self.index), chunk):
+            sl = slice(lo, lo + chunk)
+            out[sl] = np.einsum("nkmf,nmf->nk", self.local[sl], values[self.index[sl]])
+        out += self.offset
+        if self.extra is not None:
+            out += (self.extra @ values.ravel()).reshape(out.shape)
+        return out
 
 
 def _sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
@@ -155,25 +176,27 @@ def local_fits(
     N = len(points)
     required = np.ones(N, dtype=bool) if required is None else np.asarray(required, dtype=bool)
     step = N if method == "dtm2" else CHUNK
-    blocks = []
+    n_free = basis.reduction.shape[-1]
+    local = np.empty((N, n_free, nb.width, basis.fields))
+    offset = np.empty((N, n_free))
+    condition = np.empty(N)
+    extras = ()
     for lo in range(0, N, step):
         centers = np.arange(lo, min(N, lo + step))
-        blocks.append(
-            _fit_block(
-                module, basis, method, points, nb, centers, timed, h, sources, local_solve, max_condition, required
-            )
+        block = _fit_block(
+            module, basis, method, points, nb, centers, timed, h, sources, local_solve, max_condition, required
         )
-    H = sps.vstack([b[0] for b in blocks]).tocsr() if len(blocks) > 1 else blocks[0][0]
-    offset = np.concatenate([b[1] for b in blocks])
-    condition = np.concatenate([b[2] for b in blocks])
+        local[centers], offset[centers], condition[centers] = block[:3]
+        extras = block[3:]
+    extra = None
     if method == "dtm2":
-        H, offset = _dtm2_coupling(
-            module, basis, points, nb, kernel, h, sources, max_condition, required, H, offset, *blocks[0][3:]
+        extra, offset = _dtm2_coupling(
+            module, basis, points, nb, kernel, h, sources, max_condition, required, offset, *extras
         )
     timings["local_solve"] = (
         timings.get("local_solve", 0.0) + (time.perf_counter() - start) - (timings.get("kernel", 0.0) - kernel_before)
     )
-    return LocalFits(H, offset, condition)
+    return LocalFits(local, nb.index, offset, condition, extra)
 
 
 def _fit_block(
@@ -220,7 +243,7 @@ def _fit_block(
             Hd = np.linalg.solve(normal, moment).reshape(n, n_free, width, fields)
         _check(condition, where, counts, max_condition, method, required, centers)
         offset = -np.einsum("nkmf,nmf->nk", Hd, kappa0)
-        return _sparse_from_dense(Hd, index, N), offset, condition
+        return Hd, offset, condition
 
     rows = []
     data_w = []
@@ -262,18 +285,17 @@ def _fit_block(
     condition = _ratio(s)
     _check(condition, where, counts, max_condition, method, required, centers)
     Ainv = np.linalg.pinv(A)
-    H = _sparse_from_dense(np.einsum("nkr,nrmf->nkmf", Ainv, B), index, N)
     offset = np.einsum("nkr,nr->nk", Ainv, C)
-    return H, offset, condition, derivative_terms, Ainv
+    return np.einsum("nkr,nrmf->nkmf", Ainv, B), offset, condition, derivative_terms, Ainv
 
 
 def _dtm2_coupling(
-    module, basis, points, nb, kernel, h, sources, max_condition, required, H, offset, derivative_terms, Ainv
+    module, basis, points, nb, kernel, h, sources, max_condition, required, offset, derivative_terms, Ainv
 ):
     """D^g T at the neighbours (Eq. 4.24-4.28) from each neighbour's own DTM-III fit of the same
     expansion, so the DTM-II test rows are exact whenever the expansion is."""
     if not derivative_terms:
-        return H, offset
+        return None, offset
     estimate = derivative_estimator(module, basis, points, nb, kernel, h, sources, max_condition, required)
     N, F = len(points), basis.fields
     n_free = basis.reduction.shape[-1]
@@ -285,7 +307,7 @@ def _dtm2_coupling(
         spread = _sparse_from_dense(coupling, nb.index, N)  # (N n_free, N): A^-1 sum_j w_j (.)_j
         extra = extra + spread @ G
         offset = offset + (spread @ g).reshape(N, n_free)
-    return (H + extra).tocsr(), offset
+    return extra.tocsr(), offset
 
 
 def derivative_estimator(

@@ -25,22 +25,20 @@ class Neighbourhood:
         return self.index.shape[1]
 
 
-def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
-    """All nodes within ``radius`` (closed ball, with a relative tolerance of 1e-9)."""
+def find_neighbours(points: np.ndarray, radius: float, workers: int = -1) -> Neighbourhood:
+    """All nodes within ``radius`` (closed ball, relative tolerance 1e-9), sorted by distance.
+
+    Only arrays are built (no per-node Python lists): the counts first, then a k-nearest query
+    bounded by the radius, with k the largest count.
+    """
     tree = cKDTree(points)
-    lists = tree.query_ball_point(points, r=radius * (1 + 1e-9), return_sorted=True)
-    counts = np.fromiter((len(a) for a in lists), dtype=np.int64, count=len(lists))
+    r = radius * (1 + 1e-9)
+    counts = tree.query_ball_point(points, r=r, return_length=True, workers=workers)
     width = int(counts.max())
-    flat = np.concatenate([np.asarray(a, dtype=np.int64) for a in lists])
-    rows = np.repeat(np.arange(len(points)), counts)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    cols = np.arange(len(flat)) - np.repeat(starts, counts)
-    index = np.repeat(np.arange(len(points))[:, None], width, axis=1)
-    mask = np.zeros((len(points), width), dtype=bool)
-    index[rows, cols] = flat
-    mask[rows, cols] = True
-    # put the node itself first (its distance is zero; sorting by distance does that)
-    d = np.linalg.norm(points[index] - points[:, None, :], axis=-1)
-    d[~mask] = np.inf
-    order = np.argsort(d, axis=1, kind="stable")
-    return Neighbourhood(np.take_along_axis(index, order, 1), np.take_along_axis(mask, order, 1), radius)
+    dist, index = tree.query(points, k=width, distance_upper_bound=r, workers=workers)
+    if width == 1:
+        dist, index = dist[:, None], index[:, None]
+    mask = np.isfinite(dist)
+    own = np.arange(len(points))[:, None]
+    index = np.where(mask, index, own)  # padding points at the node itself (weight masked out)
+    return Neighbourhood(index.astype(np.int64), mask, radius)

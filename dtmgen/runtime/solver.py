@@ -205,7 +205,7 @@ def fit_used(module, nodes: NodeSet) -> np.ndarray:
 
 
 def _coefficients(basis: ScaledBasis, fits: LocalFits, values, sources) -> np.ndarray:
-    free = (fits.H @ values.ravel()).reshape(values.shape[0], -1) + fits.offset
+    free = fits.apply(values)
     F, ne, _ = basis.reduction.shape
     scaled = np.einsum("ck,nk->nc", basis.reduction.reshape(F * ne, -1), free)
     if basis.known is not None and sources is not None:
