@@ -124,7 +124,10 @@ def monomials(dx, derivative=(0,)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -196,4 +199,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:e2a35f64390c7704668b9c500ffce668c255bdfd7a3c49cb0851519f5c270ae7
+# dtmgen-checksum: sha256:924521b942b1ce412cc31b57e33ffd1d55b66ebf123113f0fd9d756d581d74f5

@@ -140,7 +140,10 @@ def monomials(dx, derivative=(0,)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -214,4 +217,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:3c48de30df37d5b3729bc2d36ceb318e3b4171ee240cc9ee22be82260f8b1edc
+# dtmgen-checksum: sha256:8f327a8c07d7bd717c3b6817e2f7e458b47b4bdd4db2d13a0694ebbf9f19ec44

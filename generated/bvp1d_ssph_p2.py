@@ -98,7 +98,10 @@ def monomials(dx, derivative=(0,)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -140,4 +143,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:bc8d18f35ef744599218ca2fe4820505ba4e9933667fae20f36387878339536e
+# dtmgen-checksum: sha256:4c5fb37b149ccf62df10a610fe1d0424ecdc356f674e3bc6c68d61656567ef38

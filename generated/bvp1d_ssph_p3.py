@@ -103,7 +103,10 @@ def monomials(dx, derivative=(0,)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -146,4 +149,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:1fc525940befc542cac71061a7ce7f71b9d4fd1084e43b2814a2a10f9cc5832d
+# dtmgen-checksum: sha256:663250e4a567e28c9daa90f28fbe736ba5fe60cc4ca7afa918ce664dd4bc71c2

@@ -108,7 +108,10 @@ def monomials(dx, derivative=(0,)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -152,4 +155,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:0bdbcaccac62efd5eee0a6b48ae870db43394544a2fd0a3f928367b1cddcbc3c
+# dtmgen-checksum: sha256:f2a1ac007be5f656ce9e00ba2b79b4f7402b254c42a5ba04997d0898c6c316d7

@@ -265,7 +265,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -376,4 +379,4 @@ BOUNDARY_DATA = {
     "top": boundary_data_top,
     "hole": None,
 }
-# dtmgen-checksum: sha256:26d03d08460313b23c00c8124eb3a6ec1cada1774c9985cd9a7e6e650d8e154b
+# dtmgen-checksum: sha256:168e806e267a7af463c0baa082eaf32c0048daf9a0fffdd3543ae48814e3ba83

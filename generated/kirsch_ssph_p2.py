@@ -146,7 +146,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -186,4 +189,4 @@ BOUNDARY_DATA = {
     "top": boundary_data_top,
     "hole": None,
 }
-# dtmgen-checksum: sha256:50e92aaf2409289423fa22678b6a031dfba87b0e4922dc20bcaa616d95b229e5
+# dtmgen-checksum: sha256:291966232e2569d384779b30962c736a355042b218209f51055fdd101a4a0012

@@ -140,7 +140,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -191,4 +194,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:56a81a6ffbe55e2a93a37eaf5144173c399438f6ce98ecc9b31bbd6feba68df2
+# dtmgen-checksum: sha256:2c41cf949f56417958d285c74fac4573da1975aa618543c24a06d6e0e811c163

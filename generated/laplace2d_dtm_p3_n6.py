@@ -159,7 +159,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -212,4 +215,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:fddba4a5c3f8aaf9dd9f51e539a56a32829bd76bdf65c47f12cd2e0d0e8073de
+# dtmgen-checksum: sha256:54fa48639da965c077a28930136a58f72050580011979d0219bed25036a08669

@@ -115,7 +115,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -139,4 +142,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:f5dc77af63d57b6c8e8c33323ef3c559944ad10a0a3205a8f34014938842aa54
+# dtmgen-checksum: sha256:5eff1c0f3065855133d1381593af7282a3014831617865fa96206b2d98ad8c83

@@ -162,7 +162,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -250,4 +253,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": None,
 }
-# dtmgen-checksum: sha256:f458b91c7fa2441f06c0446f83cc3d5984cb0886606fa384262fe026196ae423
+# dtmgen-checksum: sha256:ad69095d749bbc42c96f187a9e3c29012f7e68f0881c570ed5095758a5bbfb99

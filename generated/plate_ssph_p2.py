@@ -124,7 +124,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -165,4 +168,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": None,
 }
-# dtmgen-checksum: sha256:0a881fd9c4d63f093d0239fe05fdf7e9c0621472f4e238b84543f77772981031
+# dtmgen-checksum: sha256:9e6d147b3b2339f75d49cd94bed070f52acc402c49eca3740e6774ce47296f8b

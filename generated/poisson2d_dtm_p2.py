@@ -160,7 +160,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -270,4 +273,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:ddc5f0869bf1c93b07418bc05f3af9e8adfb7617d77929973d9ab421cd8f1607
+# dtmgen-checksum: sha256:fd3911c428522e5142cd27a12d9eab068d5ba8d790e7f8cd13e713ccc79944ab

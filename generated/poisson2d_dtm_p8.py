@@ -448,7 +448,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -621,4 +624,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:d4d14064f2a62495b6e28a552a7d0bc164f2fe27cfea33a23ea4f0610d609c2d
+# dtmgen-checksum: sha256:226af4c24a300ad2ba7220e46a5a5299be6f4028ad0d34fa5f3a5f42fa7f4dcf

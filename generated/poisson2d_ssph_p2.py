@@ -125,7 +125,10 @@ def monomials(dx, dy, derivative=(0, 0)):
         factor = np.ones(len(EXPONENTS))
         for j in range(count):
             factor = factor * (powers - j)
-        out *= factor * offset[..., None] ** np.maximum(powers - count, 0)
+        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        for k in range(1, ORDER + 1):
+            table[..., k] = table[..., k - 1] * offset
+        out *= factor * table[..., np.maximum(powers - count, 0)]
     return out
 
 
@@ -202,4 +205,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:5e41f6198e5d70fe88236366718ca83ba2942b5336e5299b30b05588e184758a
+# dtmgen-checksum: sha256:f0ddcc85cc95de6e064dcdf69dccb0f1a583d9bb1ef99e365e448ec18d0e354a

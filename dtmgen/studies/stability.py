@@ -57,7 +57,10 @@ def configs(scene_name: str, methods=METHODS, quick: bool = False) -> dict[str, 
             for r in (RHOS[::3] if quick else RHOS)
         ]
         maps["order-nodes"] += [
-            Config(scene_name, m, o, nodes=n) for o in (ORDERS[:4] if quick else ORDERS) for n in nodes_axis
+            Config(scene_name, m, o, nodes=n)
+            for o in (ORDERS[:4] if quick else ORDERS)
+            for n in nodes_axis
+            if n < 5000 or o <= 4  # large and high order together: see the scale benchmarks
         ]
         maps["jitter-h"] += [
             Config(scene_name, m, 2, spacing=spacing, jitter=j, h_factor=h)
