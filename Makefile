@@ -28,7 +28,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/codegen_speed.py
 	$(BIN)/python benchmarks/solve_scaling.py
 	$(BIN)/python benchmarks/local_solve.py
-	$(BIN)/python benchmarks/plate_times.py
+	$(BIN)/python benchmarks/thesis_times.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -46,6 +46,8 @@ def fem_runs() -> list[dict]:
     runs = []
     for p, element in elements.items():
         for n in sizes[p]:
+            if (p * n + 1) * (p * int(9 / 4 * n) + 1) > 400_000:
+                break  # beyond this the comparison is settled and the direct solve needs minutes
 
             def run(n=n, element=element, p=p):
                 start = time.perf_counter()
@@ -59,12 +61,10 @@ def fem_runs() -> list[dict]:
                 ref = exact(*basis.doflocs)
                 return wall, 100 * np.linalg.norm(u - ref) / np.linalg.norm(ref), basis.N
 
-            run()  # warm-up
-            wall, err, dofs = min((run() for _ in range(2)), key=lambda t: t[0])
+            first = run()  # warm-up; repeat only the quick ones and keep the best
+            wall, err, dofs = min([first, *(run() for _ in range(2 if first[0] < 2 else 0))], key=lambda t: t[0])
             runs.append({"family": f"FEM P{p}", "size": dofs, "time": wall, "error": err, "label": f"P{p} n={n}"})
             print(f"FEM P{p} n={n:4d} dofs={dofs:8d} {wall:8.3f} s  {err:.3e} %", file=sys.stderr)
-            if wall > 20:
-                break
     return runs
 
 
@@ -80,8 +80,9 @@ def dtmgen_runs() -> list[dict]:
     for method, order, rho, spacing in configs:
         kwargs = dict(method=method, order=order, spacing=spacing, kernel="rsgf", parameter=rho)
         try:
-            solve("poisson2d", **kwargs)  # warm-up (module cache, kernel derivatives)
-            best = min((solve("poisson2d", **kwargs) for _ in range(2)), key=lambda r: r.timings["total"])
+            first = solve("poisson2d", **kwargs)  # warm-up (module cache, kernel derivatives)
+            repeats = 2 if first.timings["total"] < 2 else 1
+            best = min((solve("poisson2d", **kwargs) for _ in range(repeats)), key=lambda r: r.timings["total"])
         except LocalSystemError:
             continue
         wall = best.timings["total"] - best.timings["generate"]
@@ -136,8 +137,8 @@ def rbffd_runs() -> list[dict]:
                 return wall, 100 * np.linalg.norm(u - ref) / np.linalg.norm(ref), n
 
             try:
-                run()
-                wall, err, n = min((run() for _ in range(2)), key=lambda t: t[0])
+                first = run()
+                wall, err, n = min([first, *(run() for _ in range(2 if first[0] < 2 else 0))], key=lambda t: t[0])
             except Exception as exc:  # noqa: BLE001
                 print(f"RBF-FD failed at h={spacing}, degree {degree}: {exc}", file=sys.stderr)
                 continue

@@ -14,7 +14,12 @@ import sys
 from pathlib import Path
 
 CASES = [
-    *[("poisson2d", m, o, n, 3.0) for m in ("dtm3", "dtm4") for o in (2, 4) for n in (1_000, 10_000, 100_000, 1_000_000)],
+    *[
+        ("poisson2d", m, o, n, 3.0)
+        for m in ("dtm3", "dtm4")
+        for o in (2, 4)
+        for n in (1_000, 10_000, 100_000, 1_000_000)
+    ],
     ("poisson3d", "dtm4", 2, 200_000, 2.5),
     ("poisson3d", "dtm3", 2, 200_000, 2.5),
 ]
