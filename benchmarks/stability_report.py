@@ -36,8 +36,8 @@ def main() -> None:
             method, nodes = key.split("@")
             thesis = THESIS.get((scene, method, int(nodes)), "-")
             err = item["error_at_h1"]
-            lines.append(f"| {key} | {item['max_stable_h_factor']} | {thesis} | "
-                         f"{'%.4g' % err if err is not None else '-'} |")
+            err_text = f"{err:.4g}" if err is not None else "-"
+            lines.append(f"| {key} | {item['max_stable_h_factor']} | {thesis} | {err_text} |")
         lines += ["", "Refusals per method: " + "; ".join(
             f"{m}: {', '.join(f'{k} {v}' for k, v in sorted(c.items())) or 'none'}"
             for m, c in summary["refusals"].items()), ""]

@@ -21,7 +21,8 @@ def best(scene, **kwargs):
 
 
 def main() -> None:
-    print(f"{'scene':<10} {'method':<6} {'nodes':>6} {'ours (s)':>9} {'thesis (s)':>10} {'thesis / ours':>13} {'L2 %':>8}")
+    head = ("scene", "method", "nodes", "ours (s)", "thesis (s)", "thesis / ours", "L2 %")
+    print(f"{head[0]:<10} {head[1]:<6} {head[2]:>6} {head[3]:>9} {head[4]:>10} {head[5]:>13} {head[6]:>8}")
     for scene in ("laplace2d", "poisson2d"):
         for method, reference in TABLE_5_6.items():
             opts = {"order": 2} if method == "ssph" or scene == "poisson2d" else {"order": 3, "terms": 6}

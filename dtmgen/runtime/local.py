@@ -202,10 +202,9 @@ def local_fits(
 def _fit_block(
     module, basis, method, points, nb, centers, kernel, h, sources, local_solve, max_condition, required_all
 ):
-    """Fits of the nodes ``centers``: sparse rows of H, offsets, conditions (and DTM-II extras)."""
+    """Fits of the nodes ``centers``: dense local operators, offsets, conditions (and DTM-II extras)."""
     index = nb.index[centers]
     n, width = len(centers), nb.width
-    N = len(points)
     offsets = (points[index] - points[centers][:, None, :]) / h  # (n, m, dim)
     mask = nb.mask[centers].astype(float)
     counts = nb.count[centers]
