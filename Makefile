@@ -29,6 +29,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/solve_scaling.py
 	$(BIN)/python benchmarks/local_solve.py
 	$(BIN)/python benchmarks/thesis_times.py
+	$(BIN)/python benchmarks/warm_start.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -50,11 +50,14 @@ def main() -> None:
         t = data["timings"]
         local = t["neighbours"] + t["kernel"] + t["local_solve"] + t["assembly"]
         rows.append((case, data, local))
-        print(f"{case[0]:<9} {case[1]} p={case[2]} nodes={data['nodes']:>8} total {t['total']:8.2f} s | "
-              f"neighbours {t['neighbours']:6.2f} kernel {t['kernel']:6.2f} local {t['local_solve']:7.2f} "
-              f"assembly {t['assembly']:6.2f} solve {t['solve']:7.2f} ({data['solver']}, {data['iterations']} it) | "
-              f"local {1e6 * local / data['nodes']:6.1f} us/node | peak {data['peak_rss_mb']:7.0f} MiB | "
-              f"L2 {data['l2_error_percent']:.3g} %", flush=True)
+        print(
+            f"{case[0]:<9} {case[1]} p={case[2]} nodes={data['nodes']:>8} total {t['total']:8.2f} s | "
+            f"neighbours {t['neighbours']:6.2f} kernel {t['kernel']:6.2f} local {t['local_solve']:7.2f} "
+            f"assembly {t['assembly']:6.2f} solve {t['solve']:7.2f} ({data['solver']}, {data['iterations']} it) | "
+            f"local {1e6 * local / data['nodes']:6.1f} us/node | peak {data['peak_rss_mb']:7.0f} MiB | "
+            f"L2 {data['l2_error_percent']:.3g} %",
+            flush=True,
+        )
     plot(rows)
 
 

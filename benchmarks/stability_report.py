@@ -6,8 +6,12 @@ import json
 from pathlib import Path
 
 THESIS = {  # §5.3: the largest h-factor at which the thesis calls each method stable
-    ("poisson2d", "ssph", 171): 1.8, ("poisson2d", "dtm1", 171): 2.0, ("poisson2d", "dtm2", 171): 2.0,
-    ("poisson2d", "dtm3", 171): 2.0, ("poisson2d", "ssph", 629): 2.0, ("poisson2d", "dtm2", 629): 2.2,
+    ("poisson2d", "ssph", 171): 1.8,
+    ("poisson2d", "dtm1", 171): 2.0,
+    ("poisson2d", "dtm2", 171): 2.0,
+    ("poisson2d", "dtm3", 171): 2.0,
+    ("poisson2d", "ssph", 629): 2.0,
+    ("poisson2d", "dtm2", 629): 2.2,
     ("poisson2d", "dtm3", 629): 2.2,
 }
 
@@ -29,18 +33,27 @@ def main() -> None:
         "",
     ]
     for scene, summary in summaries.items():
-        lines += [f"## {scene} ({summary['wall_s']:.0f} s)", "",
-                  "| method @ nodes | largest stable h-factor | thesis (§5.3) | error at h = spacing (%) |",
-                  "|---|---|---|---|"]
+        lines += [
+            f"## {scene} ({summary['wall_s']:.0f} s)",
+            "",
+            "| method @ nodes | largest stable h-factor | thesis (§5.3) | error at h = spacing (%) |",
+            "|---|---|---|---|",
+        ]
         for key, item in summary["stable_h"].items():
             method, nodes = key.split("@")
             thesis = THESIS.get((scene, method, int(nodes)), "-")
             err = item["error_at_h1"]
             err_text = f"{err:.4g}" if err is not None else "-"
             lines.append(f"| {key} | {item['max_stable_h_factor']} | {thesis} | {err_text} |")
-        lines += ["", "Refusals per method: " + "; ".join(
-            f"{m}: {', '.join(f'{k} {v}' for k, v in sorted(c.items())) or 'none'}"
-            for m, c in summary["refusals"].items()), ""]
+        lines += [
+            "",
+            "Refusals per method: "
+            + "; ".join(
+                f"{m}: {', '.join(f'{k} {v}' for k, v in sorted(c.items())) or 'none'}"
+                for m, c in summary["refusals"].items()
+            ),
+            "",
+        ]
         for fig in summary["figures"]:
             name = Path(fig).name
             lines += [f"![{name}](figures/{name})", ""]

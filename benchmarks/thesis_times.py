@@ -28,15 +28,19 @@ def main() -> None:
             opts = {"order": 2} if method == "ssph" or scene == "poisson2d" else {"order": 3, "terms": 6}
             r = best(scene, method=method, spacing=0.25, **opts)
             t = r.timings["total"]
-            print(f"{scene:<10} {method:<6} {r.nodes.count:>6} {t:>9.4f} {reference:>10.2f} {reference / t:>13.0f} "
-                  f"{r.l2_error_percent:>8.3g}")
+            print(
+                f"{scene:<10} {method:<6} {r.nodes.count:>6} {t:>9.4f} {reference:>10.2f} {reference / t:>13.0f} "
+                f"{r.l2_error_percent:>8.3g}"
+            )
     plate = load_scene("plate")
     for method, thesis in TABLE_5_8.items():
         for counts, reference in zip(GRIDS, thesis, strict=True):
             r = best(plate, method=method, order=2, nodes=uniform_grid(plate, counts=counts))
             t = r.timings["total"]
-            print(f"{'plate':<10} {method:<6} {r.nodes.count:>6} {t:>9.4f} {reference:>10.2f} {reference / t:>13.0f} "
-                  f"{r.l2_error_percent:>8.3g}")
+            print(
+                f"{'plate':<10} {method:<6} {r.nodes.count:>6} {t:>9.4f} {reference:>10.2f} {reference / t:>13.0f} "
+                f"{r.l2_error_percent:>8.3g}"
+            )
 
 
 if __name__ == "__main__":

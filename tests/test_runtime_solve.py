@@ -221,3 +221,41 @@ def test_timings_split_the_local_work():
     for key in ("generate", "neighbours", "kernel", "local_solve", "assembly", "assemble", "solve", "total"):
         assert key in t and t[key] >= 0
     assert t["assemble"] == pytest.approx(t["kernel"] + t["local_solve"] + t["assembly"], rel=0.05, abs=2e-3)
+
+
+def test_cli_profile_prints_the_stages(capsys):
+    assert main(["solve", "poisson2d", "--method", "dtm3", "--order", "2", "--spacing", "1", "--profile"]) == 0
+    out = capsys.readouterr().out
+    assert "where the time goes" in out and "local_solve" in out and "hot functions" in out
+
+
+def test_iterative_solvers_agree_with_the_direct_one():
+    direct = solve("poisson2d", method="dtm4", order=4, spacing=0.25, solver="direct")
+    for solver in ("amg", "gmres", "bicgstab"):
+        other = solve("poisson2d", method="dtm4", order=4, spacing=0.25, solver=solver)
+        assert other.extra["solver"] == solver and other.extra["iterations"] > 0
+        assert np.allclose(other.values, direct.values, rtol=0, atol=1e-8 * np.abs(direct.values).max())
+
+
+def test_a_krylov_solve_that_does_not_converge_is_an_error():
+    from dtmgen.runtime.linear import solve_linear
+    import scipy.sparse as sps
+
+    rng = np.random.default_rng(0)
+    A = sps.random(300, 300, density=0.02, random_state=1) + sps.eye(300) * 1e-9
+    with pytest.raises(SolveError, match="did not converge"):
+        solve_linear(A.tocsr(), rng.normal(size=300), "gmres", maxiter=2)
+
+
+def test_a_second_solve_reuses_the_module_without_the_pipeline(monkeypatch):
+    from dtmgen import api
+
+    first = api.cached_module("poisson2d", 6)
+
+    def no_pipeline(*args, **kwargs):
+        raise AssertionError("a warm start must not run the generation pipeline")
+
+    monkeypatch.setattr(api, "generate", no_pipeline)
+    assert api.cached_module("poisson2d", 6) is first  # the same module object, no regeneration
+    api._LOADED.clear()
+    assert api.cached_module("poisson2d", 6).SCENE_HASH == first.SCENE_HASH  # from the cache file, no pipeline

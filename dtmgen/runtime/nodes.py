@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.stats import qmc
 
 from ..scene.model import Scene
 
@@ -141,6 +140,8 @@ def quasi_random(scene: Scene, spacing: float, seed: int = 0) -> NodeSet:
     count = int((base.part < 0).sum())
     lows = np.array([float(a) for a, _ in scene.domain.bounds])
     highs = np.array([float(b) for _, b in scene.domain.bounds])
+    from scipy.stats import qmc  # imported here: scipy.stats costs 0.4 s of start-up
+
     sampler = qmc.Halton(d=base.dimension, scramble=True, seed=seed)
     kept = np.empty((0, base.dimension))
     while len(kept) < count:
