@@ -238,8 +238,9 @@ def test_iterative_solvers_agree_with_the_direct_one():
 
 
 def test_a_krylov_solve_that_does_not_converge_is_an_error():
-    from dtmgen.runtime.linear import solve_linear
     import scipy.sparse as sps
+
+    from dtmgen.runtime.linear import solve_linear
 
     rng = np.random.default_rng(0)
     A = sps.random(300, 300, density=0.02, random_state=1) + sps.eye(300) * 1e-9
