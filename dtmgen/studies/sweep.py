@@ -16,6 +16,7 @@ import math
 import sys
 import time
 import tracemalloc
+import uuid
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -133,7 +134,10 @@ def run_sweep(
         done = {r["key"]: r for r in json.loads(runs_json.read_text())}
     todo = [c for c in configs if c.key not in done]
     start = time.perf_counter()
-    futures = {client.submit(run, c, key=f"dtmgen-run-{c.key}", pure=False): c for c in todo}
+    # keys unique per sweep: a result still held from an earlier sweep of the same configuration
+    # must not stand in for this run
+    sweep_id = uuid.uuid4().hex[:8]
+    futures = {client.submit(run, c, key=f"dtmgen-run-{c.key}-{sweep_id}", pure=False): c for c in todo}
     failed = sum(r["status"] != "solved" for r in done.values())
     finished = 0
     for future in as_completed(futures):
