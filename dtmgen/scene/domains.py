@@ -28,7 +28,8 @@ FACES: dict[str, tuple[int, int]] = {
 }
 
 
-def _exact_number(v: object, where: str) -> sp.Rational:
+def exact_number(v: object, where: str) -> sp.Rational:
+    """A number from user input as an exact SymPy number (decimals become rationals)."""
     if isinstance(v, bool):
         raise SceneError("expected a number, got a boolean", where=where)
     if isinstance(v, float):
@@ -93,7 +94,7 @@ class Box(Domain):
         for axis, pair in enumerate(bounds):
             if len(pair) != 2:
                 raise SceneError(f"domain bounds[{axis}] must be [low, high]", where="domain")
-            low, high = (_exact_number(v, f"domain bounds[{axis}]") for v in pair)
+            low, high = (exact_number(v, f"domain bounds[{axis}]") for v in pair)
             if not low < high:
                 raise SceneError(f"domain bounds[{axis}] = [{low}, {high}]: low must be below high", where="domain")
             rows.append((low, high))
@@ -149,8 +150,8 @@ class Disk(Domain):
     def __init__(self, center: Sequence[object], radius: object, part: str = "circle"):
         if len(center) != 2:
             raise SceneError("a disk is two-dimensional: center = [x, y]", where="domain")
-        object.__setattr__(self, "center", tuple(_exact_number(c, "domain center") for c in center))
-        r = _exact_number(radius, "domain radius")
+        object.__setattr__(self, "center", tuple(exact_number(c, "domain center") for c in center))
+        r = exact_number(radius, "domain radius")
         if not r > 0:
             raise SceneError(f"disk radius must be positive, got {r}", where="domain")
         object.__setattr__(self, "radius", r)

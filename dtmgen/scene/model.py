@@ -8,7 +8,6 @@ happens at construction, so a :class:`Scene` that exists is one the pipeline can
 from __future__ import annotations
 
 import keyword
-import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -17,7 +16,7 @@ from types import MappingProxyType
 import sympy as sp
 from sympy.core.function import AppliedUndef, UndefinedFunction
 
-from .domains import FACES, Box, Difference, Disk, Domain  # noqa: F401  (re-exported)
+from .domains import FACES, Box, Difference, Disk, Domain, exact_number  # noqa: F401  (re-exported)
 from .errors import SceneError
 from .expressions import RESERVED
 
@@ -97,7 +96,7 @@ class Scene:
         set_(self, "equations", tuple(self.equations))
         set_(self, "boundary", tuple(self.boundary))
         params = {
-            _as_symbol(k, self.origin): _exact_number(v, f"parameters.{k}", self.origin)
+            _as_symbol(k, self.origin): exact_number(v, f"{self.origin}: parameters.{k}")
             for k, v in dict(self.parameters).items()
         }
         set_(self, "parameters", MappingProxyType(params))
@@ -295,18 +294,3 @@ def _as_symbol(k: object, origin: str) -> sp.Symbol:
     if isinstance(k, str):
         return sp.Symbol(k)
     raise SceneError(f"parameter names must be symbols or strings, got {k!r}", where=origin)
-
-
-def _exact_number(v: object, key: str, origin: str | None = None) -> sp.Rational:
-    where = f"{origin}: {key}" if origin else key
-    if isinstance(v, bool):
-        raise SceneError("expected a number, got a boolean", where=where)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise SceneError("expected a finite number", where=where)
-        return sp.Rational(repr(v))
-    if isinstance(v, int):
-        return sp.Integer(v)
-    if isinstance(v, sp.Basic) and v.is_number and v.is_finite and v.is_real:
-        return sp.nsimplify(v) if not v.is_Rational else v
-    raise SceneError(f"expected a number, got {v!r}", where=where)
