@@ -75,9 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     sol.add_argument(
         "--local-solve",
-        choices=("svd", "normal"),
-        default="svd",
-        help="weighted least squares by SVD (default) or the thesis's normal equations",
+        choices=("qr", "svd", "normal"),
+        default="qr",
+        help="weighted least squares by QR (default), by SVD, or by the thesis's normal equations",
     )
     sol.add_argument(
         "--solver",

@@ -134,16 +134,20 @@ def monomials(dx, derivative=(0,)):
     ``broadcast(offsets).shape + (len(EXPONENTS),)``.
     """
     offsets = np.broadcast_arrays(np.asarray(dx, dtype=float))
-    out = np.ones(offsets[0].shape + (len(EXPONENTS),))
+    out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        factor = np.ones(len(EXPONENTS))
-        for j in range(count):
-            factor = factor * (powers - j)
-        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table[..., 0] = 1.0
         for k in range(1, ORDER + 1):
             table[..., k] = table[..., k - 1] * offset
-        out *= factor * table[..., np.maximum(powers - count, 0)]
+        term = table[..., np.maximum(powers - count, 0)]
+        if count:
+            factor = np.ones(len(EXPONENTS))
+            for j in range(count):
+                factor = factor * (powers - j)
+            term *= factor
+        out = term if out is None else out * term
     return out
 
 
@@ -217,4 +221,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:8f327a8c07d7bd717c3b6817e2f7e458b47b4bdd4db2d13a0694ebbf9f19ec44
+# dtmgen-checksum: sha256:3ae0e0ef67c94c7ad0b228952b0fbdbae8b8fad1fac5e0fcad3c18a1011a242f

@@ -92,16 +92,20 @@ def monomials(dx, derivative=(0,)):
     ``broadcast(offsets).shape + (len(EXPONENTS),)``.
     """
     offsets = np.broadcast_arrays(np.asarray(dx, dtype=float))
-    out = np.ones(offsets[0].shape + (len(EXPONENTS),))
+    out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        factor = np.ones(len(EXPONENTS))
-        for j in range(count):
-            factor = factor * (powers - j)
-        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table[..., 0] = 1.0
         for k in range(1, ORDER + 1):
             table[..., k] = table[..., k - 1] * offset
-        out *= factor * table[..., np.maximum(powers - count, 0)]
+        term = table[..., np.maximum(powers - count, 0)]
+        if count:
+            factor = np.ones(len(EXPONENTS))
+            for j in range(count):
+                factor = factor * (powers - j)
+            term *= factor
+        out = term if out is None else out * term
     return out
 
 
@@ -143,4 +147,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:4c5fb37b149ccf62df10a610fe1d0424ecdc356f674e3bc6c68d61656567ef38
+# dtmgen-checksum: sha256:120f4fd4c60aa1224980fbd47c4aac184e67ae6d4a17685d6c7869959ea549e9

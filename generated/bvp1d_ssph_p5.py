@@ -107,16 +107,20 @@ def monomials(dx, derivative=(0,)):
     ``broadcast(offsets).shape + (len(EXPONENTS),)``.
     """
     offsets = np.broadcast_arrays(np.asarray(dx, dtype=float))
-    out = np.ones(offsets[0].shape + (len(EXPONENTS),))
+    out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        factor = np.ones(len(EXPONENTS))
-        for j in range(count):
-            factor = factor * (powers - j)
-        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table[..., 0] = 1.0
         for k in range(1, ORDER + 1):
             table[..., k] = table[..., k - 1] * offset
-        out *= factor * table[..., np.maximum(powers - count, 0)]
+        term = table[..., np.maximum(powers - count, 0)]
+        if count:
+            factor = np.ones(len(EXPONENTS))
+            for j in range(count):
+                factor = factor * (powers - j)
+            term *= factor
+        out = term if out is None else out * term
     return out
 
 
@@ -161,4 +165,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:f660f4daac6e8b4ce29cd7098ef1c9949ee6cb50ef97a1c19e015b9c37e84532
+# dtmgen-checksum: sha256:41cf086c1b6f95a1ab55e0ab46436a109788863b2fd0f3c745d8e7c3ec85fcc8

@@ -259,16 +259,20 @@ def monomials(dx, dy, derivative=(0, 0)):
     ``broadcast(offsets).shape + (len(EXPONENTS),)``.
     """
     offsets = np.broadcast_arrays(np.asarray(dx, dtype=float), np.asarray(dy, dtype=float))
-    out = np.ones(offsets[0].shape + (len(EXPONENTS),))
+    out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        factor = np.ones(len(EXPONENTS))
-        for j in range(count):
-            factor = factor * (powers - j)
-        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table[..., 0] = 1.0
         for k in range(1, ORDER + 1):
             table[..., k] = table[..., k - 1] * offset
-        out *= factor * table[..., np.maximum(powers - count, 0)]
+        term = table[..., np.maximum(powers - count, 0)]
+        if count:
+            factor = np.ones(len(EXPONENTS))
+            for j in range(count):
+                factor = factor * (powers - j)
+            term *= factor
+        out = term if out is None else out * term
     return out
 
 
@@ -379,4 +383,4 @@ BOUNDARY_DATA = {
     "top": boundary_data_top,
     "hole": None,
 }
-# dtmgen-checksum: sha256:168e806e267a7af463c0baa082eaf32c0048daf9a0fffdd3543ae48814e3ba83
+# dtmgen-checksum: sha256:c88d3382ed2f1e9098a70630b53408aa0707c5cb7566f5b2832c4e651511f94b

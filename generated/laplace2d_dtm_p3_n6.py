@@ -153,16 +153,20 @@ def monomials(dx, dy, derivative=(0, 0)):
     ``broadcast(offsets).shape + (len(EXPONENTS),)``.
     """
     offsets = np.broadcast_arrays(np.asarray(dx, dtype=float), np.asarray(dy, dtype=float))
-    out = np.ones(offsets[0].shape + (len(EXPONENTS),))
+    out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        factor = np.ones(len(EXPONENTS))
-        for j in range(count):
-            factor = factor * (powers - j)
-        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table[..., 0] = 1.0
         for k in range(1, ORDER + 1):
             table[..., k] = table[..., k - 1] * offset
-        out *= factor * table[..., np.maximum(powers - count, 0)]
+        term = table[..., np.maximum(powers - count, 0)]
+        if count:
+            factor = np.ones(len(EXPONENTS))
+            for j in range(count):
+                factor = factor * (powers - j)
+            term *= factor
+        out = term if out is None else out * term
     return out
 
 
@@ -215,4 +219,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:54fa48639da965c077a28930136a58f72050580011979d0219bed25036a08669
+# dtmgen-checksum: sha256:eead84beb904f7f23359c460687c50013305fdfd0c1c607bd9619593fc470eec

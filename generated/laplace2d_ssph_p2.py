@@ -109,16 +109,20 @@ def monomials(dx, dy, derivative=(0, 0)):
     ``broadcast(offsets).shape + (len(EXPONENTS),)``.
     """
     offsets = np.broadcast_arrays(np.asarray(dx, dtype=float), np.asarray(dy, dtype=float))
-    out = np.ones(offsets[0].shape + (len(EXPONENTS),))
+    out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        factor = np.ones(len(EXPONENTS))
-        for j in range(count):
-            factor = factor * (powers - j)
-        table = np.ones(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
+        table[..., 0] = 1.0
         for k in range(1, ORDER + 1):
             table[..., k] = table[..., k - 1] * offset
-        out *= factor * table[..., np.maximum(powers - count, 0)]
+        term = table[..., np.maximum(powers - count, 0)]
+        if count:
+            factor = np.ones(len(EXPONENTS))
+            for j in range(count):
+                factor = factor * (powers - j)
+            term *= factor
+        out = term if out is None else out * term
     return out
 
 
@@ -142,4 +146,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:5eff1c0f3065855133d1381593af7282a3014831617865fa96206b2d98ad8c83
+# dtmgen-checksum: sha256:07215bd5f4c9a1b7cf5076ed7f3e37863df355537e9c18b2ae4eeaa7d9264b60

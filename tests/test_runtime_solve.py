@@ -93,8 +93,11 @@ def test_order_8_beats_the_thesis_best_on_poisson2d_by_far():
     assert result.l2_error_percent < 1e-4 and result.nodes.count == 629
 
 
-def test_svd_and_normal_equations_agree_where_both_are_well_conditioned():
+def test_qr_svd_and_normal_equations_agree_where_all_are_well_conditioned():
+    qr = solve("poisson2d", method="ssph", order=2, spacing=0.5, local_solve="qr")
     svd = solve("poisson2d", method="ssph", order=2, spacing=0.5, local_solve="svd")
+    assert np.allclose(qr.values, svd.values, rtol=1e-12, atol=1e-14)
+    assert qr.max_local_condition == pytest.approx(svd.max_local_condition, rel=1e-9)
     normal = solve("poisson2d", method="ssph", order=2, spacing=0.5, local_solve="normal")
     assert normal.l2_error_percent == pytest.approx(svd.l2_error_percent, rel=1e-6)
     assert normal.max_local_condition == pytest.approx(svd.max_local_condition**2, rel=1e-6)

@@ -63,7 +63,9 @@ def assemble(
         on_free, on_src = _coefficient_operator(basis, L)  # (n, n_free), (n, n_s)
         for lo in range(0, len(node_ids), chunk):
             ids, rows = node_ids[lo : lo + chunk], row_ids[lo : lo + chunk]
-            coeff = np.einsum("nk,nkmf->nmf", on_free[lo : lo + chunk], fits.local[ids])
+            local = fits.local[ids]
+            coeff = (on_free[lo : lo + chunk, None, :] @ local.reshape(len(ids), local.shape[1], -1))[:, 0]
+            coeff = coeff.reshape(len(ids), local.shape[2], local.shape[3])
             rows_i.append(np.repeat(rows, coeff.shape[1] * F))
             cols_i.append((fits.index[ids][:, :, None] * F + np.arange(F)).ravel())
             vals.append(coeff.ravel())

@@ -6,9 +6,9 @@ method yields, per node, ``a_i = H_i T_nbr + o_i``: the free coefficients as a l
 the neighbours' nodal values plus a known offset (from the source terms built into the basis).
 
 * ``ssph`` (Eq. 3.5-3.10) and ``dtm4`` (the "fourth approach" of §4.3.3): weighted least
-  squares, ``min sum_j W_j |T_j - P_j a|^2``; solved by SVD of the weighted basis (default)
-  or by the thesis's normal equations ``C a = D T`` (``local_solve="normal"``), which square
-  the condition number.
+  squares, ``min sum_j W_j |T_j - P_j a|^2``; solved by QR of the weighted basis (default,
+  with an SVD fallback for rank-deficient nodes), by its SVD, or by the thesis's normal
+  equations ``C a = D T`` (``local_solve="normal"``), which square the condition number.
 * ``dtm3`` (Eq. 4.39, 4.44): test functions ``D^b W`` paired with the free coefficients ``b``:
   ``sum_j D^b W_j P_j a = sum_j D^b W_j T_j``.
 * ``dtm2`` (Eq. 4.23-4.35): the fit equation (4.22) differentiated with respect to the
@@ -34,7 +34,7 @@ from .kernels import Kernel
 from .neighbours import Neighbourhood
 
 METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
-LOCAL_SOLVES = ("svd", "normal")
+LOCAL_SOLVES = ("qr", "svd", "normal")
 
 
 class LocalSystemError(RuntimeError):
@@ -74,13 +74,14 @@ class ScaledBasis:
     def values(self, module, offsets: np.ndarray, derivative: tuple[int, ...]):
         """Basis ``(..., F, n_free)`` and monomials ``(..., n_e)`` at scaled offsets."""
         mono = module.monomials(*np.moveaxis(offsets, -1, 0), derivative=derivative)
-        return np.einsum("...e,fen->...fn", mono, self.reduction), mono
+        return np.stack([mono @ r for r in self.reduction], axis=-2), mono  # BLAS, per field
 
     def known_values(self, mono: np.ndarray, sources: np.ndarray | None) -> np.ndarray:
         """Known part ``(N, m, F)`` for node source transforms ``sources (N, n_s)``."""
         if self.known is None or sources is None:
             return np.zeros(mono.shape[:-1] + (self.fields,))
-        return np.einsum("nme,fes,ns->nmf", mono, self.known, sources)
+        per_node = np.einsum("fes,ns->nef", self.known, sources)  # (N, n_e, F): small
+        return mono @ per_node  # (N, m, n_e) @ (N, n_e, F), batched BLAS
 
 
 @dataclass(frozen=True)
@@ -110,7 +111,11 @@ class LocalFits:
         out = np.empty(self.offset.shape)
         for lo in range(0, len(self.index), chunk):
             sl = slice(lo, lo + chunk)
-            out[sl] = np.einsum("nkmf,nmf->nk", self.local[sl], values[self.index[sl]])
+            local = self.local[sl]
+            out[sl] = (
+                local.reshape(local.shape[0], local.shape[1], -1)
+                @ values[self.index[sl]].reshape(local.shape[0], -1, 1)
+            )[..., 0]
         out += self.offset
         if self.extra is not None:
             out += (self.extra @ values.ravel()).reshape(out.shape)
@@ -152,7 +157,7 @@ def local_fits(
     kernel: Kernel,
     h: float,
     sources: np.ndarray | None,
-    local_solve: str = "svd",
+    local_solve: str = "qr",
     max_condition: float = 1e12,
     required: np.ndarray | None = None,
     timings: dict | None = None,
@@ -229,11 +234,8 @@ def _fit_block(
         root = np.sqrt(np.maximum(weights, 0.0))  # (n, m)
         design = (root[:, :, None, None] * phi0).reshape(n, -1, n_free)  # rows (j, f)
         rhs_scale = np.repeat(root, fields, axis=1).reshape(n, width, fields)
-        if local_solve == "svd":
-            u, s, vt = np.linalg.svd(design, full_matrices=False)
-            condition = _ratio(s)
-            inv = np.where(s > s[:, :1] * 1e-300, 1.0 / np.where(s == 0, 1, s), 0.0)
-            pinv = np.einsum("nkr,nr,njr->nkj", vt.transpose(0, 2, 1), inv, u)  # (n, n_free, m*F)
+        if local_solve in ("svd", "qr"):
+            pinv, condition = _weighted_pseudo_inverse(design, local_solve)  # (n, n_free, m*F)
             Hd = pinv.reshape(n, n_free, width, fields) * rhs_scale[:, None, :, :]
         else:
             normal = np.einsum("njk,njl->nkl", design, design)
@@ -241,7 +243,7 @@ def _fit_block(
             moment = np.einsum("njk,nj->nkj", design, np.repeat(root, fields, axis=1).reshape(n, -1))
             Hd = np.linalg.solve(normal, moment).reshape(n, n_free, width, fields)
         _check(condition, where, counts, max_condition, method, required, centers)
-        offset = -np.einsum("nkmf,nmf->nk", Hd, kappa0)
+        offset = -(Hd.reshape(n, n_free, -1) @ kappa0.reshape(n, -1, 1))[..., 0]
         return Hd, offset, condition
 
     rows = []
@@ -252,13 +254,13 @@ def _fit_block(
         beta = tuple(beta)
         wb = kernel(offsets, beta) * mask  # D^b W at the neighbours
         if method == "dtm3":
-            row = np.einsum("nm,nmk->nk", wb, phi0[:, :, field, :])
+            row = (wb[:, None, :] @ phi0[:, :, field, :])[:, 0]
             c = -np.einsum("nm,nm->n", wb, kappa0[:, :, field])
             dw = wb
         elif method == "dtm1":
             w0 = kernel(offsets) * mask
             phib, monob = basis.values(module, offsets, beta)
-            row = np.einsum("nm,nmk->nk", w0, phib[:, :, field, :])
+            row = (w0[:, None, :] @ phib[:, :, field, :])[:, 0]
             c = -np.einsum("nm,nm->n", w0, basis.known_values(monob, src)[:, :, field])
             dw = (-1) ** sum(beta) * wb
         else:  # dtm2: D^b (W T) = D^b (W P) a by Leibniz; D^g T at neighbours from estimates
@@ -267,7 +269,7 @@ def _fit_block(
             for gamma in _below(beta):
                 weight = _binomial(beta, gamma) * kernel(offsets, _minus(beta, gamma)) * mask
                 phig, monog = basis.values(module, offsets, gamma)
-                row += np.einsum("nm,nmk->nk", weight, phig[:, :, field, :])
+                row += (weight[:, None, :] @ phig[:, :, field, :])[:, 0]
                 c -= np.einsum("nm,nm->n", weight, basis.known_values(monog, src)[:, :, field])
                 if any(gamma):
                     derivative_terms.append((len(rows), field, gamma, weight))
@@ -285,7 +287,8 @@ def _fit_block(
     _check(condition, where, counts, max_condition, method, required, centers)
     Ainv = np.linalg.pinv(A)
     offset = np.einsum("nkr,nr->nk", Ainv, C)
-    return np.einsum("nkr,nrmf->nkmf", Ainv, B), offset, condition, derivative_terms, Ainv
+    local = (Ainv @ B.reshape(n, n_free, -1)).reshape(B.shape)
+    return local, offset, condition, derivative_terms, Ainv
 
 
 def _dtm2_coupling(
@@ -351,6 +354,33 @@ def _factorial(gamma) -> float:
     for g in gamma:
         out *= factorial(g)
     return float(out)
+
+
+def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, np.ndarray]:
+    """Batched least-squares pseudo-inverses of ``sqrt(W) P`` and their condition numbers.
+
+    ``qr``: Householder QR, ``pinv = R^-1 Q^T``, the condition number from the singular values of
+    the small factor R; nodes whose R is rank-deficient or past 1e10 fall back to the SVD.
+    ``svd``: the SVD throughout (zero singular values are dropped).
+    """
+    n, rows, k = design.shape
+    pinv = np.empty((n, k, rows))
+    condition = np.empty(n)
+    todo = np.ones(n, dtype=bool)
+    if how == "qr" and rows >= k:
+        q, r = np.linalg.qr(design)
+        cond = _ratio(np.linalg.svd(r, compute_uv=False))
+        good = np.isfinite(cond) & (cond < 1e10)
+        if good.any():
+            pinv[good] = np.linalg.solve(r[good], q[good].transpose(0, 2, 1))
+            condition[good] = cond[good]
+        todo = ~good
+    if todo.any():
+        u, s, vt = np.linalg.svd(design[todo], full_matrices=False)
+        condition[todo] = _ratio(s)
+        inv = np.where(s > s[:, :1] * 1e-300, 1.0 / np.where(s == 0, 1, s), 0.0)
+        pinv[todo] = (vt.transpose(0, 2, 1) * inv[:, None, :]) @ u.transpose(0, 2, 1)
+    return pinv, condition
 
 
 def _ratio(s: np.ndarray) -> np.ndarray:

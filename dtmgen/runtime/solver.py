@@ -97,7 +97,7 @@ def solve(
     kernel: str = "rsgf",
     parameter: float | None = None,
     h_factor: float = 1.0,
-    local_solve: str = "svd",
+    local_solve: str = "qr",
     max_condition: float = 1e12,
     residual_tolerance: float = 1e-8,
     family: str | None = None,
