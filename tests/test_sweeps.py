@@ -191,3 +191,33 @@ def test_every_solved_run_reports_finite_guards():
     r = solve("poisson2d", method="dtm3", order=2, spacing=0.5)
     assert np.isfinite(r.values).all() and r.residual < 1e-8 and np.isfinite(r.max_local_condition)
     assert r.extra["global_condition"] < 1e14
+
+
+def test_trade_on_an_external_scheduler(tmp_path, capsys):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster:
+        code = main(
+            [
+                "trade",
+                "poisson2d",
+                "--methods",
+                "dtm4",
+                "--orders",
+                "2",
+                "--spacings",
+                "1",
+                "--params",
+                "4",
+                "--h-factors",
+                "1",
+                "--out",
+                str(tmp_path),
+                "--scheduler",
+                cluster.scheduler_address,
+            ]
+        )
+        assert code == 0
+        assert len(cluster.scheduler.workers) == 1  # the cluster outlives the command
+    runs = json.loads((tmp_path / "runs.json").read_text())
+    assert [r["status"] for r in runs] == ["solved"]
