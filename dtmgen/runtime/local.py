@@ -372,7 +372,9 @@ def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, 
         cond = _ratio(np.linalg.svd(r, compute_uv=False))
         good = np.isfinite(cond) & (cond < 1e10)
         if good.any():
-            pinv[good] = np.linalg.solve(r[good], q[good].transpose(0, 2, 1))
+            # R is small (n_free x n_free) and well conditioned here: inverting it and one batched
+            # matmul is far cheaper than a batched solve against the n_rows columns of Q^T
+            pinv[good] = np.linalg.inv(r[good]) @ q[good].transpose(0, 2, 1)
             condition[good] = cond[good]
         todo = ~good
     if todo.any():
