@@ -30,6 +30,13 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/local_solve.py
 	$(BIN)/python benchmarks/thesis_times.py
 	$(BIN)/python benchmarks/warm_start.py
+	$(BIN)/python benchmarks/sweep_scaling.py
+	$(BIN)/python benchmarks/trade_poisson2d.py
+	$(BIN)/python benchmarks/stability_maps.py
+	$(BIN)/python benchmarks/stability_report.py
+	$(BIN)/python benchmarks/scale.py
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
+	$(BIN)/python benchmarks/fem_compare.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
