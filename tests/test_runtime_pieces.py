@@ -96,3 +96,16 @@ def test_grid_by_counts_per_axis():
     assert nodes.count == 793 and np.isclose(nodes.spacing, 1 / 60)
     with pytest.raises(NodeError, match="exactly one"):
         uniform_grid(load_scene("plate"), spacing=0.1, counts=(3, 3))
+
+
+def test_neighbour_order_is_canonical_so_interior_patterns_repeat():
+    from dtmgen.runtime.local import _distinct_patterns
+
+    nodes = uniform_grid(load_scene("poisson2d"), spacing=0.25)
+    nb = find_neighbours(nodes.points, 1.25)
+    offsets = (nodes.points[nb.index] - nodes.points[:, None]) / 0.25
+    first, inverse = _distinct_patterns(offsets, nb.mask)
+    assert len(first) < nodes.count / 3  # 629 nodes, far fewer distinct stencils
+    interior = np.flatnonzero(np.all((nodes.points > 1.25) & (nodes.points < [2.75, 7.75]), axis=1))
+    assert len(set(inverse[interior])) == 1  # every fully interior node has the same pattern
+    assert np.array_equal(nb.index[:, 0], np.arange(nodes.count))

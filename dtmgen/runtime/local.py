@@ -227,25 +227,32 @@ def _fit_block(
             "increase rho (or the shape parameter d), the h factor, or lower the order/terms"
         )
     zero = (0,) * points.shape[1]
-    phi0, mono0 = basis.values(module, offsets, zero)
-    kappa0 = basis.known_values(mono0, src)
     if method in ("ssph", "dtm4"):
-        weights = kernel(offsets) * mask
-        root = np.sqrt(np.maximum(weights, 0.0))  # (n, m)
-        design = (root[:, :, None, None] * phi0).reshape(n, -1, n_free)  # rows (j, f)
-        rhs_scale = np.repeat(root, fields, axis=1).reshape(n, width, fields)
+        # Nodes with the same neighbour pattern (scaled offsets equal to 2^-40, e.g. the interior
+        # of a uniform grid; neighbours come in a canonical order) share the basis values, the
+        # weights and the factorisation: each distinct pattern is evaluated and factored once.
+        first, inverse = _distinct_patterns(offsets, nb.mask[centers])
+        u = len(first)
+        phi_u, mono_u = basis.values(module, offsets[first], zero)
+        root_u = np.sqrt(np.maximum(kernel(offsets[first]) * mask[first], 0.0))  # (u, m)
+        design = (root_u[:, :, None, None] * phi_u).reshape(u, -1, n_free)  # rows (j, f)
+        rhs_scale = np.repeat(root_u, fields, axis=1).reshape(u, width, fields)
         if local_solve in ("svd", "qr"):
-            pinv, condition = _weighted_pseudo_inverse(design, local_solve)  # (n, n_free, m*F)
-            Hd = pinv.reshape(n, n_free, width, fields) * rhs_scale[:, None, :, :]
+            pinv, condition = _weighted_pseudo_inverse(design, local_solve)  # (u, n_free, m*F)
+            Hd_u = pinv.reshape(u, n_free, width, fields) * rhs_scale[:, None, :, :]
         else:
             normal = np.einsum("njk,njl->nkl", design, design)
             condition = np.linalg.cond(normal)
-            moment = np.einsum("njk,nj->nkj", design, np.repeat(root, fields, axis=1).reshape(n, -1))
-            Hd = np.linalg.solve(normal, moment).reshape(n, n_free, width, fields)
+            moment = np.einsum("njk,nj->nkj", design, np.repeat(root_u, fields, axis=1).reshape(u, -1))
+            Hd_u = np.linalg.solve(normal, moment).reshape(u, n_free, width, fields)
+        Hd, condition = Hd_u[inverse], condition[inverse]
+        kappa0 = basis.known_values(mono_u[inverse], src)
         _check(condition, where, counts, max_condition, method, required, centers)
         offset = -(Hd.reshape(n, n_free, -1) @ kappa0.reshape(n, -1, 1))[..., 0]
         return Hd, offset, condition
 
+    phi0, mono0 = basis.values(module, offsets, zero)
+    kappa0 = basis.known_values(mono0, src)
     rows = []
     data_w = []
     const = []
@@ -354,6 +361,15 @@ def _factorial(gamma) -> float:
     for g in gamma:
         out *= factorial(g)
     return float(out)
+
+
+def _distinct_patterns(offsets: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One node per distinct neighbour pattern, and each node's pattern."""
+    keys = np.where(mask[..., None], np.round(offsets * 2.0**40), 2.0**62).astype(np.int64)
+    keys = np.ascontiguousarray(keys.reshape(len(keys), -1))
+    rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    return first, inverse.ravel()
 
 
 def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, np.ndarray]:

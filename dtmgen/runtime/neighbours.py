@@ -41,4 +41,17 @@ def find_neighbours(points: np.ndarray, radius: float, workers: int = -1) -> Nei
     mask = np.isfinite(dist)
     own = np.arange(len(points))[:, None]
     index = np.where(mask, index, own)  # padding points at the node itself (weight masked out)
+    # Canonical order: by distance, ties by offset (quantised), padding last. Nodes with the same
+    # neighbour pattern (the interior of a uniform grid) then have identical rows, which the local
+    # fits exploit; within a row the order does not change any result.
+    dim = points.shape[1]
+    bits = 62 // (dim + 1)
+    scale = float(2 ** (bits - 2))
+    rel = (points[index] - points[:, None, :]) / r  # in [-1, 1]
+    key = np.where(mask, np.round(np.sqrt((rel**2).sum(-1)) * scale), 2.0 ** (bits - 1)).astype(np.int64)
+    for axis in range(dim):
+        key = (key << bits) + np.round((rel[..., axis] + 1) * scale).astype(np.int64)
+    order = np.argsort(key, axis=1, kind="stable")
+    index = np.take_along_axis(index, order, 1)
+    mask = np.take_along_axis(mask, order, 1)
     return Neighbourhood(index.astype(np.int64), mask, radius)
