@@ -372,9 +372,16 @@ def _coef_name(le: LocalExpansion, c) -> str:
     return f"{base}{c.exponent}".replace(",)", ")")
 
 
-def _relation_expr(le: LocalExpansion, rel) -> sp.Eq:
-    bases = le.transform.pde[0].coefficient_bases()
+def _relation_lhs(rel, bases) -> sp.Expr:
+    """The left-hand side of an instantiated relation, with the thesis's coefficient names."""
     lhs = sum((v * bases[c.field][c.exponent] for c, v in rel.linear.items()), sp.Integer(0))
+    for key, v in rel.nonlinear.items():
+        lhs += v * sp.Mul(*(bases[c.field][c.exponent] for c in key))
+    return lhs
+
+
+def _relation_expr(le: LocalExpansion, rel) -> sp.Eq:
+    lhs = _relation_lhs(rel, le.transform.pde[0].coefficient_bases())
     rhs = sp.IndexedBase("F" + rel.source.key[3:])[rel.source.exponent] if rel.source else sp.Integer(0)
     return sp.Eq(lhs, rhs, evaluate=False)
 
@@ -403,11 +410,7 @@ def _show(args) -> int:
             raise SceneError(f"the PDE has order {numeric.order}; --order must be at least that")
         for eq in numeric.pde:
             for alpha in eq.indices(args.order):
-                rel = eq.instantiate(alpha)
-                bases = eq.coefficient_bases()
-                lhs = sum((v * bases[c.field][c.exponent] for c, v in rel.linear.items()), sp.Integer(0))
-                for key, v in rel.nonlinear.items():
-                    lhs += v * sp.Mul(*(bases[c.field][c.exponent] for c in key))
+                lhs = _relation_lhs(eq.instantiate(alpha), eq.coefficient_bases())
                 rhs = eq.source_coefficient(alpha) if eq.has_source else 0
                 print(f"    {eq.label} at k = {alpha}: {_fmt(sp.Eq(lhs, rhs, evaluate=False), args.latex)}")
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sps
@@ -213,14 +214,19 @@ def _coefficients(basis: ScaledBasis, fits: LocalFits, values, sources) -> np.nd
     return scaled * basis.unscale[None, :]
 
 
+@lru_cache(maxsize=256)
+def _numeric(expr: sp.Expr, coordinates: tuple[sp.Symbol, ...]):
+    """A numpy function of a parsed, checked expression, compiled once per expression."""
+    return sp.lambdify(coordinates, expr, modules="numpy")
+
+
 def exact_values(scene: Scene, points: np.ndarray) -> np.ndarray | None:
     """The scene's exact solution at points, or None (parsed and checked expressions only)."""
     if not scene.exact or len(scene.exact) != len(scene.fields):
         return None
     cols = []
     for f in scene.fields:
-        expr = scene.substitute_parameters(scene.exact[f])
-        func = sp.lambdify(scene.coordinates, expr, modules="numpy")
+        func = _numeric(scene.substitute_parameters(scene.exact[f]), scene.coordinates)
         cols.append(np.broadcast_to(np.asarray(func(*points.T), dtype=float), (len(points),)))
     return np.stack(cols, axis=-1)
 

@@ -40,10 +40,6 @@ def _base_counts(scene) -> tuple[int, int]:
     return (20, 100) if scene.dimension == 1 else (171, 629)
 
 
-def _order_terms(scene_name: str, order: int) -> dict:
-    return {"order": order}
-
-
 def configs(scene_name: str, methods=METHODS, quick: bool = False) -> dict[str, list[Config]]:
     scene = as_scene(scene_name)
     small, large = _base_counts(scene)
