@@ -3,7 +3,7 @@
 import itertools
 
 import sympy as sp
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from dtmgen.scene.model import Box, Scene, dirichlet
@@ -27,6 +27,7 @@ def problems(draw, nonlinear=False):
         lhs += coef * (
             sp.Derivative(u, *[(c, a) for c, a in zip(coords, alpha, strict=True) if a]) if any(alpha) else u
         )
+    assume(lhs.has(u))  # drawn coefficients can cancel, leaving no equation (0 = 0)
     if nonlinear:
         a = draw(st.integers(0, dim - 1))
         lhs += draw(st.integers(1, 3)) * u * sp.Derivative(u, coords[a])  # Th. 5, 12, 14-16

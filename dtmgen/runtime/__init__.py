@@ -4,7 +4,7 @@ from .kernels import KERNELS, Kernel, KernelError
 from .linear import SOLVERS, SolveError
 from .local import METHODS, LocalSystemError
 from .nodes import NodeError, NodeSet, classify, jittered_grid, quasi_random, uniform_grid
-from .solver import SolveResult, exact_values, l2_error_percent, solve
+from .solver import Discretisation, SolveResult, discretise, exact_values, l2_error_percent, solve
 
 __all__ = [
     "KERNELS",
@@ -18,6 +18,8 @@ __all__ = [
     "SolveError",
     "SolveResult",
     "classify",
+    "discretise",
+    "Discretisation",
     "exact_values",
     "jittered_grid",
     "l2_error_percent",

@@ -83,9 +83,13 @@ def _residual(matrix, values, rhs) -> float:
 
 
 def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
-    """Sparse LU solve with a 1-norm condition estimate (Hager/Higham, a few extra solves)."""
+    """Sparse LU solve with a 1-norm condition estimate (Hager/Higham, a few extra solves).
+
+    The column ordering is minimum degree on ``A^T + A``: the stencils are structurally near
+    symmetric, and this ordering factors 2-4x faster than SuperLU's default COLAMD here (629 to
+    5 x 10^4 unknowns, benchmarks/local_solve.py) with no more fill."""
     try:
-        lu = spla.splu(matrix.tocsc())
+        lu = spla.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
     except RuntimeError as exc:  # exactly singular
         raise SolveError(
             f"the global system is singular ({exc}); the boundary conditions do not determine the "

@@ -76,12 +76,12 @@ class ScaledBasis:
         mono = module.monomials(*np.moveaxis(offsets, -1, 0), derivative=derivative)
         return np.stack([mono @ r for r in self.reduction], axis=-2), mono  # BLAS, per field
 
-    def known_values(self, mono: np.ndarray, sources: np.ndarray | None) -> np.ndarray:
-        """Known part ``(N, m, F)`` for node source transforms ``sources (N, n_s)``."""
+    def known_per_node(self, sources: np.ndarray | None) -> np.ndarray | None:
+        """The known part's coefficients ``(N, n_e, F)`` for node source transforms
+        ``sources (N, n_s)`` (``c~ = R~ a + K~ s``), or None where the basis has none."""
         if self.known is None or sources is None:
-            return np.zeros(mono.shape[:-1] + (self.fields,))
-        per_node = np.einsum("fes,ns->nef", self.known, sources)  # (N, n_e, F): small
-        return mono @ per_node  # (N, m, n_e) @ (N, n_e, F), batched BLAS
+            return None
+        return np.einsum("fes,ns->nef", self.known, sources)
 
 
 @dataclass(frozen=True)
@@ -227,14 +227,17 @@ def _fit_block(
             "increase rho (or the shape parameter d), the h factor, or lower the order/terms"
         )
     zero = (0,) * points.shape[1]
+    # Nodes with the same neighbour pattern (scaled offsets equal to 2^-40, e.g. the interior of a
+    # uniform grid; neighbours come in a canonical order) share the basis values, the weights and
+    # the factorisation: each distinct pattern is evaluated and factored once, and only the
+    # source terms (which differ from node to node) are applied per node.
+    first, inverse = _distinct_patterns(offsets, nb.mask[centers])
+    off_u, mask_u = offsets[first], mask[first]
+    u = len(first)
+    per_node = basis.known_per_node(src)  # (n, n_e, F) or None
     if method in ("ssph", "dtm4"):
-        # Nodes with the same neighbour pattern (scaled offsets equal to 2^-40, e.g. the interior
-        # of a uniform grid; neighbours come in a canonical order) share the basis values, the
-        # weights and the factorisation: each distinct pattern is evaluated and factored once.
-        first, inverse = _distinct_patterns(offsets, nb.mask[centers])
-        u = len(first)
-        phi_u, mono_u = basis.values(module, offsets[first], zero)
-        root_u = np.sqrt(np.maximum(kernel(offsets[first]) * mask[first], 0.0))  # (u, m)
+        phi_u, mono_u = basis.values(module, off_u, zero)
+        root_u = np.sqrt(np.maximum(kernel(off_u) * mask_u, 0.0))  # (u, m)
         design = (root_u[:, :, None, None] * phi_u).reshape(u, -1, n_free)  # rows (j, f)
         rhs_scale = np.repeat(root_u, fields, axis=1).reshape(u, width, fields)
         if local_solve in ("svd", "qr"):
@@ -246,55 +249,60 @@ def _fit_block(
             moment = np.einsum("njk,nj->nkj", design, np.repeat(root_u, fields, axis=1).reshape(u, -1))
             Hd_u = np.linalg.solve(normal, moment).reshape(u, n_free, width, fields)
         Hd, condition = Hd_u[inverse], condition[inverse]
-        kappa0 = basis.known_values(mono_u[inverse], src)
         _check(condition, where, counts, max_condition, method, required, centers)
+        if per_node is None:
+            return Hd, np.zeros((n, n_free)), condition
+        kappa0 = mono_u[inverse] @ per_node  # (n, m, F): the known part at the neighbours
         offset = -(Hd.reshape(n, n_free, -1) @ kappa0.reshape(n, -1, 1))[..., 0]
         return Hd, offset, condition
 
-    phi0, mono0 = basis.values(module, offsets, zero)
-    kappa0 = basis.known_values(mono0, src)
-    rows = []
-    data_w = []
-    const = []
+    phi0, mono0 = basis.values(module, off_u, zero)
+    rows = []  # (u, n_free) per free coefficient: the test row of the basis
+    data_w = []  # (u, m, F): its weights on the neighbours' nodal values
+    known = []  # (u, n_e): its moments of the monomials, against the known part (sources)
     derivative_terms = []  # dtm2: (row, field, gamma, weights over neighbours)
     for field, beta in basis.free:
         beta = tuple(beta)
-        wb = kernel(offsets, beta) * mask  # D^b W at the neighbours
+        wb = kernel(off_u, beta) * mask_u  # D^b W at the neighbours
         if method == "dtm3":
             row = (wb[:, None, :] @ phi0[:, :, field, :])[:, 0]
-            c = -np.einsum("nm,nm->n", wb, kappa0[:, :, field])
+            moment = (wb[:, None, :] @ mono0)[:, 0]
             dw = wb
         elif method == "dtm1":
-            w0 = kernel(offsets) * mask
-            phib, monob = basis.values(module, offsets, beta)
+            w0 = kernel(off_u) * mask_u
+            phib, monob = basis.values(module, off_u, beta)
             row = (w0[:, None, :] @ phib[:, :, field, :])[:, 0]
-            c = -np.einsum("nm,nm->n", w0, basis.known_values(monob, src)[:, :, field])
+            moment = (w0[:, None, :] @ monob)[:, 0]
             dw = (-1) ** sum(beta) * wb
         else:  # dtm2: D^b (W T) = D^b (W P) a by Leibniz; D^g T at neighbours from estimates
-            row = np.zeros((n, n_free))
-            c = np.zeros(n)
+            row = np.zeros((u, n_free))
+            moment = np.zeros((u, mono0.shape[-1]))
             for gamma in _below(beta):
-                weight = _binomial(beta, gamma) * kernel(offsets, _minus(beta, gamma)) * mask
-                phig, monog = basis.values(module, offsets, gamma)
+                weight = _binomial(beta, gamma) * kernel(off_u, _minus(beta, gamma)) * mask_u
+                phig, monog = basis.values(module, off_u, gamma)
                 row += (weight[:, None, :] @ phig[:, :, field, :])[:, 0]
-                c -= np.einsum("nm,nm->n", weight, basis.known_values(monog, src)[:, :, field])
+                moment += (weight[:, None, :] @ monog)[:, 0]
                 if any(gamma):
-                    derivative_terms.append((len(rows), field, gamma, weight))
-            dw = _binomial(beta, zero) * kernel(offsets, beta) * mask
+                    derivative_terms.append((len(rows), field, gamma, weight[inverse]))
+            dw = _binomial(beta, zero) * kernel(off_u, beta) * mask_u
         rows.append(row)
-        coupling = np.zeros((n, width, fields))
+        coupling = np.zeros((u, width, fields))
         coupling[:, :, field] = dw
         data_w.append(coupling)
-        const.append(c)
-    A = np.stack(rows, axis=1)  # (n, n_free, n_free)
-    B = np.stack(data_w, axis=1)  # (n, n_free, m, F)
-    C = np.stack(const, axis=1)  # (n, n_free)
-    s = np.linalg.svd(A, compute_uv=False)
-    condition = _ratio(s)
+        known.append(moment)
+    A = np.stack(rows, axis=1)  # (u, n_free, n_free)
+    B = np.stack(data_w, axis=1)  # (u, n_free, m, F)
+    condition = _ratio(np.linalg.svd(A, compute_uv=False))[inverse]
     _check(condition, where, counts, max_condition, method, required, centers)
-    Ainv = np.linalg.pinv(A)
-    offset = np.einsum("nkr,nr->nk", Ainv, C)
-    local = (Ainv @ B.reshape(n, n_free, -1)).reshape(B.shape)
+    Ainv_u = np.linalg.pinv(A)
+    local = (Ainv_u @ B.reshape(u, n_free, -1)).reshape(B.shape)[inverse]
+    Ainv = Ainv_u[inverse]
+    if per_node is None:
+        offset = np.zeros((n, n_free))
+    else:  # C_k = -sum_j w_kj kappa_j: the moments against each node's own known part
+        own_field = [field for field, _ in basis.free]
+        C = -np.einsum("nke,nek->nk", np.stack(known, axis=1)[inverse], per_node[:, :, own_field])
+        offset = (Ainv @ C[:, :, None])[..., 0]
     return local, offset, condition, derivative_terms, Ainv
 
 
@@ -364,12 +372,23 @@ def _factorial(gamma) -> float:
 
 
 def _distinct_patterns(offsets: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One node per distinct neighbour pattern, and each node's pattern."""
+    """One node per distinct neighbour pattern (offsets equal to 2^-40), and each node's pattern.
+
+    Rows of quantised offsets are hashed to one integer each and the hashes made unique; a
+    hash collision (rows that differ under one hash) is detected and falls back to comparing
+    whole rows."""
     keys = np.where(mask[..., None], np.round(offsets * 2.0**40), 2.0**62).astype(np.int64)
-    keys = np.ascontiguousarray(keys.reshape(len(keys), -1))
-    rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
-    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
-    return first, inverse.ravel()
+    keys = np.ascontiguousarray(keys.reshape(len(keys), -1)).view(np.uint64)
+    mix = np.random.default_rng(0).integers(1, 2**63, size=keys.shape[1], dtype=np.uint64) | np.uint64(1)
+    with np.errstate(over="ignore"):
+        hashed = keys @ mix  # wraps modulo 2^64
+    _, first, inverse = np.unique(hashed, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    if not np.array_equal(keys[first][inverse], keys):
+        rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
+        _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+    return first, inverse
 
 
 def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, np.ndarray]:

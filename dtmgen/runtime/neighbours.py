@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sps
 from scipy.spatial import cKDTree
 
 
@@ -25,33 +26,62 @@ class Neighbourhood:
         return self.index.shape[1]
 
 
-def find_neighbours(points: np.ndarray, radius: float, workers: int = -1) -> Neighbourhood:
-    """All nodes within ``radius`` (closed ball, relative tolerance 1e-9), sorted by distance.
+#: Rows ordered per block: keeps the temporaries of the canonical order cache-sized instead of
+#: fresh N x m arrays, whose page faults dominated at 10^6 nodes.
+ORDER_BLOCK = 4096
 
-    Only arrays are built (no per-node Python lists): the counts first, then a k-nearest query
-    bounded by the radius, with k the largest count.
+
+def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
+    """All nodes within ``radius`` (closed ball, relative tolerance 1e-9), in canonical order.
+
+    Only arrays are built (no per-node Python lists): the KD-tree's pairs within the radius
+    (one traversal, cheaper than a k-nearest query with its per-point heaps), a row-sorted
+    sparse pattern of them, and padded ``(N, m)`` rows with each node first.
     """
-    tree = cKDTree(points)
+    points = np.asarray(points, dtype=float)
+    n = len(points)
     r = radius * (1 + 1e-9)
-    counts = tree.query_ball_point(points, r=r, return_length=True, workers=workers)
-    width = int(counts.max())
-    dist, index = tree.query(points, k=width, distance_upper_bound=r, workers=workers)
-    if width == 1:
-        dist, index = dist[:, None], index[:, None]
-    mask = np.isfinite(dist)
-    own = np.arange(len(points))[:, None]
-    index = np.where(mask, index, own)  # padding points at the node itself (weight masked out)
-    # Canonical order: by distance, ties by offset (quantised), padding last. Nodes with the same
-    # neighbour pattern (the interior of a uniform grid) then have identical rows, which the local
-    # fits exploit; within a row the order does not change any result.
+    pairs = cKDTree(points).query_pairs(r, output_type="ndarray")
+    rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    cols = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    del pairs
+    pattern = sps.csr_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
+    del rows, cols
+    others = np.diff(pattern.indptr)
+    width = int(others.max(initial=0)) + 1
+    index = np.repeat(np.arange(n, dtype=np.int64)[:, None], width, axis=1)  # padding: the node itself
+    mask = np.zeros((n, width), dtype=bool)
+    mask[:, 0] = True
+    owner = np.repeat(np.arange(n), others)
+    slot = np.arange(len(owner)) - np.repeat(pattern.indptr[:-1], others) + 1
+    index[owner, slot] = pattern.indices
+    mask[owner, slot] = True
+    del pattern, owner, slot
+    for lo in range(0, n, ORDER_BLOCK):
+        sl = slice(lo, lo + ORDER_BLOCK)
+        order = _canonical_order(points, index[sl], mask[sl], lo, r)
+        index[sl] = np.take_along_axis(index[sl], order, 1)
+        mask[sl] = np.take_along_axis(mask[sl], order, 1)
+    return Neighbourhood(index, mask, radius)
+
+
+def _canonical_order(points, index, mask, lo: int, r: float) -> np.ndarray:
+    """Canonical order of one block of rows: by distance, ties by offset (quantised), padding
+    last. Nodes with the same neighbour pattern (the interior of a uniform grid) then have
+    identical rows, which the local fits exploit; within a row the order changes no result."""
     dim = points.shape[1]
     bits = 62 // (dim + 1)
     scale = float(2 ** (bits - 2))
-    rel = (points[index] - points[:, None, :]) / r  # in [-1, 1]
-    key = np.where(mask, np.round(np.sqrt((rel**2).sum(-1)) * scale), 2.0 ** (bits - 1)).astype(np.int64)
+    rel = points[index]
+    rel -= points[lo : lo + len(index), None, :]
+    rel *= 1.0 / r  # in [-1, 1]
+    key = np.sqrt(np.einsum("nmd,nmd->nm", rel, rel))
+    key[~mask] = 2.0
+    key *= scale
+    key = np.rint(key, out=key).astype(np.int64)
+    rel += 1.0
+    rel *= scale  # offsets quantised into [0, 2 scale]
     for axis in range(dim):
-        key = (key << bits) + np.round((rel[..., axis] + 1) * scale).astype(np.int64)
-    order = np.argsort(key, axis=1, kind="stable")
-    index = np.take_along_axis(index, order, 1)
-    mask = np.take_along_axis(mask, order, 1)
-    return Neighbourhood(index.astype(np.int64), mask, radius)
+        key <<= bits
+        key += np.rint(rel[..., axis]).astype(np.int64)
+    return np.argsort(key, axis=1, kind="stable")

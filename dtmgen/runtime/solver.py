@@ -88,7 +88,29 @@ def family_for(method: str) -> str:
     return "ssph" if method == "ssph" else "dtm"
 
 
-def solve(
+@dataclass
+class Discretisation:
+    """A scene discretised by one method: the nodes, their fits and the row-equilibrated
+    global system ``matrix @ values.ravel() = rhs`` (what :func:`solve` then solves)."""
+
+    scene: Scene
+    method: str
+    order: int
+    terms: int | None
+    kernel: Kernel
+    h: float
+    nodes: NodeSet
+    basis: ScaledBasis
+    fits: LocalFits
+    sources: np.ndarray | None
+    required: np.ndarray
+    matrix: sps.csr_matrix
+    rhs: np.ndarray
+    direct: np.ndarray
+    timings: dict[str, float]
+
+
+def discretise(
     scene: Scene | str,
     method: str = "dtm3",
     order: int = 2,
@@ -100,18 +122,14 @@ def solve(
     h_factor: float = 1.0,
     local_solve: str = "qr",
     max_condition: float = 1e12,
-    residual_tolerance: float = 1e-8,
     family: str | None = None,
-    solver: str = "auto",
-) -> SolveResult:
-    """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
-
-    ``family`` picks the local basis: ``dtm`` (reduced, PDE built in; default for the DTM
-    methods) or ``ssph`` (full Taylor basis, PDE collocated; default for ssph)."""
+) -> Discretisation:
+    """Nodes, neighbours, local fits and the assembled global system of a scene (arguments as
+    in :func:`solve`); ``timings`` holds generate, neighbours, kernel, local_solve, assembly."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     timings: dict[str, float] = {}
-    start = tick = time.perf_counter()
+    tick = time.perf_counter()
     scene = as_scene(scene)
     module = cached_module(scene, order, terms, family or family_for(method))
     timings["generate"] = time.perf_counter() - tick
@@ -146,30 +164,20 @@ def solve(
     timings["local_solve"] = local_times.get("local_solve", 0.0)
     tick_assembly = time.perf_counter()
     system = assemble(module, basis, node_set, nb, fits, sources)
-    timings["assembly"] = time.perf_counter() - tick_assembly
-    timings["assemble"] = time.perf_counter() - tick  # kernel + local_solve + assembly
-
-    tick = time.perf_counter()
     # Row equilibration: traction rows carry E0 / (1 - nu0^2) beside unit Dirichlet rows; the
     # solution is unchanged, the condition estimate and the residual become meaningful.
-    row_max = np.asarray(abs(system.matrix).max(axis=1).todense()).ravel()
+    matrix = system.matrix.tocsr()
+    row_max = np.asarray(abs(matrix).max(axis=1).todense()).ravel()
     if np.any(row_max == 0):
         i = int(np.flatnonzero(row_max == 0)[0])
         raise SolveError(
             f"global row {i} (node {i // max(1, len(scene.fields))}) is empty; its local fit is degenerate"
         )
-    scaling = sps.diags(1.0 / row_max)
-    system = type(system)((scaling @ system.matrix).tocsr(), system.rhs / row_max, system.direct)
-    linear = solve_linear(system.matrix, system.rhs, solver, tol=min(1e-10, residual_tolerance / 100))
-    values, global_condition, residual = linear.values, linear.condition, linear.residual
-    timings["solve"] = time.perf_counter() - tick
-    if residual > residual_tolerance:
-        raise SolveError(f"global residual {residual:.3g} exceeds {residual_tolerance:g}; the system is ill-posed")
-    F = basis.fields
-    values = values.reshape(node_set.count, F)
-    coefficients = _coefficients(basis, fits, values, sources)
-    timings["total"] = time.perf_counter() - start
-    result = SolveResult(
+    scale = 1.0 / row_max
+    matrix.data *= np.repeat(scale, np.diff(matrix.indptr))
+    timings["assembly"] = time.perf_counter() - tick_assembly
+    timings["assemble"] = time.perf_counter() - tick  # kernel + local_solve + assembly
+    return Discretisation(
         scene,
         method,
         order,
@@ -177,15 +185,69 @@ def solve(
         ker,
         h,
         node_set,
-        values,
-        coefficients,
-        basis.exponents,
-        float(np.max(fits.condition[required])) if required.any() else 1.0,
-        residual,
+        basis,
+        fits,
+        sources,
+        required,
+        matrix,
+        system.rhs * scale,
+        system.direct,
         timings,
     )
-    result.extra["_direct"] = system.direct.reshape(node_set.count, F)
-    result.extra["global_condition"] = global_condition
+
+
+def solve(
+    scene: Scene | str,
+    method: str = "dtm3",
+    order: int = 2,
+    terms: int | None = None,
+    spacing: float | None = None,
+    nodes: int | NodeSet | None = None,
+    kernel: str = "rsgf",
+    parameter: float | None = None,
+    h_factor: float = 1.0,
+    local_solve: str = "qr",
+    max_condition: float = 1e12,
+    residual_tolerance: float = 1e-8,
+    family: str | None = None,
+    solver: str = "auto",
+) -> SolveResult:
+    """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
+
+    ``family`` picks the local basis: ``dtm`` (reduced, PDE built in; default for the DTM
+    methods) or ``ssph`` (full Taylor basis, PDE collocated; default for ssph)."""
+    start = time.perf_counter()
+    d = discretise(
+        scene, method, order, terms, spacing, nodes, kernel, parameter, h_factor, local_solve, max_condition, family
+    )
+    timings = d.timings
+    tick = time.perf_counter()
+    linear = solve_linear(d.matrix, d.rhs, solver, tol=min(1e-10, residual_tolerance / 100))
+    timings["solve"] = time.perf_counter() - tick
+    if linear.residual > residual_tolerance:
+        raise SolveError(
+            f"global residual {linear.residual:.3g} exceeds {residual_tolerance:g}; the system is ill-posed"
+        )
+    values = linear.values.reshape(d.nodes.count, d.basis.fields)
+    coefficients = _coefficients(d.basis, d.fits, values, d.sources)
+    timings["total"] = time.perf_counter() - start
+    result = SolveResult(
+        d.scene,
+        method,
+        order,
+        terms,
+        d.kernel,
+        d.h,
+        d.nodes,
+        values,
+        coefficients,
+        d.basis.exponents,
+        float(np.max(d.fits.condition[d.required])) if d.required.any() else 1.0,
+        linear.residual,
+        timings,
+    )
+    result.extra["_direct"] = d.direct.reshape(d.nodes.count, d.basis.fields)
+    result.extra["global_condition"] = linear.condition
     result.extra["solver"] = linear.solver
     result.extra["iterations"] = linear.iterations
     result.l2_error_percent = l2_error_percent(result)
