@@ -80,7 +80,7 @@ def assemble(
                 ),
                 shape=(len(node_ids), N * nfree),
             )
-            block = (select @ fits.extra).tocoo()
+            block = fits.extra.rows(select).tocoo()
             rows_i.append(row_ids[block.row])
             cols_i.append(block.col)
             vals.append(block.data)

@@ -91,20 +91,21 @@ class LocalFits:
     ``local[i, k, j, f]`` is the weight of the nodal value ``T[index[i, j], f]`` in free
     coefficient ``k`` of node ``i`` (dense over the padded neighbours: no per-node objects,
     memory ``N n_free m F`` floats). DTM-II adds a sparse coupling ``extra``
-    ``(N n_free, N F)`` from its neighbour-derivative estimates.
+    ``(N n_free, N F)`` from its neighbour-derivative estimates, kept factored
+    (:class:`Coupling`) because its product reaches the neighbours' neighbours.
     """
 
     local: np.ndarray  # (N, n_free, m, F)
     index: np.ndarray  # (N, m)
     offset: np.ndarray  # (N, n_free)
     condition: np.ndarray  # (N,)
-    extra: sps.csr_matrix | None = None
+    extra: Coupling | None = None
 
     @property
     def H(self) -> sps.csr_matrix:
         """The whole map as one sparse ``(N n_free, N F)`` matrix (small problems, DTM-II)."""
         H = _sparse_from_dense(self.local, self.index, len(self.index))
-        return H if self.extra is None else (H + self.extra).tocsr()
+        return H if self.extra is None else (H + self.extra.matrix).tocsr()
 
     def apply(self, values: np.ndarray, chunk: int = 20_000) -> np.ndarray:
         """Free coefficients ``(N, n_free)`` for nodal values ``(N, F)``."""
@@ -118,8 +119,28 @@ class LocalFits:
             )[..., 0]
         out += self.offset
         if self.extra is not None:
-            out += (self.extra @ values.ravel()).reshape(out.shape)
+            out += (self.extra.left @ (self.extra.right @ values.ravel())).reshape(out.shape)
         return out
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """DTM-II's neighbour-derivative coupling ``left @ right``, kept as its two sparse factors:
+    ``right`` maps nodal values to every node's DTM-III free coefficients ``(N n_free, N F)``,
+    ``left`` combines the neighbours' coefficients into each node's test rows
+    ``(N n_free, N n_free)``. Their product has two-hop stencils; callers contract ``left``
+    with their few rows first (``rows``), which costs a fraction of forming it."""
+
+    left: sps.csr_matrix
+    right: sps.csr_matrix
+
+    @property
+    def matrix(self) -> sps.csr_matrix:
+        return (self.left @ self.right).tocsr()
+
+    def rows(self, select: sps.csr_matrix) -> sps.csr_matrix:
+        """``select @ left @ right``, contracted from the left."""
+        return (select @ self.left) @ self.right
 
 
 def _sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
@@ -310,52 +331,37 @@ def _dtm2_coupling(
     module, basis, points, nb, kernel, h, sources, max_condition, required, offset, derivative_terms, Ainv
 ):
     """D^g T at the neighbours (Eq. 4.24-4.28) from each neighbour's own DTM-III fit of the same
-    expansion, so the DTM-II test rows are exact whenever the expansion is."""
+    expansion, so the DTM-II test rows are exact whenever the expansion is.
+
+    Term ``t`` (test row ``r``, field ``f``, derivative ``g``, weights ``w_ij``) adds
+    ``A_i^-1[:, r] sum_j w_ij D^g T_f(x_j)`` to node ``i``'s free coefficients, where
+    ``h^|g| D^g T_f(x_j) = v_t . (H3_j T + o3_j) + k_t(x_j)`` from the DTM-III fit of ``j``
+    (``v_t`` picks and scales the coefficient of ``g``, ``k_t`` its known part). All terms
+    share one left factor ``M[i, k, j, :] = sum_t A_i^-1[k, r_t] w_t,ij v_t``."""
     if not derivative_terms:
         return None, offset
-    estimate = derivative_estimator(module, basis, points, nb, kernel, h, sources, max_condition, required)
-    N, F = len(points), basis.fields
-    n_free = basis.reduction.shape[-1]
-    extra = sps.csr_matrix((N * n_free, N * F))
-    for r, _field, gamma, weight in derivative_terms:
-        G, g = estimate(gamma, _field)  # D^g T_field (scaled) at every node = G T + g
-        coupling = np.zeros((N, n_free, nb.width, 1))
-        coupling[:, :, :, 0] = Ainv[:, :, r][:, :, None] * weight[:, None, :]
-        spread = _sparse_from_dense(coupling, nb.index, N)  # (N n_free, N): A^-1 sum_j w_j (.)_j
-        extra = extra + spread @ G
-        offset = offset + (spread @ g).reshape(N, n_free)
-    return extra.tocsr(), offset
-
-
-def derivative_estimator(
-    module,
-    basis: ScaledBasis,
-    points,
-    nb: Neighbourhood,
-    kernel: Kernel,
-    h: float,
-    sources,
-    max_condition: float,
-    required=None,
-):
-    """Scaled derivatives ``h^|g| D^g T = G T + g`` at every node from its DTM-III fit."""
-    fits = local_fits(module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition, required)
+    fits3 = local_fits(module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition, required)
     exps = [tuple(e) for e in basis.exponents]
-    N = len(points)
+    N, m = nb.index.shape
     n_free = basis.reduction.shape[-1]
-
-    def estimate(gamma, field):
+    T = len(derivative_terms)
+    picks = np.empty((T, n_free))  # v_t
+    weights = np.empty((N, T, m))  # w_t,ij
+    columns = np.empty((N, n_free, T))  # A_i^-1[:, r_t]
+    offset = offset.copy()
+    for t, (r, field, gamma, weight) in enumerate(derivative_terms):
         k = exps.index(tuple(gamma))
-        vec = _factorial(gamma) * basis.reduction[field, k, :]  # (n_free,)
-        select = sps.csr_matrix(
-            (np.tile(vec, N), (np.repeat(np.arange(N), n_free), np.arange(N * n_free))), shape=(N, N * n_free)
-        )
-        g = fits.offset @ vec
-        if basis.known is not None and sources is not None:
-            g = g + _factorial(gamma) * sources @ basis.known[field, k, :]
-        return (select @ fits.H).tocsr(), g
-
-    return estimate
+        picks[t] = _factorial(gamma) * basis.reduction[field, k, :]
+        weights[:, t, :] = weight
+        columns[:, :, t] = Ainv[:, :, r]
+        if basis.known is not None and sources is not None:  # k_t at the neighbours
+            known = _factorial(gamma) * (sources @ basis.known[field, k, :])
+            offset += Ainv[:, :, r] * np.einsum("nm,nm->n", weight, known[nb.index])[:, None]
+    spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(N, T, m * n_free)
+    M = (columns @ spread).reshape(N, n_free, m, n_free)
+    left = _sparse_from_dense(M, nb.index, N)  # (N n_free, N n_free)
+    offset += (left @ fits3.offset.ravel()).reshape(N, n_free)
+    return Coupling(left, fits3.H), offset
 
 
 def _minus(beta, gamma) -> tuple[int, ...]:
