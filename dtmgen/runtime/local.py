@@ -146,9 +146,12 @@ class Coupling:
 def _sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
     """``(n, n_free, m, F)`` per-node maps over neighbours -> sparse ``(n n_free, n_nodes F)``."""
     n, nfree, m, F = H.shape
-    rows = np.broadcast_to(np.arange(n * nfree).reshape(n, nfree, 1, 1), H.shape)
-    cols = np.broadcast_to((index[:, None, :, None] * F + np.arange(F)), H.shape)
-    return sps.csr_matrix((H.ravel(), (rows.ravel(), cols.ravel())), shape=(n * nfree, n_nodes * F))
+    # Built as CSR directly: every row has m F entries. Padding slots repeat the node's own
+    # column with zero weight; duplicate columns are valid CSR (products and sums add them), and
+    # skipping the COO round trip skips its sort.
+    cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape).reshape(-1)
+    indptr = np.arange(0, n * nfree * m * F + 1, m * F)
+    return sps.csr_matrix((np.ascontiguousarray(H).reshape(-1), cols, indptr), shape=(n * nfree, n_nodes * F))
 
 
 #: Nodes fitted per block: bounds the memory of the dense per-node arrays at large N.
