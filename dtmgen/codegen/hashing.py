@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import weakref
 from functools import lru_cache
 from pathlib import Path
 
@@ -41,9 +42,20 @@ def _domain_description(scene: Scene):
     return described["bounds"] if described["kind"] == "box" else described
 
 
+_SCENE_HASHES: dict[int, tuple[weakref.ref, str]] = {}
+
+
 def scene_hash(scene: Scene) -> str:
+    """SHA-256 of the normalised scene; memoised per scene object (scenes are immutable), so a
+    warm ``cached_module`` does not print the scene's expressions again."""
+    entry = _SCENE_HASHES.get(id(scene))
+    if entry is not None and entry[0]() is scene:
+        return entry[1]
     text = json.dumps(normalised_scene(scene), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    key = id(scene)
+    _SCENE_HASHES[key] = (weakref.ref(scene, lambda _ref, key=key: _SCENE_HASHES.pop(key, None)), digest)
+    return digest
 
 
 @lru_cache(maxsize=1)

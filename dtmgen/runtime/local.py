@@ -316,9 +316,10 @@ def _fit_block(
         known.append(moment)
     A = np.stack(rows, axis=1)  # (u, n_free, n_free)
     B = np.stack(data_w, axis=1)  # (u, n_free, m, F)
-    condition = _ratio(np.linalg.svd(A, compute_uv=False))[inverse]
+    svd_u, svd_s, svd_vt = np.linalg.svd(A)
+    condition = _ratio(svd_s)[inverse]
     _check(condition, where, counts, max_condition, method, required, centers)
-    Ainv_u = np.linalg.pinv(A)
+    Ainv_u = (svd_vt.transpose(0, 2, 1) * _inverse_singular(svd_s)[:, None, :]) @ svd_u.transpose(0, 2, 1)
     local = (Ainv_u @ B.reshape(u, n_free, -1)).reshape(B.shape)[inverse]
     Ainv = Ainv_u[inverse]
     if per_node is None:
@@ -424,9 +425,15 @@ def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, 
     if todo.any():
         u, s, vt = np.linalg.svd(design[todo], full_matrices=False)
         condition[todo] = _ratio(s)
-        inv = np.where(s > s[:, :1] * 1e-300, 1.0 / np.where(s == 0, 1, s), 0.0)
-        pinv[todo] = (vt.transpose(0, 2, 1) * inv[:, None, :]) @ u.transpose(0, 2, 1)
+        pinv[todo] = (vt.transpose(0, 2, 1) * _inverse_singular(s, 1e-300)[:, None, :]) @ u.transpose(0, 2, 1)
     return pinv, condition
+
+
+def _inverse_singular(s: np.ndarray, rcond: float = 1e-15) -> np.ndarray:
+    """Reciprocal singular values for a pseudo-inverse, zero below ``rcond`` times the largest
+    (numpy's ``pinv`` cut-off)."""
+    keep = s > rcond * s[:, :1]
+    return np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
 
 
 def _ratio(s: np.ndarray) -> np.ndarray:
