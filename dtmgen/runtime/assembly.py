@@ -54,6 +54,7 @@ def assemble(
     ne = len(basis.exponents)
     nfree = basis.reduction.shape[-1]
     rows_i, cols_i, vals = [], [], []
+    coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
     chunk = 20_000
@@ -69,21 +70,8 @@ def assemble(
             rows_i.append(np.repeat(rows, coeff.shape[1] * F))
             cols_i.append((fits.index[ids][:, :, None] * F + np.arange(F)).ravel())
             vals.append(coeff.ravel())
-        if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling
-            select = sps.csr_matrix(
-                (
-                    on_free.ravel(),
-                    (
-                        np.repeat(np.arange(len(node_ids)), nfree),
-                        (node_ids[:, None] * nfree + np.arange(nfree)).ravel(),
-                    ),
-                ),
-                shape=(len(node_ids), N * nfree),
-            )
-            block = fits.extra.rows(select).tocoo()
-            rows_i.append(row_ids[block.row])
-            cols_i.append(block.col)
-            vals.append(block.data)
+        if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling, applied once below
+            coupled.append((row_ids, node_ids, on_free))
         const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
         if on_src is not None and sources is not None:
             const += np.einsum("ns,ns->n", on_src, sources[node_ids])
@@ -151,6 +139,23 @@ def assemble(
         free_fields = [f for f in range(F) if f not in taken]
         for r, f in zip(natural, free_fields, strict=True):
             fit_rows(ids, ids * F + f, np.ascontiguousarray(tables[:, r, :]), data_all[:, r])
+
+    if coupled:  # one product for all DTM-II rows: select @ left @ right, contracted from the left
+        row_ids = np.concatenate([c[0] for c in coupled])
+        node_ids = np.concatenate([c[1] for c in coupled])
+        on_free = np.concatenate([c[2] for c in coupled])
+        select = sps.csr_matrix(
+            (
+                on_free.ravel(),
+                (node_ids[:, None] * nfree + np.arange(nfree)).ravel(),
+                np.arange(0, on_free.size + 1, nfree),
+            ),
+            shape=(len(node_ids), N * nfree),
+        )
+        block = fits.extra.rows(select).tocoo()
+        rows_i.append(row_ids[block.row])
+        cols_i.append(block.col)
+        vals.append(block.data)
 
     matrix = sps.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(N * F, N * F)
