@@ -85,7 +85,7 @@ def dtmgen_runs() -> list[dict]:
             best = min((solve("poisson2d", **kwargs) for _ in range(repeats)), key=lambda r: r.timings["total"])
         except LocalSystemError:
             continue
-        wall = best.timings["total"] - best.timings["generate"]
+        wall = best.timings["total"] - best.timings["generate"] - best.timings["scene"]
         runs.append(
             {
                 "family": f"dtmgen {method}",

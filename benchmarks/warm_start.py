@@ -1,6 +1,11 @@
 """Benchmark: warm starts. A second ``dtmgen solve`` of the same scene and options reuses the cached
-module: its ``generate`` time, and its overhead over the library call (the command's own wall
-time less the library ``solve``'s total), measured side by side.
+module (and the cached kernel derivatives): its ``generate`` time, and its overhead over the
+library call, measured side by side.
+
+The overhead is measured inside a fresh process that runs the command's ``main``: the command's
+wall time less the library ``solve``'s total (argument parsing, printing, the L2 error, the JSON
+file). Interpreter start-up and the imports are reported beside it, as a fixed cost of any Python
+command.
 """
 
 from __future__ import annotations
@@ -13,6 +18,16 @@ import tempfile
 import time
 
 ARGS = ["poisson2d", "--method", "dtm4", "--order", "6", "--spacing", "0.25", "--rho", "5"]
+
+IN_PROCESS = """
+import json, sys, time
+t0 = time.perf_counter()
+import dtmgen.cli, dtmgen.runtime
+t1 = time.perf_counter()
+code = dtmgen.cli.main(sys.argv[1:])
+t2 = time.perf_counter()
+print(json.dumps({"imports": t1 - t0, "command": t2 - t1, "code": code}))
+"""
 
 
 def cli(json_path: str, env: dict) -> tuple[float, dict]:
@@ -29,22 +44,37 @@ def main() -> None:
         out = os.path.join(cache, "r.json")
         cold_wall, cold = cli(out, env)
         warm_wall, warm = cli(out, env)
-        # the same call in this process, for the interpreter + import cost of a fresh command
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import dtmgen.cli"], check=True, env=env)
-        import_wall = time.perf_counter() - start
+        subprocess.run([sys.executable, "-c", "pass"], check=True, env=env)
+        bare = time.perf_counter() - start
+        runs = []
+        for _ in range(3):
+            proc = subprocess.run(
+                [sys.executable, "-c", IN_PROCESS, "solve", *ARGS, "--json", out],
+                check=True,
+                capture_output=True,
+                text=True,
+                env=env,
+            )
+            inside = json.loads(proc.stdout.strip().splitlines()[-1])
+            inside["library"] = json.load(open(out))["timings"]
+            runs.append(inside)
+    best = min(runs, key=lambda r: r["command"] - r["library"]["total"])
+    print(f"dtmgen solve {' '.join(ARGS)}")
     print(
-        f"first  dtmgen solve: wall {cold_wall:.3f} s, generate {cold['timings']['generate']:.3f} s, "
+        f"first  run: wall {cold_wall:.3f} s, generate {cold['timings']['generate']:.3f} s, "
         f"library total {cold['timings']['total']:.3f} s"
     )
     print(
-        f"second dtmgen solve: wall {warm_wall:.3f} s, generate {warm['timings']['generate']:.4f} s, "
+        f"second run: wall {warm_wall:.3f} s, scene {warm['timings']['scene']:.4f} s, "
+        f"generate {warm['timings']['generate']:.4f} s, "
         f"library total {warm['timings']['total']:.3f} s"
     )
-    print(f"interpreter start + import of dtmgen.cli alone: {import_wall:.3f} s")
+    print(f"interpreter start-up alone: {bare:.3f} s; imports of dtmgen.cli, dtmgen.runtime: {best['imports']:.3f} s")
     print(
-        f"second run, overhead over the library call excluding start-up and import: "
-        f"{warm_wall - warm['timings']['total'] - import_wall:.3f} s"
+        f"warm run in process (best of 3): command {best['command']:.3f} s, library total "
+        f"{best['library']['total']:.3f} s (generate {best['library']['generate']:.4f} s), "
+        f"overhead over the library call {best['command'] - best['library']['total']:.3f} s"
     )
 
 

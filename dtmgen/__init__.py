@@ -2,13 +2,33 @@
 
 Pipeline: scene (what the user writes) -> transform (DTM theorems, §4.2.4) -> expansion
 (truncation, reduced basis) -> codegen (jinja2 templates) -> runtime.
+
+The names below are imported on first use (PEP 562), so ``import dtmgen.scene`` or the
+command line load only the stages they need.
 """
 
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING
+
 from ._version import __version__
-from .api import cached_module, generate, local_expansion, write_module
-from .runtime import solve
-from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
-from .transform import transform
+from .transform import transform  # eager: the name is also a subpackage's, which an import would bind
+
+_LAZY = {
+    "cached_module": ".api",
+    "generate": ".api",
+    "local_expansion": ".api",
+    "write_module": ".api",
+    "solve": ".runtime",
+    "NORMALS": ".scene",
+    "Box": ".scene",
+    "Scene": ".scene",
+    "SceneError": ".scene",
+    "boundary_equations": ".scene",
+    "dirichlet": ".scene",
+    "load_scene": ".scene",
+}
 
 __all__ = [
     "NORMALS",
@@ -26,3 +46,16 @@ __all__ = [
     "transform",
     "write_module",
 ]
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
+    from .api import cached_module, generate, local_expansion, write_module
+    from .runtime import solve
+    from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'dtmgen' has no attribute {name!r}")

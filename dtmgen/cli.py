@@ -293,7 +293,7 @@ def _print_profile(data: dict, profiler) -> None:
     t = data["timings"]
     total = t["total"]
     print("  where the time goes:")
-    for stage in ("generate", "neighbours", "kernel", "local_solve", "assembly", "solve"):
+    for stage in ("scene", "generate", "neighbours", "kernel", "local_solve", "assembly", "solve"):
         print(f"    {stage:<12} {t.get(stage, 0.0):9.3f} s  {100 * t.get(stage, 0.0) / total:5.1f} %")
     if data.get("solver"):
         print(f"    global solver: {data['solver']}, iterations: {data.get('iterations')}")

@@ -13,9 +13,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import sympy as sp
+
+from ..codegen.store import default_cache_dir
+from .kernel_cache import KernelDerivativeCache
 
 _q = sp.Symbol("q", nonnegative=True)
 
@@ -205,6 +209,11 @@ def _one_sided(xs, expr) -> tuple[sp.Expr, sp.Expr]:
     return plus, minus
 
 
+@lru_cache(maxsize=64)
+def _disk_cache(name: str, parameter: float, dim: int, folder: Path) -> KernelDerivativeCache:
+    return KernelDerivativeCache(name, parameter, dim, folder)
+
+
 @lru_cache(maxsize=512)
 def _derivative_function(name: str, parameter: float, dim: int, derivative: tuple[int, ...]):
     """Numpy function for ``D^derivative W`` and its value at the node itself.
@@ -214,8 +223,22 @@ def _derivative_function(name: str, parameter: float, dim: int, derivative: tupl
     one-sided limits at the node (the third derivative of the C^2 kernels Wu-C2 and
     Wendland-C2) the value there is their mean, zero for odd derivatives of a radial kernel;
     this is the value the thesis's Table 6.2 implies (docs/methods.md).
+
+    Derived once per process and kept as printed numpy code in the disk cache
+    (:mod:`.kernel_cache`), so later processes skip the symbolic work.
     """
+    cache = _disk_cache(name, parameter, dim, default_cache_dir() / "kernels")
+    hit = cache.get(derivative)
+    if hit is not None:
+        return hit
     xs, expr = _expression(name, parameter, dim, derivative)
+    if not expr.has(sp.Piecewise) and all(p.exp.is_integer for p in expr.atoms(sp.Pow)):
+        # no roots or branches (a profile in q^2: rsgf, revised Gauss): a rational function of
+        # exponentials and polynomials, continuous wherever it is defined; if it is defined at the
+        # node, both one-sided limits equal its value there
+        at_node = expr.subs({x: 0 for x in xs}, simultaneous=True)
+        if at_node.is_finite and at_node.is_real:
+            return cache.add(derivative, xs, expr, float(at_node))
     plus, minus = _one_sided(xs, expr)
     if not (plus.is_finite and minus.is_finite):
         raise KernelError(f"kernel {name!r} has an unbounded derivative {derivative} at the node")
@@ -229,5 +252,4 @@ def _derivative_function(name: str, parameter: float, dim: int, derivative: tupl
                     f"at q = 0), so it has no derivative {derivative}; the DTM methods need kernel derivatives: "
                     "use rsgf, a spline or a CSRBF"
                 )
-    func = sp.lambdify(xs, expr, modules="numpy")
-    return func, float((plus + minus) / 2)
+    return cache.add(derivative, xs, expr, float((plus + minus) / 2))

@@ -125,12 +125,14 @@ def discretise(
     family: str | None = None,
 ) -> Discretisation:
     """Nodes, neighbours, local fits and the assembled global system of a scene (arguments as
-    in :func:`solve`); ``timings`` holds generate, neighbours, kernel, local_solve, assembly."""
+    in :func:`solve`); ``timings`` holds scene, generate, neighbours, kernel, local_solve, assembly."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     timings: dict[str, float] = {}
     tick = time.perf_counter()
     scene = as_scene(scene)
+    timings["scene"] = time.perf_counter() - tick  # loading and parsing a scene file (0 for a Scene)
+    tick = time.perf_counter()
     module = cached_module(scene, order, terms, family or family_for(method))
     timings["generate"] = time.perf_counter() - tick
 

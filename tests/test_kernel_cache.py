@@ -1,0 +1,51 @@
+"""The disk cache of kernel derivatives: printed numpy code, sealed, rebuilt when damaged."""
+
+import numpy as np
+import sympy as sp
+
+from dtmgen.runtime.kernel_cache import KernelDerivativeCache
+from dtmgen.runtime.kernels import _expression, _one_sided
+
+POINTS = np.array([[0.3, -0.2], [1.1, 0.7], [-0.4, 1.5]])
+
+
+def _exact(name, parameter, derivative):
+    xs, expr = _expression(name, parameter, 2, derivative)
+    values = [float(expr.subs(dict(zip(xs, p, strict=True)))) for p in POINTS]
+    plus, minus = _one_sided(xs, expr)
+    return xs, expr, np.array(values), float((plus + minus) / 2)
+
+
+def test_cached_derivatives_reload_in_a_new_cache_and_match_sympy(tmp_path):
+    cache = KernelDerivativeCache("wendland-c4", 2.0, 2, tmp_path)
+    xs, expr, values, at_node = _exact("wendland-c4", 2.0, (1, 2))
+    cache.add((1, 2), xs, expr, at_node)
+    assert cache.path.exists()
+    fresh = KernelDerivativeCache("wendland-c4", 2.0, 2, tmp_path)  # what the next process sees
+    function, value = fresh.get((1, 2))
+    assert np.allclose(function(*POINTS.T), values, rtol=1e-12, atol=0)
+    assert value == at_node
+    assert fresh.get((2, 1)) is None  # never derived: the caller derives it
+
+
+def test_a_damaged_cache_file_is_ignored_and_rebuilt(tmp_path):
+    cache = KernelDerivativeCache("rsgf", 4.0, 2, tmp_path)
+    xs, expr, values, at_node = _exact("rsgf", 4.0, (2, 0))
+    cache.add((2, 0), xs, expr, at_node)
+    text = cache.path.read_text()
+    cache.path.write_text(text.replace("numpy.exp", "numpy.cos", 1))  # edited: checksum fails
+    damaged = KernelDerivativeCache("rsgf", 4.0, 2, tmp_path)
+    assert damaged.get((2, 0)) is None
+    damaged.add((2, 0), xs, expr, at_node)
+    function, _ = KernelDerivativeCache("rsgf", 4.0, 2, tmp_path).get((2, 0))
+    assert np.allclose(function(*POINTS.T), values, rtol=1e-12, atol=0)
+
+
+def test_parameters_and_kernels_get_their_own_files(tmp_path):
+    a = KernelDerivativeCache("rsgf", 4.0, 2, tmp_path)
+    b = KernelDerivativeCache("rsgf", 5.0, 2, tmp_path)
+    c = KernelDerivativeCache("rsgf", 4.0, 3, tmp_path)
+    assert len({a.path, b.path, c.path}) == 3
+    x, y = sp.symbols("X0 X1", real=True)
+    a.add((0, 0), (x, y), x + y, 1.0)
+    assert KernelDerivativeCache("rsgf", 5.0, 2, tmp_path).get((0, 0)) is None
