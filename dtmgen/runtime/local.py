@@ -211,7 +211,7 @@ def local_fits(
     condition = np.empty(N)
     extras = ()
     for lo in range(0, N, step):
-        centers = np.arange(lo, min(N, lo + step))
+        centers = slice(lo, min(N, lo + step))  # a view of each per-node array, no copies
         block = _fit_block(
             module, basis, method, points, nb, centers, timed, h, sources, local_solve, max_condition, required
         )
@@ -231,12 +231,16 @@ def local_fits(
 def _fit_block(
     module, basis, method, points, nb, centers, kernel, h, sources, local_solve, max_condition, required_all
 ):
-    """Fits of the nodes ``centers``: dense local operators, offsets, conditions (and DTM-II extras)."""
+    """Fits of the nodes ``centers`` (a slice): dense local operators, offsets, conditions (and
+    DTM-II extras)."""
     index = nb.index[centers]
-    n, width = len(centers), nb.width
-    offsets = (points[index] - points[centers][:, None, :]) / h  # (n, m, dim)
+    labels = range(len(points))[centers]  # global node numbers, for messages
+    n, width = len(index), nb.width
+    offsets = points[index]
+    offsets -= points[centers][:, None, :]
+    offsets /= h  # (n, m, dim)
     mask = nb.mask[centers].astype(float)
-    counts = nb.count[centers]
+    counts = nb.mask[centers].sum(axis=1)
     required = required_all[centers]
     src = None if sources is None else sources[centers]
     n_free = basis.reduction.shape[-1]
@@ -247,7 +251,7 @@ def _fit_block(
     if few.size:
         i = few[0]
         raise LocalSystemError(
-            f"node {centers[i]} at {where[i].tolist()} has {counts[i]} neighbour(s) for {n_free} local unknowns; "
+            f"node {labels[i]} at {where[i].tolist()} has {counts[i]} neighbour(s) for {n_free} local unknowns; "
             "increase rho (or the shape parameter d), the h factor, or lower the order/terms"
         )
     zero = (0,) * points.shape[1]
@@ -273,7 +277,7 @@ def _fit_block(
             moment = np.einsum("njk,nj->nkj", design, np.repeat(root_u, fields, axis=1).reshape(u, -1))
             Hd_u = np.linalg.solve(normal, moment).reshape(u, n_free, width, fields)
         Hd, condition = Hd_u[inverse], condition[inverse]
-        _check(condition, where, counts, max_condition, method, required, centers)
+        _check(condition, where, counts, max_condition, method, required, labels)
         if per_node is None:
             return Hd, np.zeros((n, n_free)), condition
         kappa0 = mono_u[inverse] @ per_node  # (n, m, F): the known part at the neighbours
@@ -318,7 +322,7 @@ def _fit_block(
     B = np.stack(data_w, axis=1)  # (u, n_free, m, F)
     svd_u, svd_s, svd_vt = np.linalg.svd(A)
     condition = _ratio(svd_s)[inverse]
-    _check(condition, where, counts, max_condition, method, required, centers)
+    _check(condition, where, counts, max_condition, method, required, labels)
     Ainv_u = (svd_vt.transpose(0, 2, 1) * _inverse_singular(svd_s)[:, None, :]) @ svd_u.transpose(0, 2, 1)
     local = (Ainv_u @ B.reshape(u, n_free, -1)).reshape(B.shape)[inverse]
     Ainv = Ainv_u[inverse]

@@ -101,6 +101,10 @@ class Box(Domain):
         if not 1 <= len(rows) <= 3:
             raise SceneError("a box has 1, 2 or 3 pairs of bounds", where="domain")
         object.__setattr__(self, "box_bounds", tuple(rows))
+        # float copies for the array tests (not fields: equality and hashing use the exact bounds)
+        object.__setattr__(
+            self, "_float_bounds", (np.array([float(a) for a, _ in rows]), np.array([float(b) for _, b in rows]))
+        )
 
     @property
     def bounds(self):
@@ -121,9 +125,7 @@ class Box(Domain):
         return FACES[part]
 
     def _arrays(self):
-        lows = np.array([float(a) for a, _ in self.box_bounds])
-        highs = np.array([float(b) for _, b in self.box_bounds])
-        return lows, highs
+        return self._float_bounds
 
     def contains(self, points, tol):
         lows, highs = self._arrays()
