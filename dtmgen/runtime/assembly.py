@@ -60,21 +60,29 @@ def assemble(
     chunk = 20_000
 
     def fit_rows(node_ids: np.ndarray, row_ids: np.ndarray, L: np.ndarray, data: np.ndarray):
-        """Rows ``L c_i = data`` for nodes ``node_ids`` (one L row per node)."""
-        on_free, on_src = _coefficient_operator(basis, L)  # (n, n_free), (n, n_s)
+        """Rows ``L c_i = data`` for nodes ``node_ids``: one ``L`` row for all of them (1-D) or
+        one per node (2-D, e.g. on a curve, where the rows depend on the normal)."""
+        on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
+        shared = on_free.shape[0] == 1
         for lo in range(0, len(node_ids), chunk):
             ids, rows = node_ids[lo : lo + chunk], row_ids[lo : lo + chunk]
-            local = fits.local[ids]
-            coeff = (on_free[lo : lo + chunk, None, :] @ local.reshape(len(ids), local.shape[1], -1))[:, 0]
-            coeff = coeff.reshape(len(ids), local.shape[2], local.shape[3])
-            rows_i.append(np.repeat(rows, coeff.shape[1] * F))
+            pattern = fits.pattern[ids]
+            if shared:  # the same row on the same pattern gives the same coefficients: once each
+                used, which = np.unique(pattern, return_inverse=True)
+                per_pattern = on_free[0] @ fits.patterns[used].reshape(len(used), nfree, -1)  # (k, m F)
+                coeff = per_pattern[which.ravel()]
+            else:
+                local = fits.patterns[pattern]
+                coeff = (on_free[lo : lo + chunk, None, :] @ local.reshape(len(ids), nfree, -1))[:, 0]
+            rows_i.append(np.repeat(rows, coeff.shape[1]))
             cols_i.append((fits.index[ids][:, :, None] * F + np.arange(F)).ravel())
             vals.append(coeff.ravel())
+        on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling, applied once below
             coupled.append((row_ids, node_ids, on_free))
         const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
         if on_src is not None and sources is not None:
-            const += np.einsum("ns,ns->n", on_src, sources[node_ids])
+            const += np.einsum("ns,ns->n", np.broadcast_to(on_src, (len(node_ids), on_src.shape[1])), sources[node_ids])
         rhs[row_ids] = data - const
 
     def direct_rows(node_ids: np.ndarray, row_ids: np.ndarray, data: np.ndarray, fields: np.ndarray):
@@ -89,7 +97,7 @@ def assemble(
         index0 = [r for r, idx in enumerate(module.CONSTRAINT_INDEX) if not any(idx)]
         for r in index0:
             e = module.CONSTRAINT_EQUATION[r]
-            L = np.tile(np.asarray(module.CONSTRAINTS[r], dtype=float), (len(interior), 1))
+            L = np.asarray(module.CONSTRAINTS[r], dtype=float)
             data = np.zeros(len(interior))
             if hasattr(module, "CONSTRAINT_SOURCES"):
                 data = sources[interior] @ np.asarray(module.CONSTRAINT_SOURCES[r], dtype=float)
@@ -97,8 +105,8 @@ def assemble(
     else:
         for f in range(F):
             # T_i - u_i(x_i) = 0: the nodal value equals the node's own fit at the node
-            L = np.zeros((len(interior), F * ne))
-            L[:, f * ne] = -1.0
+            L = np.zeros(F * ne)
+            L[f * ne] = -1.0
             fit_rows(interior, interior * F + f, L, np.zeros(len(interior)))
             rows_i.append(interior * F + f)
             cols_i.append(interior * F + f)
@@ -138,7 +146,9 @@ def assemble(
                 natural.append(r)
         free_fields = [f for f in range(F) if f not in taken]
         for r, f in zip(natural, free_fields, strict=True):
-            fit_rows(ids, ids * F + f, np.ascontiguousarray(tables[:, r, :]), data_all[:, r])
+            fit_rows(
+                ids, ids * F + f, np.ascontiguousarray(tables[:, r, :] if curved else tables[0, r, :]), data_all[:, r]
+            )
 
     if coupled:  # one product for all DTM-II rows: select @ left @ right, contracted from the left
         row_ids = np.concatenate([c[0] for c in coupled])

@@ -89,17 +89,25 @@ class LocalFits:
     """``a = H T + o`` for all nodes at once, with the local condition numbers.
 
     ``local[i, k, j, f]`` is the weight of the nodal value ``T[index[i, j], f]`` in free
-    coefficient ``k`` of node ``i`` (dense over the padded neighbours: no per-node objects,
-    memory ``N n_free m F`` floats). DTM-II adds a sparse coupling ``extra``
-    ``(N n_free, N F)`` from its neighbour-derivative estimates, kept factored
-    (:class:`Coupling`) because its product reaches the neighbours' neighbours.
+    coefficient ``k`` of node ``i`` (dense over the padded neighbours: no per-node objects).
+    Nodes with the same neighbour pattern have the same operator, so only the distinct ones are
+    stored, ``patterns (u, n_free, m, F)``, with each node's ``pattern``: memory ``u n_free m F``
+    floats instead of ``N n_free m F`` (at 10^6 grid nodes, u is about 1 % of N). DTM-II adds a
+    sparse coupling ``extra`` ``(N n_free, N F)`` from its neighbour-derivative estimates, kept
+    factored (:class:`Coupling`) because its product reaches the neighbours' neighbours.
     """
 
-    local: np.ndarray  # (N, n_free, m, F)
+    patterns: np.ndarray  # (u, n_free, m, F)
+    pattern: np.ndarray  # (N,) int: row of ``patterns`` for each node
     index: np.ndarray  # (N, m)
     offset: np.ndarray  # (N, n_free)
     condition: np.ndarray  # (N,)
     extra: Coupling | None = None
+
+    @property
+    def local(self) -> np.ndarray:
+        """Every node's operator ``(N, n_free, m, F)`` (materialised: small problems, tests)."""
+        return self.patterns[self.pattern]
 
     @property
     def H(self) -> sps.csr_matrix:
@@ -112,7 +120,7 @@ class LocalFits:
         out = np.empty(self.offset.shape)
         for lo in range(0, len(self.index), chunk):
             sl = slice(lo, lo + chunk)
-            local = self.local[sl]
+            local = self.patterns[self.pattern[sl]]
             out[sl] = (
                 local.reshape(local.shape[0], local.shape[1], -1)
                 @ values[self.index[sl]].reshape(local.shape[0], -1, 1)
@@ -206,17 +214,23 @@ def local_fits(
     required = np.ones(N, dtype=bool) if required is None else np.asarray(required, dtype=bool)
     step = N if method == "dtm2" else CHUNK
     n_free = basis.reduction.shape[-1]
-    local = np.empty((N, n_free, nb.width, basis.fields))
+    patterns = []
+    pattern = np.empty(N, dtype=np.int64)
     offset = np.empty((N, n_free))
     condition = np.empty(N)
     extras = ()
+    found = 0
     for lo in range(0, N, step):
         centers = slice(lo, min(N, lo + step))  # a view of each per-node array, no copies
         block = _fit_block(
             module, basis, method, points, nb, centers, timed, h, sources, local_solve, max_condition, required
         )
-        local[centers], offset[centers], condition[centers] = block[:3]
-        extras = block[3:]
+        patterns.append(block[0])
+        pattern[centers] = block[1] + found
+        found += len(block[0])
+        offset[centers], condition[centers] = block[2:4]
+        extras = block[4:]
+    patterns = np.concatenate(patterns) if len(patterns) > 1 else patterns[0]
     extra = None
     if method == "dtm2":
         extra, offset = _dtm2_coupling(
@@ -225,14 +239,14 @@ def local_fits(
     timings["local_solve"] = (
         timings.get("local_solve", 0.0) + (time.perf_counter() - start) - (timings.get("kernel", 0.0) - kernel_before)
     )
-    return LocalFits(local, nb.index, offset, condition, extra)
+    return LocalFits(patterns, pattern, nb.index, offset, condition, extra)
 
 
 def _fit_block(
     module, basis, method, points, nb, centers, kernel, h, sources, local_solve, max_condition, required_all
 ):
-    """Fits of the nodes ``centers`` (a slice): dense local operators, offsets, conditions (and
-    DTM-II extras)."""
+    """Fits of the nodes ``centers`` (a slice): the operators of their distinct neighbour
+    patterns, each node's pattern, offsets, conditions (and DTM-II extras)."""
     index = nb.index[centers]
     labels = range(len(points))[centers]  # global node numbers, for messages
     n, width = len(index), nb.width
@@ -276,13 +290,15 @@ def _fit_block(
             condition = np.linalg.cond(normal)
             moment = np.einsum("njk,nj->nkj", design, np.repeat(root_u, fields, axis=1).reshape(u, -1))
             Hd_u = np.linalg.solve(normal, moment).reshape(u, n_free, width, fields)
-        Hd, condition = Hd_u[inverse], condition[inverse]
+        condition = condition[inverse]
         _check(condition, where, counts, max_condition, method, required, labels)
         if per_node is None:
-            return Hd, np.zeros((n, n_free)), condition
-        kappa0 = mono_u[inverse] @ per_node  # (n, m, F): the known part at the neighbours
-        offset = -(Hd.reshape(n, n_free, -1) @ kappa0.reshape(n, -1, 1))[..., 0]
-        return Hd, offset, condition
+            return Hd_u, inverse, np.zeros((n, n_free)), condition
+        # o = -H kappa with kappa_j = mono_j . c_known (the known part at the neighbours): the
+        # pattern's H and monomials combine once, G = sum_j H_j mono_j, then o = -G c_known per node
+        G_u = np.einsum("ukjf,uje->ukfe", Hd_u, mono_u)  # (u, n_free, F, n_e)
+        offset = -np.einsum("nkfe,nef->nk", G_u[inverse], per_node)
+        return Hd_u, inverse, offset, condition
 
     phi0, mono0 = basis.values(module, off_u, zero)
     rows = []  # (u, n_free) per free coefficient: the test row of the basis
@@ -324,7 +340,7 @@ def _fit_block(
     condition = _ratio(svd_s)[inverse]
     _check(condition, where, counts, max_condition, method, required, labels)
     Ainv_u = (svd_vt.transpose(0, 2, 1) * _inverse_singular(svd_s)[:, None, :]) @ svd_u.transpose(0, 2, 1)
-    local = (Ainv_u @ B.reshape(u, n_free, -1)).reshape(B.shape)[inverse]
+    local_u = (Ainv_u @ B.reshape(u, n_free, -1)).reshape(B.shape)
     Ainv = Ainv_u[inverse]
     if per_node is None:
         offset = np.zeros((n, n_free))
@@ -332,7 +348,7 @@ def _fit_block(
         own_field = [field for field, _ in basis.free]
         C = -np.einsum("nke,nek->nk", np.stack(known, axis=1)[inverse], per_node[:, :, own_field])
         offset = (Ainv @ C[:, :, None])[..., 0]
-    return local, offset, condition, derivative_terms, Ainv
+    return local_u, inverse, offset, condition, derivative_terms, Ainv
 
 
 def _dtm2_coupling(
