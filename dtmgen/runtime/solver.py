@@ -169,7 +169,10 @@ def discretise(
     # Row equilibration: traction rows carry E0 / (1 - nu0^2) beside unit Dirichlet rows; the
     # solution is unchanged, the condition estimate and the residual become meaningful.
     matrix = system.matrix.tocsr()
-    row_max = np.asarray(abs(matrix).max(axis=1).todense()).ravel()
+    filled = np.diff(matrix.indptr) > 0
+    row_max = np.zeros(matrix.shape[0])
+    if filled.any():
+        row_max[filled] = np.maximum.reduceat(np.abs(matrix.data), matrix.indptr[:-1][filled])
     if np.any(row_max == 0):
         i = int(np.flatnonzero(row_max == 0)[0])
         raise SolveError(
