@@ -28,6 +28,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/codegen_speed.py
 	$(BIN)/python benchmarks/solve_scaling.py
 	$(BIN)/python benchmarks/local_solve.py
+	$(BIN)/python benchmarks/lu_ordering.py
 	$(BIN)/python benchmarks/thesis_times.py
 	$(BIN)/python benchmarks/warm_start.py
 	$(BIN)/python benchmarks/sweep_scaling.py

@@ -87,7 +87,7 @@ def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
 
     The column ordering is minimum degree on ``A^T + A``: the stencils are structurally near
     symmetric, and this ordering factors 2-4x faster than SuperLU's default COLAMD here (629 to
-    5 x 10^4 unknowns, benchmarks/local_solve.py) with no more fill."""
+    5 x 10^4 unknowns, benchmarks/lu_ordering.py) with lower residuals."""
     try:
         lu = spla.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
     except RuntimeError as exc:  # exactly singular
