@@ -1,6 +1,6 @@
 """Benchmark: SuperLU column orderings on dtmgen's global systems, side by side in one run.
 
-For poisson2d (629 nodes up to 5 x 10^4 unknowns), plate (793 nodes) and poisson3d, factors the
+For poisson2d (629 nodes up to 5 x 10^4 unknowns; DTM-II up to 3000), plate (793 nodes) and poisson3d, factors the
 row-equilibrated global matrix with SuperLU's default ordering (COLAMD) and with minimum degree
 on A^T + A (what ``solve_linear`` uses), and prints factor time, fill and residual of each.
 """
@@ -24,6 +24,9 @@ def cases():
         for nodes in (None, 5_000, 20_000, 50_000):
             extra = {"spacing": 0.25} if nodes is None else {"nodes": nodes}
             yield f"poisson2d {method} p={order}", dict(scene="poisson2d", method=method, order=order, **extra)
+    for nodes in (None, 3_000):  # DTM-II: two-hop stencils
+        extra = {"spacing": 0.25} if nodes is None else {"nodes": nodes}
+        yield "poisson2d dtm2 p=2", dict(scene="poisson2d", method="dtm2", order=2, **extra)
     for method in ("ssph", "dtm2", "dtm3"):
         yield (
             f"plate {method} p=2",
