@@ -263,3 +263,65 @@ def test_a_second_solve_reuses_the_module_without_the_pipeline(monkeypatch):
     assert api.cached_module("poisson2d", 6) is first  # the same module object, no regeneration
     api._LOADED.clear()
     assert api.cached_module("poisson2d", 6).SCENE_HASH == first.SCENE_HASH  # from the cache file, no pipeline
+
+
+@pytest.mark.parametrize("scene", ["poisson2d", "plate"])
+def test_pattern_sharing_gives_the_fits_of_every_node_on_its_own(monkeypatch, scene):
+    """Nodes sharing a neighbour pattern share one factorisation; switching sharing off (every
+    node its own pattern) must give the same solution, for every method and with sources."""
+    from dtmgen.runtime import local
+
+    kwargs = {"spacing": 0.5} if scene == "poisson2d" else {"spacing": 1 / 15}
+    shared = {m: solve(scene, method=m, order=2 if scene == "plate" else 4, **kwargs) for m in local.METHODS}
+
+    def every_node_alone(offsets, mask):
+        n = len(offsets)
+        return np.arange(n), np.arange(n)
+
+    monkeypatch.setattr(local, "_distinct_patterns", every_node_alone)
+    for m, reference in shared.items():
+        alone = solve(scene, method=m, order=2 if scene == "plate" else 4, **kwargs)
+        scale = np.abs(reference.values).max()
+        assert np.allclose(alone.values, reference.values, rtol=0, atol=1e-10 * scale), m
+        column = np.abs(reference.coefficients).max(axis=0) + 1e-300  # each Taylor coefficient's own scale
+        assert np.all(np.abs(alone.coefficients - reference.coefficients).max(axis=0) <= 1e-8 * column), m
+        assert alone.max_local_condition == pytest.approx(reference.max_local_condition, rel=1e-9)
+
+
+def test_uniform_grids_store_few_local_operators_and_jittered_ones_all():
+    from dtmgen.runtime import discretise, jittered_grid, uniform_grid
+    from dtmgen.scene import load_scene
+
+    scene = load_scene("poisson2d")
+    grid = discretise(scene, method="dtm3", order=4, nodes=uniform_grid(scene, spacing=0.125))
+    assert len(grid.fits.patterns) < grid.nodes.count / 10  # 2409 nodes
+    jittered = discretise(scene, method="dtm3", order=4, nodes=jittered_grid(scene, 0.125, 0.2))
+    interior = jittered.nodes.part < 0
+    assert len(np.unique(jittered.fits.pattern[interior])) == interior.sum()  # no false sharing
+
+
+def test_discretise_returns_the_system_that_solve_solves():
+    import scipy.sparse.linalg as spla
+
+    from dtmgen.runtime import discretise
+
+    d = discretise("poisson2d", method="dtm4", order=4, spacing=0.25)
+    r = solve("poisson2d", method="dtm4", order=4, spacing=0.25)
+    assert np.abs(abs(d.matrix).max(axis=1).toarray().ravel() - 1).max() < 1e-15  # equilibrated rows
+    assert np.allclose(spla.spsolve(d.matrix.tocsc(), d.rhs), r.values.ravel(), rtol=0, atol=1e-12)
+    assert {"scene", "generate", "neighbours", "kernel", "local_solve", "assembly"} <= set(d.timings)
+
+
+def test_row_equilibration_refuses_an_empty_row_by_node():
+    import scipy.sparse as sps
+
+    from dtmgen.runtime.solver import equilibrate_rows
+
+    A = sps.csr_matrix(np.array([[2.0, -4.0, 0, 0], [0, 0, 0, 0], [0, 0, 3.0, 0], [0, 0, 0, -0.5]]))
+    with pytest.raises(SolveError, match="global row 1 \\(node 0\\) is empty"):
+        equilibrate_rows(A, fields=2)
+    A[1, 1] = 10.0
+    scaled, scale = equilibrate_rows(A, fields=2)
+    assert np.allclose(scale, [0.25, 0.1, 1 / 3, 2.0])
+    assert np.allclose(abs(scaled).max(axis=1).toarray().ravel(), 1.0)
+    assert A[0, 1] == -4.0  # the input is left alone

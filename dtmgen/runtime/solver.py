@@ -166,20 +166,7 @@ def discretise(
     timings["local_solve"] = local_times.get("local_solve", 0.0)
     tick_assembly = time.perf_counter()
     system = assemble(module, basis, node_set, nb, fits, sources)
-    # Row equilibration: traction rows carry E0 / (1 - nu0^2) beside unit Dirichlet rows; the
-    # solution is unchanged, the condition estimate and the residual become meaningful.
-    matrix = system.matrix.tocsr()
-    filled = np.diff(matrix.indptr) > 0
-    row_max = np.zeros(matrix.shape[0])
-    if filled.any():
-        row_max[filled] = np.maximum.reduceat(np.abs(matrix.data), matrix.indptr[:-1][filled])
-    if np.any(row_max == 0):
-        i = int(np.flatnonzero(row_max == 0)[0])
-        raise SolveError(
-            f"global row {i} (node {i // max(1, len(scene.fields))}) is empty; its local fit is degenerate"
-        )
-    scale = 1.0 / row_max
-    matrix.data *= np.repeat(scale, np.diff(matrix.indptr))
+    matrix, scale = equilibrate_rows(system.matrix, len(scene.fields))
     timings["assembly"] = time.perf_counter() - tick_assembly
     timings["assemble"] = time.perf_counter() - tick  # kernel + local_solve + assembly
     return Discretisation(
@@ -257,6 +244,25 @@ def solve(
     result.extra["iterations"] = linear.iterations
     result.l2_error_percent = l2_error_percent(result)
     return result
+
+
+def equilibrate_rows(matrix: sps.spmatrix, fields: int = 1) -> tuple[sps.csr_matrix, np.ndarray]:
+    """Rows scaled to a largest magnitude of one, and the scale factors (a new CSR matrix).
+
+    Traction rows carry E0 / (1 - nu0^2) beside unit Dirichlet rows; scaling leaves the solution
+    unchanged and makes the condition estimate and the residual meaningful. An empty row (a
+    degenerate local fit) is an error naming its node."""
+    matrix = sps.csr_matrix(matrix)
+    filled = np.diff(matrix.indptr) > 0
+    row_max = np.zeros(matrix.shape[0])
+    if filled.any():
+        row_max[filled] = np.maximum.reduceat(np.abs(matrix.data), matrix.indptr[:-1][filled])
+    if np.any(row_max == 0):
+        i = int(np.flatnonzero(row_max == 0)[0])
+        raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
+    scale = 1.0 / row_max
+    data = matrix.data * np.repeat(scale, np.diff(matrix.indptr))  # new values; the pattern is shared
+    return sps.csr_matrix((data, matrix.indices, matrix.indptr), shape=matrix.shape), scale
 
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:
