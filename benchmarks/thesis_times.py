@@ -2,7 +2,7 @@
 nodes) and Table 5.8 (plate, 64 / 217 / 793 nodes), against ours for the same runs.
 
 The thesis's times are Matlab on an Intel Core i7 2.0 GHz laptop. Ours: the whole ``solve``
-(cached module, neighbours, local systems, assembly, global solve), best of five warm runs.
+(cached module, neighbours, local systems, assembly, global solve), best of ten warm runs.
 """
 
 from __future__ import annotations
@@ -13,11 +13,12 @@ from dtmgen.scene import load_scene
 TABLE_5_6 = {"dtm1": 15.3, "dtm2": 20.8, "dtm3": 15.0, "ssph": 1.68}  # laplace2d, 629 nodes
 TABLE_5_8 = {"dtm2": (0.31, 2.91, 50.33), "dtm3": (0.23, 2.38, 42.16), "ssph": (0.04, 0.11, 3.99)}
 GRIDS = ((16, 4), (31, 7), (61, 13))
+REPEATS = 10  # best of ten warm runs: the minimum is the stable statistic for millisecond timings
 
 
 def best(scene, **kwargs):
     solve(scene, **kwargs)
-    return min((solve(scene, **kwargs) for _ in range(5)), key=lambda r: r.timings["total"])
+    return min((solve(scene, **kwargs) for _ in range(REPEATS)), key=lambda r: r.timings["total"])
 
 
 def main() -> None:

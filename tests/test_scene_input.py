@@ -201,3 +201,17 @@ def test_keyword_arguments_are_refused_in_values():
     x = sp.Symbol("x")
     with pytest.raises(SceneError, match="keyword arguments"):
         parse_expression("sin(x=1)", Namespace(symbols={"x": x}, coordinates=(x,)), where="demo.toml: exact.T")
+
+
+def test_loading_an_unchanged_scene_file_again_gives_the_same_scene(tmp_path):
+    from importlib import resources
+
+    text = resources.files("dtmgen.scenes").joinpath("poisson2d.toml").read_text()
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    first = load_scene(path)
+    assert load_scene(path) is first  # parsed once per process while the text is unchanged
+    path.write_text(text.replace('name = "poisson2d"', 'name = "mine"'))
+    edited = load_scene(path)
+    assert edited is not first and edited.name == "mine" and first.name == "poisson2d"
+    assert scene_hash(edited) != scene_hash(first)

@@ -305,6 +305,7 @@ def _fit_block(
     data_w = []  # (u, m, F): its weights on the neighbours' nodal values
     known = []  # (u, n_e): its moments of the monomials, against the known part (sources)
     derivative_terms = []  # dtm2: (row, field, gamma, weights over neighbours)
+    w0 = None
     for field, beta in basis.free:
         beta = tuple(beta)
         wb = kernel(off_u, beta) * mask_u  # D^b W at the neighbours
@@ -313,7 +314,7 @@ def _fit_block(
             moment = (wb[:, None, :] @ mono0)[:, 0]
             dw = wb
         elif method == "dtm1":
-            w0 = kernel(off_u) * mask_u
+            w0 = kernel(off_u) * mask_u if w0 is None else w0  # the weight itself, once
             phib, monob = basis.values(module, off_u, beta)
             row = (w0[:, None, :] @ phib[:, :, field, :])[:, 0]
             moment = (w0[:, None, :] @ monob)[:, 0]

@@ -46,14 +46,27 @@ def resolve_scene_path(spec: str | Path) -> Path:
     raise SceneError(f"{str(spec)!r} is neither a scene file nor a shipped scene; shipped scenes are {list(shipped)}")
 
 
+_LOADED: dict[Path, tuple[str, Scene]] = {}  # path -> (its text, the scene built from it)
+
+
 def load_scene(spec: str | Path) -> Scene:
-    """Load a scene from a TOML file path or a shipped scene name."""
+    """Load a scene from a TOML file path or a shipped scene name.
+
+    Scenes are immutable, so a file whose text is unchanged since it was last loaded in this
+    process gives the same ``Scene`` object again (no second parse; repeated ``solve("name")``
+    calls in a sweep pay the parse once)."""
     path = resolve_scene_path(spec)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError(f"cannot read scene file: {exc}", where=str(path)) from None
-    return scene_from_toml(text, origin=path.name)
+    key = path.resolve()
+    known = _LOADED.get(key)
+    if known is not None and known[0] == text:
+        return known[1]
+    scene = scene_from_toml(text, origin=path.name)
+    _LOADED[key] = (text, scene)
+    return scene
 
 
 def scene_from_toml(text: str, origin: str = "<toml>") -> Scene:
