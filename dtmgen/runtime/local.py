@@ -92,7 +92,7 @@ class LocalFits:
     coefficient ``k`` of node ``i`` (dense over the padded neighbours: no per-node objects).
     Nodes with the same neighbour pattern have the same operator, so only the distinct ones are
     stored, ``patterns (u, n_free, m, F)``, with each node's ``pattern``: memory ``u n_free m F``
-    floats instead of ``N n_free m F`` (at 10^6 grid nodes, u is about 1 % of N). DTM-II adds a
+    floats instead of ``N n_free m F`` (10^6 grid nodes at rho = 3: u = 378). DTM-II adds a
     sparse coupling ``extra`` ``(N n_free, N F)`` from its neighbour-derivative estimates, kept
     factored (:class:`Coupling`) because its product reaches the neighbours' neighbours.
     """
