@@ -85,6 +85,12 @@ def _parser() -> argparse.ArgumentParser:
         default="auto",
         help="global solver: auto = sparse LU up to 5e4 unknowns, GMRES + AMG above",
     )
+    sol.add_argument(
+        "--no-pattern-sharing",
+        dest="share_patterns",
+        action="store_false",
+        help="fit every node at its own offsets (slower; nodes with the same neighbour pattern share one by default)",
+    )
     sol.add_argument("--profile", action="store_true", help="print where the time goes (stages and hot functions)")
     sol.add_argument("--json", type=Path, help="write the result as JSON")
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
@@ -184,6 +190,7 @@ def _solve(args) -> int:
             h_factor=args.h_factor,
             local_solve=args.local_solve,
             solver=args.solver,
+            share_patterns=args.share_patterns,
         )
     except (KernelError, LocalSystemError, NodeError, SolveError) as exc:
         print(f"dtmgen: error: {exc}", file=sys.stderr)

@@ -266,7 +266,7 @@ def test_a_second_solve_reuses_the_module_without_the_pipeline(monkeypatch):
 
 
 @pytest.mark.parametrize("scene", ["poisson2d", "plate"])
-def test_pattern_sharing_gives_the_fits_of_every_node_on_its_own(monkeypatch, scene):
+def test_pattern_sharing_gives_the_fits_of_every_node_on_its_own(scene):
     """Nodes sharing a neighbour pattern share one factorisation; switching sharing off (every
     node its own pattern) must give the same solution, for every method and with sources."""
     from dtmgen.runtime import local
@@ -274,13 +274,8 @@ def test_pattern_sharing_gives_the_fits_of_every_node_on_its_own(monkeypatch, sc
     kwargs = {"spacing": 0.5} if scene == "poisson2d" else {"spacing": 1 / 15}
     shared = {m: solve(scene, method=m, order=2 if scene == "plate" else 4, **kwargs) for m in local.METHODS}
 
-    def every_node_alone(offsets, mask):
-        n = len(offsets)
-        return np.arange(n), np.arange(n)
-
-    monkeypatch.setattr(local, "_distinct_patterns", every_node_alone)
     for m, reference in shared.items():
-        alone = solve(scene, method=m, order=2 if scene == "plate" else 4, **kwargs)
+        alone = solve(scene, method=m, order=2 if scene == "plate" else 4, share_patterns=False, **kwargs)
         scale = np.abs(reference.values).max()
         assert np.allclose(alone.values, reference.values, rtol=0, atol=1e-10 * scale), m
         column = np.abs(reference.coefficients).max(axis=0) + 1e-300  # each Taylor coefficient's own scale
@@ -295,6 +290,8 @@ def test_uniform_grids_store_few_local_operators_and_jittered_ones_all():
     scene = load_scene("poisson2d")
     grid = discretise(scene, method="dtm3", order=4, nodes=uniform_grid(scene, spacing=0.125))
     assert len(grid.fits.patterns) < grid.nodes.count / 10  # 2409 nodes
+    alone = discretise(scene, method="dtm3", order=4, nodes=uniform_grid(scene, spacing=0.125), share_patterns=False)
+    assert len(alone.fits.patterns) == alone.nodes.count
     jittered = discretise(scene, method="dtm3", order=4, nodes=jittered_grid(scene, 0.125, 0.2))
     interior = jittered.nodes.part < 0
     assert len(np.unique(jittered.fits.pattern[interior])) == interior.sum()  # no false sharing
@@ -325,3 +322,12 @@ def test_row_equilibration_refuses_an_empty_row_by_node():
     assert np.allclose(scale, [0.25, 0.1, 1 / 3, 2.0])
     assert np.allclose(abs(scaled).max(axis=1).toarray().ravel(), 1.0)
     assert A[0, 1] == -4.0  # the input is left alone
+
+
+def test_pattern_sharing_on_a_rounded_1d_grid_differs_only_at_round_off():
+    """1000 nodes on [0, 1]: the coordinates carry rounding of 1e-13 in offsets scaled by h, so
+    shared operators are off by that much; the solutions agree to 1e-10 relative."""
+    shared = solve("bvp1d", method="dtm3", order=8, nodes=1000)
+    alone = solve("bvp1d", method="dtm3", order=8, nodes=1000, share_patterns=False)
+    assert np.abs(shared.values - alone.values).max() <= 1e-10 * np.abs(alone.values).max()
+    assert shared.l2_error_percent < 1e-7 and alone.l2_error_percent < 1e-7

@@ -193,13 +193,17 @@ def local_fits(
     max_condition: float = 1e12,
     required: np.ndarray | None = None,
     timings: dict | None = None,
+    share_patterns: bool = True,
 ) -> LocalFits:
     """Local fits of every node; ``required`` marks the nodes whose fit enters the global
     system (the others, e.g. Dirichlet nodes, are fitted for post-processing only, so a poor
     fit there is reported in ``condition`` but not refused).
 
     Nodes are fitted in blocks of :data:`CHUNK` (DTM-II, whose tests couple neighbouring fits,
-    in one block); ``timings`` receives the seconds spent in kernel evaluations (``kernel``)
+    in one block). Nodes whose scaled neighbour offsets agree to 2^-40 share one operator
+    (``share_patterns``); off, every node is fitted at its own offsets, which differs only at the
+    level of the coordinates' rounding (measurable on 1D grids at the round-off floor,
+    docs/methods.md). ``timings`` receives the seconds spent in kernel evaluations (``kernel``)
     and in the rest of the local work (``local_solve``).
     """
     if method not in METHODS:
@@ -223,7 +227,19 @@ def local_fits(
     for lo in range(0, N, step):
         centers = slice(lo, min(N, lo + step))  # a view of each per-node array, no copies
         block = _fit_block(
-            module, basis, method, points, nb, centers, timed, h, sources, local_solve, max_condition, required
+            module,
+            basis,
+            method,
+            points,
+            nb,
+            centers,
+            timed,
+            h,
+            sources,
+            local_solve,
+            max_condition,
+            required,
+            share_patterns,
         )
         patterns.append(block[0])
         pattern[centers] = block[1] + found
@@ -234,7 +250,7 @@ def local_fits(
     extra = None
     if method == "dtm2":
         extra, offset = _dtm2_coupling(
-            module, basis, points, nb, kernel, h, sources, max_condition, required, offset, *extras
+            module, basis, points, nb, kernel, h, sources, max_condition, required, share_patterns, offset, *extras
         )
     timings["local_solve"] = (
         timings.get("local_solve", 0.0) + (time.perf_counter() - start) - (timings.get("kernel", 0.0) - kernel_before)
@@ -243,7 +259,7 @@ def local_fits(
 
 
 def _fit_block(
-    module, basis, method, points, nb, centers, kernel, h, sources, local_solve, max_condition, required_all
+    module, basis, method, points, nb, centers, kernel, h, sources, local_solve, max_condition, required_all, share=True
 ):
     """Fits of the nodes ``centers`` (a slice): the operators of their distinct neighbour
     patterns, each node's pattern, offsets, conditions (and DTM-II extras)."""
@@ -273,7 +289,7 @@ def _fit_block(
     # uniform grid; neighbours come in a canonical order) share the basis values, the weights and
     # the factorisation: each distinct pattern is evaluated and factored once, and only the
     # source terms (which differ from node to node) are applied per node.
-    first, inverse = _distinct_patterns(offsets, nb.mask[centers])
+    first, inverse = _distinct_patterns(offsets, nb.mask[centers]) if share else (np.arange(n), np.arange(n))
     off_u, mask_u = offsets[first], mask[first]
     u = len(first)
     per_node = basis.known_per_node(src)  # (n, n_e, F) or None
@@ -353,7 +369,7 @@ def _fit_block(
 
 
 def _dtm2_coupling(
-    module, basis, points, nb, kernel, h, sources, max_condition, required, offset, derivative_terms, Ainv
+    module, basis, points, nb, kernel, h, sources, max_condition, required, share, offset, derivative_terms, Ainv
 ):
     """D^g T at the neighbours (Eq. 4.24-4.28) from each neighbour's own DTM-III fit of the same
     expansion, so the DTM-II test rows are exact whenever the expansion is.
@@ -365,7 +381,9 @@ def _dtm2_coupling(
     share one left factor ``M[i, k, j, :] = sum_t A_i^-1[k, r_t] w_t,ij v_t``."""
     if not derivative_terms:
         return None, offset
-    fits3 = local_fits(module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition, required)
+    fits3 = local_fits(
+        module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition, required, share_patterns=share
+    )
     exps = [tuple(e) for e in basis.exponents]
     N, m = nb.index.shape
     n_free = basis.reduction.shape[-1]

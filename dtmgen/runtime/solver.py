@@ -123,6 +123,7 @@ def discretise(
     local_solve: str = "qr",
     max_condition: float = 1e12,
     family: str | None = None,
+    share_patterns: bool = True,
 ) -> Discretisation:
     """Nodes, neighbours, local fits and the assembled global system of a scene (arguments as
     in :func:`solve`); ``timings`` holds scene, generate, neighbours, kernel, local_solve, assembly."""
@@ -161,6 +162,7 @@ def discretise(
         max_condition,
         required,
         timings=local_times,
+        share_patterns=share_patterns,
     )
     timings["kernel"] = local_times.get("kernel", 0.0)
     timings["local_solve"] = local_times.get("local_solve", 0.0)
@@ -203,14 +205,29 @@ def solve(
     residual_tolerance: float = 1e-8,
     family: str | None = None,
     solver: str = "auto",
+    share_patterns: bool = True,
 ) -> SolveResult:
     """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
 
     ``family`` picks the local basis: ``dtm`` (reduced, PDE built in; default for the DTM
-    methods) or ``ssph`` (full Taylor basis, PDE collocated; default for ssph)."""
+    methods) or ``ssph`` (full Taylor basis, PDE collocated; default for ssph).
+    ``share_patterns=False`` fits every node at its own offsets instead of sharing one operator
+    among nodes with the same neighbour pattern (slower; differs at the round-off level)."""
     start = time.perf_counter()
     d = discretise(
-        scene, method, order, terms, spacing, nodes, kernel, parameter, h_factor, local_solve, max_condition, family
+        scene,
+        method,
+        order,
+        terms,
+        spacing,
+        nodes,
+        kernel,
+        parameter,
+        h_factor,
+        local_solve,
+        max_condition,
+        family,
+        share_patterns,
     )
     timings = d.timings
     tick = time.perf_counter()
