@@ -110,6 +110,9 @@ def bvp_tables(progress) -> list[Table]:
                         nodes=nodes,
                         kernel="rsgf",
                         parameter=rho,
+                        # these tables sit at the round-off floor (1e-9 to 1e-14 %), where shared
+                        # operators on rounded 1D coordinates add error of that size (docs/methods.md)
+                        share_patterns=False,
                     )
                     if err is not None and (best is None or err < best[0]):
                         best = (err, rho)
