@@ -216,18 +216,18 @@ def solve(
     start = time.perf_counter()
     d = discretise(
         scene,
-        method,
-        order,
-        terms,
-        spacing,
-        nodes,
-        kernel,
-        parameter,
-        h_factor,
-        local_solve,
-        max_condition,
-        family,
-        share_patterns,
+        method=method,
+        order=order,
+        terms=terms,
+        spacing=spacing,
+        nodes=nodes,
+        kernel=kernel,
+        parameter=parameter,
+        h_factor=h_factor,
+        local_solve=local_solve,
+        max_condition=max_condition,
+        family=family,
+        share_patterns=share_patterns,
     )
     timings = d.timings
     tick = time.perf_counter()
