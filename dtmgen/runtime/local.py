@@ -289,9 +289,13 @@ def _fit_block(
     # uniform grid; neighbours come in a canonical order) share the basis values, the weights and
     # the factorisation: each distinct pattern is evaluated and factored once, and only the
     # source terms (which differ from node to node) are applied per node.
-    first, inverse = _distinct_patterns(offsets, nb.mask[centers]) if share else (np.arange(n), np.arange(n))
+    first, pattern_of = _distinct_patterns(offsets, nb.mask[centers]) if share else (None, None)
+    inverse = pattern_of
+    if first is None or len(first) == n:  # nothing shared (scattered nodes): node order, views not gathers
+        first = inverse = slice(None)
+        pattern_of = np.arange(n)
     off_u, mask_u = offsets[first], mask[first]
-    u = len(first)
+    u = len(off_u)
     per_node = basis.known_per_node(src)  # (n, n_e, F) or None
     if method in ("ssph", "dtm4"):
         phi_u, mono_u = basis.values(module, off_u, zero)
@@ -309,12 +313,12 @@ def _fit_block(
         condition = condition[inverse]
         _check(condition, where, counts, max_condition, method, required, labels)
         if per_node is None:
-            return Hd_u, inverse, np.zeros((n, n_free)), condition
+            return Hd_u, pattern_of, np.zeros((n, n_free)), condition
         # o = -H kappa with kappa_j = mono_j . c_known (the known part at the neighbours): the
         # pattern's H and monomials combine once, G = sum_j H_j mono_j, then o = -G c_known per node
         G_u = np.einsum("ukjf,uje->ukfe", Hd_u, mono_u)  # (u, n_free, F, n_e)
         offset = -np.einsum("nkfe,nef->nk", G_u[inverse], per_node)
-        return Hd_u, inverse, offset, condition
+        return Hd_u, pattern_of, offset, condition
 
     phi0, mono0 = basis.values(module, off_u, zero)
     rows = []  # (u, n_free) per free coefficient: the test row of the basis
@@ -365,7 +369,7 @@ def _fit_block(
         own_field = [field for field, _ in basis.free]
         C = -np.einsum("nke,nek->nk", np.stack(known, axis=1)[inverse], per_node[:, :, own_field])
         offset = (Ainv @ C[:, :, None])[..., 0]
-    return local_u, inverse, offset, condition, derivative_terms, Ainv
+    return local_u, pattern_of, offset, condition, derivative_terms, Ainv
 
 
 def _dtm2_coupling(
