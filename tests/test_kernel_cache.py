@@ -49,3 +49,23 @@ def test_parameters_and_kernels_get_their_own_files(tmp_path):
     x, y = sp.symbols("X0 X1", real=True)
     a.add((0, 0), (x, y), x + y, 1.0)
     assert KernelDerivativeCache("rsgf", 5.0, 2, tmp_path).get((0, 0)) is None
+
+
+def test_values_at_the_node_by_substitution_equal_the_one_sided_limits(tmp_path, monkeypatch):
+    """rsgf and the revised Gauss kernels are functions of q^2: their derivatives' values at the
+    node come from direct substitution; they must equal the mean of the one-sided limits."""
+    import itertools
+
+    from dtmgen.runtime import kernels
+
+    monkeypatch.setenv("DTMGEN_CACHE", str(tmp_path))
+    kernels._derivative_function.cache_clear()
+    for name, parameter in (("rsgf", 4.0), ("revised-gauss", 2.0)):
+        for derivative in itertools.product(range(4), range(4)):
+            if sum(derivative) > 4:
+                continue
+            _, value = kernels._derivative_function(name, parameter, 2, derivative)
+            xs, expr = _expression(name, parameter, 2, derivative)
+            plus, minus = _one_sided(xs, expr)
+            assert value == float((plus + minus) / 2), (name, derivative)
+    kernels._derivative_function.cache_clear()
