@@ -265,7 +265,7 @@ def _fit_block(
     patterns, each node's pattern, offsets, conditions (and DTM-II extras)."""
     index = nb.index[centers]
     labels = range(len(points))[centers]  # global node numbers, for messages
-    n, width = len(index), nb.width
+    n = len(index)
     offsets = points[index]
     offsets -= points[centers][:, None, :]
     offsets /= h  # (n, m, dim)
@@ -284,7 +284,6 @@ def _fit_block(
             f"node {labels[i]} at {where[i].tolist()} has {counts[i]} neighbour(s) for {n_free} local unknowns; "
             "increase rho (or the shape parameter d), the h factor, or lower the order/terms"
         )
-    zero = (0,) * points.shape[1]
     # Nodes with the same neighbour pattern (scaled offsets equal to 2^-40, e.g. the interior of a
     # uniform grid; neighbours come in a canonical order) share the basis values, the weights and
     # the factorisation: each distinct pattern is evaluated and factored once, and only the
@@ -295,22 +294,10 @@ def _fit_block(
         first = inverse = slice(None)
         pattern_of = np.arange(n)
     off_u, mask_u = offsets[first], mask[first]
-    u = len(off_u)
     per_node = basis.known_per_node(src)  # (n, n_e, F) or None
     if method in ("ssph", "dtm4"):
-        phi_u, mono_u = basis.values(module, off_u, zero)
-        root_u = np.sqrt(np.maximum(kernel(off_u) * mask_u, 0.0))  # (u, m)
-        design = (root_u[:, :, None, None] * phi_u).reshape(u, -1, n_free)  # rows (j, f)
-        rhs_scale = np.repeat(root_u, fields, axis=1).reshape(u, width, fields)
-        if local_solve in ("svd", "qr"):
-            pinv, condition = _weighted_pseudo_inverse(design, local_solve)  # (u, n_free, m*F)
-            Hd_u = pinv.reshape(u, n_free, width, fields) * rhs_scale[:, None, :, :]
-        else:
-            normal = np.einsum("njk,njl->nkl", design, design)
-            condition = np.linalg.cond(normal)
-            moment = np.einsum("njk,nj->nkj", design, np.repeat(root_u, fields, axis=1).reshape(u, -1))
-            Hd_u = np.linalg.solve(normal, moment).reshape(u, n_free, width, fields)
-        condition = condition[inverse]
+        Hd_u, condition_u, mono_u = _least_squares_patterns(module, basis, off_u, mask_u, kernel, local_solve)
+        condition = condition_u[inverse]
         _check(condition, where, counts, max_condition, method, required, labels)
         if per_node is None:
             return Hd_u, pattern_of, np.zeros((n, n_free)), condition
@@ -320,6 +307,49 @@ def _fit_block(
         offset = -np.einsum("nkfe,nef->nk", G_u[inverse], per_node)
         return Hd_u, pattern_of, offset, condition
 
+    local_u, Ainv_u, condition_u, known_u, terms_u = _moment_patterns(module, basis, method, off_u, mask_u, kernel)
+    condition = condition_u[inverse]
+    _check(condition, where, counts, max_condition, method, required, labels)
+    Ainv = Ainv_u[inverse]
+    derivative_terms = [(r, field, gamma, weight[inverse]) for r, field, gamma, weight in terms_u]
+    if per_node is None:
+        offset = np.zeros((n, n_free))
+    else:  # C_k = -sum_j w_kj kappa_j: the moments against each node's own known part
+        own_field = [field for field, _ in basis.free]
+        C = -np.einsum("nke,nek->nk", known_u[inverse], per_node[:, :, own_field])
+        offset = (Ainv @ C[:, :, None])[..., 0]
+    return local_u, pattern_of, offset, condition, derivative_terms, Ainv
+
+
+def _least_squares_patterns(module, basis, off_u, mask_u, kernel, local_solve):
+    """SSPH / DTM-IV on distinct patterns (Eq. 3.5-3.10): ``min sum_j W_j |T_j - P_j a|^2``.
+
+    Returns the operators ``(u, n_free, m, F)``, their condition numbers and the monomials at
+    the neighbours ``(u, m, n_e)`` (for the known part)."""
+    u, width = mask_u.shape
+    fields, n_free = basis.fields, basis.reduction.shape[-1]
+    phi_u, mono_u = basis.values(module, off_u, (0,) * off_u.shape[-1])
+    root_u = np.sqrt(np.maximum(kernel(off_u) * mask_u, 0.0))  # (u, m)
+    design = (root_u[:, :, None, None] * phi_u).reshape(u, -1, n_free)  # rows (j, f)
+    rhs_scale = np.repeat(root_u, fields, axis=1).reshape(u, width, fields)
+    if local_solve in ("svd", "qr"):
+        pinv, condition = _weighted_pseudo_inverse(design, local_solve)  # (u, n_free, m*F)
+        return pinv.reshape(u, n_free, width, fields) * rhs_scale[:, None, :, :], condition, mono_u
+    normal = np.einsum("njk,njl->nkl", design, design)
+    moment = np.einsum("njk,nj->nkj", design, np.repeat(root_u, fields, axis=1).reshape(u, -1))
+    return np.linalg.solve(normal, moment).reshape(u, n_free, width, fields), np.linalg.cond(normal), mono_u
+
+
+def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
+    """DTM-I/II/III on distinct patterns: test functions paired with the free coefficients,
+    ``A a = B T + C`` (Eq. 4.14-4.21, 4.23-4.35, 4.39/4.44; see the module docstring).
+
+    Returns the operators ``A^-1 B (u, n_free, m, F)``, ``A^-1``, the condition numbers of ``A``,
+    each test row's moments of the monomials ``(u, n_free, n_e)`` (against the known part) and,
+    for DTM-II, its derivative terms ``(row, field, gamma, weights (u, m))``."""
+    u, width = mask_u.shape
+    fields, n_free = basis.fields, basis.reduction.shape[-1]
+    zero = (0,) * off_u.shape[-1]
     phi0, mono0 = basis.values(module, off_u, zero)
     rows = []  # (u, n_free) per free coefficient: the test row of the basis
     data_w = []  # (u, m, F): its weights on the neighbours' nodal values
@@ -348,7 +378,7 @@ def _fit_block(
                 row += (weight[:, None, :] @ phig[:, :, field, :])[:, 0]
                 moment += (weight[:, None, :] @ monog)[:, 0]
                 if any(gamma):
-                    derivative_terms.append((len(rows), field, gamma, weight[inverse]))
+                    derivative_terms.append((len(rows), field, gamma, weight))
             dw = _binomial(beta, zero) * kernel(off_u, beta) * mask_u
         rows.append(row)
         coupling = np.zeros((u, width, fields))
@@ -358,18 +388,9 @@ def _fit_block(
     A = np.stack(rows, axis=1)  # (u, n_free, n_free)
     B = np.stack(data_w, axis=1)  # (u, n_free, m, F)
     svd_u, svd_s, svd_vt = np.linalg.svd(A)
-    condition = _ratio(svd_s)[inverse]
-    _check(condition, where, counts, max_condition, method, required, labels)
-    Ainv_u = (svd_vt.transpose(0, 2, 1) * _inverse_singular(svd_s)[:, None, :]) @ svd_u.transpose(0, 2, 1)
-    local_u = (Ainv_u @ B.reshape(u, n_free, -1)).reshape(B.shape)
-    Ainv = Ainv_u[inverse]
-    if per_node is None:
-        offset = np.zeros((n, n_free))
-    else:  # C_k = -sum_j w_kj kappa_j: the moments against each node's own known part
-        own_field = [field for field, _ in basis.free]
-        C = -np.einsum("nke,nek->nk", np.stack(known, axis=1)[inverse], per_node[:, :, own_field])
-        offset = (Ainv @ C[:, :, None])[..., 0]
-    return local_u, pattern_of, offset, condition, derivative_terms, Ainv
+    Ainv = (svd_vt.transpose(0, 2, 1) * _inverse_singular(svd_s)[:, None, :]) @ svd_u.transpose(0, 2, 1)
+    local = (Ainv @ B.reshape(u, n_free, -1)).reshape(B.shape)
+    return local, Ainv, _ratio(svd_s), np.stack(known, axis=1), derivative_terms
 
 
 def _dtm2_coupling(
