@@ -127,7 +127,7 @@ class LocalFits:
             )[..., 0]
         out += self.offset
         if self.extra is not None:
-            out += (self.extra.left @ (self.extra.right @ values.ravel())).reshape(out.shape)
+            out += self.extra.apply(values.ravel()).reshape(out.shape)
         return out
 
 
@@ -145,6 +145,10 @@ class Coupling:
     @property
     def matrix(self) -> sps.csr_matrix:
         return (self.left @ self.right).tocsr()
+
+    def apply(self, vector: np.ndarray) -> np.ndarray:
+        """``left @ right @ vector`` without forming the product."""
+        return self.left @ (self.right @ vector)
 
     def rows(self, select: sps.csr_matrix) -> sps.csr_matrix:
         """``select @ left @ right``, contracted from the left."""

@@ -102,9 +102,9 @@ class Box(Domain):
             raise SceneError("a box has 1, 2 or 3 pairs of bounds", where="domain")
         object.__setattr__(self, "box_bounds", tuple(rows))
         # float copies for the array tests (not fields: equality and hashing use the exact bounds)
-        object.__setattr__(
-            self, "_float_bounds", (np.array([float(a) for a, _ in rows]), np.array([float(b) for _, b in rows]))
-        )
+        lows, highs = (np.array([float(v) for v in side]) for side in zip(*rows, strict=True))
+        lows.flags.writeable = highs.flags.writeable = False  # shared by every call: read-only
+        object.__setattr__(self, "_float_bounds", (lows, highs))
 
     @property
     def bounds(self):
