@@ -1,11 +1,12 @@
 """A disk cache of kernel derivatives as generated numpy code, so warm starts skip SymPy.
 
 Deriving ``D^b W`` symbolically (differentiation, one-sided limits at the node) costs from
-0.02 s to 0.3 s per multi-index (a CSRBF to fourth order: 6 s), paid again by every fresh
-process. Each (kernel, parameter, dimension) gets one module in the cache folder holding a
-printed numpy function per derivative and its value at the node; it is rewritten atomically
-with every new derivative and sealed with a checksum like the generated scene modules. A
-damaged or stale file (another dtmgen version or kernel source) is ignored and rebuilt.
+0.02 s to 0.3 s per multi-index (Wendland-C4 to fourth order in 2D: 5.9 s,
+benchmarks/kernel_cache.py), paid again by every fresh process. Each (kernel, parameter,
+dimension) gets one module in the cache folder holding a printed numpy function per derivative
+and its value at the node; it is rewritten atomically with every new derivative and sealed with
+a checksum like the generated scene modules. A damaged or stale file (another dtmgen version
+or kernel source) is ignored and rebuilt.
 """
 
 from __future__ import annotations

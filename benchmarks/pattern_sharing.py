@@ -1,0 +1,46 @@
+"""Measure: shared local operators (default) against fitting every node at its own offsets.
+
+Nodes whose scaled neighbour offsets agree to 2^-40 share one operator. Where coordinates carry
+rounding (a spacing that is not a binary fraction), the members of a pattern differ by about
+eps |x| / h; this prints the L2 error and the solve time of both variants side by side.
+"""
+
+from __future__ import annotations
+
+from dtmgen.runtime import discretise, solve
+
+CASES = (
+    ("bvp1d", {"method": "dtm3", "order": 8, "nodes": 1000}),
+    ("bvp1d", {"method": "dtm3", "order": 6, "nodes": 100}),
+    ("bvp1d", {"method": "dtm4", "order": 8, "nodes": 1000}),
+    ("poisson2d", {"method": "dtm4", "order": 8, "spacing": 0.25, "parameter": 5.0}),
+    ("poisson2d", {"method": "dtm4", "order": 8, "spacing": 0.0625, "parameter": 5.0}),
+    ("poisson2d", {"method": "dtm3", "order": 8, "spacing": 0.125}),
+    ("poisson2d", {"method": "ssph", "order": 4, "spacing": 0.0625, "parameter": 5.0}),
+    ("poisson2d", {"method": "dtm4", "order": 4, "nodes": 100_000, "parameter": 3.0}),
+)
+
+
+def main() -> None:
+    print(f"{'case':<62} {'shared L2 %':>12} {'per node L2 %':>14} {'shared s':>9} {'per node s':>11}")
+    for scene, kwargs in CASES:
+        solve(scene, **kwargs)  # module and kernel derivatives cached
+        shared = solve(scene, **kwargs)
+        alone = solve(scene, share_patterns=False, **kwargs)
+        label = f"{scene} " + " ".join(f"{k}={v}" for k, v in kwargs.items())
+        print(
+            f"{label:<62} {shared.l2_error_percent:>12.4g} {alone.l2_error_percent:>14.4g} "
+            f"{shared.timings['total']:>9.3f} {alone.timings['total']:>11.3f}"
+        )
+
+    print()
+    print(f"{'poisson2d dtm4 p=2, rho 3':<28} {'nodes':>8} {'operators':>9} {'stored MB':>10} {'per node MB':>12}")
+    for nodes in (10_000, 100_000, 1_000_000):
+        d = discretise("poisson2d", method="dtm4", order=2, nodes=nodes, parameter=3.0)
+        per_node = d.fits.patterns[0].nbytes * d.nodes.count / 1e6
+        stored = d.fits.patterns.nbytes / 1e6
+        print(f"{'':<28} {d.nodes.count:>8} {len(d.fits.patterns):>9} {stored:>10.2f} {per_node:>12.0f}")
+
+
+if __name__ == "__main__":
+    main()
