@@ -127,8 +127,9 @@ def test_pure_neumann_problem_is_refused_as_singular():
         domain=Box([[0, 1], [0, 1]]),
         boundary=[boundary_equations("all", [sp.Eq(nx * u.diff(x) + ny * u.diff(y), 0)])],
     )
-    with pytest.raises(SolveError):
-        solve(scene, method="dtm4", order=2, spacing=0.25)
+    for solver in ("banded", "superlu"):
+        with pytest.raises(SolveError, match="singular"):
+            solve(scene, method="dtm4", order=2, spacing=0.25, solver=solver)
 
 
 def test_neumann_and_robin_manufactured_solutions_on_a_box():
@@ -238,6 +239,42 @@ def test_iterative_solvers_agree_with_the_direct_one():
         other = solve("poisson2d", method="dtm4", order=4, spacing=0.25, solver=solver)
         assert other.extra["solver"] == solver and other.extra["iterations"] > 0
         assert np.allclose(other.values, direct.values, rtol=0, atol=1e-8 * np.abs(direct.values).max())
+
+
+def test_banded_and_sparse_lu_agree_and_direct_picks_by_band():
+    import scipy.sparse as sps
+
+    from dtmgen.runtime import discretise
+    from dtmgen.runtime.linear import solve_linear
+
+    d = discretise("poisson2d", method="dtm2", order=2, spacing=0.25)
+    banded = solve_linear(d.matrix, d.rhs, "banded")
+    sparse = solve_linear(d.matrix, d.rhs, "superlu")
+    assert (banded.solver, sparse.solver) == ("banded", "superlu")
+    assert np.allclose(banded.values, sparse.values, rtol=0, atol=1e-10 * np.abs(sparse.values).max())
+    assert banded.residual < 1e-13 and banded.condition == pytest.approx(sparse.condition, rel=0.5)
+    assert solve_linear(d.matrix, d.rhs, "direct").solver == "banded"  # narrow, dense band
+    # a random sparse matrix has no narrow band in any order: the direct solver takes SuperLU
+    rng = np.random.default_rng(0)
+    A = (sps.random(3000, 3000, density=0.002, random_state=2) + 5 * sps.eye(3000)).tocsr()
+    wide = solve_linear(A, rng.normal(size=3000), "direct")
+    assert wide.solver == "superlu" and wide.residual < 1e-12
+
+
+def test_the_banded_lu_sees_a_singular_matrix():
+    import scipy.sparse as sps
+
+    from dtmgen.runtime.linear import solve_linear
+
+    A = sps.diags([np.ones(50), np.ones(49)], [0, 1]).tolil()
+    A[10, :] = 0.0  # an empty equation: exactly singular
+    A[10, 10] = 0.0
+    with pytest.raises(SolveError, match="singular"):
+        solve_linear(A.tocsr(), np.ones(50), "banded")
+    A = sps.eye(50).tolil()
+    A[3, 3], A[4, 3] = 0.0, 1.0  # columns 3 and 4 equal
+    with pytest.raises(SolveError, match="singular"):
+        solve_linear(A.tocsr(), np.ones(50), "banded")
 
 
 def test_a_krylov_solve_that_does_not_converge_is_an_error():

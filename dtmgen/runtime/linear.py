@@ -5,6 +5,11 @@ by algebraic multigrid (pyamg's smoothed aggregation, built for these non-symmet
 M-matrix-like systems) above; ``gmres`` and ``bicgstab`` use an incomplete LU instead. A Krylov
 solve that does not reach its tolerance raises :class:`SolveError`; it never returns an iterate
 silently.
+
+``direct`` is LAPACK's banded LU (``gbtrf``, partial pivoting) in reverse Cuthill-McKee order
+while the band is small and dense enough (:data:`BAND_LIMIT_BYTES`, :data:`BAND_MIN_DENSITY`),
+and SuperLU otherwise; ``banded`` and ``superlu``
+force one of them. Both report LAPACK-style 1-norm condition estimates.
 """
 
 from __future__ import annotations
@@ -14,9 +19,19 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-SOLVERS = ("auto", "direct", "gmres", "bicgstab", "amg")
+SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 DIRECT_LIMIT = 50_000
+#: The direct solver factors with LAPACK's banded LU while the RCM band (``(2 kl + ku + 1) n``
+#: doubles) fits in this many bytes and the matrix fills at least :data:`BAND_MIN_DENSITY` of the
+#: band; otherwise with SuperLU. Measured (benchmarks/direct_solvers.py): banded wins 1.2-8x on
+#: the 2D scenes up to ~5000 unknowns (most on DTM-II's two-hop stencils), breaks even near
+#: 1.5 x 10^4 (band density 0.057) and loses on 3D grids, whose bands are wide and sparse
+#: (1000 nodes: density 0.053, 0.9x).
+BAND_LIMIT_BYTES = 64 * 2**20
+BAND_MIN_DENSITY = 0.06
 
 
 class SolveError(RuntimeError):
@@ -45,9 +60,15 @@ def solve_linear(
     n = matrix.shape[0]
     if solver == "auto":
         solver = "direct" if n <= DIRECT_LIMIT else "amg"
-    if solver == "direct":
-        values, condition = _direct(matrix, rhs, condition_limit)
-        return LinearSolve(values, "direct", None, _residual(matrix, values, rhs), condition)
+    if solver in ("direct", "banded", "superlu"):
+        banded = None if solver == "superlu" else _banded_form(matrix, None if solver == "banded" else BAND_LIMIT_BYTES)
+        if banded is not None:
+            values, condition = _direct_banded(matrix, rhs, banded, condition_limit)
+            name = "banded"
+        else:
+            values, condition = _direct(matrix, rhs, condition_limit)
+            name = "superlu"
+        return LinearSolve(values, name, None, _residual(matrix, values, rhs), condition)
     if solver == "amg":
         import pyamg
 
@@ -82,6 +103,58 @@ def _residual(matrix, values, rhs) -> float:
     return float(np.linalg.norm(matrix @ values - rhs) / scale)
 
 
+def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None):
+    """The matrix in LAPACK band storage under a reverse Cuthill-McKee ordering of the pattern of
+    ``A + A^T``: ``(permutation, kl, ku, ab)``, or None where the band would exceed ``limit_bytes``."""
+    csr = sps.csr_matrix(matrix)
+    csr.sum_duplicates()  # a no-op on the assembled (canonical) matrices
+    coo = csr.tocoo()
+    n = matrix.shape[0]
+    pattern = sps.csr_matrix((np.ones(coo.nnz, dtype=np.int8), (coo.row, coo.col)), shape=(n, n))
+    permutation = reverse_cuthill_mckee(pattern + pattern.T, symmetric_mode=True)
+    position = np.empty(n, dtype=np.int64)
+    position[permutation] = np.arange(n)
+    row, col = position[coo.row], position[coo.col]
+    kl = int(np.max(row - col, initial=0))
+    ku = int(np.max(col - row, initial=0))
+    if limit_bytes is not None and (
+        (2 * kl + ku + 1) * n * 8 > limit_bytes or coo.nnz < BAND_MIN_DENSITY * n * (kl + ku + 1)
+    ):
+        return None
+    ab = np.zeros((2 * kl + ku + 1, n), order="F")  # kl extra rows for the pivoting's fill
+    ab[kl + ku + row - col, col] = coo.data
+    return permutation, kl, ku, ab
+
+
+def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float]:
+    """Banded LU with partial pivoting (LAPACK ``gbtrf``/``gbtrs``) and its 1-norm condition
+    estimate (``gbcon``), in the RCM order of :func:`_banded_form`."""
+    permutation, kl, ku, ab = banded
+    lu, pivots, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
+    if info > 0:
+        raise SolveError(
+            "the global system is singular (a zero pivot in its LU factorisation); the boundary conditions "
+            "do not determine the solution (a Neumann condition on every part leaves a constant free)"
+        )
+    x, _ = lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
+    values = np.empty_like(x)
+    values[permutation] = x
+    norm = float(spla.norm(matrix, 1))
+    rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, norm)
+    condition = 1.0 / rcond if rcond > 0 else np.inf
+    _check_direct(values, condition, limit)
+    return values, condition
+
+
+def _check_direct(values: np.ndarray, condition: float, limit: float) -> None:
+    if not np.all(np.isfinite(values)) or not np.isfinite(condition) or condition > limit:
+        raise SolveError(
+            f"the global system is singular to working precision (condition estimate {condition:.3g}); "
+            "the boundary conditions do not determine the solution (a Neumann condition on every part "
+            "leaves a constant free) or the local fits are degenerate"
+        )
+
+
 def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
     """Sparse LU solve with a 1-norm condition estimate (Hager/Higham, a few extra solves).
 
@@ -99,10 +172,5 @@ def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
     n = matrix.shape[0]
     inverse = spla.LinearOperator((n, n), matvec=lu.solve, rmatvec=lambda v: lu.solve(v, trans="T"))
     condition = float(spla.norm(matrix, 1) * spla.onenormest(inverse))
-    if not np.all(np.isfinite(values)) or not np.isfinite(condition) or condition > limit:
-        raise SolveError(
-            f"the global system is singular to working precision (condition estimate {condition:.3g}); "
-            "the boundary conditions do not determine the solution (a Neumann condition on every part "
-            "leaves a constant free) or the local fits are degenerate"
-        )
+    _check_direct(values, condition, limit)
     return values, condition
