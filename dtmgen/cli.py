@@ -81,9 +81,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     sol.add_argument(
         "--solver",
-        choices=("auto", "direct", "gmres", "bicgstab", "amg"),
+        choices=("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg"),
         default="auto",
-        help="global solver: auto = sparse LU up to 5e4 unknowns, GMRES + AMG above",
+        help="global solver: auto = direct LU up to 5e4 unknowns, GMRES + AMG above; direct = LAPACK banded LU "
+        "where the RCM band is narrow, SuperLU otherwise (banded, superlu force one)",
     )
     sol.add_argument(
         "--no-pattern-sharing",

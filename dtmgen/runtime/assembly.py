@@ -150,19 +150,11 @@ def assemble(
                 ids, ids * F + f, np.ascontiguousarray(tables[:, r, :] if curved else tables[0, r, :]), data_all[:, r]
             )
 
-    if coupled:  # one product for all DTM-II rows: select @ left @ right, contracted from the left
+    if coupled:  # one product for all DTM-II rows, contracted from the left
         row_ids = np.concatenate([c[0] for c in coupled])
         node_ids = np.concatenate([c[1] for c in coupled])
         on_free = np.concatenate([c[2] for c in coupled])
-        select = sps.csr_matrix(
-            (
-                on_free.ravel(),
-                (node_ids[:, None] * nfree + np.arange(nfree)).ravel(),
-                np.arange(0, on_free.size + 1, nfree),
-            ),
-            shape=(len(node_ids), N * nfree),
-        )
-        block = fits.extra.rows(select).tocoo()
+        block = fits.extra.rows(node_ids, row_ids % F, on_free).tocoo()
         rows_i.append(row_ids[block.row])
         cols_i.append(block.col)
         vals.append(block.data)

@@ -133,14 +133,21 @@ class LocalFits:
 
 @dataclass(frozen=True)
 class Coupling:
-    """DTM-II's neighbour-derivative coupling ``left @ right``, kept as its two sparse factors:
-    ``right`` maps nodal values to every node's DTM-III free coefficients ``(N n_free, N F)``,
-    ``left`` combines the neighbours' coefficients into each node's test rows
-    ``(N n_free, N n_free)``. Their product has two-hop stencils; callers contract ``left``
-    with their few rows first (``rows``), which costs a fraction of forming it."""
+    """DTM-II's neighbour-derivative coupling ``left @ right``, kept factored: ``right`` maps
+    nodal values to every node's DTM-III free coefficients ``(N n_free, N F)``; ``left`` combines
+    the neighbours' coefficients into each node's test rows, stored dense per node,
+    ``weights[i, k, j, :]`` on the coefficients of neighbour ``index[i, j]``. Their product has
+    two-hop stencils; callers contract ``left`` with their few rows first (``rows``), which costs
+    a fraction of forming it."""
 
-    left: sps.csr_matrix
+    weights: np.ndarray  # (N, n_free, m, n_free)
+    index: np.ndarray  # (N, m)
     right: sps.csr_matrix
+
+    @property
+    def left(self) -> sps.csr_matrix:
+        """``(N n_free, N n_free)`` as a sparse matrix."""
+        return _sparse_from_dense(self.weights, self.index, len(self.index))
 
     @property
     def matrix(self) -> sps.csr_matrix:
@@ -148,22 +155,47 @@ class Coupling:
 
     def apply(self, vector: np.ndarray) -> np.ndarray:
         """``left @ right @ vector`` without forming the product."""
-        return self.left @ (self.right @ vector)
+        n, n_free, m, _ = self.weights.shape
+        coefficients = (self.right @ vector).reshape(-1, n_free)[self.index]  # (N, m, n_free)
+        return np.einsum("nkjl,njl->nk", self.weights, coefficients).ravel()
 
-    def rows(self, select: sps.csr_matrix) -> sps.csr_matrix:
-        """``select @ left @ right``, contracted from the left."""
-        return (select @ self.left) @ self.right
+    def rows(self, nodes: np.ndarray, slots: np.ndarray, on_free: np.ndarray) -> sps.csr_matrix:
+        """``select @ left @ right`` for rows ``on_free[r] . (free coefficients of nodes[r])``,
+        contracted from the left. A node has at most one row per ``slot`` (its fields): the rows
+        are grouped per node so one batched product, without gathering ``weights``, gives each
+        row's dense ``(m, n_free)`` part of ``left``; zero weights (padding) are dropped."""
+        n, n_free, m, _ = self.weights.shape
+        grouped = np.zeros((n, int(slots.max(initial=0)) + 1, n_free))
+        grouped[nodes, slots] = on_free
+        blocks = (grouped @ self.weights.reshape(n, n_free, -1))[nodes, slots]  # (rows, m n_free)
+        cols = (self.index[nodes][:, :, None] * n_free + np.arange(n_free)).reshape(len(nodes), -1)
+        select = sps.csr_matrix(
+            (blocks.ravel(), cols.ravel(), np.arange(0, blocks.size + 1, m * n_free)), shape=(len(nodes), n * n_free)
+        )
+        select.eliminate_zeros()
+        return select @ self.right
 
 
 def _sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
-    """``(n, n_free, m, F)`` per-node maps over neighbours -> sparse ``(n n_free, n_nodes F)``."""
+    """``(n, n_free, m, F)`` per-node maps over neighbours -> sparse ``(n n_free, n_nodes F)``.
+
+    Built as CSR directly (no COO round trip and its sort), without the padding slots: those
+    repeat the node's own index (``index[i, j] == i`` for ``j > 0``) and carry zero weight, and
+    in a sparse-sparse product (DTM-II's coupling) they would cost a third of the work."""
     n, nfree, m, F = H.shape
-    # Built as CSR directly: every row has m F entries. Padding slots repeat the node's own
-    # column with zero weight; duplicate columns are valid CSR (products and sums add them), and
-    # skipping the COO round trip skips its sort.
-    cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape).reshape(-1)
-    indptr = np.arange(0, n * nfree * m * F + 1, m * F)
-    return sps.csr_matrix((np.ascontiguousarray(H).reshape(-1), cols, indptr), shape=(n * nfree, n_nodes * F))
+    real = np.ones(index.shape, dtype=bool)
+    real[:, 1:] = index[:, 1:] != index[:, :1]
+    per_row = np.repeat(real.sum(axis=1) * F, nfree)
+    indptr = np.zeros(n * nfree + 1, dtype=np.int64)
+    np.cumsum(per_row, out=indptr[1:])
+    keep = np.broadcast_to(real[:, None, :, None], H.shape)
+    if keep.all():  # full rows (a uniform interior): views, no compress
+        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape).reshape(-1)
+        data = np.ascontiguousarray(H).reshape(-1)
+    else:
+        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape)[keep]
+        data = H[keep]
+    return sps.csr_matrix((data, cols, indptr), shape=(n * nfree, n_nodes * F))
 
 
 #: Nodes fitted per block: bounds the memory of the dense per-node arrays at large N.
@@ -431,9 +463,8 @@ def _dtm2_coupling(
             offset += Ainv[:, :, r] * np.einsum("nm,nm->n", weight, known[nb.index])[:, None]
     spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(N, T, m * n_free)
     M = (columns @ spread).reshape(N, n_free, m, n_free)
-    left = _sparse_from_dense(M, nb.index, N)  # (N n_free, N n_free)
-    offset += (left @ fits3.offset.ravel()).reshape(N, n_free)
-    return Coupling(left, fits3.H), offset
+    offset += np.einsum("nkjl,njl->nk", M, fits3.offset[nb.index])
+    return Coupling(M, nb.index, fits3.H), offset
 
 
 def _minus(beta, gamma) -> tuple[int, ...]:
