@@ -1,10 +1,12 @@
 """The global linear solve: sparse LU for moderate sizes, preconditioned Krylov beyond.
 
-``auto`` picks the direct solver up to :data:`DIRECT_LIMIT` unknowns and GMRES preconditioned
-by algebraic multigrid (pyamg's smoothed aggregation, built for these non-symmetric but
-M-matrix-like systems) above; ``gmres`` and ``bicgstab`` use an incomplete LU instead. A Krylov
-solve that does not reach its tolerance raises :class:`SolveError`; it never returns an iterate
-silently.
+``auto`` picks the direct solver up to :data:`DIRECT_LIMIT` unknowns; above, for one field,
+GMRES preconditioned by algebraic multigrid (``amg``: pyamg's classical Ruge-Stueben AMG, made
+for these non-symmetric but M-matrix-like scalar systems), and for systems of fields (the plate)
+GMRES with an incomplete LU (``gmres``), on which both AMG flavours stall (measured in
+benchmarks/krylov_solvers.py). ``amg`` on a system uses smoothed aggregation. A Krylov solve
+that does not reach its tolerance within ``maxiter`` iterations raises :class:`SolveError`; it
+never returns an iterate silently.
 
 ``direct`` is LAPACK's banded LU (``gbtrf``, partial pivoting) in reverse Cuthill-McKee order
 while the band is small and dense enough (:data:`BAND_LIMIT_BYTES`, :data:`BAND_MIN_DENSITY`),
@@ -52,14 +54,17 @@ def solve_linear(
     rhs: np.ndarray,
     solver: str = "auto",
     tol: float = 1e-10,
-    maxiter: int = 2000,
+    maxiter: int = 600,
     condition_limit: float = 1e14,
+    fields: int = 1,
 ) -> LinearSolve:
+    """Solve ``matrix @ x = rhs``; ``fields`` (unknowns per node) steers ``auto`` and ``amg``,
+    ``maxiter`` counts Krylov iterations (GMRES restarts every 60)."""
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {list(SOLVERS)}")
     n = matrix.shape[0]
     if solver == "auto":
-        solver = "direct" if n <= DIRECT_LIMIT else "amg"
+        solver = "direct" if n <= DIRECT_LIMIT else ("amg" if fields == 1 else "gmres")
     if solver in ("direct", "banded", "superlu"):
         banded = None if solver == "superlu" else _banded_form(matrix, None if solver == "banded" else BAND_LIMIT_BYTES)
         if banded is not None:
@@ -72,7 +77,10 @@ def solve_linear(
     if solver == "amg":
         import pyamg
 
-        ml = pyamg.smoothed_aggregation_solver(matrix.tocsr(), symmetry="nonsymmetric", max_coarse=500)
+        if fields == 1:  # 1.7-3.2x faster than smoothed aggregation on the 2D scalar scenes, equal in 3D
+            ml = pyamg.ruge_stuben_solver(matrix.tocsr(), max_coarse=500)
+        else:
+            ml = pyamg.smoothed_aggregation_solver(matrix.tocsr(), symmetry="nonsymmetric", max_coarse=500)
         preconditioner = ml.aspreconditioner(cycle="V")
         method = spla.gmres
     else:
@@ -84,9 +92,11 @@ def solve_linear(
     def callback(_):
         count[0] += 1
 
-    kwargs = {"restart": 60, "callback_type": "pr_norm"} if method is spla.gmres else {}
+    restart = 60
+    kwargs = {"restart": restart, "callback_type": "pr_norm"} if method is spla.gmres else {}
+    cycles = -(-maxiter // restart) if method is spla.gmres else maxiter  # scipy's gmres counts restart cycles
     values, info = method(
-        matrix, rhs, M=preconditioner, rtol=tol, atol=0.0, maxiter=maxiter, callback=callback, **kwargs
+        matrix, rhs, M=preconditioner, rtol=tol, atol=0.0, maxiter=cycles, callback=callback, **kwargs
     )
     residual = _residual(matrix, values, rhs)
     if info != 0 or not np.all(np.isfinite(values)) or residual > 100 * tol:

@@ -231,7 +231,7 @@ def solve(
     )
     timings = d.timings
     tick = time.perf_counter()
-    linear = solve_linear(d.matrix, d.rhs, solver, tol=min(1e-10, residual_tolerance / 100))
+    linear = solve_linear(d.matrix, d.rhs, solver, tol=min(1e-10, residual_tolerance / 100), fields=d.basis.fields)
     timings["solve"] = time.perf_counter() - tick
     if linear.residual > residual_tolerance:
         raise SolveError(

@@ -1,0 +1,52 @@
+"""Benchmark: the preconditioned Krylov solvers on dtmgen's large global systems, side by side.
+
+GMRES (restart 60, relative tolerance 1e-10, at most 600 iterations) preconditioned by pyamg's
+classical Ruge-Stueben AMG, by its smoothed aggregation, and by SciPy's incomplete LU, on the
+row-equilibrated matrices of scalar scenes (poisson2d, poisson3d) and of the plate (two fields).
+Prints setup + solve time, iterations and residual of each; ``auto`` takes the first for one
+field and the ILU for systems, from these numbers. Classical AMG is not run on the plate: its
+interpolation breaks down there (pyamg prints "Inner denominator was zero" and GMRES stalls).
+"""
+
+from __future__ import annotations
+
+import time
+
+from dtmgen.runtime import SolveError, discretise, uniform_grid
+from dtmgen.runtime.linear import solve_linear
+from dtmgen.scene import load_scene
+
+#: label, solver, fields passed to solve_linear (``amg`` picks its flavour by the field count)
+PRECONDITIONERS = (("AMG classical", "amg", 1), ("AMG smoothed agg.", "amg", 2), ("ILU", "gmres", 1))
+
+
+def cases():
+    for method, order, nodes in (("dtm3", 2, 100_000), ("dtm4", 4, 100_000), ("ssph", 2, 60_000), ("dtm2", 2, 30_000)):
+        yield f"poisson2d {method} p={order}", dict(scene="poisson2d", method=method, order=order, nodes=nodes), True
+    yield "poisson3d dtm4 p=2", dict(scene="poisson3d", method="dtm4", order=2, nodes=60_000, parameter=2.5), True
+    plate = load_scene("plate")
+    for method in ("dtm3", "ssph"):
+        nodes = uniform_grid(plate, counts=(161, 33))
+        yield f"plate {method} p=2", dict(scene=plate, method=method, order=2, nodes=nodes), False
+
+
+def main() -> None:
+    print(f"{'case':<20} {'unknowns':>8} {'nnz':>9} | " + " | ".join(f"{p[0]:>30}" for p in PRECONDITIONERS))
+    for label, kwargs, scalar in cases():
+        d = discretise(**kwargs)
+        cells = []
+        for name, solver, fields in PRECONDITIONERS:
+            if name == "AMG classical" and not scalar:
+                cells.append(f"{'(breaks down)':>30}")
+                continue
+            start = time.perf_counter()
+            try:
+                r = solve_linear(d.matrix, d.rhs, solver, fields=fields)
+                cells.append(f"{time.perf_counter() - start:7.2f} s {r.iterations:4d} it r {r.residual:7.1e}")
+            except SolveError:
+                cells.append(f"{time.perf_counter() - start:7.2f} s no convergence in 600")
+        print(f"{label:<20} {d.matrix.shape[0]:>8} {d.matrix.nnz:>9} | " + " | ".join(cells), flush=True)
+
+
+if __name__ == "__main__":
+    main()
