@@ -261,6 +261,19 @@ def test_banded_and_sparse_lu_agree_and_direct_picks_by_band():
     assert wide.solver == "superlu" and wide.residual < 1e-12
 
 
+def test_auto_takes_amg_for_one_field_and_ilu_for_systems_above_the_direct_limit(monkeypatch):
+    from dtmgen.runtime import linear, uniform_grid
+    from dtmgen.scene import load_scene
+
+    monkeypatch.setattr(linear, "DIRECT_LIMIT", 100)
+    scalar = solve("poisson2d", method="dtm3", order=2, spacing=0.25)
+    system = solve("plate", method="dtm3", order=2, nodes=uniform_grid(load_scene("plate"), counts=(31, 7)))
+    assert scalar.extra["solver"] == "amg" and system.extra["solver"] == "gmres"
+    for r in (scalar, system):
+        direct = solve(r.scene, method="dtm3", order=2, nodes=r.nodes, solver="direct")
+        assert np.allclose(r.values, direct.values, rtol=0, atol=1e-8 * np.abs(direct.values).max())
+
+
 def test_the_banded_lu_sees_a_singular_matrix():
     import scipy.sparse as sps
 
