@@ -91,6 +91,22 @@ def test_neighbours_match_brute_force_and_start_with_the_node():
         assert set(nb.index[i, nb.mask[i]]) == set(np.flatnonzero(d[i] <= 0.15))
 
 
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_both_support_searches_give_the_same_rows(monkeypatch, dim):
+    from dtmgen.runtime import neighbours
+
+    rng = np.random.default_rng(dim)
+    pts = rng.uniform(size=(400, dim))
+    pts[100:150] = pts[150] + rng.normal(scale=0.01, size=(50, dim))  # a dense cluster the sample misses
+    pairs = find_neighbours(pts, 0.2)
+    monkeypatch.setattr(neighbours, "KNN_FROM", 0)
+    monkeypatch.setattr(neighbours, "KNN_SAMPLE", 3)  # a first k far too small: it must double
+    nearest = find_neighbours(pts, 0.2)
+    assert np.array_equal(pairs.index, nearest.index) and np.array_equal(pairs.mask, nearest.mask)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    assert np.array_equal(nearest.count, (d <= 0.2 * (1 + 1e-9)).sum(axis=1))
+
+
 def test_grid_by_counts_per_axis():
     nodes = uniform_grid(load_scene("plate"), counts=(61, 13))
     assert nodes.count == 793 and np.isclose(nodes.spacing, 1 / 60)

@@ -29,19 +29,37 @@ class Neighbourhood:
 #: Rows ordered per block: keeps the temporaries of the canonical order cache-sized instead of
 #: fresh N x m arrays, whose page faults dominated at 10^6 nodes.
 ORDER_BLOCK = 4096
+#: From this many nodes the supports come from a k-nearest query (parallel over the cores,
+#: ``k`` from a sample and doubled until every support fits) instead of the pair query and its
+#: sparse grouping, whose scattered writes grow faster than linearly: 1.1-1.2x faster at 10^5
+#: nodes, 1.6-1.8x at 10^6, even at 10^4, 1.6-1.8x slower at 629 (benchmarks/neighbour_search.py).
+#: Same result.
+KNN_FROM = 50_000
+KNN_SAMPLE = 2000  # nodes whose support sizes give the first k
 
 
 def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
     """All nodes within ``radius`` (closed ball, relative tolerance 1e-9), in canonical order.
 
-    Only arrays are built (no per-node Python lists): the KD-tree's pairs within the radius
-    (one traversal, cheaper than a k-nearest query with its per-point heaps), a row-sorted
-    sparse pattern of them, and padded ``(N, m)`` rows with each node first.
+    Only arrays are built (no per-node Python lists), padded ``(N, m)`` rows with each node
+    first; see :data:`KNN_FROM` for the two KD-tree queries that fill them.
     """
     points = np.asarray(points, dtype=float)
     n = len(points)
     r = radius * (1 + 1e-9)
-    pairs = cKDTree(points).query_pairs(r, output_type="ndarray")
+    tree = cKDTree(points)
+    index, mask = (_supports_by_pairs if n < KNN_FROM else _supports_by_nearest)(tree, n, r)
+    for lo in range(0, n, ORDER_BLOCK):
+        sl = slice(lo, lo + ORDER_BLOCK)
+        order = _canonical_order(points, index[sl], mask[sl], lo, r)
+        index[sl] = np.take_along_axis(index[sl], order, 1)
+        mask[sl] = np.take_along_axis(mask[sl], order, 1)
+    return Neighbourhood(index, mask, radius)
+
+
+def _supports_by_pairs(tree: cKDTree, n: int, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """The tree's pairs within ``r`` (one traversal), grouped per node by a sparse pattern."""
+    pairs = tree.query_pairs(r, output_type="ndarray")
     rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
     cols = np.concatenate([pairs[:, 1], pairs[:, 0]])
     del pairs
@@ -56,13 +74,26 @@ def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
     slot = np.arange(len(owner)) - np.repeat(pattern.indptr[:-1], others) + 1
     index[owner, slot] = pattern.indices
     mask[owner, slot] = True
-    del pattern, owner, slot
-    for lo in range(0, n, ORDER_BLOCK):
-        sl = slice(lo, lo + ORDER_BLOCK)
-        order = _canonical_order(points, index[sl], mask[sl], lo, r)
-        index[sl] = np.take_along_axis(index[sl], order, 1)
-        mask[sl] = np.take_along_axis(mask[sl], order, 1)
-    return Neighbourhood(index, mask, radius)
+    return index, mask
+
+
+def _supports_by_nearest(tree: cKDTree, n: int, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """k nearest within ``r`` for every node; ``k`` starts from the largest support of a
+    sample of nodes and doubles until no node has ``k`` neighbours within ``r``."""
+    sample = tree.data[np.linspace(0, n - 1, min(n, KNN_SAMPLE)).astype(np.int64)]
+    k = int(tree.query_ball_point(sample, r, return_length=True).max()) + 4
+    while True:
+        k = min(k, n)
+        dist, index = tree.query(tree.data, k=k, distance_upper_bound=r, workers=-1)
+        if k == n or not np.isfinite(dist[:, -1]).any():
+            break
+        k *= 2
+    mask = np.isfinite(dist)
+    del dist
+    width = int(mask.sum(axis=1).max())
+    mask = np.ascontiguousarray(mask[:, :width])
+    index = np.where(mask, index[:, :width], np.arange(n)[:, None])  # padding: the node itself
+    return index, mask
 
 
 def _canonical_order(points, index, mask, lo: int, r: float) -> np.ndarray:

@@ -1,0 +1,54 @@
+"""Benchmark: the two support searches of ``find_neighbours``, side by side in one run.
+
+poisson2d uniform grids from 629 to 10^6 nodes (rsgf, rho 3 and 4, h = spacing): the KD-tree pair
+query grouped by a sparse pattern, against a k-nearest query over all cores with ``k`` from a
+sample; both followed by the same canonical order, and checked equal. ``find_neighbours`` takes
+the second from ``KNN_FROM`` nodes; this benchmark is where that threshold comes from.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dtmgen.runtime import neighbours, uniform_grid
+from dtmgen.runtime.kernels import Kernel
+from dtmgen.scene import load_scene
+
+
+def best(points, radius, threshold: int, repeats: int):
+    neighbours.KNN_FROM = threshold
+    times, result = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = neighbours.find_neighbours(points, radius)
+        times.append(time.perf_counter() - start)
+    return min(times), result
+
+
+def main() -> None:
+    default = neighbours.KNN_FROM
+    scene = load_scene("poisson2d")
+    print(f"KNN_FROM = {default}")
+    print(f"{'nodes':>8} {'rho':>4} {'width':>5} | {'pairs ms':>9} {'nearest ms':>10} {'pairs/nearest':>13}")
+    try:
+        for nodes in (629, 10_000, 100_000, 1_000_000):
+            grid = uniform_grid(scene, nodes=nodes)
+            for rho in (3.0, 4.0):
+                radius = Kernel.make("rsgf", rho).radius * grid.spacing
+                repeats = 20 if nodes < 5_000 else (3 if nodes < 500_000 else 1)
+                t_pairs, a = best(grid.points, radius, grid.count + 1, repeats)
+                t_near, b = best(grid.points, radius, 0, repeats)
+                assert np.array_equal(a.index, b.index) and np.array_equal(a.mask, b.mask)
+                print(
+                    f"{grid.count:>8} {rho:>4} {a.width:>5} | {t_pairs * 1e3:>9.1f} {t_near * 1e3:>10.1f} "
+                    f"{t_pairs / t_near:>13.2f}",
+                    flush=True,
+                )
+    finally:
+        neighbours.KNN_FROM = default
+
+
+if __name__ == "__main__":
+    main()
