@@ -125,3 +125,30 @@ def test_neighbour_order_is_canonical_so_interior_patterns_repeat():
     interior = np.flatnonzero(np.all((nodes.points > 1.25) & (nodes.points < [2.75, 7.75]), axis=1))
     assert len(set(inverse[interior])) == 1  # every fully interior node has the same pattern
     assert np.array_equal(nb.index[:, 0], np.arange(nodes.count))
+
+
+def test_row_blocks_build_the_same_matrix_as_coo_triplets():
+    import scipy.sparse as sps
+
+    from dtmgen.runtime.assembly import _RowBlocks
+
+    rng = np.random.default_rng(4)
+    builder, rows_all, cols_all, vals_all = _RowBlocks((50, 40)), [], [], []
+    for length in (3, 1, 5):  # equal-length blocks, rows distinct within each, columns repeating
+        rows = rng.permutation(50)[:20]
+        cols = rng.integers(0, 40, size=(20, length))
+        vals = rng.normal(size=(20, length))
+        builder.add(rows, cols, vals)
+        rows_all.append(np.repeat(rows, length)), cols_all.append(cols.ravel()), vals_all.append(vals.ravel())
+    lengths = rng.integers(0, 4, size=10)  # a block of variable-length rows, as a CSR product gives
+    rows = rng.permutation(50)[:10]
+    cols, vals = rng.integers(0, 40, size=lengths.sum()), rng.normal(size=lengths.sum())
+    builder.add(rows, cols, vals, lengths=lengths)
+    rows_all.append(np.repeat(rows, lengths)), cols_all.append(cols), vals_all.append(vals)
+    built = builder.build()
+    expected = sps.csr_matrix(
+        (np.concatenate(vals_all), (np.concatenate(rows_all), np.concatenate(cols_all))), shape=(50, 40)
+    )
+    assert built.has_canonical_format and abs(built - expected).max() < 1e-14
+    with pytest.raises(ValueError, match="names a row twice"):
+        builder.add(np.array([1, 1]), np.zeros((2, 1), dtype=int), np.ones((2, 1)))

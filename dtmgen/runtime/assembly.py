@@ -33,6 +33,52 @@ class GlobalSystem:
     direct: np.ndarray  # (N * F,) bool: rows that set a nodal value directly (Dirichlet)
 
 
+class _RowBlocks:
+    """Entries of a sparse matrix gathered as blocks of whole rows, placed straight into CSR.
+
+    Each block gives rows (distinct within the block), their lengths and their entries in row
+    order; ``build`` counts the entries per row, writes every block at its rows' running fill
+    and sums duplicates once. No COO triplets (24 bytes an entry) and no row sort: the
+    COO-to-CSR conversion was most of the assembly at 10^6 nodes."""
+
+    def __init__(self, shape: tuple[int, int]):
+        self.shape = shape
+        self.blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def add(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, lengths: np.ndarray | None = None) -> None:
+        """Rows with ``lengths`` entries each (all equal to ``cols.size / len(rows)`` if None)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if len(rows) and np.bincount(rows).max() > 1:  # an internal invariant: placement needs distinct rows
+            raise ValueError("a block of global rows names a row twice; split it into blocks of distinct rows")
+        if lengths is None:
+            lengths = np.full(len(rows), cols.size // max(1, len(rows)), dtype=np.int64)
+        self.blocks.append((rows, np.asarray(lengths, dtype=np.int64), cols.ravel(), vals.ravel()))
+
+    def build(self) -> sps.csr_matrix:
+        n_rows = self.shape[0]
+        counts = np.zeros(n_rows, dtype=np.int64)
+        for rows, lengths, _, _ in self.blocks:
+            counts[rows] += lengths  # rows are distinct within a block
+        indptr = np.zeros(n_rows + 1, dtype=np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        index_dtype = np.int32 if max(indptr[-1], self.shape[1]) < 2**31 else np.int64
+        indices = np.empty(indptr[-1], dtype=index_dtype)
+        data = np.empty(indptr[-1])
+        fill = indptr[:-1].copy()
+        for rows, lengths, cols, vals in self.blocks:
+            if np.all(lengths == lengths[:1]):  # equal rows: a 2-D index, no repeats
+                at = fill[rows][:, None] + np.arange(lengths[0] if len(lengths) else 0)
+            else:
+                starts = np.cumsum(lengths) - lengths
+                at = np.repeat(fill[rows] - starts, lengths) + np.arange(lengths.sum())
+            indices[at.ravel()] = cols
+            data[at.ravel()] = vals
+            fill[rows] += lengths
+        matrix = sps.csr_matrix((data, indices, indptr), shape=self.shape)
+        matrix.sum_duplicates()  # sorts each row's columns and adds repeats (padding slots, diagonals)
+        return matrix
+
+
 def _coefficient_operator(basis: ScaledBasis, L: np.ndarray):
     """For rows ``L`` over physical full coefficients: ``L U R~`` (over free) and ``L U K~``."""
     F, ne, nfree = basis.reduction.shape
@@ -53,7 +99,7 @@ def assemble(
     N, F = nodes.count, basis.fields
     ne = len(basis.exponents)
     nfree = basis.reduction.shape[-1]
-    rows_i, cols_i, vals = [], [], []
+    entries = _RowBlocks((N * F, N * F))
     coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
@@ -74,9 +120,7 @@ def assemble(
             else:
                 local = fits.patterns[pattern]
                 coeff = (on_free[lo : lo + chunk, None, :] @ local.reshape(len(ids), nfree, -1))[:, 0]
-            rows_i.append(np.repeat(rows, coeff.shape[1]))
-            cols_i.append((fits.index[ids][:, :, None] * F + np.arange(F)).ravel())
-            vals.append(coeff.ravel())
+            entries.add(rows, fits.index[ids][:, :, None] * F + np.arange(F), coeff)
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling, applied once below
             coupled.append((row_ids, node_ids, on_free))
@@ -86,9 +130,7 @@ def assemble(
         rhs[row_ids] = data - const
 
     def direct_rows(node_ids: np.ndarray, row_ids: np.ndarray, data: np.ndarray, fields: np.ndarray):
-        rows_i.append(row_ids)
-        cols_i.append(node_ids * F + fields)
-        vals.append(np.ones(len(row_ids)))
+        entries.add(row_ids, node_ids * F + fields, np.ones(len(row_ids)))
         rhs[row_ids] = data
         direct[row_ids] = True
 
@@ -108,9 +150,7 @@ def assemble(
             L = np.zeros(F * ne)
             L[f * ne] = -1.0
             fit_rows(interior, interior * F + f, L, np.zeros(len(interior)))
-            rows_i.append(interior * F + f)
-            cols_i.append(interior * F + f)
-            vals.append(np.ones(len(interior)))
+            entries.add(interior * F + f, interior * F + f, np.ones(len(interior)))
 
     for p_index, part in enumerate(nodes.parts):
         ids = np.flatnonzero(nodes.part == p_index)
@@ -154,12 +194,7 @@ def assemble(
         row_ids = np.concatenate([c[0] for c in coupled])
         node_ids = np.concatenate([c[1] for c in coupled])
         on_free = np.concatenate([c[2] for c in coupled])
-        block = fits.extra.rows(node_ids, row_ids % F, on_free).tocoo()
-        rows_i.append(row_ids[block.row])
-        cols_i.append(block.col)
-        vals.append(block.data)
+        block = fits.extra.rows(node_ids, row_ids % F, on_free)  # CSR, row r is global row row_ids[r]
+        entries.add(row_ids, block.indices, block.data, lengths=np.diff(block.indptr))
 
-    matrix = sps.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(N * F, N * F)
-    )
-    return GlobalSystem(matrix, rhs, direct)
+    return GlobalSystem(entries.build(), rhs, direct)
