@@ -34,6 +34,8 @@ DIRECT_LIMIT = 50_000
 #: (1000 nodes: density 0.053, 0.9x).
 BAND_LIMIT_BYTES = 64 * 2**20
 BAND_MIN_DENSITY = 0.06
+#: ``--solver banded`` skips the density rule but not this memory bound.
+FORCED_BAND_LIMIT_BYTES = 2 * 2**30
 
 
 class SolveError(RuntimeError):
@@ -67,6 +69,11 @@ def solve_linear(
         solver = "direct" if n <= DIRECT_LIMIT else ("amg" if fields == 1 else "gmres")
     if solver in ("direct", "banded", "superlu"):
         banded = None if solver == "superlu" else _banded_form(matrix, None if solver == "banded" else BAND_LIMIT_BYTES)
+        if solver == "banded" and banded is None:
+            raise SolveError(
+                f"the band of this matrix in RCM order exceeds {FORCED_BAND_LIMIT_BYTES / 2**30:.0f} GiB; "
+                "use --solver superlu (or auto)"
+            )
         if banded is not None:
             values, condition = _direct_banded(matrix, rhs, banded, condition_limit)
             name = "banded"
@@ -115,7 +122,8 @@ def _residual(matrix, values, rhs) -> float:
 
 def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None):
     """The matrix in LAPACK band storage under a reverse Cuthill-McKee ordering of the pattern of
-    ``A + A^T``: ``(permutation, kl, ku, ab)``, or None where the band would exceed ``limit_bytes``."""
+    ``A + A^T``: ``(permutation, kl, ku, ab)``, or None where the band exceeds ``limit_bytes`` or is
+    too sparse for :data:`BAND_MIN_DENSITY` (``limit_bytes=None``: only :data:`FORCED_BAND_LIMIT_BYTES`)."""
     csr = sps.csr_matrix(matrix)
     csr.sum_duplicates()  # a no-op on the assembled (canonical) matrices
     coo = csr.tocoo()
@@ -127,9 +135,11 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None):
     row, col = position[coo.row], position[coo.col]
     kl = int(np.max(row - col, initial=0))
     ku = int(np.max(col - row, initial=0))
-    if limit_bytes is not None and (
-        (2 * kl + ku + 1) * n * 8 > limit_bytes or coo.nnz < BAND_MIN_DENSITY * n * (kl + ku + 1)
-    ):
+    band_bytes = (2 * kl + ku + 1) * n * 8
+    if limit_bytes is None:  # forced: memory only
+        if band_bytes > FORCED_BAND_LIMIT_BYTES:
+            return None
+    elif band_bytes > limit_bytes or coo.nnz < BAND_MIN_DENSITY * n * (kl + ku + 1):
         return None
     ab = np.zeros((2 * kl + ku + 1, n), order="F")  # kl extra rows for the pivoting's fill
     ab[kl + ku + row - col, col] = coo.data
