@@ -107,6 +107,16 @@ def test_both_support_searches_give_the_same_rows(monkeypatch, dim):
     assert np.array_equal(nearest.count, (d <= 0.2 * (1 + 1e-9)).sum(axis=1))
 
 
+def test_canonical_order_in_threaded_blocks_equals_one_block(monkeypatch):
+    from dtmgen.runtime import neighbours
+
+    pts = np.random.default_rng(7).uniform(size=(1000, 2))
+    whole = find_neighbours(pts, 0.1)
+    monkeypatch.setattr(neighbours, "ORDER_BLOCK", 37)  # 28 blocks over the thread pool
+    blocked = find_neighbours(pts, 0.1)
+    assert np.array_equal(whole.index, blocked.index) and np.array_equal(whole.mask, blocked.mask)
+
+
 def test_grid_by_counts_per_axis():
     nodes = uniform_grid(load_scene("plate"), counts=(61, 13))
     assert nodes.count == 793 and np.isclose(nodes.spacing, 1 / 60)

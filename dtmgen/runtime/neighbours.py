@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,8 +33,8 @@ class Neighbourhood:
 ORDER_BLOCK = 4096
 #: From this many nodes the supports come from a k-nearest query (parallel over the cores,
 #: ``k`` from a sample and doubled until every support fits) instead of the pair query and its
-#: sparse grouping, whose scattered writes grow faster than linearly: 1.1-1.2x faster at 10^5
-#: nodes, 1.6-1.8x at 10^6, even at 10^4, 1.6-1.8x slower at 629 (benchmarks/neighbour_search.py).
+#: sparse grouping, whose scattered writes grow faster than linearly: 1.2-1.3x faster at 10^5
+#: nodes, 1.9-2x at 10^6, even at 10^4, 1.8x slower at 629 (benchmarks/neighbour_search.py).
 #: Same result.
 KNN_FROM = 50_000
 KNN_SAMPLE = 2000  # nodes whose support sizes give the first k
@@ -49,11 +51,20 @@ def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
     r = radius * (1 + 1e-9)
     tree = cKDTree(points)
     index, mask = (_supports_by_pairs if n < KNN_FROM else _supports_by_nearest)(tree, n, r)
-    for lo in range(0, n, ORDER_BLOCK):
+
+    def order_block(lo: int) -> None:  # blocks are disjoint row ranges: safe in threads
         sl = slice(lo, lo + ORDER_BLOCK)
         order = _canonical_order(points, index[sl], mask[sl], lo, r)
         index[sl] = np.take_along_axis(index[sl], order, 1)
         mask[sl] = np.take_along_axis(mask[sl], order, 1)
+
+    starts = range(0, n, ORDER_BLOCK)
+    if len(starts) > 1:  # numpy releases the GIL in these loops: 1.6-2x on two cores at 10^6 nodes
+        with ThreadPoolExecutor(min(len(starts), os.cpu_count() or 1)) as pool:
+            list(pool.map(order_block, starts))
+    else:
+        for lo in starts:
+            order_block(lo)
     return Neighbourhood(index, mask, radius)
 
 
