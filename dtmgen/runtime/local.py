@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cache
 from math import comb
 
 import numpy as np
@@ -286,7 +287,19 @@ def local_fits(
     extra = None
     if method == "dtm2":
         extra, offset = _dtm2_coupling(
-            module, basis, points, nb, kernel, h, sources, max_condition, required, share_patterns, offset, *extras
+            module,
+            basis,
+            points,
+            nb,
+            kernel,
+            h,
+            sources,
+            max_condition,
+            required,
+            share_patterns,
+            offset,
+            pattern,
+            *extras,
         )
     timings["local_solve"] = (
         timings.get("local_solve", 0.0) + (time.perf_counter() - start) - (timings.get("kernel", 0.0) - kernel_before)
@@ -346,15 +359,13 @@ def _fit_block(
     local_u, Ainv_u, condition_u, known_u, terms_u = _moment_patterns(module, basis, method, off_u, mask_u, kernel)
     condition = condition_u[inverse]
     _check(condition, where, counts, max_condition, method, required, labels)
-    Ainv = Ainv_u[inverse]
-    derivative_terms = [(r, field, gamma, weight[inverse]) for r, field, gamma, weight in terms_u]
     if per_node is None:
         offset = np.zeros((n, n_free))
     else:  # C_k = -sum_j w_kj kappa_j: the moments against each node's own known part
         own_field = [field for field, _ in basis.free]
         C = -np.einsum("nke,nek->nk", known_u[inverse], per_node[:, :, own_field])
-        offset = (Ainv @ C[:, :, None])[..., 0]
-    return local_u, pattern_of, offset, condition, derivative_terms, Ainv
+        offset = (Ainv_u[inverse] @ C[:, :, None])[..., 0]
+    return local_u, pattern_of, offset, condition, terms_u, Ainv_u  # DTM-II's terms per pattern
 
 
 def _least_squares_patterns(module, basis, off_u, mask_u, kernel, local_solve):
@@ -386,22 +397,27 @@ def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
     u, width = mask_u.shape
     fields, n_free = basis.fields, basis.reduction.shape[-1]
     zero = (0,) * off_u.shape[-1]
-    phi0, mono0 = basis.values(module, off_u, zero)
+
+    @cache
+    def weight_of(derivative: tuple[int, ...]) -> np.ndarray:  # D^d W at the neighbours, once per d
+        return kernel(off_u, derivative) * mask_u
+
+    values_of = cache(lambda derivative: basis.values(module, off_u, derivative))  # basis D^d P, once per d
+    phi0, mono0 = values_of(zero)
     rows = []  # (u, n_free) per free coefficient: the test row of the basis
     data_w = []  # (u, m, F): its weights on the neighbours' nodal values
     known = []  # (u, n_e): its moments of the monomials, against the known part (sources)
     derivative_terms = []  # dtm2: (row, field, gamma, weights over neighbours)
-    w0 = None
     for field, beta in basis.free:
         beta = tuple(beta)
-        wb = kernel(off_u, beta) * mask_u  # D^b W at the neighbours
+        wb = weight_of(beta)  # D^b W at the neighbours
         if method == "dtm3":
             row = (wb[:, None, :] @ phi0[:, :, field, :])[:, 0]
             moment = (wb[:, None, :] @ mono0)[:, 0]
             dw = wb
         elif method == "dtm1":
-            w0 = kernel(off_u) * mask_u if w0 is None else w0  # the weight itself, once
-            phib, monob = basis.values(module, off_u, beta)
+            w0 = weight_of(zero)
+            phib, monob = values_of(beta)
             row = (w0[:, None, :] @ phib[:, :, field, :])[:, 0]
             moment = (w0[:, None, :] @ monob)[:, 0]
             dw = (-1) ** sum(beta) * wb
@@ -409,13 +425,13 @@ def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
             row = np.zeros((u, n_free))
             moment = np.zeros((u, mono0.shape[-1]))
             for gamma in _below(beta):
-                weight = _binomial(beta, gamma) * kernel(off_u, _minus(beta, gamma)) * mask_u
-                phig, monog = basis.values(module, off_u, gamma)
+                weight = _binomial(beta, gamma) * weight_of(_minus(beta, gamma))
+                phig, monog = values_of(gamma)
                 row += (weight[:, None, :] @ phig[:, :, field, :])[:, 0]
                 moment += (weight[:, None, :] @ monog)[:, 0]
                 if any(gamma):
                     derivative_terms.append((len(rows), field, gamma, weight))
-            dw = _binomial(beta, zero) * kernel(off_u, beta) * mask_u
+            dw = _binomial(beta, zero) * wb
         rows.append(row)
         coupling = np.zeros((u, width, fields))
         coupling[:, :, field] = dw
@@ -430,7 +446,7 @@ def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
 
 
 def _dtm2_coupling(
-    module, basis, points, nb, kernel, h, sources, max_condition, required, share, offset, derivative_terms, Ainv
+    module, basis, points, nb, kernel, h, sources, max_condition, required, share, offset, pattern, terms_u, Ainv_u
 ):
     """D^g T at the neighbours (Eq. 4.24-4.28) from each neighbour's own DTM-III fit of the same
     expansion, so the DTM-II test rows are exact whenever the expansion is.
@@ -439,8 +455,10 @@ def _dtm2_coupling(
     ``A_i^-1[:, r] sum_j w_ij D^g T_f(x_j)`` to node ``i``'s free coefficients, where
     ``h^|g| D^g T_f(x_j) = v_t . (H3_j T + o3_j) + k_t(x_j)`` from the DTM-III fit of ``j``
     (``v_t`` picks and scales the coefficient of ``g``, ``k_t`` its known part). All terms
-    share one left factor ``M[i, k, j, :] = sum_t A_i^-1[k, r_t] w_t,ij v_t``."""
-    if not derivative_terms:
+    share one left factor ``M[i, k, j, :] = sum_t A_i^-1[k, r_t] w_t,ij v_t``, which depends on
+    node ``i``'s neighbour pattern only: it is formed per pattern (``terms_u``, ``Ainv_u``) and
+    gathered to the nodes (``pattern``) once."""
+    if not terms_u:
         return None, offset
     fits3 = local_fits(
         module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition, required, share_patterns=share
@@ -448,21 +466,22 @@ def _dtm2_coupling(
     exps = [tuple(e) for e in basis.exponents]
     N, m = nb.index.shape
     n_free = basis.reduction.shape[-1]
-    T = len(derivative_terms)
+    T, u = len(terms_u), len(Ainv_u)
     picks = np.empty((T, n_free))  # v_t
-    weights = np.empty((N, T, m))  # w_t,ij
-    columns = np.empty((N, n_free, T))  # A_i^-1[:, r_t]
+    weights = np.empty((u, T, m))  # w_t,ij per pattern
+    columns = np.empty((u, n_free, T))  # A_i^-1[:, r_t] per pattern
     offset = offset.copy()
-    for t, (r, field, gamma, weight) in enumerate(derivative_terms):
+    for t, (r, field, gamma, weight) in enumerate(terms_u):
         k = exps.index(tuple(gamma))
         picks[t] = _factorial(gamma) * basis.reduction[field, k, :]
         weights[:, t, :] = weight
-        columns[:, :, t] = Ainv[:, :, r]
+        columns[:, :, t] = Ainv_u[:, :, r]
         if basis.known is not None and sources is not None:  # k_t at the neighbours
             known = _factorial(gamma) * (sources @ basis.known[field, k, :])
-            offset += Ainv[:, :, r] * np.einsum("nm,nm->n", weight, known[nb.index])[:, None]
-    spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(N, T, m * n_free)
-    M = (columns @ spread).reshape(N, n_free, m, n_free)
+            at_nodes = np.einsum("nm,nm->n", weight[pattern], known[nb.index])
+            offset += Ainv_u[pattern, :, r] * at_nodes[:, None]
+    spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(u, T, m * n_free)
+    M = np.take((columns @ spread).reshape(u, n_free, m, n_free), pattern, axis=0)
     offset += np.einsum("nkjl,njl->nk", M, np.take(fits3.offset, nb.index, axis=0))
     return Coupling(M, nb.index, fits3.H), offset
 
