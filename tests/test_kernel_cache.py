@@ -69,3 +69,37 @@ def test_values_at_the_node_by_substitution_equal_the_one_sided_limits(tmp_path,
             plus, minus = _one_sided(xs, expr)
             assert value == float((plus + minus) / 2), (name, derivative)
     kernels._derivative_function.cache_clear()
+
+
+def test_numpy_integer_multi_indices_write_a_loadable_cache(tmp_path):
+    cache = KernelDerivativeCache("rsgf", 4.0, 2, tmp_path)
+    xs, expr, values, at_node = _exact("rsgf", 4.0, (0, 2))
+    cache.add((np.int64(0), np.int64(2)), xs, expr, at_node)  # e.g. taken from an exponent array
+    assert "np.int64" not in cache.path.read_text()
+    function, value = KernelDerivativeCache("rsgf", 4.0, 2, tmp_path).get((0, 2))
+    assert np.allclose(function(*POINTS.T), values, rtol=1e-12, atol=0) and value == at_node
+
+
+def test_a_sealed_cache_file_that_fails_to_run_is_rebuilt(tmp_path):
+    from dtmgen.codegen.seal import seal
+
+    cache = KernelDerivativeCache("rsgf", 4.0, 2, tmp_path)
+    cache.path.parent.mkdir(parents=True, exist_ok=True)
+    cache.path.write_text(seal('KERNEL = ("rsgf", 4.0, 2)\nTABLE = {(0, 2): (undefined_name, 1.0)}\n'))
+    assert KernelDerivativeCache("rsgf", 4.0, 2, tmp_path).get((0, 2)) is None  # not trusted, not raised
+
+
+def test_kernel_calls_with_numpy_integer_derivatives(tmp_path, monkeypatch):
+    from dtmgen.runtime import kernels
+
+    monkeypatch.setenv("DTMGEN_CACHE", str(tmp_path))
+    kernels._disk_cache.cache_clear()
+    kernels._derivative_function.cache_clear()
+    kernel = kernels.Kernel.make("rsgf", 4.0)
+    offsets = POINTS / 4
+    a = kernel(offsets, tuple(np.array([0, 2])))
+    b = kernel(offsets, (0, 2))
+    assert np.array_equal(a, b)
+    assert all("np.int64" not in p.read_text() for p in (tmp_path / "kernels").glob("*.py"))
+    kernels._disk_cache.cache_clear()
+    kernels._derivative_function.cache_clear()

@@ -21,7 +21,7 @@ from sympy.printing.numpy import NumPyPrinter
 
 from .._version import __version__
 from ..codegen.seal import seal
-from ..codegen.store import DamagedModuleError, default_cache_dir, load_module, write_atomic
+from ..codegen.store import default_cache_dir, load_module, write_atomic
 
 Entry = tuple[Callable[..., np.ndarray], float]
 
@@ -52,7 +52,7 @@ class KernelDerivativeCache:
             return
         try:
             module = load_module(self.path)
-        except (DamagedModuleError, SyntaxError):
+        except Exception:  # damaged (DamagedModuleError), unparsable or failing to run: rebuilt, never trusted
             return
         if getattr(module, "KERNEL", None) != (self.name, self.parameter, self.dim):
             return
@@ -65,6 +65,7 @@ class KernelDerivativeCache:
 
     def add(self, derivative: tuple[int, ...], symbols: tuple[sp.Symbol, ...], expr: sp.Expr, value: float) -> Entry:
         """Print ``expr`` as a numpy function of the scaled offsets, store and persist it."""
+        derivative = tuple(int(d) for d in derivative)  # printed with repr below: plain ints only
         body = NumPyPrinter({"fully_qualified_modules": True}).doprint(expr)
         args = ", ".join(s.name for s in symbols)
         source = f"def {_function_name(derivative)}({args}):\n    return {body}\n"

@@ -174,7 +174,9 @@ class Kernel:
         """``D^derivative W`` at scaled offsets ``(..., dim)``; zero outside the support."""
         offsets = np.asarray(offsets, dtype=float)
         dim = offsets.shape[-1]
-        derivative = (0,) * dim if derivative is None else tuple(derivative)
+        # plain ints: numpy integers (multi-indices taken from exponent arrays) hash alike but
+        # would print as np.int64(...) in the derivative cache file
+        derivative = (0,) * dim if derivative is None else tuple(int(d) for d in derivative)
         func, at_origin = _derivative_function(self.name, self.parameter, dim, derivative)
         q2 = np.einsum("...d,...d->...", offsets, offsets)
         inside = q2 <= (self.radius * (1 + 1e-12)) ** 2
