@@ -2,7 +2,8 @@
 
 For poisson2d (629 nodes up to 5 x 10^4 unknowns; DTM-II up to 3000), plate (793 nodes) and poisson3d, factors the
 row-equilibrated global matrix with SuperLU's default ordering (COLAMD) and with minimum degree
-on A^T + A (what ``solve_linear`` uses), and prints factor time, fill and residual of each.
+on A^T + A (what ``solve_linear`` uses when it takes SuperLU; narrow bands go to LAPACK's banded LU,
+benchmarks/direct_solvers.py), and prints factor time, fill and residual of each.
 """
 
 from __future__ import annotations
