@@ -23,7 +23,9 @@ See docs/methods.md for the reading of each formulation.
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cache
 from math import comb
@@ -240,8 +242,9 @@ def local_fits(
     in one block). Nodes whose scaled neighbour offsets agree to 2^-40 share one operator
     (``share_patterns``); off, every node is fitted at its own offsets, which differs only at the
     level of the coordinates' rounding (measurable on 1D grids at the round-off floor,
-    docs/methods.md). ``timings`` receives the seconds spent in kernel evaluations (``kernel``)
-    and in the rest of the local work (``local_solve``).
+    docs/methods.md). Blocks after the first run over a thread pool. ``timings`` receives the
+    wall seconds of the local work split into kernel evaluations (``kernel``: their share of the
+    blocks' thread-seconds) and the rest (``local_solve``).
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
@@ -249,8 +252,6 @@ def local_fits(
         raise ValueError(f"unknown local solve {local_solve!r}; choose one of {list(LOCAL_SOLVES)}")
     timings = {} if timings is None else timings
     start = time.perf_counter()
-    kernel_before = timings.get("kernel", 0.0)
-    timed = _TimedKernel(kernel, timings)
     N = len(points)
     required = np.ones(N, dtype=bool) if required is None else np.asarray(required, dtype=bool)
     step = N if method == "dtm2" else CHUNK
@@ -261,7 +262,12 @@ def local_fits(
     condition = np.empty(N)
     extras = ()
     found = 0
-    for lo in range(0, N, step):
+    starts = range(0, N, step)
+
+    def fit(lo: int):
+        """One block, with the seconds its kernel evaluations took and its own seconds."""
+        block_timings: dict[str, float] = {}
+        tick = time.perf_counter()
         centers = slice(lo, min(N, lo + step))  # a view of each per-node array, no copies
         block = _fit_block(
             module,
@@ -270,7 +276,7 @@ def local_fits(
             points,
             nb,
             centers,
-            timed,
+            _TimedKernel(kernel, block_timings),
             h,
             sources,
             local_solve,
@@ -278,6 +284,21 @@ def local_fits(
             required,
             share_patterns,
         )
+        return block, block_timings.get("kernel", 0.0), time.perf_counter() - tick
+
+    # The first block runs alone: it derives (SymPy, not thread-safe) and caches every kernel
+    # derivative the others need. The rest are independent and numpy releases the GIL in their
+    # batched algebra, so they run over a thread pool, merged below in block order (the result is
+    # the serial one; the first failing block raises).
+    results = [fit(starts[0])] if len(starts) else []
+    if len(starts) > 1:
+        with ThreadPoolExecutor(min(len(starts) - 1, os.cpu_count() or 1)) as pool:
+            results += list(pool.map(fit, starts[1:]))
+    # thread-seconds -> wall seconds: the kernel's share of the blocks' time, applied to their wall time
+    busy = sum(r[2] for r in results)
+    kernel_seconds = sum(r[1] for r in results) * (time.perf_counter() - start) / busy if busy > 0 else 0.0
+    for lo, (block, _, _) in zip(starts, results, strict=True):
+        centers = slice(lo, min(N, lo + step))
         patterns.append(block[0])
         pattern[centers] = block[1] + found
         found += len(block[0])
@@ -301,9 +322,8 @@ def local_fits(
             pattern,
             *extras,
         )
-    timings["local_solve"] = (
-        timings.get("local_solve", 0.0) + (time.perf_counter() - start) - (timings.get("kernel", 0.0) - kernel_before)
-    )
+    timings["kernel"] = timings.get("kernel", 0.0) + kernel_seconds
+    timings["local_solve"] = timings.get("local_solve", 0.0) + (time.perf_counter() - start) - kernel_seconds
     return LocalFits(patterns, pattern, nb.index, offset, condition, extra)
 
 
