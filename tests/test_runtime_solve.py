@@ -381,3 +381,16 @@ def test_pattern_sharing_on_a_rounded_1d_grid_differs_only_at_round_off():
     alone = solve("bvp1d", method="dtm3", order=8, nodes=1000, share_patterns=False)
     assert np.abs(shared.values - alone.values).max() <= 1e-10 * np.abs(alone.values).max()
     assert shared.l2_error_percent < 1e-7 and alone.l2_error_percent < 1e-7
+
+
+@pytest.mark.parametrize("method", ["ssph", "dtm1", "dtm3", "dtm4"])
+def test_local_fits_in_threaded_blocks_equal_one_block(monkeypatch, method):
+    from dtmgen.runtime import local
+
+    whole = solve("poisson2d", method=method, order=2, spacing=0.25)
+    monkeypatch.setattr(local, "CHUNK", 50)  # 13 blocks, 12 of them over the thread pool
+    blocked = solve("poisson2d", method=method, order=2, spacing=0.25)
+    assert np.array_equal(whole.values, blocked.values)
+    assert np.array_equal(whole.coefficients, blocked.coefficients)
+    t = blocked.timings
+    assert t["kernel"] >= 0 and t["local_solve"] >= 0
