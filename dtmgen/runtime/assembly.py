@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
-from .local import LocalFits, ScaledBasis
+from .local import CHUNK, LocalFits, ScaledBasis
 from .neighbours import Neighbourhood
 from .nodes import NodeSet
 
@@ -103,15 +103,14 @@ def assemble(
     coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
-    chunk = 20_000
 
     def fit_rows(node_ids: np.ndarray, row_ids: np.ndarray, L: np.ndarray, data: np.ndarray):
         """Rows ``L c_i = data`` for nodes ``node_ids``: one ``L`` row for all of them (1-D) or
         one per node (2-D, e.g. on a curve, where the rows depend on the normal)."""
         on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
         shared = on_free.shape[0] == 1
-        for lo in range(0, len(node_ids), chunk):
-            ids, rows = node_ids[lo : lo + chunk], row_ids[lo : lo + chunk]
+        for lo in range(0, len(node_ids), CHUNK):
+            ids, rows = node_ids[lo : lo + CHUNK], row_ids[lo : lo + CHUNK]
             pattern = fits.pattern[ids]
             if shared:  # the same row on the same pattern gives the same coefficients: once each
                 used, which = np.unique(pattern, return_inverse=True)
@@ -119,7 +118,7 @@ def assemble(
                 coeff = per_pattern[which.ravel()]
             else:
                 local = fits.patterns[pattern]
-                coeff = (on_free[lo : lo + chunk, None, :] @ local.reshape(len(ids), nfree, -1))[:, 0]
+                coeff = (on_free[lo : lo + CHUNK, None, :] @ local.reshape(len(ids), nfree, -1))[:, 0]
             entries.add(rows, fits.index[ids][:, :, None] * F + np.arange(F), coeff)
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling, applied once below

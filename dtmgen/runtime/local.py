@@ -23,9 +23,7 @@ See docs/methods.md for the reading of each formulation.
 
 from __future__ import annotations
 
-import os
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cache
 from math import comb
@@ -35,9 +33,15 @@ import scipy.sparse as sps
 
 from .kernels import Kernel
 from .neighbours import Neighbourhood
+from .threads import map_blocks
 
 METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
 LOCAL_SOLVES = ("qr", "svd", "normal")
+
+
+#: Nodes per block (fits, their application, the assembly's rows): bounds the memory of the
+#: dense per-node arrays at large N.
+CHUNK = 20_000
 
 
 class LocalSystemError(RuntimeError):
@@ -118,11 +122,11 @@ class LocalFits:
         H = _sparse_from_dense(self.local, self.index, len(self.index))
         return H if self.extra is None else (H + self.extra.matrix).tocsr()
 
-    def apply(self, values: np.ndarray, chunk: int = 20_000) -> np.ndarray:
+    def apply(self, values: np.ndarray) -> np.ndarray:
         """Free coefficients ``(N, n_free)`` for nodal values ``(N, F)``."""
         out = np.empty(self.offset.shape)
-        for lo in range(0, len(self.index), chunk):
-            sl = slice(lo, lo + chunk)
+        for lo in range(0, len(self.index), CHUNK):
+            sl = slice(lo, lo + CHUNK)
             local = self.patterns[self.pattern[sl]]
             out[sl] = (
                 local.reshape(local.shape[0], local.shape[1], -1)
@@ -158,9 +162,11 @@ class Coupling:
 
     def apply(self, vector: np.ndarray) -> np.ndarray:
         """``left @ right @ vector`` without forming the product."""
-        n, n_free, m, _ = self.weights.shape
-        coefficients = np.take((self.right @ vector).reshape(-1, n_free), self.index, axis=0)  # (N, m, n_free)
-        return np.einsum("nkjl,njl->nk", self.weights, coefficients).ravel()
+        return self.apply_left((self.right @ vector).reshape(len(self.index), -1)).ravel()
+
+    def apply_left(self, coefficients: np.ndarray) -> np.ndarray:
+        """``left`` applied to every node's free coefficients ``(N, n_free)``: ``(N, n_free)``."""
+        return np.einsum("nkjl,njl->nk", self.weights, np.take(coefficients, self.index, axis=0))
 
     def rows(self, nodes: np.ndarray, slots: np.ndarray, on_free: np.ndarray) -> sps.csr_matrix:
         """``select @ left @ right`` for rows ``on_free[r] . (free coefficients of nodes[r])``,
@@ -199,10 +205,6 @@ def _sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.cs
         cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape)[keep]
         data = H[keep]
     return sps.csr_matrix((data, cols, indptr), shape=(n * nfree, n_nodes * F))
-
-
-#: Nodes fitted per block: bounds the memory of the dense per-node arrays at large N.
-CHUNK = 20_000
 
 
 class _TimedKernel:
@@ -290,10 +292,7 @@ def local_fits(
     # derivative the others need. The rest are independent and numpy releases the GIL in their
     # batched algebra, so they run over a thread pool, merged below in block order (the result is
     # the serial one; the first failing block raises).
-    results = [fit(starts[0])] if len(starts) else []
-    if len(starts) > 1:
-        with ThreadPoolExecutor(min(len(starts) - 1, os.cpu_count() or 1)) as pool:
-            results += list(pool.map(fit, starts[1:]))
+    results = [fit(starts[0]), *map_blocks(fit, starts[1:])]
     # thread-seconds -> wall seconds: the kernel's share of the blocks' time, applied to their wall time
     busy = sum(r[2] for r in results)
     kernel_seconds = sum(r[1] for r in results) * (time.perf_counter() - start) / busy if busy > 0 else 0.0
@@ -422,7 +421,10 @@ def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
     def weight_of(derivative: tuple[int, ...]) -> np.ndarray:  # D^d W at the neighbours, once per d
         return kernel(off_u, derivative) * mask_u
 
-    values_of = cache(lambda derivative: basis.values(module, off_u, derivative))  # basis D^d P, once per d
+    @cache
+    def values_of(derivative: tuple[int, ...]):  # the basis D^d P and monomials, once per d
+        return basis.values(module, off_u, derivative)
+
     phi0, mono0 = values_of(zero)
     rows = []  # (u, n_free) per free coefficient: the test row of the basis
     data_w = []  # (u, m, F): its weights on the neighbours' nodal values
@@ -502,8 +504,9 @@ def _dtm2_coupling(
             offset += Ainv_u[pattern, :, r] * at_nodes[:, None]
     spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(u, T, m * n_free)
     M = np.take((columns @ spread).reshape(u, n_free, m, n_free), pattern, axis=0)
-    offset += np.einsum("nkjl,njl->nk", M, np.take(fits3.offset, nb.index, axis=0))
-    return Coupling(M, nb.index, fits3.H), offset
+    coupling = Coupling(M, nb.index, fits3.H)
+    offset += coupling.apply_left(fits3.offset)  # the neighbours' DTM-III offsets o3_j
+    return coupling, offset
 
 
 def _minus(beta, gamma) -> tuple[int, ...]:

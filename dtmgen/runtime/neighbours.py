@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sps
 from scipy.spatial import cKDTree
+
+from .threads import map_blocks
 
 
 @dataclass(frozen=True)
@@ -58,13 +58,7 @@ def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
         index[sl] = np.take_along_axis(index[sl], order, 1)
         mask[sl] = np.take_along_axis(mask[sl], order, 1)
 
-    starts = range(0, n, ORDER_BLOCK)
-    if len(starts) > 1:  # numpy releases the GIL in these loops: 1.6-2x on two cores at 10^6 nodes
-        with ThreadPoolExecutor(min(len(starts), os.cpu_count() or 1)) as pool:
-            list(pool.map(order_block, starts))
-    else:
-        for lo in starts:
-            order_block(lo)
+    map_blocks(order_block, range(0, n, ORDER_BLOCK))  # threads: 1.6-2x on two cores at 10^6 nodes
     return Neighbourhood(index, mask, radius)
 
 
