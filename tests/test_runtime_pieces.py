@@ -61,6 +61,21 @@ def test_corner_nodes_follow_the_override_order():
     assert nodes.parts[nodes.part[middle]] == "top" and np.allclose(nodes.normals[middle], [0, 1])
 
 
+@pytest.mark.parametrize("scene_name", ["poisson2d", "poisson3d", "bvp1d"])
+def test_uniform_grids_skip_the_coincidence_search_because_they_have_none(scene_name, monkeypatch):
+    from dtmgen.runtime import nodes as nodes_module
+
+    scene = load_scene(scene_name)
+    calls = []
+    real_classify = nodes_module.classify
+    monkeypatch.setattr(nodes_module, "classify", lambda *a, **k: calls.append(k) or real_classify(*a, **k))
+    grid = nodes_module.uniform_grid(scene, nodes=3000)
+    assert calls == [{"distinct": True}]
+    from scipy.spatial import cKDTree
+
+    assert not cKDTree(grid.points).query_pairs(1e-9 * grid.spacing)  # the shortcut's claim, checked
+
+
 def test_bad_node_sets_are_refused():
     scene = load_scene("poisson2d")
     with pytest.raises(NodeError, match="coincide"):
@@ -155,6 +170,10 @@ def test_row_blocks_build_the_same_matrix_as_coo_triplets():
     cols, vals = rng.integers(0, 40, size=lengths.sum()), rng.normal(size=lengths.sum())
     builder.add(rows, cols, vals, lengths=lengths)
     rows_all.append(np.repeat(rows, lengths)), cols_all.append(cols), vals_all.append(vals)
+    rows = rng.permutation(50)[:33]  # chunked: entries produced per row range, chunks over threads
+    cols, vals = rng.integers(0, 40, size=(33, 4)), rng.normal(size=(33, 4))
+    builder.add_chunked(rows, 4, lambda lo, hi: (cols[lo:hi], vals[lo:hi]), chunk=5)
+    rows_all.append(np.repeat(rows, 4)), cols_all.append(cols.ravel()), vals_all.append(vals.ravel())
     built = builder.build()
     expected = sps.csr_matrix(
         (np.concatenate(vals_all), (np.concatenate(rows_all), np.concatenate(cols_all))), shape=(50, 40)

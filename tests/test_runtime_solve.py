@@ -374,6 +374,23 @@ def test_row_equilibration_refuses_an_empty_row_by_node():
     assert A[0, 1] == -4.0  # the input is left alone
 
 
+def test_row_equilibration_in_blocks_and_in_place_agree(monkeypatch):
+    import scipy.sparse as sps
+
+    from dtmgen.runtime import solver
+
+    A = sps.random(300, 300, density=0.05, random_state=1, format="csr") + sps.eye(300, format="csr")
+    A.data -= 0.5  # both signs, so the largest magnitude is sometimes a negative entry
+    expected = np.abs(A).max(axis=1).toarray().ravel()
+    copy, scale = solver.equilibrate_rows(A)
+    monkeypatch.setattr(solver, "_ROW_BLOCK", 7)  # many blocks, the last one partial
+    B = A.copy()
+    same, scale_b = solver.equilibrate_rows(B, in_place=True)
+    assert same is B and np.array_equal(scale, scale_b) and np.allclose(1 / scale, expected)
+    assert np.array_equal(same.toarray(), copy.toarray())
+    assert np.allclose(abs(same).max(axis=1).toarray().ravel(), 1.0)
+
+
 def test_pattern_sharing_on_a_rounded_1d_grid_differs_only_at_round_off():
     """1000 nodes on [0, 1]: the coordinates carry rounding of 1e-13 in offsets scaled by h, so
     shared operators are off by that much; the solutions agree to 1e-10 relative."""

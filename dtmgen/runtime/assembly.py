@@ -16,6 +16,7 @@ with ``U`` the unscaling ``1 / h^degree``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,10 @@ import scipy.sparse as sps
 from .local import CHUNK, LocalFits, ScaledBasis
 from .neighbours import Neighbourhood
 from .nodes import NodeSet
+from .threads import map_blocks
+
+#: ``entries(lo, hi) -> (columns, values)`` of a block's rows ``lo:hi``, in row order.
+Entries = Callable[[int, int], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -34,25 +39,36 @@ class GlobalSystem:
 
 
 class _RowBlocks:
-    """Entries of a sparse matrix gathered as blocks of whole rows, placed straight into CSR.
+    """Entries of a sparse matrix as blocks of whole rows, written once, straight into CSR.
 
-    Each block gives rows (distinct within the block), their lengths and their entries in row
-    order; ``build`` counts the entries per row, writes every block at its rows' running fill
-    and sums duplicates once. No COO triplets (24 bytes an entry) and no row sort: the
-    COO-to-CSR conversion was most of the assembly at 10^6 nodes."""
+    A block names its rows (distinct within the block) and their lengths up front and gives its
+    entries chunk by chunk, from a function of a row range. ``build`` counts the entries per
+    row, allocates the CSR arrays once and writes each chunk at its rows' running fill (the
+    chunks of one block over a thread pool: their rows, hence their places, are disjoint), then
+    sums duplicates once. No COO triplets (24 bytes an entry), no row sort, and no entries held
+    in blocks beside the matrix: at 10^6 nodes, fresh memory is much of the assembly's cost."""
 
     def __init__(self, shape: tuple[int, int]):
         self.shape = shape
-        self.blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.blocks: list[tuple[np.ndarray, np.ndarray, Entries, int]] = []
 
     def add(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, lengths: np.ndarray | None = None) -> None:
-        """Rows with ``lengths`` entries each (all equal to ``cols.size / len(rows)`` if None)."""
+        """Rows with ``lengths`` entries each (all equal to ``cols.size / len(rows)`` if None),
+        given in row order."""
+        cols, vals = cols.ravel(), vals.ravel()
+        if lengths is None:
+            lengths = np.full(len(rows), cols.size // max(1, len(rows)), dtype=np.int64)
+        self.add_chunked(rows, lengths, lambda lo, hi: (cols, vals), chunk=max(1, len(rows)))
+
+    def add_chunked(self, rows: np.ndarray, lengths: np.ndarray | int, entries: Entries, chunk: int = CHUNK) -> None:
+        """Rows with ``lengths`` entries each (an int: all alike); ``entries(lo, hi)`` gives the
+        columns and values of ``rows[lo:hi]`` in row order, called for ``lo`` in steps of
+        ``chunk`` (possibly from several threads at once)."""
         rows = np.asarray(rows, dtype=np.int64)
         if len(rows) and np.bincount(rows).max() > 1:  # an internal invariant: placement needs distinct rows
             raise ValueError("a block of global rows names a row twice; split it into blocks of distinct rows")
-        if lengths is None:
-            lengths = np.full(len(rows), cols.size // max(1, len(rows)), dtype=np.int64)
-        self.blocks.append((rows, np.asarray(lengths, dtype=np.int64), cols.ravel(), vals.ravel()))
+        lengths = np.broadcast_to(np.asarray(lengths, dtype=np.int64), rows.shape)
+        self.blocks.append((rows, lengths, entries, chunk))
 
     def build(self) -> sps.csr_matrix:
         n_rows = self.shape[0]
@@ -65,18 +81,29 @@ class _RowBlocks:
         indices = np.empty(indptr[-1], dtype=index_dtype)
         data = np.empty(indptr[-1])
         fill = indptr[:-1].copy()
-        for rows, lengths, cols, vals in self.blocks:
-            if np.all(lengths == lengths[:1]):  # equal rows: a 2-D index, no repeats
-                at = fill[rows][:, None] + np.arange(lengths[0] if len(lengths) else 0)
-            else:
-                starts = np.cumsum(lengths) - lengths
-                at = np.repeat(fill[rows] - starts, lengths) + np.arange(lengths.sum())
-            indices[at.ravel()] = cols
-            data[at.ravel()] = vals
+        for rows, lengths, entries, chunk in self.blocks:
+            _place(rows, lengths, entries, chunk, fill, indices, data)
             fill[rows] += lengths
         matrix = sps.csr_matrix((data, indices, indptr), shape=self.shape)
-        matrix.sum_duplicates()  # sorts each row's columns and adds repeats (padding slots, diagonals)
+        matrix.sum_duplicates()  # sorts each row's columns and adds repeats (padding slots)
         return matrix
+
+
+def _place(rows, lengths, entries: Entries, chunk: int, fill, indices, data) -> None:
+    """Write one block's chunks at its rows' fill positions, over a thread pool."""
+
+    def write(lo: int) -> None:
+        hi = min(lo + chunk, len(rows))
+        cols, vals = entries(lo, hi)
+        r, n = rows[lo:hi], lengths[lo:hi]
+        if n.size and n.min() == n.max():  # equal rows: a 2-D index, no repeats
+            at = (fill[r][:, None] + np.arange(n[0])).ravel()
+        else:
+            at = np.repeat(fill[r] - (np.cumsum(n) - n), n) + np.arange(n.sum())
+        indices[at] = cols.ravel()
+        data[at] = vals.ravel()
+
+    map_blocks(write, range(0, len(rows), chunk))
 
 
 def _coefficient_operator(basis: ScaledBasis, L: np.ndarray):
@@ -104,22 +131,29 @@ def assemble(
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
 
-    def fit_rows(node_ids: np.ndarray, row_ids: np.ndarray, L: np.ndarray, data: np.ndarray):
-        """Rows ``L c_i = data`` for nodes ``node_ids``: one ``L`` row for all of them (1-D) or
-        one per node (2-D, e.g. on a curve, where the rows depend on the normal)."""
+    def fit_rows(node_ids: np.ndarray, row_ids: np.ndarray, L: np.ndarray, data: np.ndarray, diagonal: float = 0.0):
+        """Rows ``L c_i + diagonal T_i = data`` for nodes ``node_ids``: one ``L`` row for all of
+        them (1-D) or one per node (2-D, e.g. on a curve, where the rows depend on the normal).
+        The diagonal joins the entry of the node's own value (first in its support)."""
         on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
         shared = on_free.shape[0] == 1
-        for lo in range(0, len(node_ids), CHUNK):
-            ids, rows = node_ids[lo : lo + CHUNK], row_ids[lo : lo + CHUNK]
+        m = fits.index.shape[1]
+
+        def chunk_entries(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+            ids = node_ids[lo:hi]
             pattern = fits.pattern[ids]
             if shared:  # the same row on the same pattern gives the same coefficients: once each
                 used, which = np.unique(pattern, return_inverse=True)
                 per_pattern = on_free[0] @ fits.patterns[used].reshape(len(used), nfree, -1)  # (k, m F)
-                coeff = per_pattern[which.ravel()]
+                coeff = per_pattern[which.ravel()].reshape(len(ids), m, F)
             else:
                 local = fits.patterns[pattern]
-                coeff = (on_free[lo : lo + CHUNK, None, :] @ local.reshape(len(ids), nfree, -1))[:, 0]
-            entries.add(rows, fits.index[ids][:, :, None] * F + np.arange(F), coeff)
+                coeff = (on_free[lo:hi, None, :] @ local.reshape(len(ids), nfree, -1)).reshape(len(ids), m, F)
+            if diagonal:
+                coeff[np.arange(len(ids)), 0, row_ids[lo:hi] % F] += diagonal
+            return fits.index[ids][:, :, None] * F + np.arange(F), coeff
+
+        entries.add_chunked(row_ids, m * F, chunk_entries)
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling, applied once below
             coupled.append((row_ids, node_ids, on_free))
@@ -148,8 +182,7 @@ def assemble(
             # T_i - u_i(x_i) = 0: the nodal value equals the node's own fit at the node
             L = np.zeros(F * ne)
             L[f * ne] = -1.0
-            fit_rows(interior, interior * F + f, L, np.zeros(len(interior)))
-            entries.add(interior * F + f, interior * F + f, np.ones(len(interior)))
+            fit_rows(interior, interior * F + f, L, np.zeros(len(interior)), diagonal=1.0)
 
     for p_index, part in enumerate(nodes.parts):
         ids = np.flatnonzero(nodes.part == p_index)

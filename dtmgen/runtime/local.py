@@ -83,13 +83,6 @@ class ScaledBasis:
         mono = module.monomials(*np.moveaxis(offsets, -1, 0), derivative=derivative)
         return np.stack([mono @ r for r in self.reduction], axis=-2), mono  # BLAS, per field
 
-    def known_per_node(self, sources: np.ndarray | None) -> np.ndarray | None:
-        """The known part's coefficients ``(N, n_e, F)`` for node source transforms
-        ``sources (N, n_s)`` (``c~ = R~ a + K~ s``), or None where the basis has none."""
-        if self.known is None or sources is None:
-            return None
-        return np.einsum("fes,ns->nef", self.known, sources)
-
 
 @dataclass(frozen=True)
 class LocalFits:
@@ -362,29 +355,37 @@ def _fit_block(
         first = inverse = slice(None)
         pattern_of = np.arange(n)
     off_u, mask_u = offsets[first], mask[first]
-    per_node = basis.known_per_node(src)  # (n, n_e, F) or None
+    has_known = src is not None and basis.known is not None
     if method in ("ssph", "dtm4"):
         Hd_u, condition_u, mono_u = _least_squares_patterns(module, basis, off_u, mask_u, kernel, local_solve)
         condition = condition_u[inverse]
         _check(condition, where, counts, max_condition, method, required, labels)
-        if per_node is None:
+        if not has_known:
             return Hd_u, pattern_of, np.zeros((n, n_free)), condition
         # o = -H kappa with kappa_j = mono_j . c_known (the known part at the neighbours): the
         # pattern's H and monomials combine once, G = sum_j H_j mono_j, then o = -G c_known per node
         G_u = np.einsum("ukjf,uje->ukfe", Hd_u, mono_u)  # (u, n_free, F, n_e)
-        offset = -np.einsum("nkfe,nef->nk", G_u[inverse], per_node)
-        return Hd_u, pattern_of, offset, condition
+        return Hd_u, pattern_of, _known_offset(G_u, basis.known, inverse, src), condition
 
     local_u, Ainv_u, condition_u, known_u, terms_u = _moment_patterns(module, basis, method, off_u, mask_u, kernel)
     condition = condition_u[inverse]
     _check(condition, where, counts, max_condition, method, required, labels)
-    if per_node is None:
+    if not has_known:
         offset = np.zeros((n, n_free))
-    else:  # C_k = -sum_j w_kj kappa_j: the moments against each node's own known part
-        own_field = [field for field, _ in basis.free]
-        C = -np.einsum("nke,nek->nk", known_u[inverse], per_node[:, :, own_field])
-        offset = (Ainv_u[inverse] @ C[:, :, None])[..., 0]
+    else:  # o = A^-1 C, C_k = -sum_j w_kj kappa_j: the moments against each node's own known part
+        own = np.equal.outer([field for field, _ in basis.free], np.arange(basis.fields))  # (n_free, F)
+        G_u = np.einsum("uik,uke,kf->uife", Ainv_u, known_u, own)  # (u, n_free, F, n_e)
+        offset = _known_offset(G_u, basis.known, inverse, src)
     return local_u, pattern_of, offset, condition, terms_u, Ainv_u  # DTM-II's terms per pattern
+
+
+def _known_offset(G_u: np.ndarray, known: np.ndarray, inverse, sources: np.ndarray) -> np.ndarray:
+    """``o_n = -sum_{f,e} G[p(n), :, f, e] c~_known[n, e, f]`` with ``c~_known = K~ s_n`` (the
+    known part from node ``n``'s source transforms ``s_n``): each pattern's ``G`` and ``K~``
+    combine once into ``(u, n_free, n_s)``, then one small product per node, with no per-node
+    copy of the known coefficients."""
+    per_source = np.einsum("ukfe,fes->uks", G_u, known)
+    return -(per_source[inverse] @ sources[:, :, None])[..., 0]
 
 
 def _least_squares_patterns(module, basis, off_u, mask_u, kernel, local_solve):
@@ -528,7 +529,10 @@ def _distinct_patterns(offsets: np.ndarray, mask: np.ndarray) -> tuple[np.ndarra
     Rows of quantised offsets are hashed to one integer each and the hashes made unique; a
     hash collision (rows that differ under one hash) is detected and falls back to comparing
     whole rows."""
-    keys = np.where(mask[..., None], np.round(offsets * 2.0**40), 2.0**62).astype(np.int64)
+    keys = offsets * 2.0**40  # quantised in place: a temporary fewer than np.where(..., np.round(...))
+    np.round(keys, out=keys)
+    keys[~mask] = 2.0**62
+    keys = keys.astype(np.int64)
     keys = np.ascontiguousarray(keys.reshape(len(keys), -1)).view(np.uint64)
     mix = np.random.default_rng(0).integers(1, 2**63, size=keys.shape[1], dtype=np.uint64) | np.uint64(1)
     with np.errstate(over="ignore"):

@@ -38,6 +38,10 @@ ORDER_BLOCK = 4096
 #: Same result.
 KNN_FROM = 50_000
 KNN_SAMPLE = 2000  # nodes whose support sizes give the first k
+#: KD-tree built by sliding midpoints without the balancing median and bounding-box shrink, with
+#: 32 points a leaf: the same supports, 10-15 % faster to build and query from 629 to 10^6 nodes on grids
+#: (benchmarks/neighbour_search.py).
+TREE_OPTIONS = {"leafsize": 32, "balanced_tree": False, "compact_nodes": False}
 
 
 def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
@@ -49,7 +53,7 @@ def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
     points = np.asarray(points, dtype=float)
     n = len(points)
     r = radius * (1 + 1e-9)
-    tree = cKDTree(points)
+    tree = cKDTree(points, **TREE_OPTIONS)
     index, mask = (_supports_by_pairs if n < KNN_FROM else _supports_by_nearest)(tree, n, r)
 
     def order_block(lo: int) -> None:  # blocks are disjoint row ranges: safe in threads

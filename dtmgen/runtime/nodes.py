@@ -92,7 +92,10 @@ def uniform_grid(
     curved = [p for p in scene.domain.parts if not scene.domain.is_planar(p)]
     if curved:
         points = _carve(scene, points, step, curved)
-    return classify(scene, points, step)
+    # a tensor grid of strictly increasing axis values has no coincident nodes: the KD-tree check
+    # that classify makes for arbitrary points (0.5 s at 10^6 nodes) is needed only after carving
+    distinct = not curved and all(np.all(np.diff(axis) > 0) for axis in axes)
+    return classify(scene, points, step, distinct=distinct)
 
 
 def _carve(scene: Scene, points: np.ndarray, step: float, curved: list[str]) -> np.ndarray:
@@ -163,8 +166,11 @@ def _well_inside(scene: Scene, points: np.ndarray, boundary: np.ndarray, margin:
     return inside
 
 
-def classify(scene: Scene, points: np.ndarray, spacing: float) -> NodeSet:
-    """Validate points and give each its boundary part and normal."""
+def classify(scene: Scene, points: np.ndarray, spacing: float, distinct: bool = False) -> NodeSet:
+    """Validate points and give each its boundary part and normal.
+
+    ``distinct=True`` skips the search for coincident nodes, for point sets distinct by
+    construction (an uncarved tensor grid)."""
     points = np.asarray(points, dtype=float)
     dim = scene.dimension
     if points.ndim != 2 or points.shape[1] != dim:
@@ -179,7 +185,7 @@ def classify(scene: Scene, points: np.ndarray, spacing: float) -> NodeSet:
     if outside.size:
         i = outside[0]
         raise NodeError(f"node {i} at {points[i].tolist()} lies outside the domain {scene.domain.describe()}")
-    pairs = cKDTree(points).query_pairs(r=1e-9 * spacing)
+    pairs = set() if distinct else cKDTree(points).query_pairs(r=1e-9 * spacing)
     if pairs:
         i, j = sorted(next(iter(pairs)))
         raise NodeError(f"nodes {i} and {j} coincide at {points[i].tolist()}; remove duplicates")

@@ -168,7 +168,7 @@ def discretise(
     timings["local_solve"] = local_times.get("local_solve", 0.0)
     tick_assembly = time.perf_counter()
     system = assemble(module, basis, node_set, nb, fits, sources)
-    matrix, scale = equilibrate_rows(system.matrix, len(scene.fields))
+    matrix, scale = equilibrate_rows(system.matrix, len(scene.fields), in_place=True)  # kept only scaled
     timings["assembly"] = time.perf_counter() - tick_assembly
     timings["assemble"] = time.perf_counter() - tick  # kernel + local_solve + assembly
     return Discretisation(
@@ -263,23 +263,39 @@ def solve(
     return result
 
 
-def equilibrate_rows(matrix: sps.spmatrix, fields: int = 1) -> tuple[sps.csr_matrix, np.ndarray]:
-    """Rows scaled to a largest magnitude of one, and the scale factors (a new CSR matrix).
+def equilibrate_rows(
+    matrix: sps.spmatrix, fields: int = 1, in_place: bool = False
+) -> tuple[sps.csr_matrix, np.ndarray]:
+    """Rows scaled to a largest magnitude of one, and the scale factors (a new CSR matrix, or
+    ``matrix`` itself, a CSR matrix, rescaled with ``in_place=True``).
 
     Traction rows carry E0 / (1 - nu0^2) beside unit Dirichlet rows; scaling leaves the solution
     unchanged and makes the condition estimate and the residual meaningful. An empty row (a
-    degenerate local fit) is an error naming its node."""
-    matrix = sps.csr_matrix(matrix)
-    filled = np.diff(matrix.indptr) > 0
+    degenerate local fit) is an error naming its node. Rows are scaled a block at a time, so no
+    temporary is as large as the matrix."""
+    matrix = matrix if in_place and sps.isspmatrix_csr(matrix) else sps.csr_matrix(matrix)
+    counts = np.diff(matrix.indptr)
+    filled = counts > 0
     row_max = np.zeros(matrix.shape[0])
-    if filled.any():
-        row_max[filled] = np.maximum.reduceat(np.abs(matrix.data), matrix.indptr[:-1][filled])
+    if filled.any():  # the largest magnitude without a copy of |data|
+        starts = matrix.indptr[:-1][filled]
+        largest, smallest = np.maximum.reduceat(matrix.data, starts), np.minimum.reduceat(matrix.data, starts)
+        row_max[filled] = np.maximum(largest, -smallest)
     if np.any(row_max == 0):
         i = int(np.flatnonzero(row_max == 0)[0])
         raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
     scale = 1.0 / row_max
-    data = matrix.data * np.repeat(scale, np.diff(matrix.indptr))  # new values; the pattern is shared
-    return sps.csr_matrix((data, matrix.indices, matrix.indptr), shape=matrix.shape), scale
+    data = matrix.data if in_place else np.empty_like(matrix.data)
+    for lo in range(0, matrix.shape[0], _ROW_BLOCK):
+        hi = lo + _ROW_BLOCK
+        at = slice(matrix.indptr[lo], matrix.indptr[min(hi, matrix.shape[0])])
+        np.multiply(matrix.data[at], np.repeat(scale[lo:hi], counts[lo:hi]), out=data[at])
+    if in_place:
+        return matrix, scale
+    return sps.csr_matrix((data, matrix.indices, matrix.indptr), shape=matrix.shape), scale  # the pattern is shared
+
+
+_ROW_BLOCK = 1 << 16  # rows scaled at a time by equilibrate_rows
 
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:
