@@ -107,6 +107,17 @@ def test_neighbours_match_brute_force_and_start_with_the_node():
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
+def test_support_offsets_by_axis_equal_the_broadcast_difference(dim):
+    from dtmgen.runtime.neighbours import support_offsets
+
+    pts = np.random.default_rng(dim).uniform(size=(120, dim))
+    nb = find_neighbours(pts, 0.3)
+    rows = slice(30, 90)
+    got = support_offsets(np.ascontiguousarray(pts.T), nb.index[rows], rows)
+    assert np.array_equal(got, pts[nb.index[rows]] - pts[rows][:, None, :])  # bit for bit
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
 def test_both_support_searches_give_the_same_rows(monkeypatch, dim):
     from dtmgen.runtime import neighbours
 

@@ -374,6 +374,18 @@ def test_row_equilibration_refuses_an_empty_row_by_node():
     assert A[0, 1] == -4.0  # the input is left alone
 
 
+def test_one_norm_is_the_largest_column_sum_of_magnitudes():
+    import scipy.sparse as sps
+    import scipy.sparse.linalg as spla
+
+    from dtmgen.runtime.linear import _norm_1
+
+    A = sps.random(80, 60, density=0.1, random_state=3, format="csr")
+    A.data -= 0.5
+    assert np.isclose(_norm_1(A), spla.norm(A, 1), rtol=1e-14)
+    assert _norm_1(sps.csr_matrix((5, 5))) == 0.0
+
+
 def test_row_equilibration_in_blocks_and_in_place_agree(monkeypatch):
     import scipy.sparse as sps
 

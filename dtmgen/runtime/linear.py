@@ -126,23 +126,23 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None):
     too sparse for :data:`BAND_MIN_DENSITY` (``limit_bytes=None``: only :data:`FORCED_BAND_LIMIT_BYTES`)."""
     csr = sps.csr_matrix(matrix)
     csr.sum_duplicates()  # a no-op on the assembled (canonical) matrices
-    coo = csr.tocoo()
     n = matrix.shape[0]
-    pattern = sps.csr_matrix((np.ones(coo.nnz, dtype=np.int8), (coo.row, coo.col)), shape=(n, n))
+    pattern = sps.csr_matrix((np.ones(csr.nnz, dtype=np.int8), csr.indices, csr.indptr), shape=(n, n))
     permutation = reverse_cuthill_mckee(pattern + pattern.T, symmetric_mode=True)
     position = np.empty(n, dtype=np.int64)
     position[permutation] = np.arange(n)
-    row, col = position[coo.row], position[coo.col]
+    row = np.repeat(position, np.diff(csr.indptr))
+    col = position[csr.indices]
     kl = int(np.max(row - col, initial=0))
     ku = int(np.max(col - row, initial=0))
     band_bytes = (2 * kl + ku + 1) * n * 8
     if limit_bytes is None:  # forced: memory only
         if band_bytes > FORCED_BAND_LIMIT_BYTES:
             return None
-    elif band_bytes > limit_bytes or coo.nnz < BAND_MIN_DENSITY * n * (kl + ku + 1):
+    elif band_bytes > limit_bytes or csr.nnz < BAND_MIN_DENSITY * n * (kl + ku + 1):
         return None
     ab = np.zeros((2 * kl + ku + 1, n), order="F")  # kl extra rows for the pivoting's fill
-    ab[kl + ku + row - col, col] = coo.data
+    ab[kl + ku + row - col, col] = csr.data
     return permutation, kl, ku, ab
 
 
@@ -159,11 +159,16 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
     x, _ = lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
     values = np.empty_like(x)
     values[permutation] = x
-    norm = float(spla.norm(matrix, 1))
-    rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, norm)
+    rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, _norm_1(matrix))
     condition = 1.0 / rcond if rcond > 0 else np.inf
     _check_direct(values, condition, limit)
     return values, condition
+
+
+def _norm_1(matrix: sps.spmatrix) -> float:
+    """``||A||_1``, the largest column sum of magnitudes (one pass; ``spla.norm`` copies)."""
+    csr = sps.csr_matrix(matrix)
+    return float(np.bincount(csr.indices, weights=np.abs(csr.data), minlength=matrix.shape[1]).max(initial=0.0))
 
 
 def _check_direct(values: np.ndarray, condition: float, limit: float) -> None:
@@ -191,6 +196,6 @@ def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
     values = lu.solve(rhs)
     n = matrix.shape[0]
     inverse = spla.LinearOperator((n, n), matvec=lu.solve, rmatvec=lambda v: lu.solve(v, trans="T"))
-    condition = float(spla.norm(matrix, 1) * spla.onenormest(inverse))
+    condition = _norm_1(matrix) * float(spla.onenormest(inverse))
     _check_direct(values, condition, limit)
     return values, condition

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from .kernels import Kernel
-from .neighbours import Neighbourhood
+from .neighbours import Neighbourhood, support_offsets
 from .threads import map_blocks
 
 METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
@@ -258,6 +258,7 @@ def local_fits(
     extras = ()
     found = 0
     starts = range(0, N, step)
+    columns = np.ascontiguousarray(points.T)  # coordinates by axis, for the offsets
 
     def fit(lo: int):
         """One block, with the seconds its kernel evaluations took and its own seconds."""
@@ -269,6 +270,7 @@ def local_fits(
             basis,
             method,
             points,
+            columns,
             nb,
             centers,
             _TimedKernel(kernel, block_timings),
@@ -320,15 +322,27 @@ def local_fits(
 
 
 def _fit_block(
-    module, basis, method, points, nb, centers, kernel, h, sources, local_solve, max_condition, required_all, share=True
+    module,
+    basis,
+    method,
+    points,
+    columns,
+    nb,
+    centers,
+    kernel,
+    h,
+    sources,
+    local_solve,
+    max_condition,
+    required_all,
+    share=True,
 ):
     """Fits of the nodes ``centers`` (a slice): the operators of their distinct neighbour
     patterns, each node's pattern, offsets, conditions (and DTM-II extras)."""
     index = nb.index[centers]
     labels = range(len(points))[centers]  # global node numbers, for messages
     n = len(index)
-    offsets = np.take(points, index, axis=0)  # take: ~15x faster than points[index] for (n, m) index
-    offsets -= points[centers][:, None, :]
+    offsets = support_offsets(columns, index, centers)
     offsets /= h  # (n, m, dim)
     mask = nb.mask[centers].astype(float)
     counts = nb.mask[centers].sum(axis=1)
