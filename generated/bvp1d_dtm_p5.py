@@ -145,18 +145,18 @@ def monomials(dx, derivative=(0,)):
     out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
-        table[..., 0] = 1.0
+        table = np.empty((ORDER + 1,) + offset.shape)  # offset**k by repeated products, powers first
+        table[0] = 1.0
         for k in range(1, ORDER + 1):
-            table[..., k] = table[..., k - 1] * offset
-        term = table[..., np.maximum(powers - count, 0)]
+            table[k] = table[k - 1] * offset
+        term = np.take(table, np.maximum(powers - count, 0), axis=0)  # whole planes: no per-element gather
         if count:
             factor = np.ones(len(EXPONENTS))
             for j in range(count):
                 factor = factor * (powers - j)
-            term *= factor
-        out = term if out is None else out * term
-    return out
+            term *= factor.reshape((-1,) + (1,) * offset.ndim)
+        out = term if out is None else np.multiply(out, term, out=out)
+    return np.moveaxis(out, 0, -1)
 
 
 def basis(dx):
@@ -230,4 +230,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:eb0ac1adafe740aa1565ce6137871fae5485a9444c312921d3689ea585a258bd
+# dtmgen-checksum: sha256:758aec94aea7b288a692ec08bd328874461ec747c1883207e0e753794f1c9b0b

@@ -110,18 +110,18 @@ def monomials(dx, derivative=(0,)):
     out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
-        table[..., 0] = 1.0
+        table = np.empty((ORDER + 1,) + offset.shape)  # offset**k by repeated products, powers first
+        table[0] = 1.0
         for k in range(1, ORDER + 1):
-            table[..., k] = table[..., k - 1] * offset
-        term = table[..., np.maximum(powers - count, 0)]
+            table[k] = table[k - 1] * offset
+        term = np.take(table, np.maximum(powers - count, 0), axis=0)  # whole planes: no per-element gather
         if count:
             factor = np.ones(len(EXPONENTS))
             for j in range(count):
                 factor = factor * (powers - j)
-            term *= factor
-        out = term if out is None else out * term
-    return out
+            term *= factor.reshape((-1,) + (1,) * offset.ndim)
+        out = term if out is None else np.multiply(out, term, out=out)
+    return np.moveaxis(out, 0, -1)
 
 
 def source_coefficients(x):
@@ -165,4 +165,4 @@ BOUNDARY_DATA = {
     "left": boundary_data_left,
     "right": boundary_data_right,
 }
-# dtmgen-checksum: sha256:41cf086c1b6f95a1ab55e0ab46436a109788863b2fd0f3c745d8e7c3ec85fcc8
+# dtmgen-checksum: sha256:274b51ed46ab77e178760d7a7878d12d30e305de0b7a2c419abca4dbf8116efd

@@ -143,18 +143,18 @@ def monomials(dx, dy, derivative=(0, 0)):
     out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
-        table[..., 0] = 1.0
+        table = np.empty((ORDER + 1,) + offset.shape)  # offset**k by repeated products, powers first
+        table[0] = 1.0
         for k in range(1, ORDER + 1):
-            table[..., k] = table[..., k - 1] * offset
-        term = table[..., np.maximum(powers - count, 0)]
+            table[k] = table[k - 1] * offset
+        term = np.take(table, np.maximum(powers - count, 0), axis=0)  # whole planes: no per-element gather
         if count:
             factor = np.ones(len(EXPONENTS))
             for j in range(count):
                 factor = factor * (powers - j)
-            term *= factor
-        out = term if out is None else out * term
-    return out
+            term *= factor.reshape((-1,) + (1,) * offset.ndim)
+        out = term if out is None else np.multiply(out, term, out=out)
+    return np.moveaxis(out, 0, -1)
 
 
 def boundary_data_right(x, y):
@@ -193,4 +193,4 @@ BOUNDARY_DATA = {
     "top": boundary_data_top,
     "hole": None,
 }
-# dtmgen-checksum: sha256:4b55ab55e3e656258395cb43acae463cf55b04113645d6f76a578daf88854380
+# dtmgen-checksum: sha256:369f3e009dface848e0d9685dd3831a093b897d7ff6bca030a3acb28cd7a2d1a

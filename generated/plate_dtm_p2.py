@@ -159,18 +159,18 @@ def monomials(dx, dy, derivative=(0, 0)):
     out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
-        table[..., 0] = 1.0
+        table = np.empty((ORDER + 1,) + offset.shape)  # offset**k by repeated products, powers first
+        table[0] = 1.0
         for k in range(1, ORDER + 1):
-            table[..., k] = table[..., k - 1] * offset
-        term = table[..., np.maximum(powers - count, 0)]
+            table[k] = table[k - 1] * offset
+        term = np.take(table, np.maximum(powers - count, 0), axis=0)  # whole planes: no per-element gather
         if count:
             factor = np.ones(len(EXPONENTS))
             for j in range(count):
                 factor = factor * (powers - j)
-            term *= factor
-        out = term if out is None else out * term
-    return out
+            term *= factor.reshape((-1,) + (1,) * offset.ndim)
+        out = term if out is None else np.multiply(out, term, out=out)
+    return np.moveaxis(out, 0, -1)
 
 
 def basis(dx, dy):
@@ -257,4 +257,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": None,
 }
-# dtmgen-checksum: sha256:ffce916ef371db4737b23585aebf8ad015502d90e2b5ccfbdd402d6b0584cb1f
+# dtmgen-checksum: sha256:f26cb2648dcba78007ffe956f6febb8dfdd346daec3c461d20f981f9736f7343

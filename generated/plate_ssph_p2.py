@@ -121,18 +121,18 @@ def monomials(dx, dy, derivative=(0, 0)):
     out = None
     for axis, (offset, count) in enumerate(zip(offsets, derivative, strict=True)):
         powers = EXPONENTS[:, axis]
-        table = np.empty(offset.shape + (ORDER + 1,))  # offset**k by repeated products
-        table[..., 0] = 1.0
+        table = np.empty((ORDER + 1,) + offset.shape)  # offset**k by repeated products, powers first
+        table[0] = 1.0
         for k in range(1, ORDER + 1):
-            table[..., k] = table[..., k - 1] * offset
-        term = table[..., np.maximum(powers - count, 0)]
+            table[k] = table[k - 1] * offset
+        term = np.take(table, np.maximum(powers - count, 0), axis=0)  # whole planes: no per-element gather
         if count:
             factor = np.ones(len(EXPONENTS))
             for j in range(count):
                 factor = factor * (powers - j)
-            term *= factor
-        out = term if out is None else out * term
-    return out
+            term *= factor.reshape((-1,) + (1,) * offset.ndim)
+        out = term if out is None else np.multiply(out, term, out=out)
+    return np.moveaxis(out, 0, -1)
 
 
 def boundary_data_left(x, y):
@@ -172,4 +172,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": None,
 }
-# dtmgen-checksum: sha256:50d49d0a8dd406ce7788765fa33777c8a147e81b134c0aaa5b400afc58a8e9cd
+# dtmgen-checksum: sha256:283b5762ac4f1139f9bbd4e03554aaffa8036782278db9a634e42184d6f06fb8

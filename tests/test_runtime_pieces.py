@@ -192,3 +192,23 @@ def test_row_blocks_build_the_same_matrix_as_coo_triplets():
     assert built.has_canonical_format and abs(built - expected).max() < 1e-14
     with pytest.raises(ValueError, match="names a row twice"):
         builder.add(np.array([1, 1]), np.zeros((2, 1), dtype=int), np.ones((2, 1)))
+
+
+def test_allocator_setting_is_applied_once_on_glibc_and_can_be_declined(monkeypatch):
+    import ctypes
+    import platform
+
+    from dtmgen.runtime import allocator
+
+    allocator.keep_freed_memory.cache_clear()
+    monkeypatch.setenv("DTMGEN_SYSTEM_MALLOC", "1")
+    assert allocator.keep_freed_memory() is False  # declined: mallopt is not called
+    allocator.keep_freed_memory.cache_clear()
+    monkeypatch.delenv("DTMGEN_SYSTEM_MALLOC")
+    try:
+        ctypes.CDLL("libc.so.6").mallopt  # noqa: B018 (probing for glibc)
+        glibc = platform.system() == "Linux"
+    except (OSError, AttributeError):
+        glibc = False
+    assert allocator.keep_freed_memory() is glibc
+    allocator.keep_freed_memory.cache_clear()

@@ -12,6 +12,7 @@ import sympy as sp
 
 from ..api import as_scene, cached_module
 from ..scene.model import Scene
+from .allocator import keep_freed_memory
 from .assembly import assemble
 from .kernels import Kernel
 from .linear import SolveError, solve_linear
@@ -129,6 +130,7 @@ def discretise(
     in :func:`solve`); ``timings`` holds scene, generate, neighbours, kernel, local_solve, assembly."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    keep_freed_memory()  # once per process: reused memory instead of fresh page faults (allocator.py)
     timings: dict[str, float] = {}
     tick = time.perf_counter()
     scene = as_scene(scene)

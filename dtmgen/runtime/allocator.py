@@ -1,0 +1,39 @@
+"""Allocator settings for the runtime's workload: many short-lived numpy arrays of 0.1-30 MiB.
+
+glibc serves each allocation above its (dynamic) mmap threshold with a fresh ``mmap`` and hands
+the pages back on ``free``; the heap top is trimmed likewise. Every such array then pays its page
+faults again on first touch, which on virtual machines (this project's CI machines included)
+costs more than the arithmetic: the generated ``monomials`` at 4000 offsets took 0.49 ms with the
+defaults and 0.09 ms with the settings below, a whole laplace2d DTM-I solve at 629 nodes 11.3-11.6
+ms against 8.3-9.9 ms (docs/benchmarks.md). :func:`keep_freed_memory` raises the mmap threshold to
+glibc's largest (32 MiB) and keeps up to 64 MiB of freed heap for reuse, glibc's own ratio of the
+two. Arrays above 32 MiB are still mapped and unmapped as before, so peak memory at 10^6 nodes is
+unchanged (1.35-1.41 GiB either way).
+
+The setting is process-wide; :func:`~dtmgen.runtime.solver.discretise` makes it once. Set
+``DTMGEN_SYSTEM_MALLOC=1`` to leave the allocator alone. Elsewhere than glibc it does nothing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from functools import cache
+
+M_TRIM_THRESHOLD = -1  # glibc's mallopt parameter numbers (malloc.h)
+M_MMAP_THRESHOLD = -3
+MMAP_THRESHOLD = 32 * 2**20  # glibc's upper limit for M_MMAP_THRESHOLD on 64-bit systems
+TRIM_THRESHOLD = 2 * MMAP_THRESHOLD
+
+
+@cache
+def keep_freed_memory() -> bool:
+    """Apply the settings once; True where glibc accepted them."""
+    if os.environ.get("DTMGEN_SYSTEM_MALLOC", "") not in ("", "0"):
+        return False
+    try:
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):  # not glibc (macOS, musl, Windows)
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD))
