@@ -35,7 +35,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/pattern_sharing.py
 	$(BIN)/python benchmarks/kernel_cache.py
 	$(BIN)/python benchmarks/thesis_times.py
-	$(BIN)/python benchmarks/ssph_floor.py
+	$(BIN)/python benchmarks/thesis_floor.py
 	$(BIN)/python benchmarks/warm_start.py
 	$(BIN)/python benchmarks/sweep_scaling.py
 	$(BIN)/python benchmarks/trade_poisson2d.py

@@ -8,7 +8,7 @@ defaults and 0.09 ms with the settings below, a whole laplace2d DTM-I solve at 6
 ms against 8.3-9.9 ms (docs/benchmarks.md). :func:`keep_freed_memory` raises the mmap threshold to
 glibc's largest (32 MiB) and keeps up to 64 MiB of freed heap for reuse, glibc's own ratio of the
 two. Arrays above 32 MiB are still mapped and unmapped as before, so peak memory at 10^6 nodes is
-unchanged (1.35-1.41 GiB either way).
+unchanged (1.32-1.37 GiB either way, two runs each).
 
 The setting is process-wide; :func:`~dtmgen.runtime.solver.discretise` makes it once. Set
 ``DTMGEN_SYSTEM_MALLOC=1`` to leave the allocator alone. Elsewhere than glibc it does nothing.
