@@ -1,14 +1,15 @@
 """Allocator settings for the runtime's workload: many short-lived numpy arrays of 0.1-30 MiB.
 
-glibc serves each allocation above its (dynamic) mmap threshold with a fresh ``mmap`` and hands
-the pages back on ``free``; the heap top is trimmed likewise. Every such array then pays its page
-faults again on first touch, which on virtual machines (this project's CI machines included)
-costs more than the arithmetic: the generated ``monomials`` at 4000 offsets took 0.49 ms with the
-defaults and 0.09 ms with the settings below, a whole laplace2d DTM-I solve at 629 nodes 11.3-11.6
-ms against 8.3-9.9 ms (docs/benchmarks.md). :func:`keep_freed_memory` raises the mmap threshold to
-glibc's largest (32 MiB) and keeps up to 64 MiB of freed heap for reuse, glibc's own ratio of the
-two. Arrays above 32 MiB are still mapped and unmapped as before, so peak memory at 10^6 nodes is
-unchanged (1.32-1.37 GiB either way, two runs each).
+glibc serves each allocation above its mmap threshold with a fresh ``mmap`` and hands the pages
+back on ``free``; the heap top is trimmed likewise. The threshold grows by itself only after a
+large mapped block has been freed, so a process that solves small problems keeps paying each
+array's page faults again on first touch, which on virtual machines (this project's CI machines
+included) can cost more than the arithmetic. :func:`keep_freed_memory` sets the mmap threshold
+to glibc's largest (32 MiB) and keeps up to 64 MiB of freed heap for reuse, glibc's own ratio of
+the two. Measured in fresh processes (``benchmarks/allocator.py``, docs/benchmarks.md): laplace2d
+at the thesis's 629 nodes solves 1.07-1.28 times faster with it (DTM-I most). Arrays above
+32 MiB are still mapped and unmapped as before: peak memory at 10^6 nodes is unchanged
+(1.32-1.37 GiB either way, two runs each).
 
 The setting is process-wide; :func:`~dtmgen.runtime.solver.discretise` makes it once. Set
 ``DTMGEN_SYSTEM_MALLOC=1`` to leave the allocator alone. Elsewhere than glibc it does nothing.

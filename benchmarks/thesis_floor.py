@@ -1,0 +1,130 @@
+"""Benchmark: what a thousandth of the thesis's CPU time leaves, for the two methods that miss it.
+
+Tables 5.6 and 5.8 give SSPH 1.68 s (laplace2d, 629 nodes) and 3.99 s (plate, 793 nodes), DTM-II
+20.8 s and 50.33 s; the performance issue asks for a thousandth of each. This times, in isolation
+and best of many, the compiled kernels that no solve of the same discretisation can skip:
+
+* the support search (KD-tree build and pair query);
+* the global direct solve: the faster of LAPACK's banded LU (factor, solve and condition
+  estimate, in reverse Cuthill-McKee order) and SuperLU (factor and solve only, so a generous
+  floor);
+* for DTM-II, the sparse-sparse product that forms its two-hop rows (``Coupling.rows``: the
+  neighbours' DTM-III fits contracted with each node's test rows), timed on the very matrices
+  the assembly multiplies;
+
+and prints their sum beside the whole ``solve`` and the budget.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sps
+import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
+from scipy.spatial import cKDTree
+
+from dtmgen.runtime import discretise, local, solve, uniform_grid
+from dtmgen.runtime.linear import _banded_form
+from dtmgen.scene import load_scene
+
+CASES = [  # scene, method, thesis seconds (Tables 5.6, 5.8), options
+    ("laplace2d", "ssph", 1.68, dict(order=2, spacing=0.25)),
+    ("plate", "ssph", 3.99, dict(order=2, counts=(61, 13))),
+    ("laplace2d", "dtm2", 20.8, dict(order=3, terms=6, spacing=0.25)),
+    ("plate", "dtm2", 50.33, dict(order=2, counts=(61, 13))),
+]
+
+
+def best_ms(fn, repeats: int = 50) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1e3 * min(times)
+
+
+def options(scene, opts: dict) -> dict:
+    opts = dict(opts)
+    if "counts" in opts:
+        opts["nodes"] = uniform_grid(scene, counts=opts.pop("counts"))
+    return opts
+
+
+def support_search(points, radius) -> float:
+    return best_ms(lambda: cKDTree(points).query_pairs(radius, output_type="ndarray"))
+
+
+def direct_floor(matrix, rhs) -> tuple[str, float]:
+    permutation, kl, ku, band = _banded_form(matrix, None)
+    copy = best_ms(lambda: band.copy(order="F"))
+
+    def banded():
+        lu, pivots, _ = lapack.dgbtrf(band.copy(order="F"), kl, ku, overwrite_ab=1)
+        lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
+        lapack.dgbcon(kl, ku, lu, pivots, 1.0)
+
+    csc = matrix.tocsc()
+    t_banded = best_ms(banded) - copy
+    t_superlu = best_ms(lambda: spla.splu(csc, permc_spec="MMD_AT_PLUS_A").solve(rhs))
+    if t_banded <= t_superlu:
+        return f"banded LU + solve + gbcon (kl = {kl}, ku = {ku})", t_banded
+    return "SuperLU factor + solve", t_superlu
+
+
+def coupling_product(scene, opts) -> float:
+    """The assembly's two-hop product, on the matrices of a real discretisation."""
+    seen = []
+    original = local.Coupling.rows
+
+    def spy(self, nodes, slots, on_free):
+        out = original(self, nodes, slots, on_free)
+        seen.append((self, nodes, slots, on_free))
+        return out
+
+    local.Coupling.rows = spy
+    try:
+        discretise(scene, method="dtm2", **opts)
+    finally:
+        local.Coupling.rows = original
+    coupling, nodes, slots, on_free = seen[-1]
+    n, n_free, m, _ = coupling.weights.shape
+    grouped = np.zeros((n, int(slots.max(initial=0)) + 1, n_free))
+    grouped[nodes, slots] = on_free
+    blocks = (grouped @ coupling.weights.reshape(n, n_free, -1))[nodes, slots]
+    cols = (coupling.index[nodes][:, :, None] * n_free + np.arange(n_free)).reshape(len(nodes), -1)
+    select = sps.csr_matrix(
+        (blocks.ravel(), cols.ravel(), np.arange(0, blocks.size + 1, m * n_free)), shape=(len(nodes), n * n_free)
+    )
+    select.eliminate_zeros()
+    return best_ms(lambda: select @ coupling.right, repeats=20)
+
+
+def main() -> None:
+    for scene_name, method, thesis_s, raw in CASES:
+        scene = load_scene(scene_name)
+        opts = options(scene, raw)
+        d = discretise(scene, method=method, **opts)
+        parts = {"KD-tree + pair query": support_search(d.nodes.points, d.kernel.radius * d.h)}
+        name, t = direct_floor(d.matrix, d.rhs)
+        parts[name] = t
+        if method == "dtm2":
+            parts["two-hop product (Coupling.rows)"] = coupling_product(scene, opts)
+        whole = min(solve(scene, method=method, **opts).timings["total"] for _ in range(10)) * 1e3
+        budget = thesis_s  # ms: a thousandth of the thesis's seconds
+        floor = sum(parts.values())
+        print(f"{scene_name} {method}, {d.nodes.count} nodes, {d.matrix.shape[0]} unknowns, {d.matrix.nnz} nonzeros")
+        for part, ms in parts.items():
+            print(f"  {part:<46} {ms:8.3f} ms")
+        print(f"  {'sum of the compiled kernels':<46} {floor:8.3f} ms")
+        print(f"  {'whole solve (best of 10)':<46} {whole:8.3f} ms")
+        print(f"  thesis / 1000: {budget:.2f} ms; floor / budget {floor / budget:.2f}, ", end="")
+        print(f"whole / budget {whole / budget:.2f}")
+        print(flush=True)
+
+
+if __name__ == "__main__":
+    main()
