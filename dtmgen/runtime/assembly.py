@@ -138,6 +138,8 @@ def assemble(
         on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
         shared = on_free.shape[0] == 1
         m = fits.index.shape[1]
+        if diagonal and not np.array_equal(fits.index[node_ids, 0], node_ids):  # Neighbourhood's contract
+            raise ValueError("supports must list each node first; the diagonal would land on another node")
 
         def chunk_entries(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
             ids = node_ids[lo:hi]
