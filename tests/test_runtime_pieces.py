@@ -212,3 +212,22 @@ def test_allocator_setting_is_applied_once_on_glibc_and_can_be_declined(monkeypa
         glibc = False
     assert allocator.keep_freed_memory() is glibc
     allocator.keep_freed_memory.cache_clear()
+
+
+def test_known_offsets_per_pattern_equal_the_per_node_products():
+    """o = A^-1 C with C_k = -sum_e moments[k, e] c_known[n, e, field(k)], c_known = K~ s_n: the
+    per-pattern contraction (two fields, free coefficients of both) against the direct per-node one."""
+    from dtmgen.runtime.local import _known_offset
+
+    rng = np.random.default_rng(7)
+    u, n, n_free, F, n_e, n_s = 3, 11, 5, 2, 6, 4
+    own_field = np.array([0, 1, 0, 1, 1])
+    Ainv, moments = rng.normal(size=(u, n_free, n_free)), rng.normal(size=(u, n_free, n_e))
+    known, sources = rng.normal(size=(F, n_e, n_s)), rng.normal(size=(n, n_s))
+    pattern = rng.integers(0, u, size=n)
+    c_known = np.einsum("fes,ns->nef", known, sources)
+    C = -np.einsum("nke,nek->nk", moments[pattern], c_known[:, :, own_field])
+    expected = (Ainv[pattern] @ C[:, :, None])[..., 0]
+    own = np.equal.outer(own_field, np.arange(F))
+    G = np.einsum("uik,uke,kf->uife", Ainv, moments, own)
+    assert np.allclose(_known_offset(G, known, pattern, sources), expected, rtol=1e-12, atol=1e-12)
