@@ -63,15 +63,13 @@ def grid_counts(
         return tuple(int(max(1, round(length / spacing))) + 1 for length in lengths)
     if nodes is None or nodes < 2 ** len(lengths):
         raise NodeError(f"a grid needs at least {2 ** len(lengths)} nodes, got {nodes!r}")
-    best = None
-    # search spacings around the estimate for the grid whose total count is closest to N
+    # search 400 spacings around the estimate for the grid whose total count is closest to N
+    # (the first of equals; rounding half to even, as Python's round)
     guess = (np.prod(lengths) / nodes) ** (1 / len(lengths))
-    for s in guess * np.geomspace(0.5, 2.0, 400):
-        counts = tuple(int(max(1, round(length / s))) + 1 for length in lengths)
-        total = int(np.prod(counts))
-        if best is None or abs(total - nodes) < abs(best[0] - nodes):
-            best = (total, counts)
-    return best[1]
+    spacings = guess * np.geomspace(0.5, 2.0, 400)
+    per_axis = np.maximum(1, np.round(lengths[None, :] / spacings[:, None])).astype(np.int64) + 1
+    best = int(np.argmin(np.abs(np.prod(per_axis, axis=1) - nodes)))
+    return tuple(int(c) for c in per_axis[best])
 
 
 def uniform_grid(
