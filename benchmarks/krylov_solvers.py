@@ -1,7 +1,8 @@
 """Benchmark: the preconditioned Krylov solvers on dtmgen's large global systems, side by side.
 
 GMRES (restart 60, relative tolerance 1e-10, at most 600 iterations) preconditioned by pyamg's
-classical Ruge-Stueben AMG, by its smoothed aggregation, and by SciPy's incomplete LU, on the
+classical Ruge-Stueben AMG (with dtmgen's options, ``RUGE_STUBEN_OPTIONS``, and with pyamg's
+defaults), by its smoothed aggregation, and by SciPy's incomplete LU, on the
 row-equilibrated matrices of scalar scenes (poisson2d, poisson3d) and of the plate (two fields).
 Prints setup + solve time, iterations and residual of each; ``auto`` takes the first for one
 field and the ILU for systems, from these numbers. Classical AMG is not run on the plate: its
@@ -12,12 +13,18 @@ from __future__ import annotations
 
 import time
 
-from dtmgen.runtime import SolveError, discretise, uniform_grid
+from dtmgen.runtime import SolveError, discretise, linear, uniform_grid
 from dtmgen.runtime.linear import solve_linear
 from dtmgen.scene import load_scene
 
-#: label, solver, fields passed to solve_linear (``amg`` picks its flavour by the field count)
-PRECONDITIONERS = (("AMG classical", "amg", 1), ("AMG smoothed agg.", "amg", 2), ("ILU", "gmres", 1))
+#: label, solver, fields passed to solve_linear (``amg`` picks its flavour by the field count),
+#: classical AMG options (None: dtmgen's)
+PRECONDITIONERS = (
+    ("AMG classical", "amg", 1, None),
+    ("AMG classical, pyamg defaults", "amg", 1, {}),
+    ("AMG smoothed agg.", "amg", 2, None),
+    ("ILU", "gmres", 1, None),
+)
 
 
 def cases():
@@ -35,16 +42,20 @@ def main() -> None:
     for label, kwargs, scalar in cases():
         d = discretise(**kwargs)
         cells = []
-        for name, solver, fields in PRECONDITIONERS:
-            if name == "AMG classical" and not scalar:
+        for name, solver, fields, options in PRECONDITIONERS:
+            if name.startswith("AMG classical") and not scalar:
                 cells.append(f"{'(breaks down)':>30}")
                 continue
+            chosen = linear.RUGE_STUBEN_OPTIONS
+            linear.RUGE_STUBEN_OPTIONS = chosen if options is None else options
             start = time.perf_counter()
             try:
                 r = solve_linear(d.matrix, d.rhs, solver, fields=fields)
                 cells.append(f"{time.perf_counter() - start:7.2f} s {r.iterations:4d} it r {r.residual:7.1e}")
             except SolveError:
                 cells.append(f"{time.perf_counter() - start:7.2f} s no convergence in 600")
+            finally:
+                linear.RUGE_STUBEN_OPTIONS = chosen
         print(f"{label:<20} {d.matrix.shape[0]:>8} {d.matrix.nnz:>9} | " + " | ".join(cells), flush=True)
 
 

@@ -34,6 +34,16 @@ DIRECT_LIMIT = 50_000
 #: (1000 nodes: density 0.053, 0.9x).
 BAND_LIMIT_BYTES = 64 * 2**20
 BAND_MIN_DENSITY = 0.06
+#: Classical AMG with direct interpolation and one Gauss-Seidel sweep before (forward) and after
+#: (backward) each coarse correction, instead of pyamg's standard interpolation and symmetric
+#: sweeps: a cheaper setup and half the smoothing per cycle outweigh 0-7 more GMRES iterations
+#: (0.9-1.4x on the 2D scalar systems at 3-10 x 10^4 unknowns, 1.2-1.6x at 10^6, 2.3x in 3D;
+#: benchmarks/krylov_solvers.py).
+RUGE_STUBEN_OPTIONS = {
+    "interpolation": "direct",
+    "presmoother": ("gauss_seidel", {"sweep": "forward"}),
+    "postsmoother": ("gauss_seidel", {"sweep": "backward"}),
+}
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = 2 * 2**30
 
@@ -85,7 +95,7 @@ def solve_linear(
         import pyamg
 
         if fields == 1:  # 1.7-3.2x faster than smoothed aggregation on the 2D scalar scenes, equal in 3D
-            ml = pyamg.ruge_stuben_solver(matrix.tocsr(), max_coarse=500)
+            ml = pyamg.ruge_stuben_solver(matrix.tocsr(), max_coarse=500, **RUGE_STUBEN_OPTIONS)
         else:
             ml = pyamg.smoothed_aggregation_solver(matrix.tocsr(), symmetry="nonsymmetric", max_coarse=500)
         preconditioner = ml.aspreconditioner(cycle="V")
