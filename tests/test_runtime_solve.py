@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from dtmgen import Box, Scene, boundary_equations, dirichlet
+from dtmgen import Box, Scene, boundary_equations, dirichlet, load_scene
 from dtmgen.cli import main
 from dtmgen.runtime import LocalSystemError, SolveError, solve
 
@@ -423,3 +423,19 @@ def test_local_fits_in_threaded_blocks_equal_one_block(monkeypatch, method):
     assert np.array_equal(whole.coefficients, blocked.coefficients)
     t = blocked.timings
     assert t["kernel"] >= 0 and t["local_solve"] >= 0
+
+
+def test_exact_values_are_remembered_read_only_per_node_set(monkeypatch):
+    from dtmgen.runtime import solver
+
+    monkeypatch.setattr(solver, "_EXACT_MEMO", solver.OrderedDict())
+    monkeypatch.setattr(solver, "_EXACT_MEMO_SIZE", 2)
+    scene = load_scene("poisson2d")
+    points = np.array([[0.5, 1.0], [2.0, 3.0]])
+    first = solver.exact_values(scene, points)
+    assert np.allclose(first[:, 0], np.sin(points[:, 0]) * np.cos(points[:, 1]))
+    assert solver.exact_values(scene, points.copy()) is first and not first.flags.writeable
+    moved = points + 0.25
+    assert np.allclose(solver.exact_values(scene, moved)[:, 0], np.sin(moved[:, 0]) * np.cos(moved[:, 1]))
+    solver.exact_values(scene, points + 0.5)
+    assert len(solver._EXACT_MEMO) == 2  # bounded: the least recently used entry went

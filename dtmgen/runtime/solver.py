@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -329,14 +331,38 @@ def _numeric(expr: sp.Expr, coordinates: tuple[sp.Symbol, ...]):
 
 
 def exact_values(scene: Scene, points: np.ndarray) -> np.ndarray | None:
-    """The scene's exact solution at points, or None (parsed and checked expressions only)."""
+    """The scene's exact solution at points, or None (parsed and checked expressions only).
+
+    Results for up to :data:`_EXACT_MEMO_NODES` points are remembered (read-only) by expression
+    and the points' bytes: sweeps solve the same node set many times, and a truncated series
+    solution (laplace2d's 1000 terms, Eq. 5.8) costs 20-30 ms at 629 nodes, more than the solve."""
     if not scene.exact or len(scene.exact) != len(scene.fields):
         return None
+    points = np.ascontiguousarray(points, dtype=float)
+    exprs = tuple(scene.substitute_parameters(scene.exact[f]) for f in scene.fields)
+    key = None
+    if len(points) <= _EXACT_MEMO_NODES:
+        key = (exprs, scene.coordinates, points.shape, hashlib.blake2b(points.tobytes(), digest_size=16).digest())
+        known = _EXACT_MEMO.get(key)
+        if known is not None:
+            _EXACT_MEMO.move_to_end(key)
+            return known
     cols = []
-    for f in scene.fields:
-        func = _numeric(scene.substitute_parameters(scene.exact[f]), scene.coordinates)
+    for expr in exprs:
+        func = _numeric(expr, scene.coordinates)
         cols.append(np.broadcast_to(np.asarray(func(*points.T), dtype=float), (len(points),)))
-    return np.stack(cols, axis=-1)
+    values = np.stack(cols, axis=-1)
+    if key is not None:
+        values.flags.writeable = False
+        _EXACT_MEMO[key] = values
+        while len(_EXACT_MEMO) > _EXACT_MEMO_SIZE:
+            _EXACT_MEMO.popitem(last=False)
+    return values
+
+
+_EXACT_MEMO: OrderedDict = OrderedDict()  # least recently used first
+_EXACT_MEMO_SIZE = 32
+_EXACT_MEMO_NODES = 200_000  # at most 32 x 200 000 x fields floats kept
 
 
 def l2_error_percent(result: SolveResult) -> float | None:
