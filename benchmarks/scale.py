@@ -67,20 +67,27 @@ def plot(rows) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig, ax = plt.subplots(figsize=(7, 4.6))
     series = {}
     for case, data, local in rows:
         if case[0] == "poisson2d":
-            series.setdefault(f"{case[1]} order {case[2]}", []).append((data["nodes"], 1e6 * local / data["nodes"]))
-    for label, pts in series.items():
-        ax.plot(*zip(*sorted(pts), strict=True), "o-", label=label)
+            per_node = (1e6 * local / data["nodes"], 1e6 * data["timings"]["solve"] / data["nodes"])
+            series.setdefault(f"{case[1]} order {case[2]}", []).append((data["nodes"], *per_node))
+    for colour, (label, pts) in enumerate(series.items()):
+        nodes, local, solve = zip(*sorted(pts), strict=True)
+        ax.plot(nodes, local, "o-", color=f"C{colour}", label=f"{label}: local work")
+        ax.plot(nodes, solve, "s:", color=f"C{colour}", alpha=0.6, label=f"{label}: global solve")
     ax.set_xscale("log")
     ax.set_xlabel("nodes")
-    ax.set_ylabel("local work per node (us)")
+    ax.set_ylabel("seconds per node (us)")
     ax.set_ylim(bottom=0)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    ax.set_title("poisson2d, rho = 3: neighbours + kernel + local solves + assembly, per node")
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(
+        "poisson2d, rho = 3, per node: local work (neighbours + kernel + local solves\n"
+        "+ assembly) and the global solve",
+        fontsize=9,
+    )
     fig.tight_layout()
     Path("docs/figures").mkdir(parents=True, exist_ok=True)
     fig.savefig("docs/figures/scale_cost_per_node.png", dpi=110)

@@ -173,7 +173,7 @@ def classify(scene: Scene, points: np.ndarray, spacing: float, distinct: bool = 
     dim = scene.dimension
     if points.ndim != 2 or points.shape[1] != dim:
         raise NodeError(f"points must have shape (N, {dim})")
-    bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
+    bad = np.flatnonzero(~np.logical_and.reduce([np.isfinite(column) for column in points.T]))  # per axis: fast
     if bad.size:
         raise NodeError(f"node {bad[0]} has a non-finite coordinate {points[bad[0]].tolist()}")
     lows = np.array([float(a) for a, _ in scene.domain.bounds])
