@@ -1,8 +1,8 @@
 """Benchmark: the preconditioned Krylov solvers on dtmgen's large global systems, side by side.
 
 GMRES (restart 60, relative tolerance 1e-10, at most 600 iterations) preconditioned by pyamg's
-classical Ruge-Stueben AMG (with dtmgen's options, ``RUGE_STUBEN_OPTIONS``, and with pyamg's
-defaults), by its smoothed aggregation, and by SciPy's incomplete LU, on the
+classical Ruge-Stueben AMG (with dtmgen's options per basis family, ``RUGE_STUBEN_OPTIONS``, and
+with pyamg's defaults), by its smoothed aggregation, and by SciPy's incomplete LU, on the
 row-equilibrated matrices of scalar scenes (poisson2d, poisson3d) and of the plate (two fields).
 Prints setup + solve time, iterations and residual of each; ``auto`` takes the first for one
 field and the ILU for systems, from these numbers. Classical AMG is not run on the plate: its
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 
-from dtmgen.runtime import SolveError, discretise, linear, uniform_grid
+from dtmgen.runtime import SolveError, discretise, jittered_grid, linear, uniform_grid
 from dtmgen.runtime.linear import solve_linear
 from dtmgen.scene import load_scene
 
@@ -30,6 +30,11 @@ PRECONDITIONERS = (
 def cases():
     for method, order, nodes in (("dtm3", 2, 100_000), ("dtm4", 4, 100_000), ("ssph", 2, 60_000), ("dtm2", 2, 30_000)):
         yield f"poisson2d {method} p={order}", dict(scene="poisson2d", method=method, order=order, nodes=nodes), True
+    scene = load_scene("poisson2d")
+    jittered = jittered_grid(scene, 4.0 / 200, 0.3)  # 90 651 nodes moved by up to 0.3 spacings
+    for method, order in (("dtm4", 4), ("ssph", 2)):
+        kwargs = dict(scene=scene, method=method, order=order, nodes=jittered, parameter=4.0)
+        yield f"jittered {method} p={order}", kwargs, True
     yield "poisson3d dtm4 p=2", dict(scene="poisson3d", method="dtm4", order=2, nodes=60_000, parameter=2.5), True
     plate = load_scene("plate")
     for method in ("dtm3", "ssph"):
@@ -47,10 +52,10 @@ def main() -> None:
                 cells.append(f"{'(breaks down)':>30}")
                 continue
             chosen = linear.RUGE_STUBEN_OPTIONS
-            linear.RUGE_STUBEN_OPTIONS = chosen if options is None else options
+            linear.RUGE_STUBEN_OPTIONS = chosen if options is None else {family: options for family in chosen}
             start = time.perf_counter()
             try:
-                r = solve_linear(d.matrix, d.rhs, solver, fields=fields)
+                r = solve_linear(d.matrix, d.rhs, solver, fields=fields, family=d.family)
                 cells.append(f"{time.perf_counter() - start:7.2f} s {r.iterations:4d} it r {r.residual:7.1e}")
             except SolveError:
                 cells.append(f"{time.perf_counter() - start:7.2f} s no convergence in 600")

@@ -439,3 +439,15 @@ def test_exact_values_are_remembered_read_only_per_node_set(monkeypatch):
     assert np.allclose(solver.exact_values(scene, moved)[:, 0], np.sin(moved[:, 0]) * np.cos(moved[:, 1]))
     solver.exact_values(scene, points + 0.5)
     assert len(solver._EXACT_MEMO) == 2  # bounded: the least recently used entry went
+
+
+def test_discretisation_records_its_basis_family_for_the_solver():
+    from dtmgen.runtime import discretise
+    from dtmgen.runtime.linear import solve_linear
+
+    ssph = discretise("poisson2d", method="ssph", order=2, spacing=0.5)
+    assert ssph.family == "ssph" and discretise("poisson2d", method="dtm3", order=2, spacing=0.5).family == "dtm"
+    with pytest.raises(ValueError, match="unknown basis family 'fem'"):
+        solve_linear(ssph.matrix, ssph.rhs, "amg", family="fem")
+    amg = solve_linear(ssph.matrix, ssph.rhs, "amg", family="ssph")  # the ssph options converge too
+    assert amg.residual < 1e-8 and np.allclose(amg.values, solve_linear(ssph.matrix, ssph.rhs, "direct").values)

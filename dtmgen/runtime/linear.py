@@ -34,15 +34,21 @@ DIRECT_LIMIT = 50_000
 #: (1000 nodes: density 0.053, 0.9x).
 BAND_LIMIT_BYTES = 64 * 2**20
 BAND_MIN_DENSITY = 0.06
-#: Classical AMG with direct interpolation and one Gauss-Seidel sweep before (forward) and after
-#: (backward) each coarse correction, instead of pyamg's standard interpolation and symmetric
-#: sweeps: a cheaper setup and half the smoothing per cycle outweigh 0-7 more GMRES iterations
-#: (0.9-1.4x on the 2D scalar systems at 3-10 x 10^4 unknowns, 1.2-1.6x at 10^6, 2.3x in 3D;
-#: benchmarks/krylov_solvers.py).
-RUGE_STUBEN_OPTIONS = {
-    "interpolation": "direct",
+#: Classical AMG options per local-basis family. Both take one Gauss-Seidel sweep before
+#: (forward) and one after (backward) each coarse correction instead of pyamg's symmetric sweeps:
+#: half the smoothing work per cycle for a few more GMRES iterations. The ``dtm`` family's rows
+#: (a node's value against its own fit) also take direct interpolation, a cheaper setup: 1.2-1.6x
+#: faster global solves at 10^6 nodes in 2D, 2.3x in 3D, 1.1-1.4x on jittered and quasi-random
+#: nodes. SSPH's collocated PDE rows keep pyamg's standard interpolation, without which GMRES
+#: needs twice the iterations on jittered nodes (111-153 instead of 58-75).
+#: benchmarks/krylov_solvers.py.
+_ONE_SIDED_SWEEPS = {
     "presmoother": ("gauss_seidel", {"sweep": "forward"}),
     "postsmoother": ("gauss_seidel", {"sweep": "backward"}),
+}
+RUGE_STUBEN_OPTIONS = {
+    "dtm": {"interpolation": "direct", **_ONE_SIDED_SWEEPS},
+    "ssph": dict(_ONE_SIDED_SWEEPS),
 }
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = 2 * 2**30
@@ -69,11 +75,15 @@ def solve_linear(
     maxiter: int = 600,
     condition_limit: float = 1e14,
     fields: int = 1,
+    family: str = "dtm",
 ) -> LinearSolve:
     """Solve ``matrix @ x = rhs``; ``fields`` (unknowns per node) steers ``auto`` and ``amg``,
+    ``family`` (the local basis that made the matrix) the classical AMG's options,
     ``maxiter`` counts Krylov iterations (GMRES restarts every 60)."""
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {list(SOLVERS)}")
+    if family not in RUGE_STUBEN_OPTIONS:
+        raise ValueError(f"unknown basis family {family!r}; choose one of {list(RUGE_STUBEN_OPTIONS)}")
     n = matrix.shape[0]
     if solver == "auto":
         solver = "direct" if n <= DIRECT_LIMIT else ("amg" if fields == 1 else "gmres")
@@ -95,7 +105,7 @@ def solve_linear(
         import pyamg
 
         if fields == 1:  # 1.7-3.2x faster than smoothed aggregation on the 2D scalar scenes, equal in 3D
-            ml = pyamg.ruge_stuben_solver(matrix.tocsr(), max_coarse=500, **RUGE_STUBEN_OPTIONS)
+            ml = pyamg.ruge_stuben_solver(matrix.tocsr(), max_coarse=500, **RUGE_STUBEN_OPTIONS[family])
         else:
             ml = pyamg.smoothed_aggregation_solver(matrix.tocsr(), symmetry="nonsymmetric", max_coarse=500)
         preconditioner = ml.aspreconditioner(cycle="V")

@@ -111,6 +111,7 @@ class Discretisation:
     rhs: np.ndarray
     direct: np.ndarray
     timings: dict[str, float]
+    family: str = "dtm"  # the local basis: "dtm" (reduced, PDE built in) or "ssph" (full, PDE collocated)
 
 
 def discretise(
@@ -191,6 +192,7 @@ def discretise(
         system.rhs * scale,
         system.direct,
         timings,
+        module.FAMILY,
     )
 
 
@@ -235,7 +237,9 @@ def solve(
     )
     timings = d.timings
     tick = time.perf_counter()
-    linear = solve_linear(d.matrix, d.rhs, solver, tol=min(1e-10, residual_tolerance / 100), fields=d.basis.fields)
+    linear = solve_linear(
+        d.matrix, d.rhs, solver, tol=min(1e-10, residual_tolerance / 100), fields=d.basis.fields, family=d.family
+    )
     timings["solve"] = time.perf_counter() - tick
     if linear.residual > residual_tolerance:
         raise SolveError(
