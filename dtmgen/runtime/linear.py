@@ -34,21 +34,20 @@ DIRECT_LIMIT = 50_000
 #: (1000 nodes: density 0.053, 0.9x).
 BAND_LIMIT_BYTES = 64 * 2**20
 BAND_MIN_DENSITY = 0.06
-#: Classical AMG options per local-basis family. Both take one Gauss-Seidel sweep before
-#: (forward) and one after (backward) each coarse correction instead of pyamg's symmetric sweeps:
-#: half the smoothing work per cycle for a few more GMRES iterations. The ``dtm`` family's rows
-#: (a node's value against its own fit) also take direct interpolation, a cheaper setup: 1.2-1.6x
-#: faster global solves at 10^6 nodes in 2D, 2.3x in 3D, 1.1-1.4x on jittered and quasi-random
-#: nodes. SSPH's collocated PDE rows keep pyamg's standard interpolation, without which GMRES
-#: needs twice the iterations on jittered nodes (111-153 instead of 58-75).
-#: benchmarks/krylov_solvers.py.
-_ONE_SIDED_SWEEPS = {
-    "presmoother": ("gauss_seidel", {"sweep": "forward"}),
-    "postsmoother": ("gauss_seidel", {"sweep": "backward"}),
-}
+#: Classical AMG options per local-basis family. The ``dtm`` family's rows (a node's value
+#: against its own fit) take direct interpolation (a cheaper setup) and one Gauss-Seidel sweep
+#: before (forward) and one after (backward) each coarse correction instead of pyamg's symmetric
+#: sweeps (half the smoothing per cycle) for a few more GMRES iterations: 1.2-1.6x faster global
+#: solves at 10^6 nodes in 2D, 2.2x in 3D, equal or better on jittered nodes. SSPH's collocated PDE
+#: rows keep pyamg's defaults: direct interpolation doubled their GMRES iterations on jittered
+#: nodes, and the one-sided sweeps alone were no faster. benchmarks/krylov_solvers.py.
 RUGE_STUBEN_OPTIONS = {
-    "dtm": {"interpolation": "direct", **_ONE_SIDED_SWEEPS},
-    "ssph": dict(_ONE_SIDED_SWEEPS),
+    "dtm": {
+        "interpolation": "direct",
+        "presmoother": ("gauss_seidel", {"sweep": "forward"}),
+        "postsmoother": ("gauss_seidel", {"sweep": "backward"}),
+    },
+    "ssph": {},
 }
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = 2 * 2**30
