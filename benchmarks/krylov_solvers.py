@@ -1,11 +1,12 @@
 """Benchmark: the preconditioned Krylov solvers on dtmgen's large global systems, side by side.
 
 GMRES (restart 60, relative tolerance 1e-10, at most 600 iterations) preconditioned by pyamg's
-classical Ruge-Stueben AMG (with dtmgen's options per basis family, ``RUGE_STUBEN_OPTIONS``, and
+classical Ruge-Stueben AMG (with dtmgen's options for the dtm family, ``RUGE_STUBEN_OPTIONS``, and
 with pyamg's defaults), by its smoothed aggregation, and by SciPy's incomplete LU, on the
 row-equilibrated matrices of scalar scenes (poisson2d, poisson3d) and of the plate (two fields).
-Prints setup + solve time, iterations and residual of each; ``auto`` takes the first for one
-field and the ILU for systems, from these numbers. Classical AMG is not run on the plate: its
+Prints setup + solve time, iterations and residual of each, and which one ``auto`` takes
+(classical AMG for one field of the dtm family, smoothed aggregation for SSPH, ILU for systems),
+from these numbers. Classical AMG is not run on the plate: its
 interpolation breaks down there (pyamg prints "Inner denominator was zero" and GMRES stalls).
 """
 
@@ -13,17 +14,17 @@ from __future__ import annotations
 
 import time
 
-from dtmgen.runtime import SolveError, discretise, jittered_grid, linear, uniform_grid
+from dtmgen.runtime import SolveError, discretise, jittered_grid, linear, quasi_random, uniform_grid
 from dtmgen.runtime.linear import solve_linear
 from dtmgen.scene import load_scene
 
-#: label, solver, fields passed to solve_linear (``amg`` picks its flavour by the field count),
+#: label, solver, fields and family passed to solve_linear (``amg`` picks its flavour by them),
 #: classical AMG options (None: dtmgen's)
 PRECONDITIONERS = (
-    ("AMG classical", "amg", 1, None),
-    ("AMG classical, pyamg defaults", "amg", 1, {}),
-    ("AMG smoothed agg.", "amg", 2, None),
-    ("ILU", "gmres", 1, None),
+    ("AMG classical", "amg", 1, "dtm", None),
+    ("AMG classical, pyamg defaults", "amg", 1, "dtm", {}),
+    ("AMG smoothed agg.", "amg", 2, "dtm", None),
+    ("ILU", "gmres", 1, "dtm", None),
 )
 
 
@@ -32,9 +33,11 @@ def cases():
         yield f"poisson2d {method} p={order}", dict(scene="poisson2d", method=method, order=order, nodes=nodes), True
     scene = load_scene("poisson2d")
     jittered = jittered_grid(scene, 4.0 / 200, 0.3)  # 90 651 nodes moved by up to 0.3 spacings
-    for method, order in (("dtm4", 4), ("ssph", 2)):
-        kwargs = dict(scene=scene, method=method, order=order, nodes=jittered, parameter=4.0)
-        yield f"jittered {method} p={order}", kwargs, True
+    scattered = quasi_random(scene, 4.0 / 200)  # boundary grid nodes, Halton interior
+    for kind, nodes in (("jittered", jittered), ("quasi-random", scattered)):
+        for method, order in (("dtm4", 4), ("ssph", 2)):
+            kwargs = dict(scene=scene, method=method, order=order, nodes=nodes, parameter=4.0)
+            yield f"{kind} {method} p={order}", kwargs, True
     yield "poisson3d dtm4 p=2", dict(scene="poisson3d", method="dtm4", order=2, nodes=60_000, parameter=2.5), True
     plate = load_scene("plate")
     for method in ("dtm3", "ssph"):
@@ -43,24 +46,28 @@ def cases():
 
 
 def main() -> None:
-    print(f"{'case':<20} {'unknowns':>8} {'nnz':>9} | " + " | ".join(f"{p[0]:>30}" for p in PRECONDITIONERS))
+    names = [f"{p[0]:>30}" for p in PRECONDITIONERS] + [f"{'auto picks':>18}"]
+    print(f"{'case':<20} {'unknowns':>8} {'nnz':>9} | " + " | ".join(names))
     for label, kwargs, scalar in cases():
         d = discretise(**kwargs)
         cells = []
-        for name, solver, fields, options in PRECONDITIONERS:
+        for name, solver, fields, family, options in PRECONDITIONERS:
             if name.startswith("AMG classical") and not scalar:
                 cells.append(f"{'(breaks down)':>30}")
                 continue
             chosen = linear.RUGE_STUBEN_OPTIONS
-            linear.RUGE_STUBEN_OPTIONS = chosen if options is None else {family: options for family in chosen}
+            linear.RUGE_STUBEN_OPTIONS = chosen if options is None else options
             start = time.perf_counter()
             try:
-                r = solve_linear(d.matrix, d.rhs, solver, fields=fields, family=d.family)
+                r = solve_linear(d.matrix, d.rhs, solver, fields=fields, family=family)
                 cells.append(f"{time.perf_counter() - start:7.2f} s {r.iterations:4d} it r {r.residual:7.1e}")
             except SolveError:
                 cells.append(f"{time.perf_counter() - start:7.2f} s no convergence in 600")
             finally:
                 linear.RUGE_STUBEN_OPTIONS = chosen
+        fields = d.basis.fields
+        picks = "ILU" if fields > 1 else ("AMG classical" if d.family == "dtm" else "AMG smoothed agg.")
+        cells.append(f"{picks:>18}")
         print(f"{label:<20} {d.matrix.shape[0]:>8} {d.matrix.nnz:>9} | " + " | ".join(cells), flush=True)
 
 

@@ -449,5 +449,5 @@ def test_discretisation_records_its_basis_family_for_the_solver():
     assert ssph.family == "ssph" and discretise("poisson2d", method="dtm3", order=2, spacing=0.5).family == "dtm"
     with pytest.raises(ValueError, match="unknown basis family 'fem'"):
         solve_linear(ssph.matrix, ssph.rhs, "amg", family="fem")
-    amg = solve_linear(ssph.matrix, ssph.rhs, "amg", family="ssph")  # the ssph options converge too
+    amg = solve_linear(ssph.matrix, ssph.rhs, "amg", family="ssph")  # smoothed aggregation for SSPH
     assert amg.residual < 1e-8 and np.allclose(amg.values, solve_linear(ssph.matrix, ssph.rhs, "direct").values)

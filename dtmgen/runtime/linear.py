@@ -1,10 +1,12 @@
 """The global linear solve: sparse LU for moderate sizes, preconditioned Krylov beyond.
 
 ``auto`` picks the direct solver up to :data:`DIRECT_LIMIT` unknowns; above, for one field,
-GMRES preconditioned by algebraic multigrid (``amg``: pyamg's classical Ruge-Stueben AMG, made
-for these non-symmetric but M-matrix-like scalar systems), and for systems of fields (the plate)
+GMRES preconditioned by algebraic multigrid (``amg``), and for systems of fields (the plate)
 GMRES with an incomplete LU (``gmres``), on which both AMG flavours stall (measured in
-benchmarks/krylov_solvers.py). ``amg`` on a system uses smoothed aggregation. A Krylov solve
+benchmarks/krylov_solvers.py). ``amg`` takes pyamg's classical Ruge-Stueben AMG for one field of
+the ``dtm`` family (a node's value against its own fit: M-matrix-like rows) and smoothed
+aggregation otherwise: SSPH's collocated PDE rows on scattered nodes defeat classical AMG
+(:data:`RUGE_STUBEN_OPTIONS`), and systems of fields are not scalar problems. A Krylov solve
 that does not reach its tolerance within ``maxiter`` iterations raises :class:`SolveError`; it
 never returns an iterate silently.
 
@@ -34,21 +36,19 @@ DIRECT_LIMIT = 50_000
 #: (1000 nodes: density 0.053, 0.9x).
 BAND_LIMIT_BYTES = 64 * 2**20
 BAND_MIN_DENSITY = 0.06
-#: Classical AMG options per local-basis family. The ``dtm`` family's rows (a node's value
-#: against its own fit) take direct interpolation (a cheaper setup) and one Gauss-Seidel sweep
-#: before (forward) and one after (backward) each coarse correction instead of pyamg's symmetric
-#: sweeps (half the smoothing per cycle) for a few more GMRES iterations: 1.2-1.6x faster global
-#: solves at 10^6 nodes in 2D, 2.2x in 3D, equal or better on jittered nodes. SSPH's collocated PDE
-#: rows keep pyamg's defaults: direct interpolation doubled their GMRES iterations on jittered
-#: nodes, and the one-sided sweeps alone were no faster. benchmarks/krylov_solvers.py.
+#: Classical AMG for the ``dtm`` family: direct interpolation (a cheaper setup) and one
+#: Gauss-Seidel sweep before (forward) and one after (backward) each coarse correction instead of
+#: pyamg's symmetric sweeps (half the smoothing per cycle), for a few more GMRES iterations:
+#: 1.2-1.6x faster global solves at 10^6 nodes in 2D, 2.2-2.6x in 3D, equal on jittered nodes.
+#: SSPH's matrices go to smoothed aggregation: on quasi-random nodes classical AMG (either
+#: options) does not converge for them, smoothed aggregation does in 43-51 iterations; on regular
+#: grids it is 1.7x slower there. benchmarks/krylov_solvers.py.
 RUGE_STUBEN_OPTIONS = {
-    "dtm": {
-        "interpolation": "direct",
-        "presmoother": ("gauss_seidel", {"sweep": "forward"}),
-        "postsmoother": ("gauss_seidel", {"sweep": "backward"}),
-    },
-    "ssph": {},
+    "interpolation": "direct",
+    "presmoother": ("gauss_seidel", {"sweep": "forward"}),
+    "postsmoother": ("gauss_seidel", {"sweep": "backward"}),
 }
+FAMILIES = ("dtm", "ssph")
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = 2 * 2**30
 
@@ -77,12 +77,12 @@ def solve_linear(
     family: str = "dtm",
 ) -> LinearSolve:
     """Solve ``matrix @ x = rhs``; ``fields`` (unknowns per node) steers ``auto`` and ``amg``,
-    ``family`` (the local basis that made the matrix) the classical AMG's options,
+    ``family`` (the local basis that made the matrix) the AMG flavour,
     ``maxiter`` counts Krylov iterations (GMRES restarts every 60)."""
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {list(SOLVERS)}")
-    if family not in RUGE_STUBEN_OPTIONS:
-        raise ValueError(f"unknown basis family {family!r}; choose one of {list(RUGE_STUBEN_OPTIONS)}")
+    if family not in FAMILIES:
+        raise ValueError(f"unknown basis family {family!r}; choose one of {list(FAMILIES)}")
     n = matrix.shape[0]
     if solver == "auto":
         solver = "direct" if n <= DIRECT_LIMIT else ("amg" if fields == 1 else "gmres")
@@ -103,8 +103,8 @@ def solve_linear(
     if solver == "amg":
         import pyamg
 
-        if fields == 1:  # 1.7-3.2x faster than smoothed aggregation on the 2D scalar scenes, equal in 3D
-            ml = pyamg.ruge_stuben_solver(matrix.tocsr(), max_coarse=500, **RUGE_STUBEN_OPTIONS[family])
+        if fields == 1 and family == "dtm":  # 1.7-4x faster than smoothed aggregation here
+            ml = pyamg.ruge_stuben_solver(matrix.tocsr(), max_coarse=500, **RUGE_STUBEN_OPTIONS)
         else:
             ml = pyamg.smoothed_aggregation_solver(matrix.tocsr(), symmetry="nonsymmetric", max_coarse=500)
         preconditioner = ml.aspreconditioner(cycle="V")
