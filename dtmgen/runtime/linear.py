@@ -42,7 +42,7 @@ BAND_MIN_DENSITY = 0.06
 #: 1.2-1.6x faster global solves at 10^6 nodes in 2D, 2.2-2.6x in 3D, equal on jittered nodes.
 #: SSPH's matrices go to smoothed aggregation: on quasi-random nodes classical AMG (either
 #: options) does not converge for them, smoothed aggregation does in 43-51 iterations; on regular
-#: grids it is 1.7x slower there. benchmarks/krylov_solvers.py.
+#: grids it is 1.2-1.8x slower there. benchmarks/krylov_solvers.py.
 RUGE_STUBEN_OPTIONS = {
     "interpolation": "direct",
     "presmoother": ("gauss_seidel", {"sweep": "forward"}),
