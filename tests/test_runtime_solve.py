@@ -451,3 +451,17 @@ def test_discretisation_records_its_basis_family_for_the_solver():
         solve_linear(ssph.matrix, ssph.rhs, "amg", family="fem")
     amg = solve_linear(ssph.matrix, ssph.rhs, "amg", family="ssph")  # smoothed aggregation for SSPH
     assert amg.residual < 1e-8 and np.allclose(amg.values, solve_linear(ssph.matrix, ssph.rhs, "direct").values)
+
+
+def test_amg_for_ssph_on_scattered_nodes_is_smoothed_aggregation():
+    """SSPH's collocated rows on quasi-random nodes: classical AMG (the dtm family's flavour)
+    crawls (150+ GMRES iterations at 3731 nodes, no convergence at 10^5), smoothed aggregation,
+    which ``amg`` takes for the ssph family, needs a fraction of that."""
+    from dtmgen.runtime import discretise, quasi_random
+    from dtmgen.runtime.linear import solve_linear
+
+    scene = load_scene("poisson2d")
+    d = discretise(scene, method="ssph", order=2, nodes=quasi_random(scene, 0.1), parameter=4.0)
+    as_ssph = solve_linear(d.matrix, d.rhs, "amg", family=d.family)
+    as_dtm = solve_linear(d.matrix, d.rhs, "amg", family="dtm")
+    assert as_ssph.residual < 1e-8 and as_ssph.iterations * 2 < as_dtm.iterations
