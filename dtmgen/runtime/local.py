@@ -269,7 +269,6 @@ def local_fits(
             module,
             basis,
             method,
-            points,
             columns,
             nb,
             centers,
@@ -322,27 +321,15 @@ def local_fits(
 
 
 def _fit_block(
-    module,
-    basis,
-    method,
-    points,
-    columns,
-    nb,
-    centers,
-    kernel,
-    h,
-    sources,
-    local_solve,
-    max_condition,
-    required_all,
-    share=True,
+    module, basis, method, coords, nb, centers, kernel, h, sources, local_solve, max_condition, required_all, share=True
 ):
-    """Fits of the nodes ``centers`` (a slice): the operators of their distinct neighbour
-    patterns, each node's pattern, offsets, conditions (and DTM-II extras)."""
+    """Fits of the nodes ``centers`` (a slice; coordinates by axis, ``coords (dim, N)``): the
+    operators of their distinct neighbour patterns, each node's pattern, offsets, conditions (and
+    DTM-II extras)."""
     index = nb.index[centers]
-    labels = range(len(points))[centers]  # global node numbers, for messages
+    labels = range(coords.shape[1])[centers]  # global node numbers, for messages
     n = len(index)
-    offsets = support_offsets(columns, index, centers)
+    offsets = support_offsets(coords, index, centers)
     offsets /= h  # (n, m, dim)
     mask = nb.mask[centers].astype(float)
     counts = nb.mask[centers].sum(axis=1)
@@ -350,7 +337,7 @@ def _fit_block(
     src = None if sources is None else sources[centers]
     n_free = basis.reduction.shape[-1]
     fields = basis.fields
-    where = points[centers]
+    where = coords[:, centers].T
     # Too few neighbours for the number of unknowns is a clear error before any algebra.
     few = np.flatnonzero((counts * fields < n_free) & required)
     if few.size:
