@@ -143,6 +143,41 @@ def test_canonical_order_in_threaded_blocks_equals_one_block(monkeypatch):
     assert np.array_equal(whole.index, blocked.index) and np.array_equal(whole.mask, blocked.mask)
 
 
+@pytest.mark.parametrize(
+    ("scene", "grid", "rho"),
+    [
+        ("laplace2d", {"spacing": 0.25}, 4.0),  # the thesis's 629 nodes
+        ("plate", {"counts": (61, 13)}, 4.0),  # narrower than two supports across
+        ("plate", {"counts": (5, 3)}, 4.0),  # no node has the whole stencil
+        ("plate", {"counts": (40, 9)}, 1.0),  # unequal steps: the coarser axis falls outside r
+        ("poisson2d", {"counts": (7, 23)}, 3.3),
+        ("poisson3d", {"nodes": 3000}, 2.5),
+        ("bvp1d", {"nodes": 50}, 3.0),
+    ],
+)
+def test_lattice_supports_equal_the_kd_tree_search(scene, grid, rho):
+    nodes = uniform_grid(load_scene(scene), **grid)
+    assert nodes.lattice is not None and nodes.lattice.describes(nodes.points)
+    searched = find_neighbours(nodes.points, rho * nodes.spacing)
+    stencil = find_neighbours(nodes.points, rho * nodes.spacing, nodes.lattice)
+    assert np.array_equal(searched.index, stencil.index)  # same nodes, same (canonical) order, same padding
+    assert np.array_equal(searched.mask, stencil.mask)
+
+
+def test_only_uncarved_tensor_grids_carry_a_lattice_and_a_wrong_one_is_refused():
+    from dataclasses import replace
+
+    assert uniform_grid(load_scene("kirsch"), spacing=0.5).lattice is None  # carved around the hole
+    scene = load_scene("poisson2d")
+    jittered = jittered_grid(scene, spacing=0.25, jitter=0.2)
+    assert jittered.lattice is None
+    grid = uniform_grid(scene, spacing=0.25)
+    with pytest.raises(ValueError, match="not the lattice's nodes"):
+        find_neighbours(jittered.points, 1.0, grid.lattice)
+    swapped = replace(grid.lattice, counts=grid.lattice.counts[::-1])  # same count, other order
+    assert not swapped.describes(grid.points)
+
+
 def test_grid_by_counts_per_axis():
     nodes = uniform_grid(load_scene("plate"), counts=(61, 13))
     assert nodes.count == 793 and np.isclose(nodes.spacing, 1 / 60)

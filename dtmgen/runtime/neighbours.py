@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .nodes import Lattice
 from .threads import map_blocks
 
 
@@ -43,15 +44,21 @@ KNN_SAMPLE = 2000  # nodes whose support sizes give the first k
 TREE_OPTIONS = {"leafsize": 32, "balanced_tree": False, "compact_nodes": False}
 
 
-def find_neighbours(points: np.ndarray, radius: float) -> Neighbourhood:
+def find_neighbours(points: np.ndarray, radius: float, lattice: Lattice | None = None) -> Neighbourhood:
     """All nodes within ``radius`` (closed ball, relative tolerance 1e-9), in canonical order.
 
     Only arrays are built (no per-node Python lists), padded ``(N, m)`` rows with each node
-    first; see :data:`KNN_FROM` for the two KD-tree queries that fill them.
+    first; see :data:`KNN_FROM` for the two KD-tree queries that fill them. Points of a tensor
+    grid (``lattice``, checked against them) get the same rows from the grid's stencil instead.
     """
     points = np.asarray(points, dtype=float)
     n = len(points)
     r = radius * (1 + 1e-9)
+    if lattice is not None:
+        positions = lattice.positions()
+        if not lattice.describes(points, positions):
+            raise ValueError("the points are not the lattice's nodes in its order; search without the lattice")
+        return Neighbourhood(*_supports_on_lattice(lattice, positions, r), radius)
     tree = cKDTree(points, **TREE_OPTIONS)
     index, mask = (_supports_by_pairs if n < KNN_FROM else _supports_by_nearest)(tree, n, r)
     columns = np.ascontiguousarray(points.T)  # by axis, for the offsets
@@ -127,12 +134,17 @@ def _canonical_order(columns, index, mask, lo: int, r: float) -> np.ndarray:
     distance, ties by offset (quantised), padding last. Nodes with the same neighbour pattern
     (the interior of a uniform grid) then have identical rows, which the local fits exploit;
     within a row the order changes no result."""
-    dim = len(columns)
-    bits = 62 // (dim + 1)
-    scale = float(2 ** (bits - 2))
     rows = slice(lo, lo + len(index))
     rel = [np.take(column, index) - column[rows, None] for column in columns]  # per axis, (n, m) each
-    square = np.zeros(index.shape)
+    return np.argsort(_order_keys(rel, mask, r), axis=1, kind="stable")
+
+
+def _order_keys(rel: list[np.ndarray], mask: np.ndarray, r: float) -> np.ndarray:
+    """The canonical order's integer keys for offsets by axis ``rel`` (overwritten): the distance
+    over ``r`` quantised to 2^-(bits-2) in the high bits, then each offset in its own bits."""
+    bits = 62 // (len(rel) + 1)
+    scale = float(2 ** (bits - 2))
+    square = np.zeros(mask.shape)
     for part in rel:
         part *= 1.0 / r  # in [-1, 1]
         square += part * part
@@ -145,4 +157,53 @@ def _canonical_order(columns, index, mask, lo: int, r: float) -> np.ndarray:
         part *= scale  # offsets quantised into [0, 2 scale]
         key <<= bits
         key += np.rint(part).astype(np.int64)
-    return np.argsort(key, axis=1, kind="stable")
+    return key
+
+
+def lattice_stencil(steps: tuple[float, ...], r: float) -> np.ndarray:
+    """Integer offsets ``(s, dim)`` of a lattice's points within ``r`` of a point (closed ball,
+    ``r`` with the search's tolerance already in), in the canonical order: ``(0, ..., 0)`` first."""
+    steps_ = np.asarray(steps, dtype=float)
+    reach = np.floor(r / steps_).astype(np.int64)
+    box = np.stack(np.meshgrid(*[np.arange(-k, k + 1) for k in reach], indexing="ij"), axis=-1).reshape(-1, len(steps_))
+    physical = box * steps_
+    inside = box[np.einsum("sd,sd->s", physical, physical) <= r * r]
+    rel = [(inside[:, axis] * step)[None, :] for axis, step in enumerate(steps_)]
+    order = np.argsort(_order_keys(rel, np.ones((1, len(inside)), dtype=bool), r)[0], kind="stable")
+    return inside[order]
+
+
+def _supports_on_lattice(lattice: Lattice, positions: list[np.ndarray], r: float) -> tuple[np.ndarray, np.ndarray]:
+    """A tensor grid's supports from its stencil, no search (``positions``: the nodes' integer
+    positions by axis): node ``i``'s row is ``i`` plus the stencil's flat offsets where the whole
+    stencil lies on the grid; the rows of nodes nearer a face than the stencil's reach keep the
+    offsets that stay on it (in the same order), padded."""
+    stencil = lattice_stencil(lattice.steps, r)
+    counts = np.asarray(lattice.counts, dtype=np.int64)
+    strides = np.cumprod(np.concatenate(([1], counts[:-1])))
+    flat = stencil @ strides
+    reach = np.abs(stencil).max(axis=0)
+    n, s = lattice.count, len(stencil)
+    band = np.zeros(n, dtype=bool)
+    for position, k, count in zip(positions, reach, counts, strict=True):
+        band |= (position < k) | (position >= count - k)
+    width = s if not band.all() else None
+    edge = np.flatnonzero(band)
+    valid = np.ones((len(edge), s), dtype=bool)
+    for position, offsets, count in zip(positions, stencil.T, counts, strict=True):  # one axis at a time
+        moved = position[edge][:, None] + offsets[None, :]  # (b, s)
+        valid &= (moved >= 0) & (moved < count)
+    if width is None:  # no node has the whole stencil (a grid narrower than the support)
+        width = int(valid.sum(axis=1).max(initial=1))
+    index = np.arange(n, dtype=np.int64)[:, None] + flat[None, :width]
+    mask = np.ones((n, width), dtype=bool)
+    if edge.size:  # the offsets that stay on the grid, first, in stencil order; padding after
+        ids = edge[:, None] + flat[None, :]
+        slot = np.cumsum(valid, axis=1) - 1 + (np.arange(len(edge)) * width)[:, None]
+        rows = np.repeat(edge[:, None], width, axis=1)
+        kept = np.zeros((len(edge), width), dtype=bool)
+        rows.ravel()[slot[valid]] = ids[valid]
+        kept.ravel()[slot[valid]] = True
+        index[edge] = rows
+        mask[edge] = kept
+    return index, mask

@@ -7,7 +7,7 @@ from the latest ``[[boundary]]`` entry, following the scene's override order.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -20,6 +20,41 @@ class NodeError(ValueError):
 
 
 @dataclass(frozen=True)
+class Lattice:
+    """A tensor grid: node ``i`` sits at the integer position ``p`` with
+    ``i = p_0 + counts_0 (p_1 + counts_1 p_2)`` (first axis fastest) and coordinates
+    ``origin + p * steps`` (to the rounding of ``np.linspace``)."""
+
+    origin: tuple[float, ...]
+    steps: tuple[float, ...]
+    counts: tuple[int, ...]
+
+    @property
+    def count(self) -> int:
+        return int(np.prod(self.counts))
+
+    def positions(self) -> list[np.ndarray]:
+        """Every node's integer position, one ``(N,)`` array per axis."""
+        ids = np.arange(self.count)
+        strides = np.cumprod((1, *self.counts[:-1]))
+        return [(ids // stride) % count for stride, count in zip(strides, self.counts, strict=True)]
+
+    def describes(self, points: np.ndarray, positions: list[np.ndarray] | None = None) -> bool:
+        """Whether ``points (N, dim)`` are this lattice's nodes, in its order (to 1e-9 of a step);
+        ``positions`` if already at hand."""
+        if points.shape != (self.count, len(self.counts)):
+            return False
+        positions = self.positions() if positions is None else positions
+        for axis, (origin, step, position) in enumerate(zip(self.origin, self.steps, positions, strict=True)):
+            expected = position * step
+            expected += origin
+            expected -= points[:, axis]
+            if np.abs(expected, out=expected).max(initial=0.0) > 1e-9 * step:
+                return False
+        return True
+
+
+@dataclass(frozen=True)
 class NodeSet:
     """Node coordinates with their boundary parts and outward normals."""
 
@@ -28,6 +63,7 @@ class NodeSet:
     parts: tuple[str, ...]
     normals: np.ndarray  # (N, dim), zero for interior nodes
     spacing: float  # the smallest grid spacing (h = h_factor * spacing)
+    lattice: Lattice | None = None  # set for an uncarved tensor grid: its supports need no search
 
     @property
     def count(self) -> int:
@@ -93,7 +129,11 @@ def uniform_grid(
     # a tensor grid of strictly increasing axis values has no coincident nodes: the KD-tree check
     # that classify makes for arbitrary points (0.5 s at 10^6 nodes) is needed only after carving
     distinct = not curved and all(np.all(np.diff(axis) > 0) for axis in axes)
-    return classify(scene, points, step, distinct=distinct)
+    nodes = classify(scene, points, step, distinct=distinct)
+    if not distinct:
+        return nodes
+    origin = tuple(float(a) for a, _ in scene.domain.bounds)
+    return replace(nodes, lattice=Lattice(origin, tuple(steps), tuple(counts)))
 
 
 def _carve(scene: Scene, points: np.ndarray, step: float, curved: list[str]) -> np.ndarray:

@@ -146,7 +146,7 @@ def discretise(
     node_set = nodes if isinstance(nodes, NodeSet) else uniform_grid(scene, spacing=spacing, nodes=nodes)
     ker = Kernel.make(kernel, parameter)
     h = h_factor * node_set.spacing
-    nb = find_neighbours(node_set.points, ker.radius * h)
+    nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)
     timings["neighbours"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
