@@ -32,6 +32,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/direct_solvers.py
 	$(BIN)/python benchmarks/krylov_solvers.py
 	$(BIN)/python benchmarks/neighbour_search.py
+	$(BIN)/python benchmarks/lattice_supports.py
 	$(BIN)/python benchmarks/pattern_sharing.py
 	$(BIN)/python benchmarks/kernel_cache.py
 	$(BIN)/python benchmarks/thesis_times.py
