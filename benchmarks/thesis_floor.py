@@ -4,7 +4,8 @@ Tables 5.6 and 5.8 give SSPH 1.68 s (laplace2d, 629 nodes) and 3.99 s (plate, 79
 20.8 s and 50.33 s; the performance issue asks for a thousandth of each. This times, in isolation
 and best of many, the compiled kernels that no solve of the same discretisation can skip:
 
-* the support search (KD-tree build and pair query);
+* the support search (KD-tree build and pair query), for node sets that need one (a uniform grid
+  on a box takes its supports from its stencil, in numpy, since the fifth session: no search);
 * the global direct solve: the faster of LAPACK's banded LU (factor, solve and condition
   estimate, in reverse Cuthill-McKee order) and SuperLU (factor and solve only, so a generous
   floor);
@@ -108,7 +109,9 @@ def main() -> None:
         scene = load_scene(scene_name)
         opts = options(scene, raw)
         d = discretise(scene, method=method, **opts)
-        parts = {"KD-tree + pair query": support_search(d.nodes.points, d.kernel.radius * d.h)}
+        parts = {}
+        if d.nodes.lattice is None:  # a tensor grid's supports need no search
+            parts["KD-tree + pair query"] = support_search(d.nodes.points, d.kernel.radius * d.h)
         name, t = direct_floor(d.matrix, d.rhs)
         parts[name] = t
         if method == "dtm2":

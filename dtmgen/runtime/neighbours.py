@@ -1,4 +1,4 @@
-"""Support search with a KD-tree into padded arrays, so all later work is batched."""
+"""Supports into padded arrays, so all later work is batched: a KD-tree search, or a tensor grid's stencil."""
 
 from __future__ import annotations
 
@@ -162,7 +162,10 @@ def _order_keys(rel: list[np.ndarray], mask: np.ndarray, r: float) -> np.ndarray
 
 def lattice_stencil(steps: tuple[float, ...], r: float) -> np.ndarray:
     """Integer offsets ``(s, dim)`` of a lattice's points within ``r`` of a point (closed ball,
-    ``r`` with the search's tolerance already in), in the canonical order: ``(0, ..., 0)`` first."""
+    ``r`` with the search's relative tolerance of 1e-9 already in), in the canonical order:
+    ``(0, ..., 0)`` first. The KD-tree decides from coordinate differences instead; the two agree
+    unless a stencil distance lies within rounding (1e-16 relative) of ``r`` itself, where the
+    kernels vanish anyway."""
     steps_ = np.asarray(steps, dtype=float)
     reach = np.floor(r / steps_).astype(np.int64)
     box = np.stack(np.meshgrid(*[np.arange(-k, k + 1) for k in reach], indexing="ij"), axis=-1).reshape(-1, len(steps_))
