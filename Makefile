@@ -37,6 +37,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/kernel_cache.py
 	$(BIN)/python benchmarks/thesis_times.py
 	$(BIN)/python benchmarks/thesis_floor.py
+	$(BIN)/python benchmarks/two_hop_product.py
 	$(BIN)/python benchmarks/allocator.py
 	$(BIN)/python benchmarks/warm_start.py
 	$(BIN)/python benchmarks/sweep_scaling.py
