@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dtmgen import load_scene
 from dtmgen.runtime import Kernel, KernelError, NodeError, classify, jittered_grid, quasi_random, uniform_grid
@@ -162,6 +164,23 @@ def test_lattice_supports_equal_the_kd_tree_search(scene, grid, rho):
     stencil = find_neighbours(nodes.points, rho * nodes.spacing, nodes.lattice)
     assert np.array_equal(searched.index, stencil.index)  # same nodes, same (canonical) order, same padding
     assert np.array_equal(searched.mask, stencil.mask)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.sampled_from([("bvp1d", 1), ("poisson2d", 2), ("poisson3d", 3)]),
+    st.lists(st.integers(2, 14), min_size=3, max_size=3),
+    st.floats(0.3, 4.6),
+)
+def test_lattice_supports_equal_the_search_on_random_grids(scene_dim, counts, rho):
+    """Any box grid (unequal steps per axis, grids narrower than the support, supports down to the
+    node alone): the stencil gives the search's rows, order and padding."""
+    scene, dim = scene_dim
+    nodes = uniform_grid(load_scene(scene), counts=tuple(counts[:dim]))
+    radius = rho * nodes.spacing
+    searched = find_neighbours(nodes.points, radius)
+    stencil = find_neighbours(nodes.points, radius, nodes.lattice)
+    assert np.array_equal(searched.index, stencil.index) and np.array_equal(searched.mask, stencil.mask)
 
 
 def test_only_uncarved_tensor_grids_carry_a_lattice_and_a_wrong_one_is_refused():
