@@ -11,6 +11,7 @@ import keyword
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 
 import sympy as sp
@@ -123,19 +124,25 @@ class Scene:
         while ``u = 0`` and a shear-traction equation on the same edge (a symmetry condition)
         stand side by side.
         """
-        active: list[BoundaryCondition] = []
+        active: list[int] = []
         count = len(self.fields)
-        for bc in self.boundary:
+        constrained = self._constrained
+        for k, bc in enumerate(self.boundary):
             if part not in bc.parts and "all" not in bc.parts:
                 continue
-            mine = bc.fields(self.fields)
-            active.append(bc)
-            while sum(len(a.equations) for a in active) > count:
-                older = next((a for a in active[:-1] if a.fields(self.fields) & mine), None)
+            active.append(k)
+            while sum(len(self.boundary[a].equations) for a in active) > count:
+                older = next((a for a in active[:-1] if constrained[a] & constrained[k]), None)
                 if older is None:
                     break
                 active.remove(older)
-        return tuple(active)
+        return tuple(self.boundary[a] for a in active)
+
+    @cached_property
+    def _constrained(self) -> tuple[frozenset[int], ...]:
+        """The fields each boundary entry constrains (SymPy traversals: once per scene, not per
+        node set; the scene is immutable)."""
+        return tuple(bc.fields(self.fields) for bc in self.boundary)
 
     def substitute_parameters(self, expr: sp.Expr) -> sp.Expr:
         return expr.xreplace(dict(self.parameters)) if self.parameters else expr
