@@ -183,6 +183,22 @@ def test_lattice_supports_equal_the_search_on_random_grids(scene_dim, counts, rh
     assert np.array_equal(searched.index, stencil.index) and np.array_equal(searched.mask, stencil.mask)
 
 
+def test_a_box_far_from_the_origin_keeps_its_lattice_and_solves_as_searched():
+    """Grid points of a box at x = 3.6e7 lie a few 1e-9 off ``origin + p * step`` (their own
+    rounding): the lattice must still describe them, and the solve equal the searched one."""
+    from dataclasses import replace
+
+    from dtmgen.runtime import solve
+    from dtmgen.scene.domains import Box
+
+    scene = replace(load_scene("poisson2d"), domain=Box([[36002844.53, 36002880.41], [0, 9]]))
+    grid = uniform_grid(scene, counts=(85, 21))
+    assert grid.lattice is not None and grid.lattice.describes(grid.points)
+    searched = solve(scene, method="dtm3", order=2, nodes=replace(grid, lattice=None), parameter=3.3)
+    stencil = solve(scene, method="dtm3", order=2, nodes=grid, parameter=3.3)
+    assert np.array_equal(searched.values, stencil.values)
+
+
 def test_only_uncarved_tensor_grids_carry_a_lattice_and_a_wrong_one_is_refused():
     from dataclasses import replace
 

@@ -40,16 +40,22 @@ class Lattice:
         return [(ids // stride) % count for stride, count in zip(strides, self.counts, strict=True)]
 
     def describes(self, points: np.ndarray, positions: list[np.ndarray] | None = None) -> bool:
-        """Whether ``points (N, dim)`` are this lattice's nodes, in its order (to 1e-9 of a step);
-        ``positions`` if already at hand."""
+        """Whether ``points (N, dim)`` are this lattice's nodes, in its order: to 1e-9 of a step
+        plus the rounding of coordinates of the box's magnitude (a box far from the origin, say at
+        x = 3.6e7, has its grid points a few 1e-9 off ``origin + p * steps``); ``positions`` if
+        already at hand."""
         if points.shape != (self.count, len(self.counts)):
             return False
         positions = self.positions() if positions is None else positions
-        for axis, (origin, step, position) in enumerate(zip(self.origin, self.steps, positions, strict=True)):
+        eps = np.finfo(float).eps
+        for axis, (origin, step, count, position) in enumerate(
+            zip(self.origin, self.steps, self.counts, positions, strict=True)
+        ):
+            magnitude = max(abs(origin), abs(origin + (count - 1) * step))
             expected = position * step
             expected += origin
             expected -= points[:, axis]
-            if np.abs(expected, out=expected).max(initial=0.0) > 1e-9 * step:
+            if np.abs(expected, out=expected).max(initial=0.0) > 1e-9 * step + 64 * eps * magnitude:
                 return False
         return True
 
@@ -132,8 +138,9 @@ def uniform_grid(
     nodes = classify(scene, points, step, distinct=distinct)
     if not distinct:
         return nodes
-    origin = tuple(float(a) for a, _ in scene.domain.bounds)
-    return replace(nodes, lattice=Lattice(origin, tuple(steps), tuple(counts)))
+    lattice = Lattice(tuple(float(a) for a, _ in scene.domain.bounds), tuple(steps), tuple(counts))
+    # checked here, so a rounding this check did not foresee costs the stencil, never the solve
+    return replace(nodes, lattice=lattice) if lattice.describes(nodes.points) else nodes
 
 
 def _carve(scene: Scene, points: np.ndarray, step: float, curved: list[str]) -> np.ndarray:
