@@ -170,7 +170,7 @@ def test_lattice_supports_equal_the_kd_tree_search(scene, grid, rho):
 @given(
     st.sampled_from([("bvp1d", 1), ("poisson2d", 2), ("poisson3d", 3)]),
     st.lists(st.integers(2, 14), min_size=3, max_size=3),
-    st.floats(0.3, 4.6),
+    st.one_of(st.floats(0.3, 4.6), st.floats(4.6, 300.0)),  # to supports far wider than the grid
 )
 def test_lattice_supports_equal_the_search_on_random_grids(scene_dim, counts, rho):
     """Any box grid (unequal steps per axis, grids narrower than the support, supports down to the
@@ -181,6 +181,20 @@ def test_lattice_supports_equal_the_search_on_random_grids(scene_dim, counts, rh
     searched = find_neighbours(nodes.points, radius)
     stencil = find_neighbours(nodes.points, radius, nodes.lattice)
     assert np.array_equal(searched.index, stencil.index) and np.array_equal(searched.mask, stencil.mask)
+
+
+def test_a_support_far_wider_than_the_grid_costs_the_grid_and_keeps_each_node_first():
+    """rho = 10^5 on a 40 x 3 x 3 grid: the stencil stops at the grid (no (2 10^5)^3 box), and
+    where the canonical order's quantisation ties every neighbour the node itself still comes
+    first (the assembly's contract); both paths then keep their own order of the ties."""
+    nodes = uniform_grid(load_scene("poisson3d"), counts=(40, 3, 3))
+    radius = 1e5 * nodes.spacing
+    searched = find_neighbours(nodes.points, radius)
+    stencil = find_neighbours(nodes.points, radius, nodes.lattice)
+    assert stencil.index.shape == (360, 360) and stencil.mask.all()
+    for nb in (searched, stencil):
+        assert np.array_equal(nb.index[:, 0], np.arange(360))
+    assert np.array_equal(np.sort(searched.index, axis=1), np.sort(stencil.index, axis=1))
 
 
 def test_a_box_far_from_the_origin_keeps_its_lattice_and_solves_as_searched():

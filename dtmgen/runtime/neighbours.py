@@ -148,6 +148,7 @@ def _order_keys(rel: list[np.ndarray], mask: np.ndarray, r: float) -> np.ndarray
     for part in rel:
         part *= 1.0 / r  # in [-1, 1]
         square += part * part
+    itself = mask & (square == 0.0)  # the node: first even where the quantisation ties every neighbour
     key = np.sqrt(square, out=square)
     key[~mask] = 2.0
     key *= scale
@@ -157,17 +158,19 @@ def _order_keys(rel: list[np.ndarray], mask: np.ndarray, r: float) -> np.ndarray
         part *= scale  # offsets quantised into [0, 2 scale]
         key <<= bits
         key += np.rint(part).astype(np.int64)
+    key[itself] = -1
     return key
 
 
-def lattice_stencil(steps: tuple[float, ...], r: float) -> np.ndarray:
+def lattice_stencil(steps: tuple[float, ...], r: float, counts: tuple[int, ...]) -> np.ndarray:
     """Integer offsets ``(s, dim)`` of a lattice's points within ``r`` of a point (closed ball,
     ``r`` with the search's relative tolerance of 1e-9 already in), in the canonical order:
-    ``(0, ..., 0)`` first. The KD-tree decides from coordinate differences instead; the two agree
-    unless a stencil distance lies within rounding (1e-16 relative) of ``r`` itself, where the
-    kernels vanish anyway."""
+    ``(0, ..., 0)`` first; no farther along an axis than the grid's ``counts`` allow (a support
+    wider than the grid costs no more than the grid). The KD-tree decides from coordinate
+    differences instead; the two agree unless a stencil distance lies within rounding (1e-16
+    relative) of ``r`` itself, where the kernels vanish anyway."""
     steps_ = np.asarray(steps, dtype=float)
-    reach = np.floor(r / steps_).astype(np.int64)
+    reach = np.minimum(np.floor(r / steps_), np.asarray(counts) - 1).astype(np.int64)
     box = np.stack(np.meshgrid(*[np.arange(-k, k + 1) for k in reach], indexing="ij"), axis=-1).reshape(-1, len(steps_))
     physical = box * steps_
     inside = box[np.einsum("sd,sd->s", physical, physical) <= r * r]
@@ -181,7 +184,7 @@ def _supports_on_lattice(lattice: Lattice, positions: list[np.ndarray], r: float
     positions by axis): node ``i``'s row is ``i`` plus the stencil's flat offsets where the whole
     stencil lies on the grid; the rows of nodes nearer a face than the stencil's reach keep the
     offsets that stay on it (in the same order), padded."""
-    stencil = lattice_stencil(lattice.steps, r)
+    stencil = lattice_stencil(lattice.steps, r, lattice.counts)
     counts = np.asarray(lattice.counts, dtype=np.int64)
     strides = np.cumprod(np.concatenate(([1], counts[:-1])))
     flat = stencil @ strides
