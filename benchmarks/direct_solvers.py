@@ -2,9 +2,10 @@
 
 For each case, the row-equilibrated global matrix is solved (factorisation, solve and 1-norm
 condition estimate, all of ``solve_linear``) with SuperLU (minimum degree on A^T + A) and with
-LAPACK's banded LU in reverse Cuthill-McKee order; prints the RCM band, its storage, both times
-(best of three), the ratio and both residuals. ``solve_linear(..., "direct")`` takes the banded
-LU when its band fits in ``BAND_LIMIT_BYTES``; this benchmark is where that limit comes from.
+LAPACK's banded LU in the order the solve uses (a uniform grid's own band order, else reverse
+Cuthill-McKee); prints that band, its storage, both times (best of three), the ratio and both
+residuals. ``solve_linear(..., "direct")`` takes the banded LU when its band fits in
+``BAND_LIMIT_BYTES`` and is dense enough; this benchmark is where those limits come from.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import time
 import numpy as np
 
 from dtmgen.runtime import discretise, uniform_grid
-from dtmgen.runtime.linear import BAND_LIMIT_BYTES, BAND_MIN_DENSITY, _banded_form, solve_linear
+from dtmgen.runtime.linear import BAND_LIMIT_BYTES, BAND_MIN_DENSITY, _banded_form, _unknown_order, solve_linear
 from dtmgen.scene import load_scene
 
 
@@ -38,11 +39,11 @@ def cases():
         yield "poisson3d dtm4 p=2", dict(scene="poisson3d", method="dtm4", order=2, nodes=nodes, parameter=2.5)
 
 
-def best_of(solver: str, matrix, rhs, repeats: int):
+def best_of(solver: str, d, repeats: int):
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
-        result = solve_linear(matrix, rhs, solver)
+        result = solve_linear(d.matrix, d.rhs, solver, fields=d.basis.fields, band_order=d.band_order)
         times.append(time.perf_counter() - start)
     return min(times), result
 
@@ -57,24 +58,25 @@ def main() -> None:
         d = discretise(**kwargs)
         A, b = d.matrix, d.rhs
         repeats = 3 if A.shape[0] < 20_000 else 1
-        _, kl, ku, _ = _banded_form(A, None)
+        _, kl, ku, _ = _banded_form(A, None, _unknown_order(d.band_order, d.basis.fields))
         mib = (2 * kl + ku + 1) * A.shape[0] * 8 / 2**20
         density = A.nnz / (A.shape[0] * (kl + ku + 1))
-        t_super, r_super = best_of("superlu", A, b, repeats)
+        t_super, r_super = best_of("superlu", d, repeats)
         if mib <= 4 * BAND_LIMIT_BYTES / 2**20:  # wider bands: too slow and too large to be worth timing
-            t_band, r_band = best_of("banded", A, b, repeats)
+            t_band, r_band = best_of("banded", d, repeats)
             band_cells = f"{t_band * 1e3:>9.1f} {t_super / t_band:>6.2f}"
             res_band = f"{r_band.residual:>10.1e}"
         else:
             band_cells, res_band = f"{'-':>9} {'-':>6}", f"{'-':>10}"
-        picks = solve_linear(A, b, "direct").solver
+        direct = solve_linear(A, b, "direct", fields=d.basis.fields, band_order=d.band_order)
+        picks = direct.solver
         print(
             f"{label:<20} {A.shape[0]:>8} {A.nnz:>9} {kl:>7} {mib:>8.1f} {density:>7.3f} | "
             f"{t_super * 1e3:>10.1f} {band_cells} | "
             f"{r_super.residual:>11.1e} {res_band} | {picks}"
         )
         scale = np.abs(r_super.values).max()
-        np.testing.assert_allclose(solve_linear(A, b, "direct").values, r_super.values, rtol=0, atol=1e-8 * scale)
+        np.testing.assert_allclose(direct.values, r_super.values, rtol=0, atol=1e-8 * scale)
 
 
 if __name__ == "__main__":

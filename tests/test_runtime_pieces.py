@@ -199,7 +199,8 @@ def test_a_support_far_wider_than_the_grid_costs_the_grid_and_keeps_each_node_fi
 
 def test_a_box_far_from_the_origin_keeps_its_lattice_and_solves_as_searched():
     """Grid points of a box at x = 3.6e7 lie a few 1e-9 off ``origin + p * step`` (their own
-    rounding): the lattice must still describe them, and the solve equal the searched one."""
+    rounding): the lattice must still describe them, give the searched supports, and the solve
+    equal the searched one (to rounding: the banded LU then runs in the grid's band order, not RCM's)."""
     from dataclasses import replace
 
     from dtmgen.runtime import solve
@@ -208,9 +209,13 @@ def test_a_box_far_from_the_origin_keeps_its_lattice_and_solves_as_searched():
     scene = replace(load_scene("poisson2d"), domain=Box([[36002844.53, 36002880.41], [0, 9]]))
     grid = uniform_grid(scene, counts=(85, 21))
     assert grid.lattice is not None and grid.lattice.describes(grid.points)
+    a = find_neighbours(grid.points, 3.3 * grid.spacing)
+    b = find_neighbours(grid.points, 3.3 * grid.spacing, grid.lattice)
+    assert np.array_equal(a.index, b.index) and np.array_equal(a.mask, b.mask)
     searched = solve(scene, method="dtm3", order=2, nodes=replace(grid, lattice=None), parameter=3.3)
     stencil = solve(scene, method="dtm3", order=2, nodes=grid, parameter=3.3)
-    assert np.array_equal(searched.values, stencil.values)
+    assert stencil.extra["solver"] == searched.extra["solver"] == "banded"
+    np.testing.assert_allclose(stencil.values, searched.values, rtol=0, atol=1e-13)
 
 
 def test_only_uncarved_tensor_grids_carry_a_lattice_and_a_wrong_one_is_refused():

@@ -8,7 +8,7 @@ import sympy as sp
 
 from dtmgen import Box, Scene, boundary_equations, dirichlet, load_scene
 from dtmgen.cli import main
-from dtmgen.runtime import LocalSystemError, SolveError, solve
+from dtmgen.runtime import LocalSystemError, SolveError, solve, uniform_grid
 
 
 def manufactured(dim: int, zeroth_order: bool = True) -> Scene:
@@ -239,6 +239,39 @@ def test_iterative_solvers_agree_with_the_direct_one():
         other = solve("poisson2d", method="dtm4", order=4, spacing=0.25, solver=solver)
         assert other.extra["solver"] == solver and other.extra["iterations"] > 0
         assert np.allclose(other.values, direct.values, rtol=0, atol=1e-8 * np.abs(direct.values).max())
+
+
+@pytest.mark.parametrize(("method", "order"), [("ssph", 2), ("dtm2", 2), ("dtm3", 2)])
+def test_a_grid_band_order_narrows_the_band_and_solves_as_rcm(method, order):
+    """The plate's 61 x 13 grid numbered across its 13 rows: a narrower band than reverse
+    Cuthill-McKee's (139 -> 105 for SSPH), and the same solution to rounding."""
+    from dtmgen.runtime import discretise
+    from dtmgen.runtime.linear import _banded_form, _unknown_order, solve_linear
+
+    scene = load_scene("plate")
+    d = discretise(scene, method=method, order=order, nodes=uniform_grid(scene, counts=(61, 13)))
+    assert d.band_order is not None and np.array_equal(np.sort(d.band_order), np.arange(d.nodes.count))
+    _, kl_rcm, ku_rcm, _ = _banded_form(d.matrix, None)
+    _, kl, ku, _ = _banded_form(d.matrix, None, _unknown_order(d.band_order, 2))
+    assert kl + ku < 0.8 * (kl_rcm + ku_rcm)
+    grid = solve_linear(d.matrix, d.rhs, "banded", fields=2, band_order=d.band_order)
+    rcm = solve_linear(d.matrix, d.rhs, "banded", fields=2)
+    scale = np.abs(rcm.values).max()
+    np.testing.assert_allclose(grid.values, rcm.values, rtol=0, atol=1e-9 * scale)
+    assert grid.residual < max(1e-12, 10 * rcm.residual) and grid.condition == pytest.approx(rcm.condition, rel=0.5)
+    with pytest.raises(ValueError, match="band order for 793 unknowns"):
+        _banded_form(d.matrix, None, d.band_order)  # a node order where an unknown order is due
+
+
+def test_the_grid_band_order_puts_the_axis_with_the_least_offset_fastest():
+    from dtmgen.runtime.nodes import Lattice
+
+    # reach 10 along x (fine steps), 1 along y: x fastest (offset 10 + 100) beats y fastest (1 + 10 * 50)
+    fine_x = Lattice((0.0, 0.0), (0.1, 1.0), (100, 50)).band_order(1.0)
+    assert np.array_equal(fine_x, np.arange(5000))
+    # reach 1 along x, 10 along y: y fastest, so the second node is (0, 1), index 100
+    fine_y = Lattice((0.0, 0.0), (1.0, 0.1), (100, 50)).band_order(1.0)
+    assert fine_y[:3].tolist() == [0, 100, 200] and np.array_equal(np.sort(fine_y), np.arange(5000))
 
 
 def test_banded_and_sparse_lu_agree_and_direct_picks_by_band():

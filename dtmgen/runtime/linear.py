@@ -10,10 +10,10 @@ aggregation otherwise: SSPH's collocated PDE rows on scattered nodes defeat clas
 that does not reach its tolerance within ``maxiter`` iterations raises :class:`SolveError`; it
 never returns an iterate silently.
 
-``direct`` is LAPACK's banded LU (``gbtrf``, partial pivoting) in reverse Cuthill-McKee order
-while the band is small and dense enough (:data:`BAND_LIMIT_BYTES`, :data:`BAND_MIN_DENSITY`),
-and SuperLU otherwise; ``banded`` and ``superlu``
-force one of them. Both report LAPACK-style 1-norm condition estimates.
+``direct`` is LAPACK's banded LU (``gbtrf``, partial pivoting) in reverse Cuthill-McKee order (or
+a tensor grid's own band order, ``band_order``) while the band is small and dense enough
+(:data:`BAND_LIMIT_BYTES`, :data:`BAND_MIN_DENSITY`), and SuperLU otherwise; ``banded`` and
+``superlu`` force one of them. Both report LAPACK-style 1-norm condition estimates.
 """
 
 from __future__ import annotations
@@ -75,10 +75,13 @@ def solve_linear(
     condition_limit: float = 1e14,
     fields: int = 1,
     family: str = "dtm",
+    band_order: np.ndarray | None = None,
 ) -> LinearSolve:
     """Solve ``matrix @ x = rhs``; ``fields`` (unknowns per node) steers ``auto`` and ``amg``,
     ``family`` (the local basis that made the matrix) the AMG flavour,
-    ``maxiter`` counts Krylov iterations (GMRES restarts every 60)."""
+    ``maxiter`` counts Krylov iterations (GMRES restarts every 60). ``band_order`` (a node order,
+    e.g. a tensor grid's :meth:`~dtmgen.runtime.nodes.Lattice.band_order`) replaces the reverse
+    Cuthill-McKee order of a banded LU."""
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {list(SOLVERS)}")
     if family not in FAMILIES:
@@ -87,7 +90,8 @@ def solve_linear(
     if solver == "auto":
         solver = "direct" if n <= DIRECT_LIMIT else ("amg" if fields == 1 else "gmres")
     if solver in ("direct", "banded", "superlu"):
-        banded = None if solver == "superlu" else _banded_form(matrix, None if solver == "banded" else BAND_LIMIT_BYTES)
+        limit = None if solver == "banded" else BAND_LIMIT_BYTES
+        banded = None if solver == "superlu" else _banded_form(matrix, limit, _unknown_order(band_order, fields))
         if solver == "banded" and banded is None:
             raise SolveError(
                 f"the band of this matrix in RCM order exceeds {FORCED_BAND_LIMIT_BYTES / 2**30:.0f} GiB; "
@@ -139,15 +143,28 @@ def _residual(matrix, values, rhs) -> float:
     return float(np.linalg.norm(matrix @ values - rhs) / scale)
 
 
-def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None):
-    """The matrix in LAPACK band storage under a reverse Cuthill-McKee ordering of the pattern of
-    ``A + A^T``: ``(permutation, kl, ku, ab)``, or None where the band exceeds ``limit_bytes`` or is
-    too sparse for :data:`BAND_MIN_DENSITY` (``limit_bytes=None``: only :data:`FORCED_BAND_LIMIT_BYTES`)."""
+def _unknown_order(node_order: np.ndarray | None, fields: int) -> np.ndarray | None:
+    """A node order as an order of the unknowns ``node * fields + field`` (a node's fields together)."""
+    if node_order is None:
+        return None
+    return (np.asarray(node_order, dtype=np.int64)[:, None] * fields + np.arange(fields)).ravel()
+
+
+def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndarray | None = None):
+    """The matrix in LAPACK band storage under ``order`` (a permutation of the unknowns: ``order[k]``
+    goes k-th) or, without one, a reverse Cuthill-McKee ordering of the pattern of ``A + A^T``:
+    ``(permutation, kl, ku, ab)``, or None where the band exceeds ``limit_bytes`` or is too sparse
+    for :data:`BAND_MIN_DENSITY` (``limit_bytes=None``: only :data:`FORCED_BAND_LIMIT_BYTES`)."""
     csr = sps.csr_matrix(matrix)
     csr.sum_duplicates()  # a no-op on the assembled (canonical) matrices
     n = matrix.shape[0]
-    pattern = sps.csr_matrix((np.ones(csr.nnz, dtype=np.int8), csr.indices, csr.indptr), shape=(n, n))
-    permutation = reverse_cuthill_mckee(pattern + pattern.T, symmetric_mode=True)
+    if order is not None:
+        if len(order) != n:
+            raise ValueError(f"a band order for {len(order)} unknowns given for a matrix of {n}")
+        permutation = order
+    else:
+        pattern = sps.csr_matrix((np.ones(csr.nnz, dtype=np.int8), csr.indices, csr.indptr), shape=(n, n))
+        permutation = reverse_cuthill_mckee(pattern + pattern.T, symmetric_mode=True)
     position = np.empty(n, dtype=np.int64)
     position[permutation] = np.arange(n)
     row = np.repeat(position, np.diff(csr.indptr))
@@ -167,7 +184,7 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None):
 
 def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float]:
     """Banded LU with partial pivoting (LAPACK ``gbtrf``/``gbtrs``) and its 1-norm condition
-    estimate (``gbcon``), in the RCM order of :func:`_banded_form`."""
+    estimate (``gbcon``), in the order of :func:`_banded_form`."""
     permutation, kl, ku, ab = banded
     lu, pivots, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
     if info > 0:

@@ -8,6 +8,7 @@ from the latest ``[[boundary]]`` entry, following the scene's override order.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from itertools import permutations
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -38,6 +39,24 @@ class Lattice:
         ids = np.arange(self.count)
         strides = np.cumprod((1, *self.counts[:-1]))
         return [(ids // stride) % count for stride, count in zip(strides, self.counts, strict=True)]
+
+    def band_order(self, radius: float) -> np.ndarray:
+        """A node order for a banded solve of couplings within ``radius``: the grid renumbered
+        with its axes in the order (fastest first) that makes the largest index offset of the
+        stencil, ``sum_a reach_a stride_a``, least, usually the axis of fewest nodes fastest.
+        Returns ``order`` with ``order[k]`` the node placed k-th. On these grids it gives a
+        narrower band than reverse Cuthill-McKee (benchmarks/band_order.py)."""
+        counts = np.asarray(self.counts, dtype=np.int64)
+        reach = np.minimum(np.floor(radius * (1 + 1e-9) / np.asarray(self.steps)), counts - 1)
+
+        def widest_offset(axes: tuple[int, ...]) -> float:
+            strides = np.cumprod(np.concatenate(([1], counts[list(axes[:-1])])))
+            return float(np.dot(reach[list(axes)], strides))
+
+        fastest_first = min(permutations(range(len(counts))), key=widest_offset)  # the identity on ties
+        ids = np.arange(self.count).reshape(tuple(reversed(self.counts)))  # ids[p_(d-1), ..., p_0]
+        slowest_first = [len(counts) - 1 - a for a in reversed(fastest_first)]
+        return ids.transpose(slowest_first).ravel()
 
     def describes(self, points: np.ndarray, positions: list[np.ndarray] | None = None) -> bool:
         """Whether ``points (N, dim)`` are this lattice's nodes, in its order: to 1e-9 of a step

@@ -112,6 +112,7 @@ class Discretisation:
     direct: np.ndarray
     timings: dict[str, float]
     family: str = "dtm"  # the local basis: "dtm" (reduced, PDE built in) or "ssph" (full, PDE collocated)
+    band_order: np.ndarray | None = None  # a tensor grid's node order for a banded LU (Lattice.band_order)
 
 
 def discretise(
@@ -193,6 +194,7 @@ def discretise(
         system.direct,
         timings,
         module.FAMILY,
+        None if node_set.lattice is None else node_set.lattice.band_order(ker.radius * h),
     )
 
 
@@ -238,7 +240,13 @@ def solve(
     timings = d.timings
     tick = time.perf_counter()
     linear = solve_linear(
-        d.matrix, d.rhs, solver, tol=min(1e-10, residual_tolerance / 100), fields=d.basis.fields, family=d.family
+        d.matrix,
+        d.rhs,
+        solver,
+        tol=min(1e-10, residual_tolerance / 100),
+        fields=d.basis.fields,
+        family=d.family,
+        band_order=d.band_order,
     )
     timings["solve"] = time.perf_counter() - tick
     if linear.residual > residual_tolerance:
