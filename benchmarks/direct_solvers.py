@@ -14,13 +14,13 @@ import time
 
 import numpy as np
 
-from dtmgen.runtime import discretise, uniform_grid
+from dtmgen.runtime import discretise, jittered_grid, uniform_grid
 from dtmgen.runtime.linear import BAND_LIMIT_BYTES, BAND_MIN_DENSITY, _banded_form, _unknown_order, solve_linear
 from dtmgen.scene import load_scene
 
 
 def cases():
-    plate = load_scene("plate")
+    plate, poisson2d, poisson3d = (load_scene(name) for name in ("plate", "poisson2d", "poisson3d"))
     for method, order in (("ssph", 2), ("dtm3", 2), ("dtm4", 4)):
         for nodes in (None, 5_000, 15_000, 40_000):
             extra = {"spacing": 0.25} if nodes is None else {"nodes": nodes}
@@ -35,8 +35,18 @@ def cases():
                 f"plate {method} p=2",
                 dict(scene=plate, method=method, order=2, nodes=uniform_grid(plate, counts=counts)),
             )
-    for nodes in (1_000, 8_000):
+    yield "poisson2d dtm3 rho=3", dict(scene="poisson2d", method="dtm3", order=2, nodes=49_000, parameter=3.0)
+    for spacing in (0.049, 0.03):  # jittered nodes: RCM's band; SuperLU's fill grows fast here
+        yield (
+            "poisson2d dtm3 jitter",
+            dict(scene=poisson2d, method="dtm3", order=2, nodes=jittered_grid(poisson2d, spacing, 0.2)),
+        )
+    for nodes in (1_000, 8_000, 15_000):
         yield "poisson3d dtm4 p=2", dict(scene="poisson3d", method="dtm4", order=2, nodes=nodes, parameter=2.5)
+    yield (
+        "poisson3d dtm4 jitter",
+        dict(scene=poisson3d, method="dtm4", order=2, nodes=jittered_grid(poisson3d, 1 / 9, 0.2), parameter=2.5),
+    )
 
 
 def best_of(solver: str, d, repeats: int):
@@ -62,7 +72,7 @@ def main() -> None:
         mib = (2 * kl + ku + 1) * A.shape[0] * 8 / 2**20
         density = A.nnz / (A.shape[0] * (kl + ku + 1))
         t_super, r_super = best_of("superlu", d, repeats)
-        if mib <= 4 * BAND_LIMIT_BYTES / 2**20:  # wider bands: too slow and too large to be worth timing
+        if mib <= 2 * BAND_LIMIT_BYTES / 2**20:  # wider bands: too slow and too large to be worth timing
             t_band, r_band = best_of("banded", d, repeats)
             band_cells = f"{t_band * 1e3:>9.1f} {t_super / t_band:>6.2f}"
             res_band = f"{r_band.residual:>10.1e}"

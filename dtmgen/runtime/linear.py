@@ -28,14 +28,17 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 DIRECT_LIMIT = 50_000
-#: The direct solver factors with LAPACK's banded LU while the RCM band (``(2 kl + ku + 1) n``
-#: doubles) fits in this many bytes and the matrix fills at least :data:`BAND_MIN_DENSITY` of the
-#: band; otherwise with SuperLU. Measured (benchmarks/direct_solvers.py): banded wins 1.2-8x on
-#: the 2D scenes up to ~5000 unknowns (most on DTM-II's two-hop stencils), breaks even near
-#: 1.5 x 10^4 (band density 0.057) and loses on 3D grids, whose bands are wide and sparse
-#: (1000 nodes: density 0.053, 0.9x).
-BAND_LIMIT_BYTES = 64 * 2**20
-BAND_MIN_DENSITY = 0.06
+#: The direct solver factors with LAPACK's banded LU while the band (``(2 kl + ku + 1) n``
+#: doubles, in the grid's band order or RCM's) fits in this many bytes and the matrix fills at
+#: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU. Measured (fifth session,
+#: benchmarks/direct_solvers.py, same matrices): banded wins 1.4-15x on the 2D systems to
+#: 1.5 x 10^4 unknowns and ties at 4 x 10^4 (rho 4), but loses at 4.9 x 10^4 with rho 3 (0.64x);
+#: it wins 2-7x on jittered nodes (SuperLU took 22 s at 4 x 10^4 of them, banded 3.2 s) and
+#: 1.7-3.4x on 3D grids to 1.6 x 10^4 unknowns. The fourth session's 64 MiB and 6 %, set on RCM
+#: bands, kept SuperLU on all of those from 1.5 x 10^4 2D and 1000 3D unknowns. A random sparse
+#: matrix has a band of its whole size and under 0.1 % of it filled: SuperLU.
+BAND_LIMIT_BYTES = 2**30
+BAND_MIN_DENSITY = 0.015
 #: Classical AMG for the ``dtm`` family: direct interpolation (a cheaper setup) and one
 #: Gauss-Seidel sweep before (forward) and one after (backward) each coarse correction instead of
 #: pyamg's symmetric sweeps (half the smoothing per cycle), for a few more GMRES iterations:
