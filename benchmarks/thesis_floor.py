@@ -7,8 +7,8 @@ and best of many, the compiled kernels that no solve of the same discretisation 
 * the support search (KD-tree build and pair query), for node sets that need one (a uniform grid
   on a box takes its supports from its stencil, in numpy, since the fifth session: no search);
 * the global direct solve: the faster of LAPACK's banded LU (factor, solve and condition
-  estimate, in reverse Cuthill-McKee order) and SuperLU (factor and solve only, so a generous
-  floor);
+  estimate, in the order the solve uses: the grid's band order since the fifth session) and
+  SuperLU (factor and solve only, so a generous floor);
 * for DTM-II, the sparse-sparse product that forms its two-hop rows (``Coupling.rows``: the
   neighbours' DTM-III fits contracted with each node's test rows), timed on the very matrices
   the assembly multiplies;
@@ -27,7 +27,7 @@ from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
 from dtmgen.runtime import discretise, local, solve, uniform_grid
-from dtmgen.runtime.linear import _banded_form
+from dtmgen.runtime.linear import _banded_form, _unknown_order
 from dtmgen.scene import load_scene
 
 CASES = [  # scene, method, thesis seconds (Tables 5.6, 5.8), options
@@ -59,8 +59,9 @@ def support_search(points, radius) -> float:
     return best_ms(lambda: cKDTree(points).query_pairs(radius, output_type="ndarray"))
 
 
-def direct_floor(matrix, rhs) -> tuple[str, float]:
-    permutation, kl, ku, band = _banded_form(matrix, None)
+def direct_floor(matrix, rhs, order=None) -> tuple[str, float]:
+    """The faster direct solve, the banded LU in the order the solve uses (``order``)."""
+    permutation, kl, ku, band = _banded_form(matrix, None, order)
     copy = best_ms(lambda: band.copy(order="F"))
 
     def banded():
@@ -112,7 +113,7 @@ def main() -> None:
         parts = {}
         if d.nodes.lattice is None:  # a tensor grid's supports need no search
             parts["KD-tree + pair query"] = support_search(d.nodes.points, d.kernel.radius * d.h)
-        name, t = direct_floor(d.matrix, d.rhs)
+        name, t = direct_floor(d.matrix, d.rhs, _unknown_order(d.band_order, d.basis.fields))
         parts[name] = t
         if method == "dtm2":
             parts["two-hop product (Coupling.rows)"] = coupling_product(scene, opts)
