@@ -84,8 +84,8 @@ def _parser() -> argparse.ArgumentParser:
         choices=("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg"),
         default="auto",
         help="global solver: auto = direct LU up to 5e4 unknowns, above GMRES + AMG (one field) or GMRES + ILU "
-        "(systems); direct = LAPACK banded LU where the RCM band is narrow, SuperLU otherwise (banded, superlu "
-        "force one)",
+        "(systems); direct = LAPACK banded LU where its band (a uniform grid's order, else RCM) is narrow, "
+        "SuperLU otherwise (banded, superlu force one)",
     )
     sol.add_argument(
         "--no-pattern-sharing",

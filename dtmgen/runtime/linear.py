@@ -97,7 +97,7 @@ def solve_linear(
         banded = None if solver == "superlu" else _banded_form(matrix, limit, _unknown_order(band_order, fields))
         if solver == "banded" and banded is None:
             raise SolveError(
-                f"the band of this matrix in RCM order exceeds {FORCED_BAND_LIMIT_BYTES / 2**30:.0f} GiB; "
+                f"the band of this matrix exceeds {FORCED_BAND_LIMIT_BYTES / 2**30:.0f} GiB; "
                 "use --solver superlu (or auto)"
             )
         if banded is not None:
