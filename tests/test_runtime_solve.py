@@ -261,6 +261,10 @@ def test_a_grid_band_order_narrows_the_band_and_solves_as_rcm(method, order):
     assert grid.residual < max(1e-12, 10 * rcm.residual) and grid.condition == pytest.approx(rcm.condition, rel=0.5)
     with pytest.raises(ValueError, match="band order for 793 unknowns"):
         _banded_form(d.matrix, None, d.band_order)  # a node order where an unknown order is due
+    twice = _unknown_order(d.band_order, 2)
+    twice[1] = twice[0]
+    with pytest.raises(ValueError, match="exactly once"):
+        _banded_form(d.matrix, None, twice)
 
 
 def test_the_grid_band_order_puts_the_axis_with_the_least_offset_fastest():

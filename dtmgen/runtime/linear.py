@@ -164,6 +164,8 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndar
     if order is not None:
         if len(order) != n:
             raise ValueError(f"a band order for {len(order)} unknowns given for a matrix of {n}")
+        if order.min(initial=0) < 0 or np.bincount(order, minlength=n).max(initial=1) != 1:
+            raise ValueError("a band order must list every unknown exactly once (a permutation)")
         permutation = order
     else:
         pattern = sps.csr_matrix((np.ones(csr.nnz, dtype=np.int8), csr.indices, csr.indptr), shape=(n, n))
