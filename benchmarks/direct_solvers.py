@@ -35,6 +35,7 @@ def cases():
                 f"plate {method} p=2",
                 dict(scene=plate, method=method, order=2, nodes=uniform_grid(plate, counts=counts)),
             )
+    yield "poisson2d dtm3 p=2", dict(scene="poisson2d", method="dtm3", order=2, nodes=25_000)
     yield "poisson2d dtm3 rho=3", dict(scene="poisson2d", method="dtm3", order=2, nodes=49_000, parameter=3.0)
     for spacing in (0.049, 0.03):  # jittered nodes: RCM's band; SuperLU's fill grows fast here
         yield (

@@ -30,14 +30,14 @@ SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 DIRECT_LIMIT = 50_000
 #: The direct solver factors with LAPACK's banded LU while the band (``(2 kl + ku + 1) n``
 #: doubles, in the grid's band order or RCM's) fits in this many bytes and the matrix fills at
-#: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU. Measured (fifth session,
-#: benchmarks/direct_solvers.py, same matrices): banded wins 1.4-15x on the 2D systems to
-#: 1.5 x 10^4 unknowns and ties at 4 x 10^4 (rho 4), but loses at 4.9 x 10^4 with rho 3 (0.64x);
-#: it wins 2-7x on jittered nodes (SuperLU took 22 s at 4 x 10^4 of them, banded 3.2 s) and
-#: 1.7-3.4x on 3D grids to 1.6 x 10^4 unknowns. The fourth session's 64 MiB and 6 %, set on RCM
-#: bands, kept SuperLU on all of those from 1.5 x 10^4 2D and 1000 3D unknowns. A random sparse
-#: matrix has a band of its whole size and under 0.1 % of it filled: SuperLU.
-BAND_LIMIT_BYTES = 2**30
+#: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU (symmetric mode). Measured (fifth
+#: session, benchmarks/direct_solvers.py, same matrices): wherever these limits pick it, banded is
+#: 1.15-12.5x faster (2D to 2.5 x 10^4 unknowns, jittered to 1.5 x 10^4, 3D to 8000); beyond them
+#: the two tie on 2D grids at 4 x 10^4 (0.91-1.13x), SuperLU is 1.9x faster at 4.9 x 10^4 with
+#: rho 3 and takes 4 x 10^4 jittered nodes in 2.4 s, and only 3D at 1.6 x 10^4 (456 MiB, banded
+#: 3.2x faster) is left on the table. A random sparse matrix has a band of its whole size and under 0.1 % of
+#: it filled: SuperLU.
+BAND_LIMIT_BYTES = 256 * 2**20
 BAND_MIN_DENSITY = 0.015
 #: Classical AMG for the ``dtm`` family: direct interpolation (a cheaper setup) and one
 #: Gauss-Seidel sweep before (forward) and one after (backward) each coarse correction instead of
@@ -52,6 +52,11 @@ RUGE_STUBEN_OPTIONS = {
     "postsmoother": ("gauss_seidel", {"sweep": "backward"}),
 }
 FAMILIES = ("dtm", "ssph")
+#: SuperLU's symmetric mode, the companion of its ``MMD_AT_PLUS_A`` ordering: the elimination tree
+#: and supernodes come from ``A^T + A`` too (partial pivoting unchanged: the default threshold).
+#: Same fill and residuals; on jittered nodes 1.9-2.0x faster at 1.5 x 10^4 unknowns and 11x at
+#: 4 x 10^4 (1.9 s against 22 s), 0.82-1.17x on regular grids (benchmarks/superlu_mode.py).
+SUPERLU_OPTIONS = {"SymmetricMode": True}
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = 2 * 2**30
 
@@ -226,9 +231,10 @@ def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
 
     The column ordering is minimum degree on ``A^T + A``: the stencils are structurally near
     symmetric, and this ordering factors 2-4x faster than SuperLU's default COLAMD here (629 to
-    5 x 10^4 unknowns, benchmarks/lu_ordering.py) with lower residuals."""
+    5 x 10^4 unknowns, benchmarks/lu_ordering.py) with lower residuals. SuperLU runs in its
+    symmetric mode (:data:`SUPERLU_OPTIONS`), which that ordering is made for."""
     try:
-        lu = spla.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        lu = spla.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", options=SUPERLU_OPTIONS)
     except RuntimeError as exc:  # exactly singular
         raise SolveError(
             f"the global system is singular ({exc}); the boundary conditions do not determine the "
