@@ -53,7 +53,7 @@ RUGE_STUBEN_OPTIONS = {
 }
 FAMILIES = ("dtm", "ssph")
 #: SuperLU's symmetric mode, the companion of its ``MMD_AT_PLUS_A`` ordering: the elimination tree
-#: and supernodes come from ``A^T + A`` too (partial pivoting unchanged: the default threshold).
+#: comes from ``A + A^T`` too, not ``A^T A`` (partial pivoting unchanged: the default threshold).
 #: Same fill and residuals; on jittered nodes 1.9-2.0x faster at 1.5 x 10^4 unknowns and 11x at
 #: 4 x 10^4 (1.9 s against 22 s), 0.82-1.17x on regular grids (benchmarks/superlu_mode.py).
 SUPERLU_OPTIONS = {"SymmetricMode": True}
