@@ -291,6 +291,12 @@ def test_banded_and_sparse_lu_agree_and_direct_picks_by_band():
     assert np.allclose(banded.values, sparse.values, rtol=0, atol=1e-10 * np.abs(sparse.values).max())
     assert banded.residual < 1e-13 and banded.condition == pytest.approx(sparse.condition, rel=0.5)
     assert solve_linear(d.matrix, d.rhs, "direct").solver == "banded"  # narrow, dense band
+    # scattered nodes (RCM's band; SuperLU in its symmetric mode): the two still agree
+    from dtmgen.runtime import jittered_grid
+
+    j = discretise("poisson2d", method="dtm3", order=2, nodes=jittered_grid(load_scene("poisson2d"), 0.25, 0.3))
+    a, b = solve_linear(j.matrix, j.rhs, "banded"), solve_linear(j.matrix, j.rhs, "superlu")
+    assert np.allclose(a.values, b.values, rtol=0, atol=1e-10 * np.abs(b.values).max()) and b.residual < 1e-13
     # a random sparse matrix has no narrow band in any order: the direct solver takes SuperLU
     rng = np.random.default_rng(0)
     A = (sps.random(3000, 3000, density=0.002, random_state=2) + 5 * sps.eye(3000)).tocsr()
