@@ -193,14 +193,13 @@ def _supports_on_lattice(lattice: Lattice, positions: list[np.ndarray], r: float
     band = np.zeros(n, dtype=bool)
     for position, k, count in zip(positions, reach, counts, strict=True):
         band |= (position < k) | (position >= count - k)
-    width = s if not band.all() else None
     edge = np.flatnonzero(band)
     valid = np.ones((len(edge), s), dtype=bool)
     for position, offsets, count in zip(positions, stencil.T, counts, strict=True):  # one axis at a time
         moved = position[edge][:, None] + offsets[None, :]  # (b, s)
         valid &= (moved >= 0) & (moved < count)
-    if width is None:  # no node has the whole stencil (a grid narrower than the support)
-        width = int(valid.sum(axis=1).max(initial=1))
+    # some node has the whole stencil, or (a grid narrower than the support) the widest band row
+    width = s if len(edge) < n else int(valid.sum(axis=1).max(initial=1))
     index = np.arange(n, dtype=np.int64)[:, None] + flat[None, :width]
     mask = np.ones((n, width), dtype=bool)
     if edge.size:  # the offsets that stay on the grid, first, in stencil order; padding after

@@ -112,7 +112,13 @@ class Discretisation:
     direct: np.ndarray
     timings: dict[str, float]
     family: str = "dtm"  # the local basis: "dtm" (reduced, PDE built in) or "ssph" (full, PDE collocated)
-    band_order: np.ndarray | None = None  # a tensor grid's node order for a banded LU (Lattice.band_order)
+
+    @property
+    def band_order(self) -> np.ndarray | None:
+        """A tensor grid's node order for a banded LU of couplings within the support radius
+        (:meth:`~dtmgen.runtime.nodes.Lattice.band_order`), or None (reverse Cuthill-McKee then)."""
+        lattice = self.nodes.lattice
+        return None if lattice is None else lattice.band_order(self.kernel.radius * self.h)
 
 
 def discretise(
@@ -194,7 +200,6 @@ def discretise(
         system.direct,
         timings,
         module.FAMILY,
-        None if node_set.lattice is None else node_set.lattice.band_order(ker.radius * h),
     )
 
 
