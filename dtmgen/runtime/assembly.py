@@ -228,7 +228,8 @@ def assemble(
         row_ids = np.concatenate([c[0] for c in coupled])
         node_ids = np.concatenate([c[1] for c in coupled])
         on_free = np.concatenate([c[2] for c in coupled])
-        block = fits.extra.rows(node_ids, row_ids % F, on_free)  # CSR, row r is global row row_ids[r]
+        # CSR, row r is global row row_ids[r]; a grid numbered as its lattice shares its rows
+        block = fits.extra.rows(node_ids, on_free, on_lattice=nodes.lattice is not None)
         entries.add(row_ids, block.indices, block.data, lengths=np.diff(block.indptr))
 
     return GlobalSystem(entries.build(), rhs, direct)

@@ -31,17 +31,14 @@ from math import comb
 import numpy as np
 import scipy.sparse as sps
 
+from .coupling import Coupling, apply_patterns, sparse_from_dense
+from .distinct import distinct_rows
 from .kernels import Kernel
 from .neighbours import Neighbourhood, support_offsets
-from .threads import map_blocks
+from .threads import CHUNK, map_blocks
 
 METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
 LOCAL_SOLVES = ("qr", "svd", "normal")
-
-
-#: Nodes per block (fits, their application, the assembly's rows): bounds the memory of the
-#: dense per-node arrays at large N.
-CHUNK = 20_000
 
 
 class LocalSystemError(RuntimeError):
@@ -112,92 +109,16 @@ class LocalFits:
     @property
     def H(self) -> sps.csr_matrix:
         """The whole map as one sparse ``(N n_free, N F)`` matrix (small problems, DTM-II)."""
-        H = _sparse_from_dense(self.local, self.index, len(self.index))
+        H = sparse_from_dense(self.local, self.index, len(self.index))
         return H if self.extra is None else (H + self.extra.matrix).tocsr()
 
     def apply(self, values: np.ndarray) -> np.ndarray:
         """Free coefficients ``(N, n_free)`` for nodal values ``(N, F)``."""
-        out = np.empty(self.offset.shape)
-        for lo in range(0, len(self.index), CHUNK):
-            sl = slice(lo, lo + CHUNK)
-            local = self.patterns[self.pattern[sl]]
-            out[sl] = (
-                local.reshape(local.shape[0], local.shape[1], -1)
-                @ np.take(values, self.index[sl], axis=0).reshape(local.shape[0], -1, 1)
-            )[..., 0]
+        out = apply_patterns(self.patterns, self.pattern, self.index, values)
         out += self.offset
         if self.extra is not None:
             out += self.extra.apply(values.ravel()).reshape(out.shape)
         return out
-
-
-@dataclass(frozen=True)
-class Coupling:
-    """DTM-II's neighbour-derivative coupling ``left @ right``, kept factored: ``right`` maps
-    nodal values to every node's DTM-III free coefficients ``(N n_free, N F)``; ``left`` combines
-    the neighbours' coefficients into each node's test rows, stored dense per node,
-    ``weights[i, k, j, :]`` on the coefficients of neighbour ``index[i, j]``. Their product has
-    two-hop stencils; callers contract ``left`` with their few rows first (``rows``), which costs
-    a fraction of forming it."""
-
-    weights: np.ndarray  # (N, n_free, m, n_free)
-    index: np.ndarray  # (N, m)
-    right: sps.csr_matrix
-
-    @property
-    def left(self) -> sps.csr_matrix:
-        """``(N n_free, N n_free)`` as a sparse matrix."""
-        return _sparse_from_dense(self.weights, self.index, len(self.index))
-
-    @property
-    def matrix(self) -> sps.csr_matrix:
-        return (self.left @ self.right).tocsr()
-
-    def apply(self, vector: np.ndarray) -> np.ndarray:
-        """``left @ right @ vector`` without forming the product."""
-        return self.apply_left((self.right @ vector).reshape(len(self.index), -1)).ravel()
-
-    def apply_left(self, coefficients: np.ndarray) -> np.ndarray:
-        """``left`` applied to every node's free coefficients ``(N, n_free)``: ``(N, n_free)``."""
-        return np.einsum("nkjl,njl->nk", self.weights, np.take(coefficients, self.index, axis=0))
-
-    def rows(self, nodes: np.ndarray, slots: np.ndarray, on_free: np.ndarray) -> sps.csr_matrix:
-        """``select @ left @ right`` for rows ``on_free[r] . (free coefficients of nodes[r])``,
-        contracted from the left. A node has at most one row per ``slot`` (its fields): the rows
-        are grouped per node so one batched product, without gathering ``weights``, gives each
-        row's dense ``(m, n_free)`` part of ``left``; zero weights (padding) are dropped."""
-        n, n_free, m, _ = self.weights.shape
-        grouped = np.zeros((n, int(slots.max(initial=0)) + 1, n_free))
-        grouped[nodes, slots] = on_free
-        blocks = (grouped @ self.weights.reshape(n, n_free, -1))[nodes, slots]  # (rows, m n_free)
-        cols = (self.index[nodes][:, :, None] * n_free + np.arange(n_free)).reshape(len(nodes), -1)
-        select = sps.csr_matrix(
-            (blocks.ravel(), cols.ravel(), np.arange(0, blocks.size + 1, m * n_free)), shape=(len(nodes), n * n_free)
-        )
-        select.eliminate_zeros()
-        return select @ self.right
-
-
-def _sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
-    """``(n, n_free, m, F)`` per-node maps over neighbours -> sparse ``(n n_free, n_nodes F)``.
-
-    Built as CSR directly (no COO round trip and its sort), without the padding slots: those
-    repeat the node's own index (``index[i, j] == i`` for ``j > 0``) and carry zero weight, and
-    in a sparse-sparse product (DTM-II's coupling) they would cost a third of the work."""
-    n, nfree, m, F = H.shape
-    real = np.ones(index.shape, dtype=bool)
-    real[:, 1:] = index[:, 1:] != index[:, :1]
-    per_row = np.repeat(real.sum(axis=1) * F, nfree)
-    indptr = np.zeros(n * nfree + 1, dtype=np.int64)
-    np.cumsum(per_row, out=indptr[1:])
-    keep = np.broadcast_to(real[:, None, :, None], H.shape)
-    if keep.all():  # full rows (a uniform interior): views, no compress
-        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape).reshape(-1)
-        data = np.ascontiguousarray(H).reshape(-1)
-    else:
-        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape)[keep]
-        data = H[keep]
-    return sps.csr_matrix((data, cols, indptr), shape=(n * nfree, n_nodes * F))
 
 
 class _TimedKernel:
@@ -300,21 +221,7 @@ def local_fits(
     patterns = np.concatenate(patterns) if len(patterns) > 1 else patterns[0]
     extra = None
     if method == "dtm2":
-        extra, offset = _dtm2_coupling(
-            module,
-            basis,
-            points,
-            nb,
-            kernel,
-            h,
-            sources,
-            max_condition,
-            required,
-            share_patterns,
-            offset,
-            pattern,
-            *extras,
-        )
+        extra, offset = _dtm2_coupling(basis, nb, sources, offset, pattern, *extras)
     timings["kernel"] = timings.get("kernel", 0.0) + kernel_seconds
     timings["local_solve"] = timings.get("local_solve", 0.0) + (time.perf_counter() - start) - kernel_seconds
     return LocalFits(patterns, pattern, nb.index, offset, condition, extra)
@@ -368,16 +275,26 @@ def _fit_block(
         G_u = np.einsum("ukjf,uje->ukfe", Hd_u, mono_u)  # (u, n_free, F, n_e)
         return Hd_u, pattern_of, _known_offset(G_u, basis.known, inverse, src), condition
 
-    local_u, Ainv_u, condition_u, known_u, terms_u = _moment_patterns(module, basis, method, off_u, mask_u, kernel)
-    condition = condition_u[inverse]
-    _check(condition, where, counts, max_condition, method, required, labels)
-    if not has_known:
-        offset = np.zeros((n, n_free))
-    else:  # o = A^-1 C, C_k = -sum_j w_kj kappa_j: the moments against each node's own known part
-        own = np.equal.outer([field for field, _ in basis.free], np.arange(basis.fields))  # (n_free, F)
-        G_u = np.einsum("uik,uke,kf->uife", Ainv_u, known_u, own)  # (u, n_free, F, n_e)
-        offset = _known_offset(G_u, basis.known, inverse, src)
-    return local_u, pattern_of, offset, condition, terms_u, Ainv_u  # DTM-II's terms per pattern
+    own = np.equal.outer([field for field, _ in basis.free], np.arange(basis.fields))  # (n_free, F)
+
+    def solved(system: _MomentSystem, label: str):
+        """Check a moment system's conditions; its offsets o = A^-1 C, C_k = -sum_j w_kj kappa_j
+        (the moments against each node's own known part)."""
+        condition = system.condition[inverse]
+        _check(condition, where, counts, max_condition, label, required, labels)
+        if not has_known:
+            return np.zeros((n, n_free)), condition
+        G_u = np.einsum("uik,uke,kf->uife", system.inverse, system.known, own)  # (u, n_free, F, n_e)
+        return _known_offset(G_u, basis.known, inverse, src), condition
+
+    system, estimates = _moment_patterns(module, basis, method, off_u, mask_u, kernel)
+    offset, condition = solved(system, method)
+    if estimates is None:
+        return system.local, pattern_of, offset, condition
+    # DTM-II: its terms per pattern, and the DTM-III fits of the same patterns (the neighbours'
+    # derivative estimates), with their offsets
+    offset3, _ = solved(estimates, "dtm2 (the DTM-III fits behind its derivative estimates)")
+    return system.local, pattern_of, offset, condition, system.terms, system.inverse, estimates.local, offset3
 
 
 def _known_offset(G_u: np.ndarray, known: np.ndarray, inverse, sources: np.ndarray) -> np.ndarray:
@@ -408,15 +325,26 @@ def _least_squares_patterns(module, basis, off_u, mask_u, kernel, local_solve):
     return np.linalg.solve(normal, moment).reshape(u, n_free, width, fields), np.linalg.cond(normal), mono_u
 
 
-def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
+@dataclass(frozen=True)
+class _MomentSystem:
+    """The moment equations ``A a = B T + C`` of a moment method on distinct patterns."""
+
+    local: np.ndarray  # A^-1 B (u, n_free, m, F)
+    inverse: np.ndarray  # A^-1 (u, n_free, n_free)
+    condition: np.ndarray  # of A (u,)
+    known: np.ndarray  # each test row's moments of the monomials (u, n_free, n_e), against the known part
+    terms: list = ()  # dtm2: its derivative terms (row, field, gamma, weights (u, m))
+
+
+def _moment_patterns(module, basis, method, off_u, mask_u, kernel) -> tuple[_MomentSystem, _MomentSystem | None]:
     """DTM-I/II/III on distinct patterns: test functions paired with the free coefficients,
     ``A a = B T + C`` (Eq. 4.14-4.21, 4.23-4.35, 4.39/4.44; see the module docstring).
 
-    Returns the operators ``A^-1 B (u, n_free, m, F)``, ``A^-1``, the condition numbers of ``A``,
-    each test row's moments of the monomials ``(u, n_free, n_e)`` (against the known part) and,
-    for DTM-II, its derivative terms ``(row, field, gamma, weights (u, m))``."""
+    For DTM-II also the DTM-III system of the same patterns (its derivative estimates at the
+    neighbours come from those fits): the Leibniz terms without a data derivative (``gamma =
+    0``) are DTM-III's rows, so both come from the same kernel and basis values."""
     u, width = mask_u.shape
-    fields, n_free = basis.fields, basis.reduction.shape[-1]
+    fields = basis.fields
     zero = (0,) * off_u.shape[-1]
 
     @cache
@@ -431,6 +359,7 @@ def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
     rows = []  # (u, n_free) per free coefficient: the test row of the basis
     data_w = []  # (u, m, F): its weights on the neighbours' nodal values
     known = []  # (u, n_e): its moments of the monomials, against the known part (sources)
+    rows3, known3 = [], []  # dtm2: the DTM-III rows and moments of the same test functions
     derivative_terms = []  # dtm2: (row, field, gamma, weights over neighbours)
     for field, beta in basis.free:
         beta = tuple(beta)
@@ -446,32 +375,39 @@ def _moment_patterns(module, basis, method, off_u, mask_u, kernel):
             moment = (w0[:, None, :] @ monob)[:, 0]
             dw = (-1) ** sum(beta) * wb
         else:  # dtm2: D^b (W T) = D^b (W P) a by Leibniz; D^g T at neighbours from estimates
-            row = np.zeros((u, n_free))
-            moment = np.zeros((u, mono0.shape[-1]))
+            rows3.append((wb[:, None, :] @ phi0[:, :, field, :])[:, 0])  # the gamma = 0 term
+            known3.append((wb[:, None, :] @ mono0)[:, 0])
+            row, moment = rows3[-1].copy(), known3[-1].copy()
             for gamma in _below(beta):
+                if not any(gamma):
+                    continue
                 weight = _binomial(beta, gamma) * weight_of(_minus(beta, gamma))
                 phig, monog = values_of(gamma)
                 row += (weight[:, None, :] @ phig[:, :, field, :])[:, 0]
                 moment += (weight[:, None, :] @ monog)[:, 0]
-                if any(gamma):
-                    derivative_terms.append((len(rows), field, gamma, weight))
-            dw = _binomial(beta, zero) * wb
+                derivative_terms.append((len(rows), field, gamma, weight))
+            dw = wb
         rows.append(row)
         coupling = np.zeros((u, width, fields))
         coupling[:, :, field] = dw
         data_w.append(coupling)
         known.append(moment)
-    A = np.stack(rows, axis=1)  # (u, n_free, n_free)
-    B = np.stack(data_w, axis=1)  # (u, n_free, m, F)
+    B = np.stack(data_w, axis=1)  # (u, n_free, m, F): the same for DTM-III's tests
+    system = _solve_moments(np.stack(rows, axis=1), B, np.stack(known, axis=1), derivative_terms)
+    if method != "dtm2":
+        return system, None
+    return system, _solve_moments(np.stack(rows3, axis=1), B, np.stack(known3, axis=1))
+
+
+def _solve_moments(A: np.ndarray, B: np.ndarray, known: np.ndarray, terms=()) -> _MomentSystem:
+    """``A^-1`` by the SVD (zero singular values dropped), ``A^-1 B`` and the condition of ``A``."""
     svd_u, svd_s, svd_vt = np.linalg.svd(A)
     Ainv = (svd_vt.transpose(0, 2, 1) * _inverse_singular(svd_s)[:, None, :]) @ svd_u.transpose(0, 2, 1)
-    local = (Ainv @ B.reshape(u, n_free, -1)).reshape(B.shape)
-    return local, Ainv, _ratio(svd_s), np.stack(known, axis=1), derivative_terms
+    local = (Ainv @ B.reshape(B.shape[0], B.shape[1], -1)).reshape(B.shape)
+    return _MomentSystem(local, Ainv, _ratio(svd_s), known, list(terms))
 
 
-def _dtm2_coupling(
-    module, basis, points, nb, kernel, h, sources, max_condition, required, share, offset, pattern, terms_u, Ainv_u
-):
+def _dtm2_coupling(basis, nb, sources, offset, pattern, terms_u, Ainv_u, local3_u, offset3):
     """D^g T at the neighbours (Eq. 4.24-4.28) from each neighbour's own DTM-III fit of the same
     expansion, so the DTM-II test rows are exact whenever the expansion is.
 
@@ -480,13 +416,11 @@ def _dtm2_coupling(
     ``h^|g| D^g T_f(x_j) = v_t . (H3_j T + o3_j) + k_t(x_j)`` from the DTM-III fit of ``j``
     (``v_t`` picks and scales the coefficient of ``g``, ``k_t`` its known part). All terms
     share one left factor ``M[i, k, j, :] = sum_t A_i^-1[k, r_t] w_t,ij v_t``, which depends on
-    node ``i``'s neighbour pattern only: it is formed per pattern (``terms_u``, ``Ainv_u``) and
-    gathered to the nodes (``pattern``) once."""
+    node ``i``'s neighbour pattern only: it is formed and kept per pattern (``terms_u``,
+    ``Ainv_u``; each node's is ``M[pattern[i]]``). The DTM-III fits (``local3_u`` per pattern,
+    offsets ``offset3``) are those of the same patterns, from the same block."""
     if not terms_u:
         return None, offset
-    fits3 = local_fits(
-        module, basis, "dtm3", points, nb, kernel, h, sources, "svd", max_condition, required, share_patterns=share
-    )
     exps = [tuple(e) for e in basis.exponents]
     N, m = nb.index.shape
     n_free = basis.reduction.shape[-1]
@@ -505,9 +439,9 @@ def _dtm2_coupling(
             at_nodes = np.einsum("nm,nm->n", weight[pattern], known[nb.index])
             offset += Ainv_u[pattern, :, r] * at_nodes[:, None]
     spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(u, T, m * n_free)
-    M = np.take((columns @ spread).reshape(u, n_free, m, n_free), pattern, axis=0)
-    coupling = Coupling(M, nb.index, fits3.H)
-    offset += coupling.apply_left(fits3.offset)  # the neighbours' DTM-III offsets o3_j
+    M = (columns @ spread).reshape(u, n_free, m, n_free)
+    coupling = Coupling(M, pattern, nb.index, local3_u, pattern)
+    offset += coupling.apply_left(offset3)  # the neighbours' DTM-III offsets o3_j
     return coupling, offset
 
 
@@ -525,26 +459,12 @@ def _factorial(gamma) -> float:
 
 
 def _distinct_patterns(offsets: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One node per distinct neighbour pattern (offsets equal to 2^-40), and each node's pattern.
-
-    Rows of quantised offsets are hashed to one integer each and the hashes made unique; a
-    hash collision (rows that differ under one hash) is detected and falls back to comparing
-    whole rows."""
+    """One node per distinct neighbour pattern (offsets equal to 2^-40), and each node's pattern
+    (:func:`~dtmgen.runtime.distinct.distinct_rows` of the quantised offsets)."""
     keys = offsets * 2.0**40  # quantised in place: a temporary fewer than np.where(..., np.round(...))
     np.round(keys, out=keys)
     keys[~mask] = 2.0**62
-    keys = keys.astype(np.int64)
-    keys = np.ascontiguousarray(keys.reshape(len(keys), -1)).view(np.uint64)
-    mix = np.random.default_rng(0).integers(1, 2**63, size=keys.shape[1], dtype=np.uint64) | np.uint64(1)
-    with np.errstate(over="ignore"):
-        hashed = keys @ mix  # wraps modulo 2^64
-    _, first, inverse = np.unique(hashed, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    if not np.array_equal(keys[first][inverse], keys):
-        rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
-        _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
-    return first, inverse
+    return distinct_rows(keys.astype(np.int64).reshape(len(keys), -1))
 
 
 def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, np.ndarray]:

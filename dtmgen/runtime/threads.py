@@ -10,6 +10,10 @@ from typing import TypeVar
 T = TypeVar("T")
 R = TypeVar("R")
 
+#: Nodes per block (fits, their application, the assembly's rows): bounds the memory of the
+#: dense per-node arrays at large N.
+CHUNK = 20_000
+
 
 def map_blocks(function: Callable[[T], R], blocks: Iterable[T]) -> list[R]:
     """``[function(b) for b in blocks]`` in block order, on up to one thread per core when there

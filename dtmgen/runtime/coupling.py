@@ -1,0 +1,163 @@
+"""DTM-II's neighbour-derivative coupling (Eq. 4.24-4.28) and the two-hop rows it gives.
+
+DTM-II estimates the derivatives of the data at each neighbour ``j`` from ``j``'s own DTM-III
+fit, so node ``i``'s free coefficients depend on its neighbours' neighbours: the coupling is the
+product ``left @ right`` of two one-hop maps (``left``: each node's test rows over its
+neighbours' coefficients; ``right``: every node's DTM-III coefficients over its neighbours'
+values). Both are stored per neighbour pattern, as the other operators are (docs/methods.md).
+
+The assembly needs only a few rows of the product (one per node and field: the value row, or a
+boundary row). Two ways to form them, equal to rounding:
+
+* any node set: contract the selected rows of ``left`` first and multiply by ``right`` in
+  SciPy's sparse-sparse product (:meth:`Coupling.rows`, ``on_lattice=False``);
+* a tensor grid numbered as its lattice: the row of node ``i`` depends only on the row's
+  combination, ``i``'s pattern and its neighbours' patterns, and its columns are ``i`` plus
+  offsets those patterns fix. Each distinct such key is formed once (by the same product) and
+  copied to every node with that key, shifted by the node's number. On the thesis's grids this
+  forms 221-289 of the 629-793 rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sps
+
+from .distinct import distinct_rows
+from .threads import CHUNK
+
+
+def sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
+    """``(n, n_free, m, F)`` per-node maps over neighbours -> sparse ``(n n_free, n_nodes F)``.
+
+    Built as CSR directly (no COO round trip and its sort), without the padding slots: those
+    repeat the node's own index (``index[i, j] == i`` for ``j > 0``) and carry zero weight, and
+    in a sparse-sparse product (DTM-II's coupling) they would cost a third of the work."""
+    n, nfree, m, F = H.shape
+    real = _real_slots(index)
+    per_row = np.repeat(real.sum(axis=1) * F, nfree)
+    indptr = np.zeros(n * nfree + 1, dtype=np.int64)
+    np.cumsum(per_row, out=indptr[1:])
+    keep = np.broadcast_to(real[:, None, :, None], H.shape)
+    if keep.all():  # full rows (a uniform interior): views, no compress
+        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape).reshape(-1)
+        data = np.ascontiguousarray(H).reshape(-1)
+    else:
+        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape)[keep]
+        data = H[keep]
+    return sps.csr_matrix((data, cols, indptr), shape=(n * nfree, n_nodes * F))
+
+
+def apply_patterns(patterns: np.ndarray, pattern: np.ndarray, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``sum_{j,f} patterns[pattern[i], :, j, f] values[index[i, j], f]`` for every node ``i``:
+    ``(N, n_out)`` for per-pattern maps ``(u, n_out, m, F)`` and values ``(N, F)``, in blocks of
+    :data:`CHUNK` nodes (the gathered operators stay small)."""
+    out = np.empty((len(index), patterns.shape[1]))
+    for lo in range(0, len(index), CHUNK):
+        sl = slice(lo, lo + CHUNK)
+        local = patterns[pattern[sl]]
+        out[sl] = (
+            local.reshape(local.shape[0], local.shape[1], -1)
+            @ np.take(values, index[sl], axis=0).reshape(local.shape[0], -1, 1)
+        )[..., 0]
+    return out
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """DTM-II's coupling ``left @ right``, kept factored and per neighbour pattern.
+
+    ``right`` maps nodal values to every node's DTM-III free coefficients: node ``i``'s are
+    ``operators[operator_pattern[i]] (n_free, m, F)`` over its neighbours' values. ``left``
+    combines the neighbours' coefficients into each node's test rows: ``weights[pattern[i], k,
+    j, :]`` on the coefficients of neighbour ``index[i, j]``."""
+
+    weights: np.ndarray  # (u, n_free, m, n_free)
+    pattern: np.ndarray  # (N,)
+    index: np.ndarray  # (N, m)
+    operators: np.ndarray  # (u3, n_free, m, F)
+    operator_pattern: np.ndarray  # (N,)
+
+    @cached_property
+    def left(self) -> sps.csr_matrix:
+        """``(N n_free, N n_free)`` as a sparse matrix."""
+        return sparse_from_dense(self.weights[self.pattern], self.index, len(self.index))
+
+    @cached_property
+    def right(self) -> sps.csr_matrix:
+        """``(N n_free, N F)`` as a sparse matrix."""
+        return sparse_from_dense(self.operators[self.operator_pattern], self.index, len(self.index))
+
+    @property
+    def matrix(self) -> sps.csr_matrix:
+        return (self.left @ self.right).tocsr()
+
+    def apply(self, vector: np.ndarray) -> np.ndarray:
+        """``left @ right @ vector`` without forming the product."""
+        F = self.operators.shape[-1]
+        inner = apply_patterns(self.operators, self.operator_pattern, self.index, vector.reshape(-1, F))
+        return self.apply_left(inner).ravel()
+
+    def apply_left(self, coefficients: np.ndarray) -> np.ndarray:
+        """``left`` applied to every node's free coefficients ``(N, n_free)``: ``(N, n_free)``."""
+        return apply_patterns(self.weights, self.pattern, self.index, coefficients)
+
+    def rows(self, nodes: np.ndarray, on_free: np.ndarray, on_lattice: bool = False) -> sps.csr_matrix:
+        """``select @ left @ right`` for the rows ``on_free[r] . (free coefficients of nodes[r])``,
+        ``(len(nodes), N F)``. ``on_lattice``: the nodes are a tensor grid numbered as its
+        lattice (:class:`~dtmgen.runtime.nodes.Lattice`), so rows with equal keys are shifted
+        copies of one another and only the distinct ones are formed (module docstring)."""
+        on_free = np.ascontiguousarray(on_free, dtype=float)
+        if not (on_lattice and len(nodes)):
+            return self._product(nodes, self._blocks(nodes, on_free))
+        F = self.operators.shape[-1]
+        keys = np.column_stack([on_free.view(np.int64), self.pattern[nodes], self.operator_pattern[self.index[nodes]]])
+        first, which = distinct_rows(keys)
+        centre = nodes[first]
+        formed = self._product(centre, self._blocks(centre, on_free[first]))
+        counts = np.diff(formed.indptr)
+        columns = formed.indices - np.repeat(centre * F, counts)  # relative: node offset F + field
+        lengths = counts[which]
+        indptr = np.zeros(len(nodes) + 1, dtype=np.int64)
+        np.cumsum(lengths, out=indptr[1:])
+        take = np.repeat(formed.indptr[:-1][which] - indptr[:-1], lengths) + np.arange(indptr[-1])
+        cols = columns[take] + np.repeat(nodes * F, lengths)
+        return sps.csr_matrix((formed.data[take], cols, indptr), shape=(len(nodes), formed.shape[1]))
+
+    def _blocks(self, nodes: np.ndarray, on_free: np.ndarray) -> np.ndarray:
+        """Each row's part of ``left``, ``on_free[r] . weights[pattern[nodes[r]]]`` ``(rows, m,
+        n_free)``: one product per distinct (combination, pattern), gathered to the rows."""
+        n_free, m = self.weights.shape[1], self.index.shape[1]
+        pattern = self.pattern[nodes]
+        first, which = distinct_rows(np.column_stack([on_free.view(np.int64), pattern]))
+        per_key = on_free[first][:, None, :] @ self.weights[pattern[first]].reshape(len(first), n_free, -1)
+        return per_key[:, 0][which].reshape(len(nodes), m, n_free)
+
+    def _product(self, nodes: np.ndarray, blocks: np.ndarray) -> sps.csr_matrix:
+        """Rows ``blocks[r] (m, n_free)`` over the free coefficients of ``nodes[r]``'s neighbours,
+        times ``right``: SciPy's sparse-sparse product, with ``right`` built for those
+        neighbours only. Zero weights (padding) are dropped first."""
+        N, m = self.index.shape
+        n_free = blocks.shape[-1]
+        needed = np.zeros(N, dtype=bool)
+        needed[self.index[nodes]] = True
+        near = np.flatnonzero(needed)
+        position = np.cumsum(needed) - 1  # row block of each needed node in the partial ``right``
+        right = sparse_from_dense(self.operators[self.operator_pattern[near]], self.index[near], N)
+        cols = (position[self.index[nodes]][:, :, None] * n_free + np.arange(n_free)).reshape(len(nodes), -1)
+        select = sps.csr_matrix(
+            (blocks.ravel(), cols.ravel(), np.arange(0, blocks.size + 1, m * n_free)),
+            shape=(len(nodes), len(near) * n_free),
+        )
+        select.eliminate_zeros()
+        return select @ right
+
+
+def _real_slots(index: np.ndarray) -> np.ndarray:
+    """Which support slots hold a neighbour (padding repeats the node's own index, slot 0)."""
+    real = np.ones(index.shape, dtype=bool)
+    real[:, 1:] = index[:, 1:] != index[:, :1]
+    return real

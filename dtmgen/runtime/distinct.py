@@ -1,0 +1,27 @@
+"""Distinct rows of an integer key matrix, by hashing: the sharing behind the pattern operators
+(one fit per distinct neighbour pattern) and DTM-II's shared two-hop rows."""
+
+from __future__ import annotations
+
+import numpy as np
+
+_MIX_SEED = 0
+
+
+def distinct_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One row index per distinct row of ``keys (n, k)`` (int64) and each row's distinct number,
+    ``keys[first][inverse] == keys``. Rows are hashed to one integer each and the hashes made
+    unique; a collision (rows that differ under one hash) is detected and falls back to
+    comparing whole rows."""
+    keys = np.ascontiguousarray(keys, dtype=np.int64)
+    words = keys.reshape(len(keys), -1).view(np.uint64)
+    mix = np.random.default_rng(_MIX_SEED).integers(1, 2**63, size=words.shape[1], dtype=np.uint64) | np.uint64(1)
+    with np.errstate(over="ignore"):
+        hashed = words @ mix  # wraps modulo 2^64
+    _, first, inverse = np.unique(hashed, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    if not np.array_equal(keys[first][inverse], keys):
+        rows = words.view(np.dtype((np.void, words.dtype.itemsize * words.shape[1]))).ravel()
+        _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+    return first, inverse
