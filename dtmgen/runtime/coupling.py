@@ -20,6 +20,7 @@ boundary row). Two ways to form them, equal to rounding:
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -27,7 +28,12 @@ import numpy as np
 import scipy.sparse as sps
 
 from .distinct import distinct_rows
-from .threads import CHUNK
+from .threads import CHUNK, map_blocks
+
+#: Two-hop products of more partial products than this are split over the cores' threads
+#: (SciPy's sparse product releases the GIL; below it a thread pool costs more than it saves).
+PARALLEL_WORK = 10_000_000
+THREADS = max(1, min(2, os.cpu_count() or 1))
 
 
 def sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr_matrix:
@@ -51,18 +57,33 @@ def sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr
     return sps.csr_matrix((data, cols, indptr), shape=(n * nfree, n_nodes * F))
 
 
+#: Above this many gathered operator floats (8 MiB) a block of nodes is applied one pattern at a
+#: time instead of gathering every node's operator (4.3 -> 0.75 ms for DTM-II's coupling on the
+#: plate's 793 nodes; below it the gather, in cache, is faster).
+GATHER_LIMIT = 1 << 20
+
+
 def apply_patterns(patterns: np.ndarray, pattern: np.ndarray, index: np.ndarray, values: np.ndarray) -> np.ndarray:
     """``sum_{j,f} patterns[pattern[i], :, j, f] values[index[i, j], f]`` for every node ``i``:
     ``(N, n_out)`` for per-pattern maps ``(u, n_out, m, F)`` and values ``(N, F)``, in blocks of
-    :data:`CHUNK` nodes (the gathered operators stay small)."""
-    out = np.empty((len(index), patterns.shape[1]))
+    :data:`CHUNK` nodes. A block gathers its nodes' operators for one batched product, or, when
+    that gather is large and the block has at least 8 nodes per pattern, applies each pattern to
+    its nodes in one BLAS product."""
+    n_out = patterns.shape[1]
+    out = np.empty((len(index), n_out))
     for lo in range(0, len(index), CHUNK):
         sl = slice(lo, lo + CHUNK)
-        local = patterns[pattern[sl]]
-        out[sl] = (
-            local.reshape(local.shape[0], local.shape[1], -1)
-            @ np.take(values, index[sl], axis=0).reshape(local.shape[0], -1, 1)
-        )[..., 0]
+        p, n = pattern[sl], len(pattern[sl])
+        gathered = np.take(values, index[sl], axis=0).reshape(n, -1)  # (n, m F)
+        if n * gathered.shape[1] * n_out > GATHER_LIMIT:
+            order = np.argsort(p, kind="stable")
+            used, begin = np.unique(p[order], return_index=True)
+            if len(used) * 8 <= n:
+                for q, start, stop in zip(used, begin, [*begin[1:], n], strict=True):
+                    rows = order[start:stop]
+                    out[lo + rows] = gathered[rows] @ patterns[q].reshape(n_out, -1).T
+                continue
+        out[sl] = (patterns[p].reshape(n, n_out, -1) @ gathered[:, :, None])[..., 0]
     return out
 
 
@@ -153,7 +174,16 @@ class Coupling:
             shape=(len(nodes), len(near) * n_free),
         )
         select.eliminate_zeros()
-        return select @ right
+        work = len(nodes) * m * n_free * m * self.operators.shape[-1]  # partial products, at most
+        if work < PARALLEL_WORK or len(nodes) < 2:
+            return select @ right
+        cuts = np.linspace(0, len(nodes), THREADS + 1).astype(int)  # SciPy's product releases the GIL
+        parts = map_blocks(lambda k: select[cuts[k] : cuts[k + 1]] @ right, range(THREADS))
+        indptr = np.concatenate([[0], *(p.indptr[1:] + sum(q.nnz for q in parts[:k]) for k, p in enumerate(parts))])
+        return sps.csr_matrix(
+            (np.concatenate([p.data for p in parts]), np.concatenate([p.indices for p in parts]), indptr),
+            shape=(len(nodes), right.shape[1]),
+        )
 
 
 def _real_slots(index: np.ndarray) -> np.ndarray:

@@ -1,0 +1,95 @@
+"""DTM-II's two-hop coupling: its rows shared across a lattice, its per-pattern application and its
+DTM-III estimates, each against the plain computation it replaces."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dtmgen import load_scene
+from dtmgen.api import cached_module
+from dtmgen.runtime import coupling, discretise, uniform_grid
+from dtmgen.runtime.local import ScaledBasis, local_fits
+from dtmgen.runtime.neighbours import find_neighbours
+from dtmgen.runtime.solver import fit_used
+
+CASES = [
+    ("poisson2d", dict(order=2), dict(spacing=0.25)),
+    ("laplace2d", dict(order=3, terms=6), dict(spacing=0.25)),
+    ("plate", dict(order=2), dict(counts=(21, 7))),  # two fields, traction rows
+]
+
+
+def rows_arguments(monkeypatch, scene, nodes, opts):
+    """The discretisation, and the arguments its assembly gave ``Coupling.rows``."""
+    seen = []
+    original = coupling.Coupling.rows
+
+    def spy(self, *args, **kwargs):
+        seen.append((self, args, kwargs))
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(coupling.Coupling, "rows", spy)
+    d = discretise(scene, method="dtm2", nodes=nodes, **opts)
+    monkeypatch.setattr(coupling.Coupling, "rows", original)
+    (self, (nodes_, on_free), kwargs) = seen[-1]
+    return d, self, nodes_, on_free, kwargs
+
+
+@pytest.mark.parametrize(("name", "opts", "grid"), CASES)
+def test_shared_two_hop_rows_equal_every_row_by_the_sparse_product(monkeypatch, name, opts, grid):
+    scene = load_scene(name)
+    nodes = uniform_grid(scene, **grid)
+    d, c, rows, on_free, kwargs = rows_arguments(monkeypatch, scene, nodes, opts)
+    assert kwargs == {"on_lattice": True}
+    formed = []
+    product = coupling.Coupling._product
+    monkeypatch.setattr(coupling.Coupling, "_product", lambda self, n, b: formed.append(len(n)) or product(self, n, b))
+    shared = c.rows(rows, on_free, on_lattice=True)
+    every = c.rows(rows, on_free, on_lattice=False)
+    assert formed == [formed[0], len(rows)] and formed[0] < 0.75 * len(rows)  # a quarter of the rows or more copied
+    assert shared.shape == every.shape and shared.nnz == every.nnz
+    scale = abs(every).max()
+    assert abs(shared - every).max() <= 1e-13 * scale
+    # the whole system on the same nodes without their lattice (searched supports, RCM, every row formed)
+    flat = discretise(scene, method="dtm2", nodes=replace(nodes, lattice=None), **opts)
+    assert abs(d.matrix - flat.matrix).max() <= 1e-13 * abs(flat.matrix).max()
+    assert np.allclose(d.rhs, flat.rhs, rtol=0, atol=1e-13 * np.abs(flat.rhs).max())
+
+
+def test_threaded_two_hop_product_equals_the_serial_one(monkeypatch):
+    scene = load_scene("plate")
+    _, c, rows, on_free, _ = rows_arguments(monkeypatch, scene, uniform_grid(scene, counts=(21, 7)), dict(order=2))
+    serial = c.rows(rows, on_free)
+    monkeypatch.setattr(coupling, "PARALLEL_WORK", 0)
+    threaded = c.rows(rows, on_free)
+    assert (threaded != serial).nnz == 0 and np.array_equal(threaded.indptr, serial.indptr)
+
+
+@pytest.mark.parametrize("patterns", [3, 400])  # few nodes per pattern: the gather either way
+def test_applying_operators_per_pattern_equals_gathering_them(monkeypatch, patterns):
+    rng = np.random.default_rng(5)
+    n, n_out, m, F = 1000, 4, 9, 2
+    operators = rng.standard_normal((patterns, n_out, m, F))
+    pattern = rng.integers(0, patterns, n)
+    index = rng.integers(0, n, (n, m))
+    values = rng.standard_normal((n, F))
+    expected = np.einsum("nkjf,njf->nk", operators[pattern], values[index])
+    monkeypatch.setattr(coupling, "GATHER_LIMIT", 0)  # per pattern wherever a block has >= 8 nodes per pattern
+    assert np.allclose(coupling.apply_patterns(operators, pattern, index, values), expected, rtol=1e-13, atol=1e-13)
+    monkeypatch.setattr(coupling, "GATHER_LIMIT", 1 << 60)  # always the gather
+    assert np.allclose(coupling.apply_patterns(operators, pattern, index, values), expected, rtol=1e-13, atol=1e-13)
+
+
+def test_dtm2_derivative_estimates_are_the_dtm3_fits_of_the_same_nodes():
+    scene = load_scene("plate")
+    d = discretise(scene, method="dtm2", order=2, nodes=uniform_grid(scene, counts=(21, 7)))
+    module = cached_module(scene, 2, None, "dtm")
+    nb = find_neighbours(d.nodes.points, d.kernel.radius * d.h)
+    basis = ScaledBasis.from_module(module, d.h)
+    fits3 = local_fits(
+        module, basis, "dtm3", d.nodes.points, nb, d.kernel, d.h, d.sources, required=fit_used(module, d.nodes)
+    )
+    c = d.fits.extra
+    ours = c.operators[c.operator_pattern]
+    assert np.allclose(ours, fits3.local, rtol=0, atol=1e-12 * np.abs(fits3.local).max())
