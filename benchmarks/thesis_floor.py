@@ -10,8 +10,9 @@ and best of many, the compiled kernels that no solve of the same discretisation 
   estimate, in the order the solve uses: the grid's band order since the fifth session) and
   SuperLU (factor and solve only, so a generous floor);
 * for DTM-II, the sparse-sparse product that forms its two-hop rows (``Coupling.rows``: the
-  neighbours' DTM-III fits contracted with each node's test rows), timed on the very matrices
-  the assembly multiplies;
+  neighbours' DTM-III fits contracted with each node's test rows; since the sixth session only
+  the rows of distinct keys, copied across the lattice), timed on the very operands the
+  assembly gives it;
 
 and prints their sum beside the whole ``solve`` and the budget.
 """
@@ -20,13 +21,11 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
-from dtmgen.runtime import discretise, local, solve, uniform_grid
+from dtmgen.runtime import coupling, discretise, solve, uniform_grid
 from dtmgen.runtime.linear import _banded_form, _unknown_order
 from dtmgen.scene import load_scene
 
@@ -78,31 +77,22 @@ def direct_floor(matrix, rhs, order=None) -> tuple[str, float]:
 
 
 def coupling_product(scene, opts) -> float:
-    """The assembly's two-hop product, on the matrices of a real discretisation."""
+    """The assembly's two-hop rows, on the operands of a real discretisation, as it forms them
+    (shared across the lattice on these grids: one product per distinct key)."""
     seen = []
-    original = local.Coupling.rows
+    original = coupling.Coupling.rows
 
-    def spy(self, nodes, slots, on_free):
-        out = original(self, nodes, slots, on_free)
-        seen.append((self, nodes, slots, on_free))
-        return out
+    def spy(self, *args, **kwargs):
+        seen.append((self, args, kwargs))
+        return original(self, *args, **kwargs)
 
-    local.Coupling.rows = spy
+    coupling.Coupling.rows = spy
     try:
         discretise(scene, method="dtm2", **opts)
     finally:
-        local.Coupling.rows = original
-    coupling, nodes, slots, on_free = seen[-1]
-    n, n_free, m, _ = coupling.weights.shape
-    grouped = np.zeros((n, int(slots.max(initial=0)) + 1, n_free))
-    grouped[nodes, slots] = on_free
-    blocks = (grouped @ coupling.weights.reshape(n, n_free, -1))[nodes, slots]
-    cols = (coupling.index[nodes][:, :, None] * n_free + np.arange(n_free)).reshape(len(nodes), -1)
-    select = sps.csr_matrix(
-        (blocks.ravel(), cols.ravel(), np.arange(0, blocks.size + 1, m * n_free)), shape=(len(nodes), n * n_free)
-    )
-    select.eliminate_zeros()
-    return best_ms(lambda: select @ coupling.right, repeats=20)
+        coupling.Coupling.rows = original
+    c, args, kwargs = seen[-1]
+    return best_ms(lambda: c.rows(*args, **kwargs), repeats=20)
 
 
 def main() -> None:

@@ -1,11 +1,16 @@
-"""Benchmark: DTM-II's two-hop rows by SciPy's sparse-sparse product (what ``Coupling.rows`` does)
-against a dense contraction (each node's test rows times each neighbour's DTM-III operator, one
-matrix product per neighbour pattern, in BLAS) reduced onto the two-hop columns by ``bincount``.
+"""Benchmark: DTM-II's two-hop rows (``Coupling.rows``), three ways, on the very operands of a real
+discretisation (laplace2d at 629 nodes, the plate at 793), each checked equal to the first:
 
-Both on the very operands of a real discretisation (laplace2d at 629 nodes, the plate at 793), checked
-equal to rounding. The dense form does the multiply-adds faster, but both must reduce ``R m^2 F``
-products (rows x neighbours x neighbours' neighbours x fields) onto the two-hop columns, and that
-volume, not the arithmetic, is what costs: this is why the product stays SciPy's.
+* every row by SciPy's sparse-sparse product (what any node set gets);
+* every row by a dense contraction (each row's part of ``left`` times each neighbour's DTM-III
+  operator, one BLAS product per neighbour pattern, reduced onto the two-hop columns by
+  ``bincount``): the fifth session's negative result, kept for the record;
+* the rows shared across the lattice (sixth session, the default on a tensor grid): one product
+  per distinct key, copied to the other rows shifted by their node numbers.
+
+The dense form does the multiply-adds faster, but both whole-row forms must reduce ``R m^2 F``
+products onto the two-hop columns, and that volume, not the arithmetic, is what costs; sharing
+cuts ``R`` itself.
 """
 
 from __future__ import annotations
@@ -15,7 +20,8 @@ import time
 import numpy as np
 import scipy.sparse as sps
 
-from dtmgen.runtime import discretise, local, uniform_grid
+from dtmgen.runtime import coupling, discretise, uniform_grid
+from dtmgen.runtime.distinct import distinct_rows
 from dtmgen.scene import load_scene
 
 CASES = [
@@ -24,7 +30,7 @@ CASES = [
 ]
 
 
-def best_ms(fn, repeats: int = 7):
+def best_ms(fn, repeats: int = 15):
     times, out = [], None
     for _ in range(repeats):
         start = time.perf_counter()
@@ -34,49 +40,43 @@ def best_ms(fn, repeats: int = 7):
 
 
 def operands(scene_name: str, opts: dict):
-    """The coupling, its rows' arguments and the neighbours' DTM-III fits of one discretisation."""
+    """The coupling and its rows' arguments in one discretisation."""
     scene = load_scene(scene_name)
     opts = dict(opts)
     if "counts" in opts:
         opts["nodes"] = uniform_grid(scene, counts=opts.pop("counts"))
-    seen, fits3 = [], []
-    rows, matrix = local.Coupling.rows, local.LocalFits.H
+    seen = []
+    rows = coupling.Coupling.rows
 
-    def spy_rows(self, *args):
+    def spy_rows(self, *args, **kwargs):
         seen.append((self, *args))
-        return rows(self, *args)
+        return rows(self, *args, **kwargs)
 
-    def spy_matrix(self):
-        fits3.append(self)
-        return matrix.fget(self)
-
-    local.Coupling.rows, local.LocalFits.H = spy_rows, property(spy_matrix)
+    coupling.Coupling.rows = spy_rows
     try:
         discretise(scene, method="dtm2", **opts)
     finally:
-        local.Coupling.rows, local.LocalFits.H = rows, matrix
-    return seen[-1], fits3[-1]
+        coupling.Coupling.rows = rows
+    return seen[-1]
 
 
-def dense_rows(coupling, nodes, slots, on_free, fits3, chunk: int = 64) -> sps.csr_matrix:
-    """The same rows by a dense contraction per neighbour pattern and a bincount reduction."""
-    n, n_free, m, _ = coupling.weights.shape
-    F = fits3.patterns.shape[-1]
-    grouped = np.zeros((n, int(slots.max(initial=0)) + 1, n_free))
-    grouped[nodes, slots] = on_free
-    blocks = (grouped @ coupling.weights.reshape(n, n_free, -1))[nodes, slots].reshape(-1, n_free)
-    R = len(nodes)
-    middle = coupling.index[nodes]  # (R, m): the neighbours whose fits the rows combine
-    pattern = fits3.pattern[middle].ravel()
+def dense_rows(c: coupling.Coupling, nodes, on_free, chunk: int = 64) -> sps.csr_matrix:
+    """Every row by a dense contraction per neighbour pattern and a bincount reduction."""
+    n_free, m = c.weights.shape[1], c.index.shape[1]
+    F = c.operators.shape[-1]
+    blocks = c._blocks(nodes, np.ascontiguousarray(on_free)).reshape(-1, n_free)
+    R, N = len(nodes), len(c.index)
+    middle = c.index[nodes]  # (R, m): the neighbours whose fits the rows combine
+    pattern = c.operator_pattern[middle].ravel()
     order = np.argsort(pattern, kind="stable")
     cuts = np.flatnonzero(np.diff(pattern[order])) + 1
-    operators = fits3.patterns.reshape(len(fits3.patterns), n_free, -1)
+    operators = c.operators.reshape(len(c.operators), n_free, -1)
     g = np.empty((R * m, m * F))
     for group in np.split(order, cuts):
         g[group] = blocks[group] @ operators[pattern[group[0]]]
-    cols = (fits3.index[middle][:, :, :, None] * F + np.arange(F)).reshape(R, -1)
+    cols = (c.index[middle][:, :, :, None] * F + np.arange(F)).reshape(R, -1)
     g = g.reshape(R, -1)
-    width = n * F
+    width = N * F
     parts = []
     for lo in range(0, R, chunk):
         hi = min(R, lo + chunk)
@@ -84,23 +84,29 @@ def dense_rows(coupling, nodes, slots, on_free, fits3, chunk: int = 64) -> sps.c
         dense = np.bincount(key, weights=g[lo:hi].ravel(), minlength=(hi - lo) * width)
         nz = np.flatnonzero(dense)
         parts.append((nz // width + lo, nz % width, dense[nz]))
-    r, c, v = (np.concatenate(p) for p in zip(*parts, strict=True))
-    return sps.csr_matrix((v, (r, c)), shape=(R, width))
+    r, col, v = (np.concatenate(p) for p in zip(*parts, strict=True))
+    return sps.csr_matrix((v, (r, col)), shape=(R, width))
 
 
 def main() -> None:
-    print(f"{'case':<22} {'rows':>5} {'m':>3} {'R m^2 F':>9} | {'SciPy ms':>9} {'dense ms':>9} {'SciPy/dense':>11}")
+    head = f"{'case':<16} {'rows':>5} {'distinct':>8} {'R m^2 F':>9} |"
+    print(f"{head} {'SciPy ms':>9} {'dense ms':>9} {'shared ms':>10} {'SciPy/shared':>12}")
     for scene_name, opts in CASES:
-        (coupling, nodes, slots, on_free), fits3 = operands(scene_name, opts)
-        t_scipy, reference = best_ms(lambda: coupling.rows(nodes, slots, on_free))  # noqa: B023
-        t_dense, dense = best_ms(lambda: dense_rows(coupling, nodes, slots, on_free, fits3))  # noqa: B023
+        c, nodes, on_free = operands(scene_name, opts)
+        t_scipy, reference = best_ms(lambda: c.rows(nodes, on_free, on_lattice=False))  # noqa: B023
+        t_dense, dense = best_ms(lambda: dense_rows(c, nodes, on_free))  # noqa: B023
+        t_shared, shared = best_ms(lambda: c.rows(nodes, on_free, on_lattice=True))  # noqa: B023
         scale = abs(reference).max()
-        assert abs(reference - dense).max() <= 1e-12 * scale, "the two products differ"
-        m = coupling.index.shape[1]
-        volume = len(nodes) * m * m * fits3.patterns.shape[-1]
+        assert abs(reference - dense).max() <= 1e-12 * scale, "the dense contraction differs"
+        assert abs(reference - shared).max() <= 1e-12 * scale, "the shared rows differ"
+        m, F = c.index.shape[1], c.operators.shape[-1]
+        keys = np.column_stack(
+            [np.ascontiguousarray(on_free).view(np.int64), c.pattern[nodes], c.operator_pattern[c.index[nodes]]]
+        )
+        distinct = len(distinct_rows(keys)[0])
         print(
-            f"{scene_name + ' dtm2':<22} {len(nodes):>5} {m:>3} {volume:>9} | {t_scipy:>9.2f} {t_dense:>9.2f} "
-            f"{t_scipy / t_dense:>11.2f}",
+            f"{scene_name + ' dtm2':<16} {len(nodes):>5} {distinct:>8} {len(nodes) * m * m * F:>9} | "
+            f"{t_scipy:>9.2f} {t_dense:>9.2f} {t_shared:>10.2f} {t_scipy / t_shared:>12.2f}",
             flush=True,
         )
 

@@ -1,0 +1,52 @@
+"""The shared block pool: order, failures, nesting and forked children."""
+
+import multiprocessing
+import threading
+import time
+
+import pytest
+
+from dtmgen.runtime.threads import map_blocks
+
+
+def test_blocks_come_back_in_order_and_every_block_finishes_before_a_failure_raises():
+    done = []
+
+    def work(b):
+        if b == 1:
+            raise ValueError("block 1")
+        time.sleep(0.05 if b == 3 else 0.0)
+        done.append(b)
+        return 10 * b
+
+    assert map_blocks(lambda b: 10 * b, range(5)) == [0, 10, 20, 30, 40]
+    with pytest.raises(ValueError, match="block 1"):
+        map_blocks(work, range(4))
+    assert sorted(done) == [0, 2, 3]  # block 3, the slowest, had finished when the error came
+
+
+def test_a_block_that_maps_blocks_runs_them_serially_instead_of_waiting_on_a_full_pool():
+    def inner(b):
+        return threading.current_thread().name
+
+    names = map_blocks(lambda b: map_blocks(inner, range(3)), range(4))
+    assert all(len(set(n)) == 1 for n in names)  # each nested map ran on its caller's thread
+
+
+def _in_child(queue):
+    queue.put(map_blocks(lambda b: b * b, range(6)))
+
+
+def test_a_forked_child_gets_its_own_pool():
+    map_blocks(lambda b: b, range(3))  # the parent's pool exists
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_in_child, args=(queue,))
+    child.start()
+    try:
+        result = queue.get(timeout=30)  # a child waiting on its parent's (absent) threads never answers
+        child.join(timeout=30)
+    finally:
+        if child.is_alive():
+            child.kill()
+    assert result == [0, 1, 4, 9, 16, 25] and child.exitcode == 0
