@@ -32,23 +32,38 @@ def rows_arguments(monkeypatch, scene, nodes, opts):
     monkeypatch.setattr(coupling.Coupling, "rows", spy)
     d = discretise(scene, method="dtm2", nodes=nodes, **opts)
     monkeypatch.setattr(coupling.Coupling, "rows", original)
-    (self, (nodes_, on_free), kwargs) = seen[-1]
-    return d, self, nodes_, on_free, kwargs
+    (self, args, kwargs) = seen[-1]
+    return d, self, args, kwargs
+
+
+def is_canonical(matrix) -> bool:
+    """Flagged canonical, and truly so: summing and sorting a copy changes nothing."""
+    copy = matrix.copy()
+    copy.has_canonical_format = False
+    copy.sum_duplicates()
+    return (
+        bool(matrix.has_canonical_format)
+        and np.array_equal(copy.indptr, matrix.indptr)
+        and (np.array_equal(copy.indices, matrix.indices))
+    )
 
 
 @pytest.mark.parametrize(("name", "opts", "grid"), CASES)
 def test_shared_two_hop_rows_equal_every_row_by_the_sparse_product(monkeypatch, name, opts, grid):
     scene = load_scene(name)
     nodes = uniform_grid(scene, **grid)
-    d, c, rows, on_free, kwargs = rows_arguments(monkeypatch, scene, nodes, opts)
+    d, c, (rows, on_free, own), kwargs = rows_arguments(monkeypatch, scene, nodes, opts)
     assert kwargs == {"on_lattice": True}
     formed = []
     product = coupling.Coupling._product
-    monkeypatch.setattr(coupling.Coupling, "_product", lambda self, n, b: formed.append(len(n)) or product(self, n, b))
-    shared = c.rows(rows, on_free, on_lattice=True)
-    every = c.rows(rows, on_free, on_lattice=False)
+    monkeypatch.setattr(
+        coupling.Coupling, "_product", lambda self, n, *args: formed.append(len(n)) or product(self, n, *args)
+    )
+    shared = c.rows(rows, on_free, own, on_lattice=True)
+    every = c.rows(rows, on_free, own, on_lattice=False)
     assert formed == [formed[0], len(rows)] and formed[0] < 0.75 * len(rows)  # a quarter of the rows or more copied
     assert shared.shape == every.shape and shared.nnz == every.nnz
+    assert is_canonical(shared) and is_canonical(every) and is_canonical(d.matrix)
     scale = abs(every).max()
     assert abs(shared - every).max() <= 1e-13 * scale
     # the whole system on the same nodes without their lattice (searched supports, RCM, every row formed)
@@ -59,10 +74,10 @@ def test_shared_two_hop_rows_equal_every_row_by_the_sparse_product(monkeypatch, 
 
 def test_threaded_two_hop_product_equals_the_serial_one(monkeypatch):
     scene = load_scene("plate")
-    _, c, rows, on_free, _ = rows_arguments(monkeypatch, scene, uniform_grid(scene, counts=(21, 7)), dict(order=2))
-    serial = c.rows(rows, on_free)
+    _, c, args, _ = rows_arguments(monkeypatch, scene, uniform_grid(scene, counts=(21, 7)), dict(order=2))
+    serial = c.rows(*args)
     monkeypatch.setattr(coupling, "PARALLEL_WORK", 0)
-    threaded = c.rows(rows, on_free)
+    threaded = c.rows(*args)
     assert (threaded != serial).nnz == 0 and np.array_equal(threaded.indptr, serial.indptr)
 
 

@@ -52,40 +52,55 @@ class _RowBlocks:
         self.shape = shape
         self.blocks: list[tuple[np.ndarray, np.ndarray, Entries, int]] = []
 
-    def add(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, lengths: np.ndarray | None = None) -> None:
+    def add(
+        self,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        vals: np.ndarray,
+        lengths: np.ndarray | None = None,
+        canonical: bool = False,
+    ) -> None:
         """Rows with ``lengths`` entries each (all equal to ``cols.size / len(rows)`` if None),
-        given in row order."""
+        given in row order; ``canonical``: each row's columns are distinct and in order."""
         cols, vals = cols.ravel(), vals.ravel()
         if lengths is None:
             lengths = np.full(len(rows), cols.size // max(1, len(rows)), dtype=np.int64)
-        self.add_chunked(rows, lengths, lambda lo, hi: (cols, vals), chunk=max(1, len(rows)))
+        self.add_chunked(rows, lengths, lambda lo, hi: (cols, vals), chunk=max(1, len(rows)), canonical=canonical)
 
-    def add_chunked(self, rows: np.ndarray, lengths: np.ndarray | int, entries: Entries, chunk: int = CHUNK) -> None:
+    def add_chunked(
+        self, rows: np.ndarray, lengths: np.ndarray | int, entries: Entries, chunk: int = CHUNK, canonical: bool = False
+    ) -> None:
         """Rows with ``lengths`` entries each (an int: all alike); ``entries(lo, hi)`` gives the
         columns and values of ``rows[lo:hi]`` in row order, called for ``lo`` in steps of
-        ``chunk`` (possibly from several threads at once)."""
+        ``chunk`` (possibly from several threads at once). ``canonical``: each row's columns
+        are distinct and in order (a matrix of only such rows, each in one block, skips the sort)."""
         rows = np.asarray(rows, dtype=np.int64)
         if len(rows) and np.bincount(rows).max() > 1:  # an internal invariant: placement needs distinct rows
             raise ValueError("a block of global rows names a row twice; split it into blocks of distinct rows")
         lengths = np.broadcast_to(np.asarray(lengths, dtype=np.int64), rows.shape)
-        self.blocks.append((rows, lengths, entries, chunk))
+        self.blocks.append((rows, lengths, entries, chunk, canonical))
 
     def build(self) -> sps.csr_matrix:
         n_rows = self.shape[0]
         counts = np.zeros(n_rows, dtype=np.int64)
-        for rows, lengths, _, _ in self.blocks:
+        blocks_per_row = np.zeros(n_rows, dtype=np.int64)
+        for rows, lengths, _, _, _ in self.blocks:
             counts[rows] += lengths  # rows are distinct within a block
+            blocks_per_row[rows] += 1
         indptr = np.zeros(n_rows + 1, dtype=np.int64)
         np.cumsum(counts, out=indptr[1:])
         index_dtype = np.int32 if max(indptr[-1], self.shape[1]) < 2**31 else np.int64
         indices = np.empty(indptr[-1], dtype=index_dtype)
         data = np.empty(indptr[-1])
         fill = indptr[:-1].copy()
-        for rows, lengths, entries, chunk in self.blocks:
+        for rows, lengths, entries, chunk, _ in self.blocks:
             _place(rows, lengths, entries, chunk, fill, indices, data)
             fill[rows] += lengths
         matrix = sps.csr_matrix((data, indices, indptr), shape=self.shape)
-        matrix.sum_duplicates()  # sorts each row's columns and adds repeats (padding slots)
+        if all(block[4] for block in self.blocks) and blocks_per_row.max(initial=0) <= 1:
+            matrix.has_canonical_format = True  # every row whole from one canonical block (DTM-II)
+        else:
+            matrix.sum_duplicates()  # sorts each row's columns and adds repeats (padding slots)
         return matrix
 
 
@@ -155,17 +170,18 @@ def assemble(
                 coeff[np.arange(len(ids)), 0, row_ids[lo:hi] % F] += diagonal
             return fits.index[ids][:, :, None] * F + np.arange(F), coeff
 
-        entries.add_chunked(row_ids, m * F, chunk_entries)
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
-        if fits.extra is not None:  # DTM-II: the neighbour-derivative coupling, applied once below
-            coupled.append((row_ids, node_ids, on_free))
+        if fits.extra is None:
+            entries.add_chunked(row_ids, m * F, chunk_entries)
+        else:  # DTM-II: these one-hop parts join the neighbour-derivative coupling's product below
+            coupled.append((row_ids, node_ids, on_free, chunk_entries(0, len(node_ids))[1]))
         const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
         if on_src is not None and sources is not None:
             const += np.einsum("ns,ns->n", np.broadcast_to(on_src, (len(node_ids), on_src.shape[1])), sources[node_ids])
         rhs[row_ids] = data - const
 
     def direct_rows(node_ids: np.ndarray, row_ids: np.ndarray, data: np.ndarray, fields: np.ndarray):
-        entries.add(row_ids, node_ids * F + fields, np.ones(len(row_ids)))
+        entries.add(row_ids, node_ids * F + fields, np.ones(len(row_ids)), canonical=True)  # one entry a row
         rhs[row_ids] = data
         direct[row_ids] = True
 
@@ -224,12 +240,10 @@ def assemble(
                 ids, ids * F + f, np.ascontiguousarray(tables[:, r, :] if curved else tables[0, r, :]), data_all[:, r]
             )
 
-    if coupled:  # one product for all DTM-II rows, contracted from the left
-        row_ids = np.concatenate([c[0] for c in coupled])
-        node_ids = np.concatenate([c[1] for c in coupled])
-        on_free = np.concatenate([c[2] for c in coupled])
-        # CSR, row r is global row row_ids[r]; a grid numbered as its lattice shares its rows
-        block = fits.extra.rows(node_ids, on_free, on_lattice=nodes.lattice is not None)
-        entries.add(row_ids, block.indices, block.data, lengths=np.diff(block.indptr))
+    if coupled:  # one product for all DTM-II rows, contracted from the left, with their one-hop parts
+        row_ids, node_ids, on_free, own = (np.concatenate(part) for part in zip(*coupled, strict=True))
+        # CSR, row r is global row row_ids[r], complete and canonical; a grid numbered as its lattice shares its rows
+        block = fits.extra.rows(node_ids, on_free, own, on_lattice=nodes.lattice is not None)
+        entries.add(row_ids, block.indices, block.data, lengths=np.diff(block.indptr), canonical=True)
 
     return GlobalSystem(entries.build(), rhs, direct)

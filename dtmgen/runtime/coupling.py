@@ -126,27 +126,36 @@ class Coupling:
         """``left`` applied to every node's free coefficients ``(N, n_free)``: ``(N, n_free)``."""
         return apply_patterns(self.weights, self.pattern, self.index, coefficients)
 
-    def rows(self, nodes: np.ndarray, on_free: np.ndarray, on_lattice: bool = False) -> sps.csr_matrix:
+    def rows(
+        self, nodes: np.ndarray, on_free: np.ndarray, own: np.ndarray | None = None, on_lattice: bool = False
+    ) -> sps.csr_matrix:
         """``select @ left @ right`` for the rows ``on_free[r] . (free coefficients of nodes[r])``,
-        ``(len(nodes), N F)``. ``on_lattice``: the nodes are a tensor grid numbered as its
-        lattice (:class:`~dtmgen.runtime.nodes.Lattice`), so rows with equal keys are shifted
-        copies of one another and only the distinct ones are formed (module docstring)."""
+        ``(len(nodes), N F)``, plus ``own (rows, m, F)`` if given: each row's one-hop part (the
+        node's own fit, a diagonal) over the values of ``nodes[r]``'s neighbours, added in the
+        same product. The rows come out canonical (each column once, in order). ``on_lattice``:
+        the nodes are a tensor grid numbered as its lattice (:class:`~dtmgen.runtime.nodes.Lattice`),
+        so rows with equal keys are shifted copies of one another and only the distinct ones
+        are formed (module docstring)."""
         on_free = np.ascontiguousarray(on_free, dtype=float)
+        if own is not None:
+            own = np.ascontiguousarray(own, dtype=float).reshape(len(nodes), -1)
         if not (on_lattice and len(nodes)):
-            return self._product(nodes, self._blocks(nodes, on_free))
+            return self._product(nodes, self._blocks(nodes, on_free), own)
         F = self.operators.shape[-1]
-        keys = np.column_stack([on_free.view(np.int64), self.pattern[nodes], self.operator_pattern[self.index[nodes]]])
-        first, which = distinct_rows(keys)
+        keys = [on_free.view(np.int64), self.pattern[nodes], self.operator_pattern[self.index[nodes]]]
+        first, which = distinct_rows(np.column_stack(keys if own is None else [*keys, own.view(np.int64)]))
         centre = nodes[first]
-        formed = self._product(centre, self._blocks(centre, on_free[first]))
+        formed = self._product(centre, self._blocks(centre, on_free[first]), None if own is None else own[first])
         counts = np.diff(formed.indptr)
         columns = formed.indices - np.repeat(centre * F, counts)  # relative: node offset F + field
         lengths = counts[which]
         indptr = np.zeros(len(nodes) + 1, dtype=np.int64)
         np.cumsum(lengths, out=indptr[1:])
         take = np.repeat(formed.indptr[:-1][which] - indptr[:-1], lengths) + np.arange(indptr[-1])
-        cols = columns[take] + np.repeat(nodes * F, lengths)
-        return sps.csr_matrix((formed.data[take], cols, indptr), shape=(len(nodes), formed.shape[1]))
+        cols = columns[take] + np.repeat(nodes * F, lengths)  # a shift keeps each row's order
+        out = sps.csr_matrix((formed.data[take], cols, indptr), shape=(len(nodes), formed.shape[1]))
+        out.has_canonical_format = True
+        return out
 
     def _blocks(self, nodes: np.ndarray, on_free: np.ndarray) -> np.ndarray:
         """Each row's part of ``left``, ``on_free[r] . weights[pattern[nodes[r]]]`` ``(rows, m,
@@ -157,33 +166,57 @@ class Coupling:
         per_key = on_free[first][:, None, :] @ self.weights[pattern[first]].reshape(len(first), n_free, -1)
         return per_key[:, 0][which].reshape(len(nodes), m, n_free)
 
-    def _product(self, nodes: np.ndarray, blocks: np.ndarray) -> sps.csr_matrix:
-        """Rows ``blocks[r] (m, n_free)`` over the free coefficients of ``nodes[r]``'s neighbours,
-        times ``right``: SciPy's sparse-sparse product, with ``right`` built for those
-        neighbours only. Zero weights (padding) are dropped first."""
+    def _product(self, nodes: np.ndarray, blocks: np.ndarray, own: np.ndarray | None = None) -> sps.csr_matrix:
+        """Rows ``blocks[r] (m, n_free)`` over the free coefficients of ``nodes[r]``'s neighbours
+        times ``right``, plus ``own[r] (m F)`` over their values (as rows of an identity stacked
+        under ``right``): SciPy's sparse-sparse product, which sums each column once, with
+        ``right`` built for those neighbours only; canonical rows. Zero weights (padding) are
+        dropped first."""
         N, m = self.index.shape
         n_free = blocks.shape[-1]
+        F = self.operators.shape[-1]
         needed = np.zeros(N, dtype=bool)
         needed[self.index[nodes]] = True
         near = np.flatnonzero(needed)
         position = np.cumsum(needed) - 1  # row block of each needed node in the partial ``right``
         right = sparse_from_dense(self.operators[self.operator_pattern[near]], self.index[near], N)
         cols = (position[self.index[nodes]][:, :, None] * n_free + np.arange(n_free)).reshape(len(nodes), -1)
+        values = blocks.reshape(len(nodes), -1)
+        if own is not None:  # the identity's rows follow right's: column len(near) n_free + value index
+            own_cols = (self.index[nodes][:, :, None] * F + np.arange(F)).reshape(len(nodes), -1)
+            cols = np.concatenate([cols, own_cols + right.shape[0]], axis=1)
+            values = np.concatenate([values, own], axis=1)
+            right = sps.csr_matrix(
+                (
+                    np.concatenate([right.data, np.ones(N * F)]),
+                    np.concatenate([right.indices, np.arange(N * F, dtype=right.indices.dtype)]),
+                    np.concatenate([right.indptr, right.nnz + np.arange(1, N * F + 1)]),
+                ),
+                shape=(right.shape[0] + N * F, N * F),
+            )
         select = sps.csr_matrix(
-            (blocks.ravel(), cols.ravel(), np.arange(0, blocks.size + 1, m * n_free)),
-            shape=(len(nodes), len(near) * n_free),
+            (values.ravel(), cols.ravel(), np.arange(0, values.size + 1, values.shape[1])),
+            shape=(len(nodes), right.shape[0]),
         )
         select.eliminate_zeros()
-        work = len(nodes) * m * n_free * m * self.operators.shape[-1]  # partial products, at most
+        work = len(nodes) * m * n_free * m * F  # partial products, at most
         if work < PARALLEL_WORK or len(nodes) < 2:
-            return select @ right
-        cuts = np.linspace(0, len(nodes), THREADS + 1).astype(int)  # SciPy's product releases the GIL
-        parts = map_blocks(lambda k: select[cuts[k] : cuts[k + 1]] @ right, range(THREADS))
-        indptr = np.concatenate([[0], *(p.indptr[1:] + sum(q.nnz for q in parts[:k]) for k, p in enumerate(parts))])
-        return sps.csr_matrix(
-            (np.concatenate([p.data for p in parts]), np.concatenate([p.indices for p in parts]), indptr),
-            shape=(len(nodes), right.shape[1]),
-        )
+            out = select @ right
+        else:
+            cuts = np.linspace(0, len(nodes), THREADS + 1).astype(int)  # SciPy's product releases the GIL
+            parts = map_blocks(lambda k: select[cuts[k] : cuts[k + 1]] @ right, range(THREADS))
+            starts = np.cumsum([0, *(p.nnz for p in parts[:-1])])
+            out = sps.csr_matrix(
+                (
+                    np.concatenate([p.data for p in parts]),
+                    np.concatenate([p.indices for p in parts]),
+                    np.concatenate([[0], *(p.indptr[1:] + start for p, start in zip(parts, starts, strict=True))]),
+                ),
+                shape=(len(nodes), right.shape[1]),
+            )
+        out.sort_indices()
+        out.has_canonical_format = True  # a product's rows hold each column once
+        return out
 
 
 def _real_slots(index: np.ndarray) -> np.ndarray:
