@@ -108,3 +108,19 @@ def test_dtm2_derivative_estimates_are_the_dtm3_fits_of_the_same_nodes():
     c = d.fits.extra
     ours = c.operators[c.operator_pattern]
     assert np.allclose(ours, fits3.local, rtol=0, atol=1e-12 * np.abs(fits3.local).max())
+
+
+def test_known_parts_at_the_neighbours_per_pattern_equal_the_per_term_sum():
+    from dtmgen.runtime.local import _known_at_neighbours
+
+    rng = np.random.default_rng(11)
+    u, n_free, T, m, n = 6, 5, 7, 9, 300
+    columns, weights = rng.standard_normal((u, n_free, T)), rng.standard_normal((u, T, m))
+    pattern, index = rng.integers(0, u, n), rng.integers(0, n, (n, m))
+    known = rng.standard_normal((n, T))
+    expected = np.zeros((n, n_free))
+    for t in range(T):  # the term-by-term form: A^-1[:, r_t] (sum_j w_t,ij k_t(x_j))
+        at_nodes = np.einsum("nm,nm->n", weights[pattern, t, :], known[index, t])
+        expected += columns[pattern, :, t] * at_nodes[:, None]
+    got = _known_at_neighbours(columns, weights, pattern, index, known)
+    assert np.allclose(got, expected, rtol=1e-12, atol=1e-12)

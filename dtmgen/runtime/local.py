@@ -428,21 +428,31 @@ def _dtm2_coupling(basis, nb, sources, offset, pattern, terms_u, Ainv_u, local3_
     picks = np.empty((T, n_free))  # v_t
     weights = np.empty((u, T, m))  # w_t,ij per pattern
     columns = np.empty((u, n_free, T))  # A_i^-1[:, r_t] per pattern
-    offset = offset.copy()
+    known = None if basis.known is None or sources is None else np.empty((basis.known.shape[-1], T))
     for t, (r, field, gamma, weight) in enumerate(terms_u):
         k = exps.index(tuple(gamma))
         picks[t] = _factorial(gamma) * basis.reduction[field, k, :]
         weights[:, t, :] = weight
         columns[:, :, t] = Ainv_u[:, :, r]
-        if basis.known is not None and sources is not None:  # k_t at the neighbours
-            known = _factorial(gamma) * (sources @ basis.known[field, k, :])
-            at_nodes = np.einsum("nm,nm->n", weight[pattern], known[nb.index])
-            offset += Ainv_u[pattern, :, r] * at_nodes[:, None]
+        if known is not None:
+            known[:, t] = _factorial(gamma) * basis.known[field, k, :]
+    if known is not None:  # the k_t at the neighbours
+        offset = offset + _known_at_neighbours(columns, weights, pattern, nb.index, sources @ known)
     spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(u, T, m * n_free)
     M = (columns @ spread).reshape(u, n_free, m, n_free)
     coupling = Coupling(M, pattern, nb.index, local3_u, pattern)
     offset += coupling.apply_left(offset3)  # the neighbours' DTM-III offsets o3_j
     return coupling, offset
+
+
+def _known_at_neighbours(columns, weights, pattern, index, known) -> np.ndarray:
+    """``sum_t A_i^-1[:, r_t] sum_j w_t,ij k_t(x_j)`` for every node ``i`` ``(N, n_free)``, from
+    ``columns (u, n_free, T)`` (``A^-1[:, r_t]``) and ``weights (u, T, m)`` per pattern and the
+    known parts ``known (N, T)`` at the nodes: one per-pattern operator over the neighbours.
+    (Zero wherever a free coefficient's lower derivatives are all free, as in 1D and 2D scenes
+    at orders 2-4; poisson3d at order 3 has such terms.)"""
+    per_pattern = columns[:, :, None, :] * weights.transpose(0, 2, 1)[:, None, :, :]  # (u, n_free, m, T)
+    return apply_patterns(per_pattern, pattern, index, known)
 
 
 def _minus(beta, gamma) -> tuple[int, ...]:
