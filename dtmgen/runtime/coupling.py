@@ -47,13 +47,14 @@ def sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr
     per_row = np.repeat(real.sum(axis=1) * F, nfree)
     indptr = np.zeros(n * nfree + 1, dtype=np.int64)
     np.cumsum(per_row, out=indptr[1:])
-    keep = np.broadcast_to(real[:, None, :, None], H.shape)
-    if keep.all():  # full rows (a uniform interior): views, no compress
-        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape).reshape(-1)
+    cols = (index[:, None, :, None] * F + np.arange(F)).reshape(n, 1, m * F)
+    if real.all():  # full rows (a uniform interior): no compress
+        cols = np.broadcast_to(cols, (n, nfree, m * F)).reshape(-1)
         data = np.ascontiguousarray(H).reshape(-1)
-    else:
-        cols = np.broadcast_to(index[:, None, :, None] * F + np.arange(F), H.shape)[keep]
-        data = H[keep]
+    else:  # masks made contiguous first: masking through broadcast views is 5-7x slower
+        keep = np.repeat(np.repeat(real, F, axis=1)[:, None, :], nfree, axis=1)  # (n, nfree, m F)
+        cols = np.repeat(cols, nfree, axis=1)[keep]
+        data = np.ascontiguousarray(H).reshape(n, nfree, m * F)[keep]
     return sps.csr_matrix((data, cols, indptr), shape=(n * nfree, n_nodes * F))
 
 
