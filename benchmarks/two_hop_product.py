@@ -1,7 +1,8 @@
 """Benchmark: DTM-II's two-hop rows (``Coupling.rows``), three ways, on the very operands of a real
 discretisation (laplace2d at 629 nodes, the plate at 793), each checked equal to the first:
 
-* every row by SciPy's sparse-sparse product (what any node set gets);
+* every row by SciPy's sparse-sparse product (what any node set gets), each row's one-hop part
+  (the node's own fit) included in the product as the assembly asks;
 * every row by a dense contraction (each row's part of ``left`` times each neighbour's DTM-III
   operator, one BLAS product per neighbour pattern, reduced onto the two-hop columns by
   ``bincount``): the fifth session's negative result, kept for the record;
@@ -60,8 +61,9 @@ def operands(scene_name: str, opts: dict):
     return seen[-1]
 
 
-def dense_rows(c: coupling.Coupling, nodes, on_free, chunk: int = 64) -> sps.csr_matrix:
-    """Every row by a dense contraction per neighbour pattern and a bincount reduction."""
+def dense_rows(c: coupling.Coupling, nodes, on_free, own, chunk: int = 64) -> sps.csr_matrix:
+    """Every row by a dense contraction per neighbour pattern and a bincount reduction, with
+    the rows' one-hop parts ``own`` added as a sparse matrix."""
     n_free, m = c.weights.shape[1], c.index.shape[1]
     F = c.operators.shape[-1]
     blocks = c._blocks(nodes, np.ascontiguousarray(on_free)).reshape(-1, n_free)
@@ -85,23 +87,33 @@ def dense_rows(c: coupling.Coupling, nodes, on_free, chunk: int = 64) -> sps.csr
         nz = np.flatnonzero(dense)
         parts.append((nz // width + lo, nz % width, dense[nz]))
     r, col, v = (np.concatenate(p) for p in zip(*parts, strict=True))
-    return sps.csr_matrix((v, (r, col)), shape=(R, width))
+    own_cols = (c.index[nodes][:, :, None] * F + np.arange(F)).reshape(R, -1)
+    one_hop = sps.csr_matrix(
+        (np.asarray(own).ravel(), own_cols.ravel(), np.arange(0, own_cols.size + 1, own_cols.shape[1])),
+        shape=(R, width),
+    )
+    return sps.csr_matrix((v, (r, col)), shape=(R, width)) + one_hop
 
 
 def main() -> None:
     head = f"{'case':<16} {'rows':>5} {'distinct':>8} {'R m^2 F':>9} |"
     print(f"{head} {'SciPy ms':>9} {'dense ms':>9} {'shared ms':>10} {'SciPy/shared':>12}")
     for scene_name, opts in CASES:
-        c, nodes, on_free = operands(scene_name, opts)
-        t_scipy, reference = best_ms(lambda: c.rows(nodes, on_free, on_lattice=False))  # noqa: B023
-        t_dense, dense = best_ms(lambda: dense_rows(c, nodes, on_free))  # noqa: B023
-        t_shared, shared = best_ms(lambda: c.rows(nodes, on_free, on_lattice=True))  # noqa: B023
+        c, nodes, on_free, own = operands(scene_name, opts)
+        t_scipy, reference = best_ms(lambda: c.rows(nodes, on_free, own, on_lattice=False))  # noqa: B023
+        t_dense, dense = best_ms(lambda: dense_rows(c, nodes, on_free, own))  # noqa: B023
+        t_shared, shared = best_ms(lambda: c.rows(nodes, on_free, own, on_lattice=True))  # noqa: B023
         scale = abs(reference).max()
         assert abs(reference - dense).max() <= 1e-12 * scale, "the dense contraction differs"
         assert abs(reference - shared).max() <= 1e-12 * scale, "the shared rows differ"
         m, F = c.index.shape[1], c.operators.shape[-1]
         keys = np.column_stack(
-            [np.ascontiguousarray(on_free).view(np.int64), c.pattern[nodes], c.operator_pattern[c.index[nodes]]]
+            [
+                np.ascontiguousarray(on_free).view(np.int64),
+                c.pattern[nodes],
+                c.operator_pattern[c.index[nodes]],
+                np.ascontiguousarray(own).reshape(len(nodes), -1).view(np.int64),
+            ]
         )
         distinct = len(distinct_rows(keys)[0])
         print(
