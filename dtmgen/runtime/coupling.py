@@ -7,15 +7,17 @@ neighbours' coefficients; ``right``: every node's DTM-III coefficients over its 
 values). Both are stored per neighbour pattern, as the other operators are (docs/methods.md).
 
 The assembly needs only a few rows of the product (one per node and field: the value row, or a
-boundary row). Two ways to form them, equal to rounding:
+boundary row), each with its one-hop part (the node's own fit and a diagonal), which joins the
+same product as rows of an identity under ``right``; every row comes out canonical (each column
+once, in order). Two ways to form them, equal to rounding:
 
 * any node set: contract the selected rows of ``left`` first and multiply by ``right`` in
   SciPy's sparse-sparse product (:meth:`Coupling.rows`, ``on_lattice=False``);
-* a tensor grid numbered as its lattice: the row of node ``i`` depends only on the row's
-  combination, ``i``'s pattern and its neighbours' patterns, and its columns are ``i`` plus
-  offsets those patterns fix. Each distinct such key is formed once (by the same product) and
-  copied to every node with that key, shifted by the node's number. On the thesis's grids this
-  forms 221-289 of the 629-793 rows.
+* a tensor grid numbered as its lattice: the row of node ``i`` depends only on its key (the
+  row's combination and one-hop part, ``i``'s pattern, its neighbours' patterns), and its
+  columns are ``i`` plus offsets those patterns fix. Each distinct key is formed once (by the
+  same product) and copied to every row with that key, shifted by the node's number: 225 of
+  laplace2d's 525 rows at 629 nodes, 420 of the plate's 1564 at 793 (benchmarks/two_hop_product.py).
 """
 
 from __future__ import annotations
