@@ -50,3 +50,23 @@ def test_a_forked_child_gets_its_own_pool():
         if child.is_alive():
             child.kill()
     assert result == [0, 1, 4, 9, 16, 25] and child.exitcode == 0
+
+
+def test_serial_blas_limits_every_blas_library_once_and_restores_on_the_way_out():
+    from threadpoolctl import threadpool_info
+
+    from dtmgen.runtime.threads import all_blas_threads, serial_blas
+
+    def blas_threads():
+        return sorted(lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas")
+
+    outside = blas_threads()
+    with serial_blas():
+        assert blas_threads() == [1] * len(outside)
+        with serial_blas():  # nested (solve calls discretise): still one, and not restored early
+            pass
+        assert blas_threads() == [1] * len(outside)
+        with all_blas_threads():
+            assert blas_threads() == outside
+        assert blas_threads() == [1] * len(outside)
+    assert blas_threads() == outside

@@ -18,6 +18,7 @@ a tensor grid's own band order, ``band_order``) while the band is small and dens
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,8 @@ import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from .threads import all_blas_threads
 
 SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 DIRECT_LIMIT = 50_000
@@ -59,6 +62,10 @@ FAMILIES = ("dtm", "ssph")
 SUPERLU_OPTIONS = {"SymmetricMode": True}
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = 2 * 2**30
+#: A banded LU of more multiply-adds (``n kl (kl + ku)``) than this runs on all BLAS threads;
+#: smaller ones stay on the one thread a solve gives BLAS (:func:`~dtmgen.runtime.threads.serial_blas`),
+#: which is faster there in whole solves (benchmarks/blas_threads.py).
+BLAS_THREADED_WORK = 2e9
 
 
 class SolveError(RuntimeError):
@@ -201,7 +208,9 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
     """Banded LU with partial pivoting (LAPACK ``gbtrf``/``gbtrs``) and its 1-norm condition
     estimate (``gbcon``), in the order of :func:`_banded_form`."""
     permutation, kl, ku, ab = banded
-    lu, pivots, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
+    work = ab.shape[1] * kl * (kl + ku)  # the factorisation's multiply-adds, about
+    with all_blas_threads() if work > BLAS_THREADED_WORK else nullcontext():
+        lu, pivots, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
     if info > 0:
         raise SolveError(
             "the global system is singular (a zero pivot in its LU factorisation); the boundary conditions "

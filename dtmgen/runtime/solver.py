@@ -21,6 +21,7 @@ from .linear import SolveError, solve_linear
 from .local import METHODS, LocalFits, ScaledBasis, local_fits
 from .neighbours import find_neighbours
 from .nodes import NodeSet, uniform_grid
+from .threads import serial_blas
 
 
 @dataclass
@@ -121,6 +122,7 @@ class Discretisation:
         return None if lattice is None else lattice.band_order(self.kernel.radius * self.h)
 
 
+@serial_blas()
 def discretise(
     scene: Scene | str,
     method: str = "dtm3",
@@ -203,6 +205,7 @@ def discretise(
     )
 
 
+@serial_blas()
 def solve(
     scene: Scene | str,
     method: str = "dtm3",

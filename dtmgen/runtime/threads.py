@@ -1,11 +1,13 @@
-"""Independent blocks of batched numpy work over a thread pool (numpy releases the GIL there)."""
+"""Independent blocks of batched numpy work over a thread pool (numpy releases the GIL there), and
+the BLAS libraries' own threads kept out of its way."""
 
 from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor, wait
+from contextlib import contextmanager
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -43,3 +45,60 @@ def map_blocks(function: Callable[[T], R], blocks: Iterable[T]) -> list[R]:
     futures = [pool.submit(function, b) for b in blocks]
     wait(futures)
     return [f.result() for f in futures]
+
+
+#: :func:`serial_blas` limits BLAS while True (benchmarks switch it off to compare).
+SERIAL_BLAS = True
+_blas: tuple[object, int] | None = None  # (a threadpoolctl controller of the BLAS libraries, their thread count)
+_blas_depth = 0
+_blas_limit = None
+
+
+def _blas_controller():
+    global _blas
+    with _lock:
+        if _blas is None:
+            import scipy.linalg  # noqa: F401  (SciPy's own OpenBLAS, beside numpy's, must be loaded to be seen)
+            from threadpoolctl import ThreadpoolController
+
+            controller = ThreadpoolController().select(user_api="blas")
+            _blas = (controller, max((c.num_threads for c in controller.lib_controllers), default=1))
+        return _blas
+
+
+@contextmanager
+def serial_blas() -> Iterator[None]:
+    """BLAS (numpy's and SciPy's OpenBLAS) on one thread inside: dtmgen's batched algebra is many
+    small products, which BLAS threads do not speed up, and its own blocks run over
+    :func:`map_blocks`, where idle BLAS threads spinning for work take the cores they need.
+    Measured in whole solves (benchmarks/blas_threads.py): 1.2-1.6x faster from 629 to 10^4
+    unknowns. Reentrant and shared by concurrent callers: the first one in limits, the last one
+    out restores. Large banded LUs take the cores back (:func:`all_blas_threads`)."""
+    global _blas_depth, _blas_limit
+    if not SERIAL_BLAS:
+        yield
+        return
+    controller, _ = _blas_controller()
+    with _lock:
+        _blas_depth += 1
+        if _blas_depth == 1:
+            _blas_limit = controller.limit(limits=1)
+    try:
+        yield
+    finally:
+        with _lock:
+            _blas_depth -= 1
+            if _blas_depth == 0 and _blas_limit is not None:
+                _blas_limit.restore_original_limits()
+                _blas_limit = None
+
+
+@contextmanager
+def all_blas_threads() -> Iterator[None]:
+    """BLAS on as many threads as it had outside :func:`serial_blas` (for one large LAPACK call)."""
+    controller, threads = _blas_controller()
+    limit = controller.limit(limits=threads)
+    try:
+        yield
+    finally:
+        limit.restore_original_limits()
