@@ -81,16 +81,17 @@ def test_threaded_two_hop_product_equals_the_serial_one(monkeypatch):
     assert (threaded != serial).nnz == 0 and np.array_equal(threaded.indptr, serial.indptr)
 
 
-@pytest.mark.parametrize("patterns", [3, 400])  # few nodes per pattern: the gather either way
+@pytest.mark.parametrize("patterns", [3, 400])  # 3: every pattern grouped; 400: one grouped, most gathered
 def test_applying_operators_per_pattern_equals_gathering_them(monkeypatch, patterns):
     rng = np.random.default_rng(5)
     n, n_out, m, F = 1000, 4, 9, 2
     operators = rng.standard_normal((patterns, n_out, m, F))
-    pattern = rng.integers(0, patterns, n)
+    pattern = np.where(rng.random(n) < 0.5, 0, rng.integers(0, patterns, n))  # half the nodes share pattern 0
     index = rng.integers(0, n, (n, m))
     values = rng.standard_normal((n, F))
     expected = np.einsum("nkjf,njf->nk", operators[pattern], values[index])
-    monkeypatch.setattr(coupling, "GATHER_LIMIT", 0)  # per pattern wherever a block has >= 8 nodes per pattern
+    monkeypatch.setattr(coupling, "CHUNK", 300)  # blocks that do not start at node 0
+    monkeypatch.setattr(coupling, "GATHER_LIMIT", 0)  # per pattern where GROUP or more nodes share it
     assert np.allclose(coupling.apply_patterns(operators, pattern, index, values), expected, rtol=1e-13, atol=1e-13)
     monkeypatch.setattr(coupling, "GATHER_LIMIT", 1 << 60)  # always the gather
     assert np.allclose(coupling.apply_patterns(operators, pattern, index, values), expected, rtol=1e-13, atol=1e-13)

@@ -60,33 +60,40 @@ def sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr
     return sps.csr_matrix((data, cols, indptr), shape=(n * nfree, n_nodes * F))
 
 
-#: Above this many gathered operator floats (8 MiB) a block of nodes is applied one pattern at a
-#: time instead of gathering every node's operator (4.3 -> 0.75 ms for DTM-II's coupling on the
-#: plate's 793 nodes; below it the gather, in cache, is faster).
-GATHER_LIMIT = 1 << 20
+#: Above this many gathered operator floats (2 MiB) a block of nodes is applied one pattern at a
+#: time, each pattern shared by :data:`GROUP` or more of its nodes in one BLAS product and the
+#: rest by the gather (DTM-II's coupling on the plate's 793 nodes: 4.3 -> 0.75 ms in the sixth
+#: session; at 629 nodes with five coefficients, 0.63 -> 0.32 ms; below it the gather, in cache,
+#: is faster).
+GATHER_LIMIT = 1 << 18
+GROUP = 4
 
 
 def apply_patterns(patterns: np.ndarray, pattern: np.ndarray, index: np.ndarray, values: np.ndarray) -> np.ndarray:
     """``sum_{j,f} patterns[pattern[i], :, j, f] values[index[i, j], f]`` for every node ``i``:
     ``(N, n_out)`` for per-pattern maps ``(u, n_out, m, F)`` and values ``(N, F)``, in blocks of
     :data:`CHUNK` nodes. A block gathers its nodes' operators for one batched product, or, when
-    that gather is large and the block has at least 8 nodes per pattern, applies each pattern to
-    its nodes in one BLAS product."""
+    that gather is large, applies each pattern with :data:`GROUP` or more nodes to them in one
+    BLAS product and gathers the operators of the others."""
     n_out = patterns.shape[1]
+    flat = patterns.reshape(len(patterns), n_out, -1)  # (u, n_out, m F)
     out = np.empty((len(index), n_out))
     for lo in range(0, len(index), CHUNK):
-        sl = slice(lo, lo + CHUNK)
-        p, n = pattern[sl], len(pattern[sl])
-        gathered = np.take(values, index[sl], axis=0).reshape(n, -1)  # (n, m F)
-        if n * gathered.shape[1] * n_out > GATHER_LIMIT:
-            order = np.argsort(p, kind="stable")
-            used, begin = np.unique(p[order], return_index=True)
-            if len(used) * 8 <= n:
-                for q, start, stop in zip(used, begin, [*begin[1:], n], strict=True):
-                    rows = order[start:stop]
-                    out[lo + rows] = gathered[rows] @ patterns[q].reshape(n_out, -1).T
-                continue
-        out[sl] = (patterns[p].reshape(n, n_out, -1) @ gathered[:, :, None])[..., 0]
+        p, nodes = pattern[lo : lo + CHUNK], index[lo : lo + CHUNK]
+        if len(p) * flat.shape[1] * flat.shape[2] <= GATHER_LIMIT:
+            gathered = np.take(values, nodes, axis=0).reshape(len(p), -1)  # (n, m F)
+            out[lo : lo + len(p)] = (flat[p] @ gathered[:, :, None])[..., 0]
+            continue
+        order = np.argsort(p, kind="stable")
+        used, begin, counts = np.unique(p[order], return_index=True, return_counts=True)
+        grouped = counts >= GROUP
+        for q, start, count in zip(used[grouped], begin[grouped], counts[grouped], strict=True):
+            rows = order[start : start + count]
+            out[lo + rows] = np.take(values, nodes[rows], axis=0).reshape(count, -1) @ flat[q].T
+        if not grouped.all():
+            rows = order[np.repeat(~grouped, counts)]
+            gathered = np.take(values, nodes[rows], axis=0).reshape(len(rows), -1)
+            out[lo + rows] = (flat[p[rows]] @ gathered[:, :, None])[..., 0]
     return out
 
 

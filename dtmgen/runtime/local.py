@@ -436,7 +436,7 @@ def _dtm2_coupling(basis, nb, sources, offset, pattern, terms_u, Ainv_u, local3_
         columns[:, :, t] = Ainv_u[:, :, r]
         if known is not None:
             known[:, t] = _factorial(gamma) * basis.known[field, k, :]
-    if known is not None:  # the k_t at the neighbours
+    if known is not None and known.any():  # the k_t at the neighbours (structurally zero in most 2D scenes)
         offset = offset + _known_at_neighbours(columns, weights, pattern, nb.index, sources @ known)
     spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(u, T, m * n_free)
     M = (columns @ spread).reshape(u, n_free, m, n_free)
