@@ -27,6 +27,7 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from .condition import inverse_norm_1
 from .threads import all_blas_threads
 
 SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
@@ -204,9 +205,20 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndar
     return permutation, kl, ku, ab
 
 
+#: Above this many multiply-adds in one solve with the banded factors (``n (2 kl + ku)``) the
+#: condition estimate runs on ``dgbtrs`` instead of ``dgbcon``: the same estimate, 1.6-6.7 times
+#: faster from 1586 to 2 x 10^4 unknowns (the plate at 793 nodes to poisson2d at 2 x 10^4), where
+#: ``dgbcon``'s scaled solves cost as much as the factorisation or more; below it, at 629 nodes
+#: (1.3-2.6 x 10^5), ``dgbcon`` is 1.6 times faster, its solves free of the Python calls'
+#: overhead (benchmarks/condition_estimate.py).
+PLAIN_SOLVE_WORK = 300_000
+
+
 def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float]:
     """Banded LU with partial pivoting (LAPACK ``gbtrf``/``gbtrs``) and its 1-norm condition
-    estimate (``gbcon``), in the order of :func:`_banded_form`."""
+    estimate, in the order of :func:`_banded_form`: ``gbcon``'s algorithm, on plain solves with
+    the factors (:mod:`~dtmgen.runtime.condition`) where one costs more than
+    :data:`PLAIN_SOLVE_WORK`, by ``gbcon`` itself below."""
     permutation, kl, ku, ab = banded
     work = ab.shape[1] * kl * (kl + ku)  # the factorisation's multiply-adds, about
     with all_blas_threads() if work > BLAS_THREADED_WORK else nullcontext():
@@ -219,8 +231,16 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
     x, _ = lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
     values = np.empty_like(x)
     values[permutation] = x
-    rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, _norm_1(matrix))
-    condition = 1.0 / rcond if rcond > 0 else np.inf
+
+    if len(x) * (2 * kl + ku) > PLAIN_SOLVE_WORK:
+
+        def solve(b: np.ndarray, transpose: bool) -> np.ndarray:  # the permuted system's: norms are unchanged
+            return lapack.dgbtrs(lu, kl, ku, b, pivots, trans=int(transpose))[0]
+
+        condition = _norm_1(matrix) * inverse_norm_1(solve, len(x))
+    else:
+        rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, _norm_1(matrix))
+        condition = 1.0 / rcond if rcond > 0 else np.inf
     _check_direct(values, condition, limit)
     return values, condition
 
