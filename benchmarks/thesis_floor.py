@@ -26,7 +26,7 @@ from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
 from dtmgen.runtime import coupling, discretise, solve, uniform_grid
-from dtmgen.runtime.linear import _banded_form, _unknown_order
+from dtmgen.runtime.linear import _banded_condition, _banded_form, _unknown_order
 from dtmgen.scene import load_scene
 
 CASES = [  # scene, method, thesis seconds (Tables 5.6, 5.8), options
@@ -66,13 +66,13 @@ def direct_floor(matrix, rhs, order=None) -> tuple[str, float]:
     def banded():
         lu, pivots, _ = lapack.dgbtrf(band.copy(order="F"), kl, ku, overwrite_ab=1)
         lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
-        lapack.dgbcon(kl, ku, lu, pivots, 1.0)
+        _banded_condition(lu, pivots, kl, ku, 1.0)  # the solve's estimate: dgbcon's algorithm
 
     csc = matrix.tocsc()
     t_banded = best_ms(banded) - copy
     t_superlu = best_ms(lambda: spla.splu(csc, permc_spec="MMD_AT_PLUS_A").solve(rhs))
     if t_banded <= t_superlu:
-        return f"banded LU + solve + gbcon (kl = {kl}, ku = {ku})", t_banded
+        return f"banded LU + solve + cond (kl = {kl}, ku = {ku})", t_banded
     return "SuperLU factor + solve", t_superlu
 
 

@@ -232,17 +232,23 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
     values = np.empty_like(x)
     values[permutation] = x
 
-    if len(x) * (2 * kl + ku) > PLAIN_SOLVE_WORK:
-
-        def solve(b: np.ndarray, transpose: bool) -> np.ndarray:  # the permuted system's: norms are unchanged
-            return lapack.dgbtrs(lu, kl, ku, b, pivots, trans=int(transpose))[0]
-
-        condition = _norm_1(matrix) * inverse_norm_1(solve, len(x))
-    else:
-        rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, _norm_1(matrix))
-        condition = 1.0 / rcond if rcond > 0 else np.inf
+    condition = _banded_condition(lu, pivots, kl, ku, _norm_1(matrix))  # the permuted system's: the same
     _check_direct(values, condition, limit)
     return values, condition
+
+
+def _banded_condition(lu: np.ndarray, pivots: np.ndarray, kl: int, ku: int, norm: float) -> float:
+    """The 1-norm condition estimate from banded LU factors and ``||A||_1``: ``gbcon``'s
+    algorithm on plain ``gbtrs`` solves above :data:`PLAIN_SOLVE_WORK`, ``gbcon`` below."""
+    n = lu.shape[1]
+    if n * (2 * kl + ku) > PLAIN_SOLVE_WORK:
+
+        def solve(b: np.ndarray, transpose: bool) -> np.ndarray:
+            return lapack.dgbtrs(lu, kl, ku, b, pivots, trans=int(transpose))[0]
+
+        return norm * inverse_norm_1(solve, n)
+    rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, norm)
+    return 1.0 / rcond if rcond > 0 else np.inf
 
 
 def _norm_1(matrix: sps.spmatrix) -> float:
