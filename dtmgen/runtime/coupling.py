@@ -212,9 +212,16 @@ class Coupling:
         work = len(nodes) * m * n_free * m * F  # partial products, at most
         if work < PARALLEL_WORK or len(nodes) < 2:
             out = select @ right
+            out.sort_indices()
         else:
             cuts = np.linspace(0, len(nodes), THREADS + 1).astype(int)  # SciPy's product releases the GIL
-            parts = map_blocks(lambda k: select[cuts[k] : cuts[k + 1]] @ right, range(THREADS))
+
+            def part(k: int) -> sps.csr_matrix:
+                product = select[cuts[k] : cuts[k + 1]] @ right
+                product.sort_indices()  # in the thread: SciPy's sort releases the GIL as well
+                return product
+
+            parts = map_blocks(part, range(THREADS))
             starts = np.cumsum([0, *(p.nnz for p in parts[:-1])])
             out = sps.csr_matrix(
                 (
@@ -224,7 +231,7 @@ class Coupling:
                 ),
                 shape=(len(nodes), right.shape[1]),
             )
-        out.sort_indices()
+            out.has_sorted_indices = True
         out.has_canonical_format = True  # a product's rows hold each column once
         return out
 
