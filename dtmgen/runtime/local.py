@@ -438,10 +438,13 @@ def _dtm2_coupling(basis, nb, sources, offset, pattern, terms_u, Ainv_u, local3_
             known[:, t] = _factorial(gamma) * basis.known[field, k, :]
     if known is not None and known.any():  # the k_t at the neighbours (structurally zero in most 2D scenes)
         offset = offset + _known_at_neighbours(columns, weights, pattern, nb.index, sources @ known)
-    spread = (weights[:, :, :, None] * picks[None, :, None, :]).reshape(u, T, m * n_free)
-    M = (columns @ spread).reshape(u, n_free, m, n_free)
+    # M[u, k, j, l] = sum_t columns[u, k, t] picks[t, l] weights[u, t, j], contracted over t in one
+    # batched product after the small (u, k l, T) factor (not through a (u, T, m, n_free) spread)
+    factor = (columns[:, :, None, :] * picks.T[None, None, :, :]).reshape(u, n_free * n_free, T)
+    M = np.ascontiguousarray((factor @ weights).reshape(u, n_free, n_free, m).transpose(0, 1, 3, 2))
     coupling = Coupling(M, pattern, nb.index, local3_u, pattern)
-    offset += coupling.apply_left(offset3)  # the neighbours' DTM-III offsets o3_j
+    if offset3.any():  # the neighbours' DTM-III offsets o3_j (zero without sources)
+        offset += coupling.apply_left(offset3)
     return coupling, offset
 
 
