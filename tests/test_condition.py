@@ -84,8 +84,7 @@ def test_a_solve_that_overflows_gives_an_infinite_estimate():
 
     def solve(b, transpose):
         calls.append(transpose)
-        out = b * 1e300
-        return out * 1e300 if len(calls) == 3 else out  # the third solve overflows
+        return np.full_like(b, np.inf) if len(calls) == 3 else b * 1e300  # the third solve overflows
 
     assert inverse_norm_1(solve, 10) == np.inf
     # NaN in a transposed solve only, which the estimates themselves never see
