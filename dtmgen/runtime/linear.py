@@ -206,11 +206,11 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndar
 
 
 #: Above this many multiply-adds in one solve with the banded factors (``n (2 kl + ku)``) the
-#: condition estimate runs on ``dgbtrs`` instead of ``dgbcon``: the same estimate, 1.6-6.7 times
+#: condition estimate runs on ``dgbtrs`` instead of ``dgbcon``: the same estimate, 1.2-6.7 times
 #: faster from 1586 to 2 x 10^4 unknowns (the plate at 793 nodes to poisson2d at 2 x 10^4), where
-#: ``dgbcon``'s scaled solves cost as much as the factorisation or more; below it, at 629 nodes
-#: (1.3-2.6 x 10^5), ``dgbcon`` is 1.6 times faster, its solves free of the Python calls'
-#: overhead (benchmarks/condition_estimate.py).
+#: ``dgbcon`` took 0.5-1.9 times the factorisation; below it, at 629 nodes (1.3-2.6 x 10^5),
+#: ``dgbcon`` is 1.4-1.7 times faster, its solves free of the Python calls' overhead
+#: (benchmarks/condition_estimate.py, two runs).
 PLAIN_SOLVE_WORK = 300_000
 
 
@@ -231,7 +231,6 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
     x, _ = lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
     values = np.empty_like(x)
     values[permutation] = x
-
     condition = _banded_condition(lu, pivots, kl, ku, _norm_1(matrix))  # the permuted system's: the same
     _check_direct(values, condition, limit)
     return values, condition
