@@ -31,8 +31,7 @@ def banded_factors(A: np.ndarray, kl: int, ku: int):
 
 
 def random_banded(rng, n: int, kl: int, ku: int, scale: float = 1.0) -> np.ndarray:
-    A = rng.standard_normal((n, n)) * (np.abs(np.subtract.outer(np.arange(n), np.arange(n))) <= max(kl, ku))
-    A = np.triu(np.tril(A, kl), -ku)
+    A = np.triu(np.tril(rng.standard_normal((n, n)), kl), -ku)
     A[np.arange(n), np.arange(n)] += scale  # a shift sets how well conditioned it is
     return A
 

@@ -231,8 +231,7 @@ class Coupling:
                 ),
                 shape=(len(nodes), right.shape[1]),
             )
-            out.has_sorted_indices = True
-        out.has_canonical_format = True  # a product's rows hold each column once
+        out.has_canonical_format = True  # sorted above; a product's rows hold each column once
         return out
 
 

@@ -231,7 +231,8 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
     x, _ = lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
     values = np.empty_like(x)
     values[permutation] = x
-    condition = _banded_condition(lu, pivots, kl, ku, _norm_1(matrix))  # the permuted system's: the same
+    # of the permuted system P A P^T, whose 1-norms (and A^-1's) are A's
+    condition = _banded_condition(lu, pivots, kl, ku, _norm_1(matrix))
     _check_direct(values, condition, limit)
     return values, condition
 
