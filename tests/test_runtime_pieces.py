@@ -320,3 +320,25 @@ def test_known_offsets_per_pattern_equal_the_per_node_products():
     own = np.equal.outer(own_field, np.arange(F))
     G = np.einsum("uik,uke,kf->uife", Ainv, moments, own)
     assert np.allclose(_known_offset(G, known, pattern, sources), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_moment_systems_invert_directly_where_well_conditioned_and_by_the_svd_elsewhere():
+    """``_solve_moments``: the LU inverse for well-conditioned patterns, the SVD pseudo-inverse
+    (zero singular values dropped) for the rest, in one batch; the condition is the singular
+    values' ratio either way."""
+    from dtmgen.runtime.local import INVERSE_CONDITION, _solve_moments
+
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((6, 5, 5)) + 5 * np.eye(5)
+    A[2, :, 4] = A[2, :, 3]  # rank deficient: a repeated column
+    A[4] = np.diag([1.0, 1.0, 1.0, 1.0, 1e-12])  # conditioned past the direct inverse's limit
+    B = rng.standard_normal((6, 5, 3, 2))
+    system = _solve_moments(A, B, np.zeros((6, 5, 4)))
+    expected = np.linalg.pinv(A, rcond=1e-15)
+    local = np.einsum("uij,ujmf->uimf", expected, B)
+    for got, want, got_local, want_local in zip(system.inverse, expected, system.local, local, strict=True):
+        assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max()  # each pattern to its own scale
+        assert np.abs(got_local - want_local).max() <= 1e-9 * np.abs(want_local).max()
+    assert system.condition[2] > 1e14 and system.condition[4] == pytest.approx(1e12)
+    assert np.allclose(system.condition[[0, 1, 3, 5]], np.linalg.cond(A[[0, 1, 3, 5]]), rtol=1e-10)
+    assert (system.condition[[0, 1, 3, 5]] < INVERSE_CONDITION).all()

@@ -446,6 +446,44 @@ def test_row_equilibration_in_blocks_and_in_place_agree(monkeypatch):
     assert np.allclose(abs(same).max(axis=1).toarray().ravel(), 1.0)
 
 
+def test_negligible_entries_are_dropped_in_blocks_and_rows_stay_sorted(monkeypatch):
+    import scipy.sparse as sps
+
+    from dtmgen.runtime import solver
+
+    rng = np.random.default_rng(4)
+    A = sps.random(200, 200, density=0.1, random_state=5, format="csr") + sps.eye(200, format="csr")
+    A.data -= 0.5
+    A, _ = solver.equilibrate_rows(A)
+    tiny = rng.random(A.nnz) < 0.3  # a third of the entries pushed to or below the unit roundoff
+    A.data[tiny] = rng.choice([0.0, 2.0**-53, -(2.0**-54), 2.0**-60], tiny.sum())
+    kept = ~tiny & (np.abs(A.data) > 2.0**-53)
+    expected = A.toarray() * (np.abs(A.toarray()) > 2.0**-53)
+    monkeypatch.setattr(solver, "_ENTRY_BLOCK", 97)  # many blocks, the last one partial
+    before = A.nnz
+    assert solver.drop_negligible(A) == before - kept.sum()
+    assert A.nnz == kept.sum() and np.array_equal(A.toarray(), expected)
+    assert np.abs(A.data).min() > 2.0**-53 and A.has_sorted_indices
+    assert solver.drop_negligible(A) == 0  # nothing left to drop
+
+
+def test_dropping_negligible_entries_narrows_the_band_and_keeps_the_solution(monkeypatch):
+    """laplace2d's SSPH rows give zero weight to the neighbours at exactly the support radius
+    (rsgf, rho = 4, on a grid of spacing 1/4): dropped, the band narrows from 4 grid rows to 3
+    (68 -> 53) and the solution changes only at round-off."""
+    from dtmgen.runtime import discretise, solver
+    from dtmgen.runtime.linear import _banded_form
+
+    d = discretise("laplace2d", method="ssph", order=2, spacing=0.25)
+    _, kl, ku, _ = _banded_form(d.matrix, None, d.band_order)
+    assert (kl, ku) == (53, 53) and np.abs(d.matrix.data).min() > 2.0**-53
+    pruned = solve("laplace2d", method="ssph", order=2, spacing=0.25)
+    monkeypatch.setattr(solver, "drop_negligible", lambda matrix: 0)
+    full = solve("laplace2d", method="ssph", order=2, spacing=0.25)
+    assert np.abs(pruned.values - full.values).max() <= 1e-13 * np.abs(full.values).max()
+    assert pruned.extra["global_condition"] == pytest.approx(full.extra["global_condition"], rel=1e-6)
+
+
 def test_pattern_sharing_on_a_rounded_1d_grid_differs_only_at_round_off():
     """1000 nodes on [0, 1]: the coordinates carry rounding of 1e-13 in offsets scaled by h, so
     shared operators are off by that much; the solutions agree to 1e-10 relative."""
