@@ -125,3 +125,47 @@ def test_known_parts_at_the_neighbours_per_pattern_equal_the_per_term_sum():
         expected += columns[pattern, :, t] * at_nodes[:, None]
     got = _known_at_neighbours(columns, weights, pattern, index, known)
     assert np.allclose(got, expected, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(("name", "opts", "grid"), CASES)
+def test_negligible_weights_dropped_before_the_two_hop_product_change_rows_only_at_round_off(
+    monkeypatch, name, opts, grid
+):
+    """The DTM-III operators and the rows' weights lose their entries at or below 2^-53 of their
+    row's largest (runtime/negligible.py) before the product: many of them on grids, and the
+    equilibrated global rows move by at most u sum_j |s_ij| |r_j|, within the product's own
+    normwise rounding bound: measured 0.13-0.25 u on poisson2d and laplace2d, 17.5 u on the plate
+    (at interior rows next to its traction edges, where that sum exceeds the row's largest)."""
+    from dtmgen.runtime import local
+
+    scene = load_scene(name)
+    nodes = uniform_grid(scene, **grid)
+    pruned = discretise(scene, method="dtm2", nodes=nodes, **opts)
+    for module in (coupling, local):
+        monkeypatch.setattr(module, "prune_negligible", lambda rows: rows)
+    full = discretise(scene, method="dtm2", nodes=nodes, **opts)
+    zeros = [float((d.fits.extra.operators == 0).mean()) for d in (pruned, full)]
+    assert zeros[0] > zeros[1]  # some of the operators' entries were negligible (more on the plate's 61 x 13)
+    assert abs(pruned.matrix - full.matrix).max() <= 64 * 2.0**-53  # rows of largest magnitude one
+    assert np.allclose(pruned.rhs, full.rhs, rtol=0, atol=64 * 2.0**-53 * np.abs(full.rhs).max())
+
+
+def test_pruning_negligible_entries_in_place_row_by_row(monkeypatch):
+    from dtmgen.runtime import negligible
+
+    rng = np.random.default_rng(2)
+    scale = np.logspace(-200, 200, 11)[:, None]  # rows of any scale
+    rows = rng.uniform(-1, 1, (11, 8)) * scale
+    rows[:, 0] = -10 * scale[:, 0]  # each row's largest magnitude
+    largest = 10 * scale
+    rows[:, 3] = largest[:, 0] * 2.0**-53 * np.where(np.arange(11) % 2, 1.0, -1.0)  # exactly at the limit
+    rows[:, 5] = largest[:, 0] * 2.0**-52  # just above it
+    rows[4] = 0.0  # an empty row stays empty
+    expected = np.where(np.abs(rows) <= 2.0**-53 * np.abs(rows).max(axis=1, keepdims=True), 0.0, rows)
+    wide = np.concatenate([np.ones((11, 2)), rows], axis=1)
+    monkeypatch.setattr(negligible, "_ROW_BLOCK", 3)  # many blocks, the last one partial
+    assert negligible.prune_negligible(wide[:, 2:]) is not None
+    assert np.array_equal(wide[:, 2:], expected) and (wide[:, :2] == 1).all()  # the view, in place
+    assert (wide[:, 2 + 3] == 0).all() and (wide[np.arange(11) != 4, 2 + 5] != 0).all()
+    with pytest.raises(ValueError, match="2-D rows"):
+        negligible.prune_negligible(np.zeros((2, 3, 4)))

@@ -449,7 +449,7 @@ def test_row_equilibration_in_blocks_and_in_place_agree(monkeypatch):
 def test_negligible_entries_are_dropped_in_blocks_and_rows_stay_sorted(monkeypatch):
     import scipy.sparse as sps
 
-    from dtmgen.runtime import solver
+    from dtmgen.runtime import negligible, solver
 
     rng = np.random.default_rng(4)
     A = sps.random(200, 200, density=0.1, random_state=5, format="csr") + sps.eye(200, format="csr")
@@ -459,12 +459,12 @@ def test_negligible_entries_are_dropped_in_blocks_and_rows_stay_sorted(monkeypat
     A.data[tiny] = rng.choice([0.0, 2.0**-53, -(2.0**-54), 2.0**-60], tiny.sum())
     kept = ~tiny & (np.abs(A.data) > 2.0**-53)
     expected = A.toarray() * (np.abs(A.toarray()) > 2.0**-53)
-    monkeypatch.setattr(solver, "_ENTRY_BLOCK", 97)  # many blocks, the last one partial
+    monkeypatch.setattr(negligible, "_ENTRY_BLOCK", 97)  # many blocks, the last one partial
     before = A.nnz
-    assert solver.drop_negligible(A) == before - kept.sum()
+    assert negligible.drop_negligible(A) == before - kept.sum()
     assert A.nnz == kept.sum() and np.array_equal(A.toarray(), expected)
     assert np.abs(A.data).min() > 2.0**-53 and A.has_sorted_indices
-    assert solver.drop_negligible(A) == 0  # nothing left to drop
+    assert negligible.drop_negligible(A) == 0  # nothing left to drop
 
 
 def test_dropping_negligible_entries_narrows_the_band_and_keeps_the_solution(monkeypatch):

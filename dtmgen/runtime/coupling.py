@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from .distinct import distinct_rows
+from .negligible import prune_negligible
 from .threads import CHUNK, map_blocks
 
 #: Two-hop products of more partial products than this are split over the cores' threads
@@ -190,12 +191,16 @@ class Coupling:
         near = np.flatnonzero(needed)
         position = np.cumsum(needed) - 1  # row block of each needed node in the partial ``right``
         right = sparse_from_dense(self.operators[self.operator_pattern[near]], self.index[near], N)
+        right.eliminate_zeros()  # the operators' negligible entries, zero since _dtm2_coupling
         cols = (position[self.index[nodes]][:, :, None] * n_free + np.arange(n_free)).reshape(len(nodes), -1)
-        values = blocks.reshape(len(nodes), -1)
+        # each row's negligible weights dropped (runtime/negligible.py): half the partial products
+        # on grids; ``blocks`` are this product's own (from _blocks), so pruned in place
+        values = prune_negligible(blocks.reshape(len(nodes), -1))
         if own is not None:  # the identity's rows follow right's: column len(near) n_free + value index
             own_cols = (self.index[nodes][:, :, None] * F + np.arange(F)).reshape(len(nodes), -1)
             cols = np.concatenate([cols, own_cols + right.shape[0]], axis=1)
             values = np.concatenate([values, own], axis=1)
+            prune_negligible(values[:, -own.shape[1] :])  # the one-hop part, against its own largest
             right = sps.csr_matrix(
                 (
                     np.concatenate([right.data, np.ones(N * F)]),

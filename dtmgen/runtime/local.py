@@ -34,6 +34,7 @@ import scipy.sparse as sps
 from .coupling import Coupling, apply_patterns, sparse_from_dense
 from .distinct import distinct_rows
 from .kernels import Kernel
+from .negligible import prune_negligible
 from .neighbours import Neighbourhood, support_offsets
 from .threads import CHUNK, map_blocks
 
@@ -458,6 +459,11 @@ def _dtm2_coupling(basis, nb, sources, offset, pattern, terms_u, Ainv_u, local3_
     # batched product after the small (u, k l, T) factor (not through a (u, T, m, n_free) spread)
     factor = (columns[:, :, None, :] * picks.T[None, None, :, :]).reshape(u, n_free * n_free, T)
     M = np.ascontiguousarray((factor @ weights).reshape(u, n_free, n_free, m).transpose(0, 1, 3, 2))
+    # the DTM-III operators without their negligible entries (runtime/negligible.py): 30 % of the
+    # plate's at 793 nodes, and each would cost a partial product in every two-hop row through it
+    local3_u = np.ascontiguousarray(local3_u)
+    u3, k3, m3, F3 = local3_u.shape
+    prune_negligible(local3_u.reshape(u3 * k3, m3 * F3))  # a view: local3_u is this block's own
     coupling = Coupling(M, pattern, nb.index, local3_u, pattern)
     if offset3.any():  # the neighbours' DTM-III offsets o3_j (zero without sources)
         offset += coupling.apply_left(offset3)

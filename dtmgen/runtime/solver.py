@@ -19,6 +19,7 @@ from .assembly import assemble
 from .kernels import Kernel
 from .linear import SolveError, solve_linear
 from .local import METHODS, LocalFits, ScaledBasis, local_fits
+from .negligible import drop_negligible
 from .neighbours import find_neighbours
 from .nodes import NodeSet, uniform_grid
 from .threads import serial_blas
@@ -321,35 +322,6 @@ def equilibrate_rows(
 
 
 _ROW_BLOCK = 1 << 16  # rows scaled at a time by equilibrate_rows
-
-#: Entries of an equilibrated row (largest magnitude one) at or below the unit roundoff 2^-53 are
-#: dropped: a change of each row smaller than the rounding of its own computation, so within the
-#: backward error of every solver. On grids they are many: SSPH's neighbours at exactly the
-#: support radius, whose weight (rho^2 - q^2) exp(-q^2) is zero there (laplace2d at 629 nodes:
-#: 1800 exact zeros, the band 68 -> 53), and DTM-II's two-hop entries that are products of two
-#: edge weights (laplace2d: 40 000 of 75 000 entries, the band 136 -> 121).
-NEGLIGIBLE = 2.0**-53
-_ENTRY_BLOCK = 1 << 20  # entries tested at a time by drop_negligible
-
-
-def drop_negligible(matrix: sps.csr_matrix, tolerance: float = NEGLIGIBLE) -> int:
-    """Remove, in place, the entries of a row-equilibrated CSR ``matrix`` of magnitude at most
-    ``tolerance`` (:data:`NEGLIGIBLE`; stored zeros included) and return how many went. Tested a
-    block of entries at a time, so no temporary is as large as the matrix; the rows stay sorted."""
-    data = matrix.data
-    small = np.empty(min(_ENTRY_BLOCK, data.size), dtype=bool)
-    dropped = 0
-    for lo in range(0, data.size, _ENTRY_BLOCK):
-        part = data[lo : lo + _ENTRY_BLOCK]
-        flags = small[: part.size]
-        np.less_equal(np.abs(part), tolerance, out=flags)
-        count = int(np.count_nonzero(flags))
-        if count:
-            np.copyto(part, 0.0, where=flags)
-            dropped += count
-    if dropped:
-        matrix.eliminate_zeros()
-    return dropped
 
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:
