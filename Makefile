@@ -42,6 +42,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/two_hop_product.py
 	$(BIN)/python benchmarks/blas_threads.py
 	$(BIN)/python benchmarks/condition_estimate.py
+	$(BIN)/python benchmarks/negligible_entries.py
 	$(BIN)/python benchmarks/allocator.py
 	$(BIN)/python benchmarks/warm_start.py
 	$(BIN)/python benchmarks/sweep_scaling.py
