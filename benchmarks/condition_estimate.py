@@ -8,26 +8,15 @@ wherever ``dgbcon``'s scaled solves needed no scaling, which is every well-posed
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy.linalg import lapack
 from threadpoolctl import threadpool_limits
+from timing import best_ms
 
 from dtmgen.runtime import discretise, uniform_grid
 from dtmgen.runtime.condition import inverse_norm_1
 from dtmgen.runtime.linear import _banded_form, _norm_1, _unknown_order
 from dtmgen.scene import load_scene
-
-
-def best_ms(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * min(times)
 
 
 def cases():

@@ -10,26 +10,15 @@ products of the distinct two-hop rows.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
+from timing import best_ms, machine_speed
 
 from dtmgen.runtime import coupling, discretise, local, solver, uniform_grid
 from dtmgen.runtime.linear import _banded_form, _direct_banded, _unknown_order
 from dtmgen.scene import load_scene
 
-ROUNDS, REPEATS = 3, 50
+ROUNDS = 3  # and best of 50 each
 PRUNE, DROP = coupling.prune_negligible, solver.drop_negligible
-
-
-def best_ms(fn) -> float:
-    fn()
-    times = []
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * min(times)
 
 
 def switch(on: bool) -> None:
@@ -54,6 +43,7 @@ def counting_products(seen: list[int]):
 
 
 def main() -> None:
+    print(machine_speed())
     plate = load_scene("plate")
     grid = uniform_grid(plate, counts=(61, 13))
     cases = [
@@ -91,6 +81,7 @@ def main() -> None:
             f"{name + ' ' + method:<16} {off[0].matrix.nnz:>7} -> {on[0].matrix.nnz:>7} {off[1]:>4} -> {on[1]:>4} | "
             f"{min(times[False]):>9.3f} -> {min(times[True]):>9.3f} | {products:>25}"
         )
+    print(machine_speed())
 
 
 if __name__ == "__main__":

@@ -19,11 +19,10 @@ and prints their sum beside the whole ``solve`` and the budget.
 
 from __future__ import annotations
 
-import time
-
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 from scipy.spatial import cKDTree
+from timing import best_ms, machine_speed
 
 from dtmgen.runtime import coupling, discretise, solve, uniform_grid
 from dtmgen.runtime.linear import _banded_condition, _banded_form, _unknown_order
@@ -35,16 +34,6 @@ CASES = [  # scene, method, thesis seconds (Tables 5.6, 5.8), options
     ("laplace2d", "dtm2", 20.8, dict(order=3, terms=6, spacing=0.25)),
     ("plate", "dtm2", 50.33, dict(order=2, counts=(61, 13))),
 ]
-
-
-def best_ms(fn, repeats: int = 50) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * min(times)
 
 
 def options(scene, opts: dict) -> dict:
@@ -96,6 +85,7 @@ def coupling_product(scene, opts) -> float:
 
 
 def main() -> None:
+    print(machine_speed())
     for scene_name, method, thesis_s, raw in CASES:
         scene = load_scene(scene_name)
         opts = options(scene, raw)
@@ -118,6 +108,7 @@ def main() -> None:
         print(f"  thesis / 1000: {budget:.2f} ms; floor / budget {floor / budget:.2f}, ", end="")
         print(f"whole / budget {whole / budget:.2f}")
         print(flush=True)
+    print(machine_speed())
 
 
 if __name__ == "__main__":

@@ -7,6 +7,8 @@ The thesis's times are Matlab on an Intel Core i7 2.0 GHz laptop. Ours: the whol
 
 from __future__ import annotations
 
+from timing import machine_speed
+
 from dtmgen.runtime import solve, uniform_grid
 from dtmgen.scene import load_scene
 
@@ -22,6 +24,7 @@ def best(scene, **kwargs):
 
 
 def main() -> None:
+    print(machine_speed())
     head = ("scene", "method", "nodes", "ours (s)", "thesis (s)", "thesis / ours", "L2 %")
     print(f"{head[0]:<10} {head[1]:<6} {head[2]:>6} {head[3]:>9} {head[4]:>10} {head[5]:>13} {head[6]:>8}")
     for scene in ("laplace2d", "poisson2d"):
@@ -42,6 +45,7 @@ def main() -> None:
                 f"{'plate':<10} {method:<6} {r.nodes.count:>6} {t:>9.4f} {reference:>10.2f} {reference / t:>13.0f} "
                 f"{r.l2_error_percent:>8.3g}"
             )
+    print(machine_speed())
 
 
 if __name__ == "__main__":

@@ -408,7 +408,8 @@ def _solve_moments(A: np.ndarray, B: np.ndarray, known: np.ndarray, terms=()) ->
 
     ``A^-1`` is the LU inverse where ``A`` is conditioned below :data:`INVERSE_CONDITION`, and the
     SVD pseudo-inverse (zero singular values dropped) elsewhere: singular values alone and an
-    inverse cost a quarter of a full SVD (the plate's DTM-II, 2.7 -> 0.7 ms at 793 nodes)."""
+    inverse cost two thirds of a full SVD and its product (the plate's DTM-II at 793 nodes, its
+    two sets of 81 systems: 2.0 -> 1.4 ms)."""
     singular = np.linalg.svd(A, compute_uv=False)
     condition = _ratio(singular)
     good = condition < INVERSE_CONDITION

@@ -20,8 +20,6 @@ import scipy.sparse as sps
 #: The unit roundoff of float64: entries at or below it times their row's largest are dropped.
 NEGLIGIBLE = 2.0**-53
 _ENTRY_BLOCK = 1 << 20  # entries tested at a time by drop_negligible
-
-
 _ROW_BLOCK = 4096  # rows pruned at a time by prune_negligible
 
 
