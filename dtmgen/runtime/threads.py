@@ -33,18 +33,37 @@ def _shared_pool() -> ThreadPoolExecutor:
         return _pool[1]
 
 
+_inside = threading.local()  # ``depth``: how many blocks this thread is running (nested calls)
+
+
+def _run_block(function: Callable[[T], R], block: T) -> R:
+    _inside.depth = getattr(_inside, "depth", 0) + 1
+    try:
+        return function(block)
+    finally:
+        _inside.depth -= 1
+
+
 def map_blocks(function: Callable[[T], R], blocks: Iterable[T]) -> list[R]:
     """``[function(b) for b in blocks]`` in block order, on up to one thread per core when there
     is more than one block; every block finishes before the first failing one (in order) raises.
-    ``function`` must only write to its own block's part of any shared array. Called from a
-    block itself, it runs serially (a nested wait on a full pool would never end)."""
+    ``function`` must only write to its own block's part of any shared array. The calling thread
+    runs the first block itself while the pool runs the rest: it would only wait otherwise, and a
+    pool thread woken from sleep starts late on this virtual machine (0.3-4 ms, against the 5-7 ms
+    that half of the plate's two-hop product takes). Called from a block itself, it runs serially
+    (a nested wait on a full pool would never end)."""
     blocks = list(blocks)
-    if len(blocks) <= 1 or threading.current_thread().name.startswith(_PREFIX):
+    if len(blocks) <= 1 or getattr(_inside, "depth", 0):
         return [function(b) for b in blocks]
     pool = _shared_pool()
-    futures = [pool.submit(function, b) for b in blocks]
+    futures = [pool.submit(_run_block, function, b) for b in blocks[1:]]
+    try:
+        first = _run_block(function, blocks[0])
+    except BaseException:
+        wait(futures)  # every block finishes first
+        raise
     wait(futures)
-    return [f.result() for f in futures]
+    return [first, *(f.result() for f in futures)]
 
 
 #: :func:`serial_blas` limits BLAS while True (benchmarks switch it off to compare).
