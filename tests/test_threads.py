@@ -33,6 +33,19 @@ def test_a_block_that_maps_blocks_runs_them_serially_instead_of_waiting_on_a_ful
     assert all(len(set(n)) == 1 for n in names)  # each nested map ran on its caller's thread
 
 
+def test_the_calling_thread_runs_the_first_block_and_its_nested_maps_serially():
+    caller = threading.current_thread().name
+
+    def where(b):
+        inner = map_blocks(lambda _: threading.current_thread().name, range(3))
+        return threading.current_thread().name, inner
+
+    runs = map_blocks(where, range(4))
+    assert runs[0][0] == caller and all(name != caller for name, _ in runs[1:])  # the rest on the pool
+    assert all(inner == [name] * 3 for name, inner in runs)  # nested maps stay on their block's thread
+    assert map_blocks(lambda _: threading.current_thread().name, range(2))[0] == caller  # the depth unwound
+
+
 def _in_child(queue):
     queue.put(map_blocks(lambda b: b * b, range(6)))
 
