@@ -1,6 +1,7 @@
 """The shared block pool: order, failures, nesting and forked children."""
 
 import multiprocessing
+import os
 import threading
 import time
 
@@ -33,17 +34,23 @@ def test_a_block_that_maps_blocks_runs_them_serially_instead_of_waiting_on_a_ful
     assert all(len(set(n)) == 1 for n in names)  # each nested map ran on its caller's thread
 
 
-def test_the_calling_thread_runs_the_first_block_and_its_nested_maps_serially():
+def test_the_caller_works_beside_the_helpers_and_nested_maps_stay_on_their_thread():
+    from dtmgen.runtime import threads
+
     caller = threading.current_thread().name
 
     def where(b):
+        time.sleep(0.05)  # long enough that every thread takes a block
         inner = map_blocks(lambda _: threading.current_thread().name, range(3))
         return threading.current_thread().name, inner
 
-    runs = map_blocks(where, range(4))
-    assert runs[0][0] == caller and all(name != caller for name, _ in runs[1:])  # the rest on the pool
-    assert all(inner == [name] * 3 for name, inner in runs)  # nested maps stay on their block's thread
-    assert map_blocks(lambda _: threading.current_thread().name, range(2))[0] == caller  # the depth unwound
+    cores = os.cpu_count() or 1
+    runs = map_blocks(where, range(6))
+    names = {name for name, _ in runs}
+    assert caller in names and len(names) == (1 if cores == 1 else threads.HELPERS + 1)  # a thread a core
+    assert all(inner == [name] * 3 for name, inner in runs)  # nested maps ran on their block's thread
+    two = map_blocks(lambda _: time.sleep(0.05) or threading.current_thread().name, range(2))
+    assert len(set(two)) == min(2, cores)  # the depth unwound: a later map is parallel again
 
 
 def _in_child(queue):

@@ -3,6 +3,7 @@ the BLAS libraries' own threads kept out of its way."""
 
 from __future__ import annotations
 
+import itertools
 import os
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -23,47 +24,64 @@ _pool: tuple[int, ThreadPoolExecutor] | None = None  # (the process that made it
 
 
 def _shared_pool() -> ThreadPoolExecutor:
-    """One pool of one thread per core for the process, made on first use (starting threads for
-    every call cost 0.3-0.4 ms a call here, against 0.03-0.06 ms to reuse them) and made anew in
-    a forked child, where the parent's threads do not exist."""
+    """One pool of helper threads for the process, one fewer than the cores (the caller of
+    :func:`map_blocks` works too), made on first use (starting threads for every call cost
+    0.3-0.4 ms a call here, against 0.03-0.06 ms to reuse them) and made anew in a forked child,
+    where the parent's threads do not exist."""
     global _pool
     with _lock:
         if _pool is None or _pool[0] != os.getpid():
-            _pool = (os.getpid(), ThreadPoolExecutor(os.cpu_count() or 1, thread_name_prefix=_PREFIX))
+            _pool = (os.getpid(), ThreadPoolExecutor(HELPERS, thread_name_prefix=_PREFIX))
         return _pool[1]
 
 
+#: Helper threads beside the caller: one per core beyond the first.
+HELPERS = max(1, (os.cpu_count() or 1) - 1)
 _inside = threading.local()  # ``depth``: how many blocks this thread is running (nested calls)
-
-
-def _run_block(function: Callable[[T], R], block: T) -> R:
-    _inside.depth = getattr(_inside, "depth", 0) + 1
-    try:
-        return function(block)
-    finally:
-        _inside.depth -= 1
 
 
 def map_blocks(function: Callable[[T], R], blocks: Iterable[T]) -> list[R]:
     """``[function(b) for b in blocks]`` in block order, on up to one thread per core when there
-    is more than one block; every block finishes before the first failing one (in order) raises.
-    ``function`` must only write to its own block's part of any shared array. The calling thread
-    runs the first block itself while the pool runs the rest: it would only wait otherwise, and a
-    pool thread woken from sleep starts late on this virtual machine (0.3-4 ms, against the 5-7 ms
-    that half of the plate's two-hop product takes). Called from a block itself, it runs serially
-    (a nested wait on a full pool would never end)."""
+    is more than one block; every block runs before the first failing one (in order) raises.
+    ``function`` must only write to its own block's part of any shared array.
+
+    The calling thread works with the pool's helpers, each taking the next block not yet taken,
+    so a helper woken late from sleep (0.3-4 ms on this virtual machine, against the 5-7 ms that
+    half of the plate's two-hop product takes) delays nothing, and the cores are never
+    oversubscribed. Called from a block itself, it runs serially (a nested wait on a busy pool
+    could wait on itself)."""
     blocks = list(blocks)
-    if len(blocks) <= 1 or getattr(_inside, "depth", 0):
+    helpers = min(HELPERS, len(blocks) - 1) if (os.cpu_count() or 1) > 1 else 0
+    if helpers <= 0 or getattr(_inside, "depth", 0):
         return [function(b) for b in blocks]
+    results: list = [None] * len(blocks)
+    errors: dict[int, BaseException] = {}
+    taken, claim = itertools.count(), threading.Lock()
+
+    def work() -> None:
+        _inside.depth = getattr(_inside, "depth", 0) + 1
+        try:
+            while True:
+                with claim:
+                    i = next(taken)
+                if i >= len(blocks):
+                    return
+                try:
+                    results[i] = function(blocks[i])
+                except BaseException as exc:  # every block still runs; the first in order raises
+                    errors[i] = exc
+        finally:
+            _inside.depth -= 1
+
     pool = _shared_pool()
-    futures = [pool.submit(_run_block, function, b) for b in blocks[1:]]
-    try:
-        first = _run_block(function, blocks[0])
-    except BaseException:
-        wait(futures)  # every block finishes first
-        raise
+    futures = [pool.submit(work) for _ in range(helpers)]
+    work()
     wait(futures)
-    return [first, *(f.result() for f in futures)]
+    for future in futures:
+        future.result()  # a failure of the loop itself, not of a block
+    if errors:
+        raise errors[min(errors)]
+    return results
 
 
 #: :func:`serial_blas` limits BLAS while True (benchmarks switch it off to compare).
