@@ -30,6 +30,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/local_solve.py
 	$(BIN)/python benchmarks/lu_ordering.py
 	$(BIN)/python benchmarks/direct_solvers.py
+	$(BIN)/python benchmarks/band_limits.py
 	$(BIN)/python benchmarks/superlu_mode.py
 	$(BIN)/python benchmarks/band_order.py
 	$(BIN)/python benchmarks/krylov_solvers.py

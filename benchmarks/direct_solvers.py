@@ -15,7 +15,14 @@ import time
 import numpy as np
 
 from dtmgen.runtime import discretise, jittered_grid, uniform_grid
-from dtmgen.runtime.linear import BAND_LIMIT_BYTES, BAND_MIN_DENSITY, _banded_form, _unknown_order, solve_linear
+from dtmgen.runtime.linear import (
+    BAND_LIMIT_BYTES,
+    BAND_MIN_DENSITY,
+    FORCED_BAND_LIMIT_BYTES,
+    _banded_form,
+    _unknown_order,
+    solve_linear,
+)
 from dtmgen.scene import load_scene
 
 
@@ -73,7 +80,7 @@ def main() -> None:
         mib = (2 * kl + ku + 1) * A.shape[0] * 8 / 2**20
         density = A.nnz / (A.shape[0] * (kl + ku + 1))
         t_super, r_super = best_of("superlu", d, repeats)
-        if mib <= 2 * BAND_LIMIT_BYTES / 2**20:  # wider bands: too slow and too large to be worth timing
+        if mib <= FORCED_BAND_LIMIT_BYTES / 2**20:  # wider bands: refused even when forced
             t_band, r_band = best_of("banded", d, repeats)
             band_cells = f"{t_band * 1e3:>9.1f} {t_super / t_band:>6.2f}"
             res_band = f"{r_band.residual:>10.1e}"

@@ -34,14 +34,18 @@ SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 DIRECT_LIMIT = 50_000
 #: The direct solver factors with LAPACK's banded LU while the band (``(2 kl + ku + 1) n``
 #: doubles, in the grid's band order or RCM's) fits in this many bytes and the matrix fills at
-#: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU (symmetric mode). Measured (fifth
-#: session, benchmarks/direct_solvers.py, same matrices): wherever these limits pick it, banded is
-#: 1.15-12.5x faster (2D to 2.5 x 10^4 unknowns, jittered to 1.5 x 10^4, 3D to 8000); beyond them
-#: the two tie on 2D grids at 4 x 10^4 (0.91-1.13x), SuperLU is 1.9x faster at 4.9 x 10^4 with
-#: rho 3 and takes 4 x 10^4 jittered nodes in 2.4 s, and only 3D at 1.6 x 10^4 (456 MiB, banded
-#: 3.2x faster) is left on the table. A random sparse matrix has a band of its whole size and under 0.1 % of
-#: it filled: SuperLU.
-BAND_LIMIT_BYTES = 256 * 2**20
+#: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU (symmetric mode). The fifth session
+#: set 256 MiB, where SuperLU caught up (1.9x faster at 4.9 x 10^4 unknowns with rho 3). Since
+#: then the banded LU's condition estimate runs on plain solves (seventh session; LAPACK's `dgbcon`
+#: had cost up to 1.9 times the factorisation), and the banded LU is faster on every system
+#: measured up to 2 GiB (eighth session, benchmarks/band_limits.py, both on the same matrices in
+#: one process, two runs): one-hop stencils 1.6-7.7x (2D grids at 4-4.9 x 10^4 unknowns, 335-500
+#: MiB, 1.95-3.2x; jittered 2D at 4 x 10^4, 729 MiB, 1.6x; 3D at 1.6-2.7 x 10^4, 456-1132 MiB,
+#: 4.2-7.7x) and wide ones 4.4-113x (SSPH at rho 6; DTM-II's two-hop rows: on jittered nodes at
+#: 2.3 x 10^4 unknowns, 604 MiB, 1.4-2.4 s against 159-160 s). So the limit is now a memory bound,
+#: the forced one. A random sparse matrix has a band of its whole size and under 0.1 % of it
+#: filled: SuperLU.
+BAND_LIMIT_BYTES = 2 * 2**30
 BAND_MIN_DENSITY = 0.015
 #: Classical AMG for the ``dtm`` family: direct interpolation (a cheaper setup) and one
 #: Gauss-Seidel sweep before (forward) and one after (backward) each coarse correction instead of
@@ -62,7 +66,7 @@ FAMILIES = ("dtm", "ssph")
 #: 4 x 10^4 (1.9 s against 22 s), 0.82-1.17x on regular grids (benchmarks/superlu_mode.py).
 SUPERLU_OPTIONS = {"SymmetricMode": True}
 #: ``--solver banded`` skips the density rule but not this memory bound.
-FORCED_BAND_LIMIT_BYTES = 2 * 2**30
+FORCED_BAND_LIMIT_BYTES = BAND_LIMIT_BYTES
 #: A banded LU of more multiply-adds (``n kl (kl + ku)``) than this runs on all BLAS threads;
 #: smaller ones stay on the one thread a solve gives BLAS (:func:`~dtmgen.runtime.threads.serial_blas`),
 #: which is faster there in whole solves (benchmarks/blas_threads.py).
