@@ -55,7 +55,7 @@ def map_blocks(function: Callable[[T], R], blocks: Iterable[T]) -> list[R]:
     if helpers <= 0 or getattr(_inside, "depth", 0):
         return [function(b) for b in blocks]
     results: list = [None] * len(blocks)
-    errors: dict[int, BaseException] = {}
+    errors: dict[int, Exception] = {}
     taken, claim = itertools.count(), threading.Lock()
 
     def work() -> None:
@@ -68,7 +68,7 @@ def map_blocks(function: Callable[[T], R], blocks: Iterable[T]) -> list[R]:
                     return
                 try:
                     results[i] = function(blocks[i])
-                except BaseException as exc:  # every block still runs; the first in order raises
+                except Exception as exc:  # every block still runs; the first in order raises (an interrupt at once)
                     errors[i] = exc
         finally:
             _inside.depth -= 1
