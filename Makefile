@@ -50,6 +50,7 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/trade_poisson2d.py
 	$(BIN)/python benchmarks/stability_maps.py
 	$(BIN)/python benchmarks/stability_report.py
+	$(BIN)/python benchmarks/jitter_convergence.py
 	$(BIN)/python benchmarks/scale.py
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/fem_compare.py
