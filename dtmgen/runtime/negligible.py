@@ -9,7 +9,8 @@ such entries are many (docs/methods.md, "Negligible entries"): SSPH's neighbours
 support radius get weight ``(rho^2 - q^2) exp(-q^2) = 0`` or ~1e-22 of the node's; DTM-III's
 operators carry them for the same neighbours (30 % of the plate's at 793 nodes), and DTM-II's
 two-hop rows, products of two such edge weights, carry more (44 % of laplace2d's at 629 nodes).
-Dropped before DTM-II's two-hop product they halve its partial products.
+Dropped before DTM-II's two-hop product they halve the plate's partial products (a quarter off
+laplace2d's).
 """
 
 from __future__ import annotations
