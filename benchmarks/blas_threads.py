@@ -12,19 +12,15 @@ from __future__ import annotations
 
 import time
 
-from dtmgen.runtime import linear, solve, threads, uniform_grid
-from dtmgen.scene import load_scene
+from cases import thesis_sized
+
+from dtmgen.runtime import linear, solve, threads
 
 REPEATS = 7
 
 
 def cases():
-    plate = load_scene("plate")
-    grid = uniform_grid(plate, counts=(61, 13))
-    yield "laplace2d ssph o2, 629", "laplace2d", dict(method="ssph", order=2, spacing=0.25)
-    yield "laplace2d dtm2 o3, 629", "laplace2d", dict(method="dtm2", order=3, terms=6, spacing=0.25)
-    yield "plate ssph o2, 793", plate, dict(method="ssph", order=2, nodes=grid)
-    yield "plate dtm2 o2, 793", plate, dict(method="dtm2", order=2, nodes=grid)
+    yield from thesis_sized()
     yield "poisson2d dtm3 o2, 10^4", "poisson2d", dict(method="dtm3", order=2, nodes=10_000)
     yield "poisson2d dtm3 o2, 2x10^4", "poisson2d", dict(method="dtm3", order=2, nodes=20_000)
     yield "poisson3d dtm3 o2, 8000", "poisson3d", dict(method="dtm3", order=2, nodes=8000)

@@ -9,23 +9,18 @@ wherever ``dgbcon``'s scaled solves needed no scaling, which is every well-posed
 from __future__ import annotations
 
 import numpy as np
+from cases import thesis_sized
 from scipy.linalg import lapack
 from threadpoolctl import threadpool_limits
 from timing import best_ms
 
-from dtmgen.runtime import discretise, uniform_grid
+from dtmgen.runtime import discretise
 from dtmgen.runtime.condition import inverse_norm_1
 from dtmgen.runtime.linear import _banded_form, _norm_1, _unknown_order
-from dtmgen.scene import load_scene
 
 
 def cases():
-    plate = load_scene("plate")
-    grid = uniform_grid(plate, counts=(61, 13))
-    yield "laplace2d ssph, 629", "laplace2d", dict(method="ssph", order=2, spacing=0.25)
-    yield "laplace2d dtm2 o3, 629", "laplace2d", dict(method="dtm2", order=3, terms=6, spacing=0.25)
-    yield "plate ssph, 793", plate, dict(method="ssph", order=2, nodes=grid)
-    yield "plate dtm2, 793", plate, dict(method="dtm2", order=2, nodes=grid)
+    yield from thesis_sized()
     yield "poisson2d dtm3, 10^4", "poisson2d", dict(method="dtm3", order=2, nodes=10_000)
     yield "poisson2d dtm3, 2x10^4", "poisson2d", dict(method="dtm3", order=2, nodes=20_000)
 

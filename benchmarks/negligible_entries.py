@@ -11,11 +11,11 @@ products of the distinct two-hop rows.
 from __future__ import annotations
 
 import numpy as np
+from cases import thesis_sized
 from timing import best_ms, machine_speed
 
-from dtmgen.runtime import coupling, discretise, local, solver, uniform_grid
+from dtmgen.runtime import coupling, discretise, local, solver
 from dtmgen.runtime.linear import _banded_form, _direct_banded, _unknown_order
-from dtmgen.scene import load_scene
 
 ROUNDS = 3  # and best of 50 each
 PRUNE, DROP = coupling.prune_negligible, solver.drop_negligible
@@ -44,17 +44,9 @@ def counting_products(seen: list[int]):
 
 def main() -> None:
     print(machine_speed())
-    plate = load_scene("plate")
-    grid = uniform_grid(plate, counts=(61, 13))
-    cases = [
-        ("laplace2d", "ssph", dict(order=2, spacing=0.25)),
-        ("laplace2d", "dtm2", dict(order=3, terms=6, spacing=0.25)),
-        ("plate", "ssph", dict(order=2, nodes=grid)),
-        ("plate", "dtm2", dict(order=2, nodes=grid)),
-    ]
     head = ("case", "entries", "band kl", "LU + solve + cond (ms)", "two-hop partial products")
-    print(f"{head[0]:<16} {head[1]:>17} {head[2]:>11} | {head[3]:>23} | {head[4]:>25}")
-    for name, method, opts in cases:
+    print(f"{head[0]:<22} {head[1]:>17} {head[2]:>11} | {head[3]:>23} | {head[4]:>25}")
+    for label, scene, opts in thesis_sized():
         made = {}
         for on in (False, True):
             switch(on)
@@ -62,7 +54,7 @@ def main() -> None:
             original = coupling.Coupling._product
             coupling.Coupling._product = counting_products(seen)
             try:
-                d = discretise(name, method=method, **opts)
+                d = discretise(scene, **opts)
             finally:
                 coupling.Coupling._product = original
             permutation, kl, ku, band = _banded_form(d.matrix, None, _unknown_order(d.band_order, d.basis.fields))
@@ -78,7 +70,7 @@ def main() -> None:
         off, on = made[False], made[True]
         products = "" if off[3] is None else f"{off[3]:.3g} -> {on[3]:.3g}"
         print(
-            f"{name + ' ' + method:<16} {off[0].matrix.nnz:>7} -> {on[0].matrix.nnz:>7} {off[1]:>4} -> {on[1]:>4} | "
+            f"{label:<22} {off[0].matrix.nnz:>7} -> {on[0].matrix.nnz:>7} {off[1]:>4} -> {on[1]:>4} | "
             f"{min(times[False]):>9.3f} -> {min(times[True]):>9.3f} | {products:>25}"
         )
     print(machine_speed())

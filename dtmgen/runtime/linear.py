@@ -67,6 +67,8 @@ FAMILIES = ("dtm", "ssph")
 SUPERLU_OPTIONS = {"SymmetricMode": True}
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = BAND_LIMIT_BYTES
+#: The banded form's index type: every flat place of a band within the bound fits it.
+_PLACE_DTYPE = np.int32 if FORCED_BAND_LIMIT_BYTES // 8 < 2**31 else np.int64
 #: A banded LU of more multiply-adds (``n kl (kl + ku)``) than this runs on all BLAS threads;
 #: smaller ones stay on the one thread a solve gives BLAS (:func:`~dtmgen.runtime.threads.serial_blas`),
 #: which is faster there in whole solves (benchmarks/blas_threads.py).
@@ -187,9 +189,9 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndar
     else:
         pattern = sps.csr_matrix((np.ones(csr.nnz, dtype=np.int8), csr.indices, csr.indptr), shape=(n, n))
         permutation = reverse_cuthill_mckee(pattern + pattern.T, symmetric_mode=True)
-    # 32-bit positions and places (half the memory traffic of these passes over every entry): a
-    # band within the byte limits has under 2^28 places
-    position = np.empty(n, dtype=np.int32 if n < 2**31 else np.int64)
+    # 32-bit positions and places while the limit allows (half the memory traffic of these passes
+    # over every entry): a band within FORCED_BAND_LIMIT_BYTES has under 2^28 places
+    position = np.empty(n, dtype=_PLACE_DTYPE)
     position[permutation] = np.arange(n, dtype=position.dtype)
     col = position.take(csr.indices)
     below = np.repeat(position, np.diff(csr.indptr))  # the rows; then each entry's row - col
@@ -205,8 +207,6 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndar
     ab = np.zeros((2 * kl + ku + 1, n), order="F")  # kl extra rows for the pivoting's fill
     # entry (row, col) sits at ab[kl + ku + row - col, col]: scattered through the flat (column
     # major) view, 3x faster than the two-index assignment
-    if ab.size >= 2**31:  # only past the limits above; kept for safety
-        below, col = below.astype(np.int64), col.astype(np.int64)
     below += kl + ku
     col *= ab.shape[0]
     below += col

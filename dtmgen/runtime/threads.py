@@ -35,8 +35,8 @@ def _shared_pool() -> ThreadPoolExecutor:
         return _pool[1]
 
 
-#: Helper threads beside the caller: one per core beyond the first.
-HELPERS = max(1, (os.cpu_count() or 1) - 1)
+#: Helper threads beside the caller: one per core beyond the first (none on one core).
+HELPERS = (os.cpu_count() or 1) - 1
 _inside = threading.local()  # ``depth``: how many blocks this thread is running (nested calls)
 
 
@@ -51,7 +51,7 @@ def map_blocks(function: Callable[[T], R], blocks: Iterable[T]) -> list[R]:
     oversubscribed. Called from a block itself, it runs serially (a nested wait on a busy pool
     could wait on itself)."""
     blocks = list(blocks)
-    helpers = min(HELPERS, len(blocks) - 1) if (os.cpu_count() or 1) > 1 else 0
+    helpers = min(HELPERS, len(blocks) - 1)
     if helpers <= 0 or getattr(_inside, "depth", 0):
         return [function(b) for b in blocks]
     results: list = [None] * len(blocks)
