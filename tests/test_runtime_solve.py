@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from dtmgen import Box, Scene, boundary_equations, dirichlet, load_scene
+from dtmgen import Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
 from dtmgen.cli import main
 from dtmgen.runtime import LocalSystemError, SolveError, solve, uniform_grid
 
@@ -115,7 +115,7 @@ def test_ill_conditioned_local_system_names_its_condition_number():
         solve("poisson2d", method="dtm4", order=8, spacing=0.25, kernel="rsgf", parameter=4.0)
 
 
-def test_pure_neumann_problem_is_refused_as_singular():
+def test_pure_neumann_problem_is_refused_before_generation_naming_the_free_constant():
     x, y = sp.symbols("x y")
     u = sp.Function("u")(x, y)
     nx, ny = sp.symbols("nx ny")
@@ -127,9 +127,8 @@ def test_pure_neumann_problem_is_refused_as_singular():
         domain=Box([[0, 1], [0, 1]]),
         boundary=[boundary_equations("all", [sp.Eq(nx * u.diff(x) + ny * u.diff(y), 0)])],
     )
-    for solver in ("banded", "superlu"):
-        with pytest.raises(SolveError, match="singular"):
-            solve(scene, method="dtm4", order=2, spacing=0.25, solver=solver)
+    with pytest.raises(SceneError, match=r"do not determine the solution: u = 1 .*condition on the value"):
+        solve(scene, method="dtm4", order=2, spacing=0.25)
 
 
 def test_neumann_and_robin_manufactured_solutions_on_a_box():
@@ -345,7 +344,7 @@ def test_a_krylov_solve_that_does_not_converge_is_an_error():
 
 
 def test_a_second_solve_reuses_the_module_without_the_pipeline(monkeypatch):
-    from dtmgen import api
+    from dtmgen.codegen import cache as api
 
     first = api.cached_module("poisson2d", 6)
 

@@ -6,7 +6,7 @@ import sympy as sp
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from dtmgen.scene.model import Box, Scene, dirichlet
+from dtmgen.scene.model import NORMALS, Box, Scene, boundary_equations, dirichlet
 from dtmgen.transform import taylor_coefficient, transform
 
 COORDS = sp.symbols("x y z")
@@ -41,13 +41,21 @@ def problems(draw, nonlinear=False):
 
 def _scene(coords, u, lhs, exact):
     rhs = lhs.subs(u, exact).doit()
+    # a field of order 2k needs k conditions per part: its value, then normal derivatives of the exact solution
+    order = max((sum(n for _, n in d.variable_count) for d in lhs.atoms(sp.Derivative)), default=0)
+    normals = NORMALS[: len(coords)]
+    boundary = [dirichlet("all", u, exact)]
+    for k in range(1, max(1, -(-order // 2))):
+        normal_derivative = sum(n * sp.Derivative(u, (c, k)) for n, c in zip(normals, coords, strict=True))
+        exact_value = sum(n * sp.diff(exact, c, k) for n, c in zip(normals, coords, strict=True))
+        boundary.append(boundary_equations("all", [sp.Eq(normal_derivative, exact_value)]))
     return Scene(
         name="prop",
         coordinates=coords,
         fields=(u,),
         equations=(sp.Eq(lhs, rhs),),
         domain=Box([[-3, 3]] * len(coords)),
-        boundary=(dirichlet("all", u, exact),),
+        boundary=tuple(boundary),
     )
 
 

@@ -85,8 +85,10 @@ def _context(le: LocalExpansion) -> dict:
 
     boundary = []
     normals = [n.name for n in NORMALS[:dim]]
+    coordinate_names = [c.name for c in scene.coordinates]
     for part, blocks in le.boundary.items():
         curved = any(b.curved for b in blocks)
+        varying = any(b.varying for b in blocks)
         index, kinds, data, entries = [], [], [], []
         matrix = sp.Matrix.vstack(*(b.rows for b in blocks)) if blocks else sp.zeros(0, len(le.coefficients))
         for block in blocks:
@@ -94,26 +96,28 @@ def _context(le: LocalExpansion) -> dict:
                 index.append(flat_index(rel.index))
                 kinds.append(block.kind)
                 data.append(column(value) + ",")
-        if curved:
-            entries = [
-                (r, c, printer.expression(matrix[r, c]))
-                for r in range(matrix.rows)
-                for c in range(matrix.cols)
-                if matrix[r, c] != 0
-            ]
+        if curved or varying:
+            entries = _entries(matrix, column)
         has_data = any(d != "0," for d in data)
+        arguments = (coordinate_names if varying else []) + (normals if curved else [])
         boundary.append(
             {
                 "name": part,
-                "rows": [] if curved else printer.matrix_rows(matrix),
+                "rows": [] if curved or varying else printer.matrix_rows(matrix),
                 "index": _tuple(index),
                 "kinds": _tuple(f'"{k}"' for k in kinds),
                 "data": data if has_data else [],
                 "curved": curved,
+                "varying": varying,
+                "function": curved or varying,
+                "arguments": arguments,
+                "arguments_literal": _tuple(f'"{a}"' for a in arguments),
                 "entries": entries,
                 "shape": (matrix.rows, matrix.cols),
             }
         )
+    varying = le.varying
+    column_of = {c: i for i, c in enumerate(le.coefficients)}
 
     context = {
         "scene_name": scene.name,
@@ -130,15 +134,24 @@ def _context(le: LocalExpansion) -> dict:
         "exponents": [repr(list(e)) for e in le.exponents],
         "free": [f"({c.field}, {flat_index(c.exponent)})" for c in le.free],
         "dependent": [f"({c.field}, {flat_index(c.exponent)})" for c in le.dependent],
-        "reduction": printer.matrix_rows(le.reduction),
-        "known": printer.matrix_rows(le.known),
+        "reduction": [] if varying else printer.matrix_rows(le.reduction),
+        "known": [] if varying else printer.matrix_rows(le.known),
+        "varying": varying,
+        "any_varying_boundary": any(p["varying"] for p in boundary),
+        "constraint_entries": _entries(le.constraint_matrix, column) if varying else [],
+        "constraint_shape": (le.constraint_matrix.rows, le.constraint_matrix.cols),
+        "pivot_rows": _tuple(str(r) for r in le.pivot_rows),
+        "pivot_blocks": _tuple(f"({lo}, {hi})" for lo, hi in _degree_blocks(le.dependent)),
+        "dependent_columns": _tuple(str(column_of[c]) for c in le.dependent),
+        "free_columns": _tuple(str(column_of[c]) for c in le.free),
+        "coefficient_transforms": _coefficient_transforms(le),
         "constraint_equation": _tuple(str(int(r.label.split("[")[1].rstrip("]"))) for r in le.constraints),
         "coordinates_literal": _tuple(f'"{c.name}"' for c in scene.coordinates),
         "fields_literal": _tuple(f'"{f}"' for f in scene.field_names),
         "parts_literal": _tuple(f'"{p}"' for p in le.boundary),
         "normals": normals,
         "constraint_index": [flat_index(r.index) for r in le.constraints],
-        "constraints": printer.matrix_rows(le.constraint_matrix),
+        "constraints": [] if varying else printer.matrix_rows(le.constraint_matrix),
         "constraint_sources": printer.matrix_rows(le.constraint_sources),
         "sources": [f"({int(s.key[3:])}, {flat_index(s.exponent)})" for s in le.sources],
         "source_columns": [
@@ -146,10 +159,40 @@ def _context(le: LocalExpansion) -> dict:
         ],
         "boundary": boundary,
         "basis": [[basis_entry(e) for e in field] for field in le.basis_expressions(offsets)]
-        if le.family == "dtm"
+        if le.family == "dtm" and not varying
         else [],
     }
     return context
+
+
+def _degree_blocks(dependent) -> list[tuple[int, int]]:
+    """``(first, end)`` of each run of dependent coefficients of one degree (they come graded)."""
+    blocks: list[tuple[int, int]] = []
+    for i, c in enumerate(dependent):
+        if blocks and dependent[blocks[-1][0]].degree == c.degree:
+            blocks[-1] = (blocks[-1][0], i + 1)
+        else:
+            blocks.append((i, i + 1))
+    return blocks
+
+
+def _entries(matrix: sp.Matrix, column) -> list[tuple[int, int, str]]:
+    """``(row, column, numpy source)`` of a matrix's nonzero entries, node symbols as coordinates."""
+    return [
+        (r, c, column(matrix[r, c]))
+        for r in range(matrix.rows)
+        for c in range(matrix.cols)
+        if matrix[r, c] != 0
+    ]
+
+
+def _coefficient_transforms(le: LocalExpansion) -> list[str]:
+    """``C<j> = transform of <coefficient>`` for the coordinate-dependent coefficients of each PDE."""
+    lines = []
+    for eq in le.transform.pde:
+        for base, c in eq.coefficient_transforms().items():
+            lines.append(f"{eq.label}: {base} = transform of {c}")
+    return lines
 
 
 def _source_name(s) -> str:
@@ -168,7 +211,14 @@ def _summary(le: LocalExpansion) -> str:
     lines = ["Transformed PDEs (DTM theorems, §4.2.4):"]
     for eq in le.transform.pde:
         lines.append(f"    {eq.symbolic()}")
-    if le.family == "dtm":
+    for line in _coefficient_transforms(le):
+        lines.append(f"    {line} about the node")
+    if le.family == "dtm" and le.varying:
+        lines.append(
+            f"Reduced basis ({len(le.free)} free coefficients of {len(le.coefficients)}): it depends on the node, "
+            "see reduction()."
+        )
+    elif le.family == "dtm":
         scene = le.transform.scene
         offsets = sp.symbols(OFFSET_NAMES[: scene.dimension])
         lines.append(f"Reduced basis ({len(le.free)} free coefficients of {len(le.coefficients)}):")

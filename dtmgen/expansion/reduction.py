@@ -16,13 +16,23 @@ reproduces the thesis's configurations (Eq. 5.12 is order 3 with 6 terms).
 
 The unreduced form (full basis plus the constraint rows ``A``, ``B``) is kept as well:
 SSPH and the unreduced DTM variants use it.
+
+Coordinate-dependent coefficients (Th. 6, 13: convolutions with the coefficients' transforms
+about the node) make ``A`` a function of the node position ``x_i``. The pivot rule then acts on
+the principal part frozen at a node (the top-degree coefficients of each relation carry the
+leading coefficients ``c(x_i)``, the convolution's lower terms only lower degrees), so the choice
+of dependent and free coefficients is the same at every node where the principal part does not
+degenerate; it is made once, at a generic point of the domain, and the generated module solves
+``A_D(x_i) c_D = B s - A_F(x_i) a`` for the dependent coefficients at each node (batched).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
+import numpy as np
 import sympy as sp
 
 from ..scene.errors import SceneError
@@ -30,6 +40,9 @@ from ..scene.model import NORMALS
 from ..transform.engine import SceneTransform
 from ..transform.multiindex import graded_exponents
 from ..transform.relations import Coef, Relation, SourceCoef
+from ..transform.taylor import node_symbols
+from .coefficients import check_finite_coefficients
+from .determined import check_determined
 
 FAMILIES = ("dtm", "ssph")
 
@@ -46,6 +59,7 @@ class BoundaryBlock:
     sources: tuple[SourceCoef | None, ...]  # one per relation (None: homogeneous)
     data: tuple[sp.Expr, ...]  # the source transforms, functions of the node coordinates (and normal)
     curved: bool = False
+    varying: bool = False  # rows that depend on the node coordinates (coordinate-dependent coefficients)
 
 
 @dataclass(frozen=True)
@@ -65,9 +79,11 @@ class LocalExpansion:
     source_data: tuple[sp.Expr, ...]
     free: tuple[Coef, ...]
     dependent: tuple[Coef, ...]
-    reduction: sp.Matrix
-    known: sp.Matrix
+    reduction: sp.Matrix | None  # None where it depends on the node: see node_reduction()
+    known: sp.Matrix | None
     boundary: Mapping[str, tuple[BoundaryBlock, ...]]
+    varying: bool = False  # constraint rows depend on the node coordinates
+    pivot_rows: tuple[int, ...] = ()  # varying dtm: the independent constraint rows, one per dependent coefficient
 
     @property
     def dimension(self) -> int:
@@ -81,13 +97,42 @@ class LocalExpansion:
         """Reduced basis per field: ``basis[f][j]`` multiplies free coefficient ``j``.
 
         For the homogeneous Laplace equation at order 3 with 6 terms this is the P of
-        Eq. 5.12: ``[1, X, Y, X^2 - Y^2, X Y, X^3 - 3 X Y^2]``.
+        Eq. 5.12: ``[1, X, Y, X^2 - Y^2, X Y, X^3 - 3 X Y^2]``. With coordinate-dependent
+        coefficients the basis depends on the node position ``x_i, y_i``
+        (:func:`~dtmgen.transform.node_symbols`).
         """
-        return self._combine(self.reduction, offsets)
+        return self._combine(self.node_reduction[0], offsets)
 
     def known_expressions(self, offsets: tuple[sp.Symbol, ...]) -> list[list[sp.Expr]]:
         """Known part per field: ``known[f][s]`` multiplies source transform ``s``."""
-        return self._combine(self.known, offsets)
+        return self._combine(self.node_reduction[1], offsets)
+
+    @cached_property
+    def node_reduction(self) -> tuple[sp.Matrix, sp.Matrix]:
+        """``(R, K)`` of ``c = R a + K s``: constant matrices, or for coordinate-dependent
+        coefficients rational functions of the node position, solved symbolically here (for
+        display and tests; generated modules solve it numerically at each node)."""
+        if not self.varying or self.family == "ssph":
+            return self.reduction, self.known
+        column = {c: i for i, c in enumerate(self.coefficients)}
+        dep = [column[c] for c in self.dependent]
+        kept = [column[c] for c in self.free]
+        rows = list(self.pivot_rows)
+        a_dep = self.constraint_matrix.extract(rows, dep)
+        rhs = (-self.constraint_matrix.extract(rows, kept)).row_join(
+            self.constraint_sources.extract(rows, list(range(self.constraint_sources.cols)))
+        )
+        solved = a_dep.LUsolve(rhs).applyfunc(sp.cancel)
+        n = len(self.coefficients)
+        reduction, known = sp.zeros(n, len(kept)), sp.zeros(n, self.constraint_sources.cols)
+        for j, i in enumerate(kept):
+            reduction[i, j] = 1
+        for r, i in enumerate(dep):
+            for j in range(len(kept)):
+                reduction[i, j] = solved[r, j]
+            for j in range(known.cols):
+                known[i, j] = solved[r, len(kept) + j]
+        return reduction, known
 
     def _combine(self, matrix: sp.Matrix, offsets: tuple[sp.Symbol, ...]) -> list[list[sp.Expr]]:
         n = len(self.exponents)
@@ -126,16 +171,10 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
             "expansion and code generation need linear equations",
             where=where,
         )
-    for eq in st.pde:
-        if eq.variable_coefficients:
-            raise SceneError(
-                f"{eq.label} has coefficients that depend on the coordinates; the transform "
-                "derives their relations (dtmgen show) but code generation supports constant "
-                "coefficients only for now",
-                where=where,
-            )
     if family == "ssph" and terms is not None:
         raise SceneError("terms selects free coefficients of the reduced (dtm) family; ssph uses the full basis")
+    check_finite_coefficients(st)
+    check_determined(scene)
 
     exponents = tuple(graded_exponents(scene.dimension, order))
     position = {e: i for i, e in enumerate(exponents)}
@@ -155,12 +194,21 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
         if rel.source is not None:
             b_mat[r, source_col[rel.source]] = 1
 
+    nodes = set(node_symbols(scene.coordinates))
+    varying = any(entry.free_symbols & nodes for entry in a_mat)
+    pivot_rows: tuple[int, ...] = ()
     if family == "ssph":
         free, dependent = coefficients, ()
         reduction, known = sp.eye(len(coefficients)), sp.zeros(len(coefficients), len(sources))
     else:
         row_fields = [int(r.label.split("[")[1].rstrip("]")) for r in constraints]  # equation i governs field i
-        free, dependent, reduction, known = _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields)
+        if not varying:
+            free, dependent, reduction, known = _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields)
+        else:
+            free, dependent, pivot_rows = _generic_structure(
+                st, a_mat, coefficients, position, terms, where, row_fields
+            )
+            reduction = known = None
 
     boundary = {
         part: tuple(_boundary_block(be, order, column, not scene.domain.is_planar(part)) for be in items)
@@ -183,7 +231,84 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
         reduction,
         known,
         boundary,
+        varying,
+        pivot_rows,
     )
+
+
+#: Fractions of the bounding box at which the pivot structure of node-dependent relations is taken
+#: (irrational, so no coefficient vanishes there by accident), and a second point to confirm it.
+GENERIC_FRACTIONS = (
+    (0.6180339887498949, 0.41421356237309503, 0.7320508075688772),
+    (0.3819660112501051, 0.5857864376269049, 0.2679491924311228),
+)
+
+
+def _generic_structure(st, a_mat, coefficients, position, terms, where, row_fields):
+    """Free and dependent coefficients of node-dependent relations, and the independent rows.
+
+    The pivot rule of :func:`_reduce`, run in floating point on ``A(x_i)`` at two generic points of
+    the domain (entries below 1e-9 of their row's largest count as zero); both must agree."""
+    scene = st.scene
+    lows = np.array([float(a) for a, _ in scene.domain.bounds])
+    highs = np.array([float(b) for _, b in scene.domain.bounds])
+    func = sp.lambdify(node_symbols(scene.coordinates), a_mat, modules="numpy")
+    structures = []
+    for fractions in GENERIC_FRACTIONS:
+        point = lows + (highs - lows) * np.array(fractions[: scene.dimension])
+        with np.errstate(all="ignore"):
+            values = np.asarray(func(*point), dtype=float)
+        if not np.all(np.isfinite(values)):
+            raise SceneError(
+                f"the PDE coefficients are not finite at the point {point.tolist()} of the domain", where=where
+            )
+        structures.append(_float_pivots(values, coefficients, position, row_fields))
+    if structures[0] != structures[1]:
+        raise SceneError(
+            "the PDE's principal part changes its structure between points of the domain (a leading coefficient "
+            "vanishes on part of it); dtmgen's reduced expansion needs leading coefficients that do not vanish",
+            where=where,
+        )
+    dependent_idx, pivot_rows = structures[0]
+    rank = {i: _preference(coefficients[i], position) for i in range(len(coefficients))}
+    free_all = sorted((i for i in range(len(coefficients)) if i not in dependent_idx), key=lambda i: rank[i])
+    if terms is not None:
+        if isinstance(terms, bool) or not isinstance(terms, int) or not 1 <= terms <= len(free_all):
+            raise SceneError(
+                f"terms must be between 1 and {len(free_all)} (the free coefficients at this order), got {terms!r}",
+                where=where,
+            )
+        free_all = free_all[:terms]
+    free = tuple(coefficients[i] for i in free_all)
+    order = sorted(range(len(dependent_idx)), key=lambda r: rank[dependent_idx[r]])
+    dependent = tuple(coefficients[dependent_idx[r]] for r in order)
+    return free, dependent, tuple(pivot_rows[r] for r in order)
+
+
+def _float_pivots(values: np.ndarray, coefficients, position, row_fields) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Pivot columns and their rows under the rule of :func:`_reduce`, in floating point."""
+    rank = {i: _preference(coefficients[i], position) for i in range(len(coefficients))}
+    pivots: dict[int, np.ndarray] = {}
+    pivot_row: dict[int, int] = {}
+    for r in range(values.shape[0]):
+        row = values[r].copy()
+        scale = np.abs(row).max(initial=0.0)
+        for col, prow in pivots.items():
+            if row[col] != 0:
+                row = row - row[col] * prow
+        row[np.abs(row) <= 1e-9 * max(scale, 1e-300)] = 0.0
+        candidates = np.flatnonzero(row)
+        if not candidates.size:
+            continue
+        own = [j for j in candidates if coefficients[j].field == row_fields[r]]
+        col = max(own or list(candidates), key=lambda j: rank[j])
+        row = row / row[col]
+        for other in pivots:
+            if pivots[other][col] != 0:
+                pivots[other] = pivots[other] - pivots[other][col] * row
+        pivots[col] = row
+        pivot_row[col] = r
+    return tuple(pivots), tuple(pivot_row[c] for c in pivots)
 
 
 def _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields):
@@ -250,12 +375,8 @@ def _boundary_block(be, order: int, column: Mapping[Coef, int], curved: bool) ->
         for c, value in rel.linear.items():
             if c not in column:
                 continue  # cannot happen within the truncation; kept for safety of indices()
-            if value.free_symbols - set(NORMALS):
-                raise SceneError(
-                    f"{eq.label}: boundary coefficients that depend on the coordinates are not "
-                    "supported by code generation yet"
-                )
             rows[r, column[c]] = value
+    varying = any(entry.free_symbols - set(NORMALS) for entry in rows)
     sources = tuple(rel.source for rel in relations)
     data = tuple(eq.source_coefficient(rel.index) if rel.source else sp.Integer(0) for rel in relations)
-    return BoundaryBlock(be.part, be.kind, eq.label, relations, rows, sources, data, curved)
+    return BoundaryBlock(be.part, be.kind, eq.label, relations, rows, sources, data, curved, varying)

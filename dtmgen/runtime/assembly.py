@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
+from .fictitious import fictitious_of
 from .local import CHUNK, LocalFits, ScaledBasis
 from .neighbours import Neighbourhood
 from .nodes import NodeSet
@@ -122,12 +123,52 @@ def _place(rows, lengths, entries: Entries, chunk: int, fill, indices, data) -> 
 
 
 def _coefficient_operator(basis: ScaledBasis, L: np.ndarray):
-    """For rows ``L`` over physical full coefficients: ``L U R~`` (over free) and ``L U K~``."""
+    """For rows ``L`` over physical full coefficients: ``L U R~`` (over free) and ``L U K~``
+    (a node-independent basis)."""
     F, ne, nfree = basis.reduction.shape
     lu = L * basis.unscale[None, :]
     on_free = lu @ basis.reduction.reshape(F * ne, nfree)
     on_src = None if basis.known is None else lu @ basis.known.reshape(F * ne, -1)
     return on_free, on_src
+
+
+def _node_coefficient_operator(basis: ScaledBasis, L: np.ndarray, node_ids: np.ndarray):
+    """For node-dependent reductions: ``L U R~_i`` per node ``(n, n_free)`` and the rows' known
+    values ``L U (K~_i s_i)`` ``(n,)`` (or None)."""
+    N, F, ne, nfree = basis.reduction.shape
+    lu = np.broadcast_to(L * basis.unscale[None, :], (len(node_ids), F * ne))
+    on_free = np.einsum("nc,nck->nk", lu, basis.reduction[node_ids].reshape(len(node_ids), F * ne, nfree))
+    known = (
+        None
+        if basis.node_known is None
+        else np.einsum("nc,nc->n", lu, basis.node_known[node_ids].reshape(len(node_ids), -1))
+    )
+    return on_free, known
+
+
+def constraint_table(module, points: np.ndarray) -> np.ndarray:
+    """The PDE relations' rows at ``points`` ``(n, n_r, n_c)``: the generated ``CONSTRAINTS``, or for
+    coordinate-dependent coefficients ``constraint_rows()`` evaluated at each point."""
+    if hasattr(module, "constraint_rows"):
+        return module.constraint_rows(*points.T)
+    return np.broadcast_to(np.asarray(module.CONSTRAINTS, dtype=float), (len(points), *np.shape(module.CONSTRAINTS)))
+
+
+def boundary_table(module, part: str, points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The boundary rows of ``part`` at its nodes ``(n, n_b, n_c)`` and whether they differ from
+    node to node (a curved part, or coordinate-dependent boundary coefficients)."""
+    rows = module.BOUNDARY_ROWS[part]
+    arguments = getattr(module, "BOUNDARY_ARGUMENTS", {}).get(part)
+    if arguments is None and module.BOUNDARY_CURVED[part]:
+        arguments = ("nx", "ny", "nz")[: normals.shape[1]]
+    if arguments is None:
+        n_b = len(module.BOUNDARY_INDEX[part])
+        return np.broadcast_to(np.asarray(rows, dtype=float), (len(points), n_b, np.shape(rows)[-1])), False
+    values = {
+        **dict(zip(module.COORDINATES, points.T, strict=True)),
+        **dict(zip(("nx", "ny", "nz"), normals.T, strict=False)),
+    }
+    return rows(*(values[a] for a in arguments)), True
 
 
 def assemble(
@@ -137,10 +178,16 @@ def assemble(
     nb: Neighbourhood,
     fits: LocalFits,
     sources: np.ndarray | None,
+    conditions: tuple[int, ...] | None = None,
 ) -> GlobalSystem:
+    """The global system. ``conditions[f]`` is how many boundary conditions field ``f`` carries on
+    each part (default one): the first is the boundary node's own row, the ``s``-th further one
+    the row of its ``s``-th fictitious node (:mod:`~dtmgen.runtime.fictitious`)."""
     N, F = nodes.count, basis.fields
     ne = len(basis.exponents)
-    nfree = basis.reduction.shape[-1]
+    nfree = basis.n_free
+    conditions = (1,) * F if conditions is None else tuple(conditions)
+    slot_node = fictitious_of(nodes)  # [i, s]: node i's s-th fictitious node ([i, 0] = i)
     entries = _RowBlocks((N * F, N * F))
     coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
@@ -150,11 +197,16 @@ def assemble(
         """Rows ``L c_i + diagonal T_i = data`` for nodes ``node_ids``: one ``L`` row for all of
         them (1-D) or one per node (2-D, e.g. on a curve, where the rows depend on the normal).
         The diagonal joins the entry of the node's own value (first in its support)."""
-        on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
-        shared = on_free.shape[0] == 1
         m = fits.index.shape[1]
         if diagonal and not np.array_equal(fits.index[node_ids, 0], node_ids):  # Neighbourhood's contract
             raise ValueError("supports must list each node first; the diagonal would land on another node")
+        if basis.per_node:  # node-dependent reductions: a combination of free coefficients per node
+            on_free, known = _node_coefficient_operator(basis, np.atleast_2d(L), node_ids)
+            on_src = None
+        else:
+            on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
+            known = None
+        shared = on_free.shape[0] == 1 and fits.left is None
 
         def chunk_entries(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
             ids = node_ids[lo:hi]
@@ -164,8 +216,7 @@ def assemble(
                 per_pattern = on_free[0] @ fits.patterns[used].reshape(len(used), nfree, -1)  # (k, m F)
                 coeff = per_pattern[which.ravel()].reshape(len(ids), m, F)
             else:
-                local = fits.patterns[pattern]
-                coeff = (on_free[lo:hi, None, :] @ local.reshape(len(ids), nfree, -1)).reshape(len(ids), m, F)
+                coeff = fits.row_weights(ids, on_free[lo:hi])
             if diagonal:
                 coeff[np.arange(len(ids)), 0, row_ids[lo:hi] % F] += diagonal
             return fits.index[ids][:, :, None] * F + np.arange(F), coeff
@@ -178,6 +229,8 @@ def assemble(
         const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
         if on_src is not None and sources is not None:
             const += np.einsum("ns,ns->n", np.broadcast_to(on_src, (len(node_ids), on_src.shape[1])), sources[node_ids])
+        if known is not None:
+            const += known
         rhs[row_ids] = data - const
 
     def direct_rows(node_ids: np.ndarray, row_ids: np.ndarray, data: np.ndarray, fields: np.ndarray):
@@ -188,9 +241,10 @@ def assemble(
     interior = nodes.interior
     if module.FAMILY == "ssph":
         index0 = [r for r, idx in enumerate(module.CONSTRAINT_INDEX) if not any(idx)]
+        table = constraint_table(module, nodes.points[interior]) if hasattr(module, "constraint_rows") else None
         for r in index0:
             e = module.CONSTRAINT_EQUATION[r]
-            L = np.asarray(module.CONSTRAINTS[r], dtype=float)
+            L = np.asarray(module.CONSTRAINTS[r], dtype=float) if table is None else np.ascontiguousarray(table[:, r])
             data = np.zeros(len(interior))
             if hasattr(module, "CONSTRAINT_SOURCES"):
                 data = sources[interior] @ np.asarray(module.CONSTRAINT_SOURCES[r], dtype=float)
@@ -208,21 +262,15 @@ def assemble(
             continue
         index = module.BOUNDARY_INDEX[part]
         rows0 = [r for r, idx in enumerate(index) if not any(idx)]
-        curved = module.BOUNDARY_CURVED[part]
         coords = nodes.points[ids].T
         normal = nodes.normals[ids].T
-        if curved:
-            tables = module.BOUNDARY_ROWS[part](*normal)  # (n, n_b, n_c): rows depend on the normal
-        else:
-            tables = np.broadcast_to(
-                np.asarray(module.BOUNDARY_ROWS[part], dtype=float), (len(ids), len(index), F * ne)
-            )
+        tables, per_node = boundary_table(module, part, nodes.points[ids], nodes.normals[ids])
         data_fn = module.BOUNDARY_DATA[part]
         if data_fn is None:
             data_all = np.zeros((len(ids), len(index)))
         else:
-            data_all = data_fn(*coords, *normal) if curved else data_fn(*coords)
-        taken: list[int] = []
+            data_all = data_fn(*coords, *normal) if module.BOUNDARY_CURVED[part] else data_fn(*coords)
+        taken: set[tuple[int, int]] = set()
         natural = []
         for r in rows0:
             kind = module.BOUNDARY_KIND[part][r]
@@ -231,13 +279,19 @@ def assemble(
             if kind == "dirichlet" and len(nz) == 1 and nz[0] % ne == 0:
                 f = nz[0] // ne
                 direct_rows(ids, ids * F + f, data_all[:, r] / row[nz[0]], np.full(len(ids), f))
-                taken.append(f)
+                taken.add((f, 0))
             else:
                 natural.append(r)
-        free_fields = [f for f in range(F) if f not in taken]
-        for r, f in zip(natural, free_fields, strict=True):
+        # the other rows, in order, on each field's remaining slots: the node's own row, then its
+        # fictitious nodes' rows (a fourth-order field's second condition)
+        targets = [(f, s) for f in range(F) for s in range(conditions[f]) if (f, s) not in taken]
+        for r, (f, s) in zip(natural, targets, strict=True):
+            rows = slot_node[ids, s]
             fit_rows(
-                ids, ids * F + f, np.ascontiguousarray(tables[:, r, :] if curved else tables[0, r, :]), data_all[:, r]
+                ids,
+                rows * F + f,
+                np.ascontiguousarray(tables[:, r, :] if per_node else tables[0, r, :]),
+                data_all[:, r],
             )
 
     if coupled:  # one product for all DTM-II rows, contracted from the left, with their one-hop parts

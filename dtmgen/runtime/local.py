@@ -34,38 +34,71 @@ import scipy.sparse as sps
 from .coupling import Coupling, apply_patterns, sparse_from_dense
 from .distinct import distinct_rows
 from .kernels import Kernel
+from .local_algebra import (  # noqa: F401  (LocalSystemError and INVERSE_CONDITION re-exported)
+    INVERSE_CONDITION,
+    LocalSystemError,
+    _check,
+    _inverse_singular,
+    _ratio,
+    _weighted_pseudo_inverse,
+)
 from .negligible import prune_negligible
 from .neighbours import Neighbourhood, support_offsets
 from .threads import CHUNK, map_blocks
 
 METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
 LOCAL_SOLVES = ("qr", "svd", "normal")
-#: Local systems conditioned below this are inverted (or QR-solved) directly; the others through
-#: the SVD, which drops zero singular values.
-INVERSE_CONDITION = 1e10
-
-
-class LocalSystemError(RuntimeError):
-    """A local system that cannot be solved reliably; names the node and what to change."""
 
 
 @dataclass(frozen=True)
 class ScaledBasis:
-    """The module's expansion in offsets scaled by h: ``c~ = R~ a + K~ s`` (scaled coefficients)."""
+    """The module's expansion in offsets scaled by h: ``c~ = R~ a + K~ s`` (scaled coefficients).
+
+    With coordinate-dependent coefficients (a module with ``reduction()``) ``R~`` depends on the
+    node: ``reduction`` is ``(N, F, n_e, n_free)`` and the known part is kept already applied to
+    each node's sources, ``node_known = K~_i s_i`` ``(N, F, n_e)`` (``known`` is None)."""
 
     exponents: np.ndarray  # (n_e, dim)
     fields: int
-    reduction: np.ndarray  # (F, n_e, n_free)
+    reduction: np.ndarray  # (F, n_e, n_free), or (N, F, n_e, n_free) per node
     known: np.ndarray | None  # (F, n_e, n_s)
     free: tuple[tuple[int, tuple[int, ...]], ...]  # (field, exponent) of each free coefficient
     unscale: np.ndarray  # (F * n_e,): physical coefficient = scaled / h^degree
+    node_known: np.ndarray | None = None  # (N, F, n_e): per-node reductions' known parts
+
+    @property
+    def per_node(self) -> bool:
+        return self.reduction.ndim == 4
+
+    @property
+    def n_free(self) -> int:
+        return self.reduction.shape[-1]
+
+    def known_coefficients(self, nodes, sources: np.ndarray | None) -> np.ndarray | None:
+        """Scaled known coefficients ``K~ s`` of ``nodes`` ``(n, F, n_e)``, or None without a known part."""
+        if self.per_node:
+            return None if self.node_known is None else self.node_known[nodes]
+        if self.known is None or sources is None:
+            return None
+        return np.einsum("fes,ns->nfe", self.known, sources[nodes])
 
     @classmethod
-    def from_module(cls, module, h: float) -> ScaledBasis:
+    def from_module(
+        cls, module, h: float, points: np.ndarray | None = None, sources: np.ndarray | None = None, labels=None
+    ) -> ScaledBasis:
+        """``points`` (and their ``sources``) are needed for a module whose reduction depends on the node."""
         exps = np.asarray(module.EXPONENTS)
         nf, ne = len(module.FIELDS), len(exps)
         degree = exps.sum(axis=1)
         scale = np.tile(float(h) ** degree, nf)
+        if module.FAMILY == "dtm" and hasattr(module, "reduction"):
+            from .varying import node_reduction
+
+            if points is None:
+                raise ValueError("this module's reduction depends on the node: give the node coordinates")
+            red, node_known = node_reduction(module, points, h, sources, labels)
+            free = tuple((f, tuple(e)) for f, e in module.FREE)
+            return cls(exps, nf, red, None, free, 1.0 / scale, node_known)
         if module.FAMILY == "dtm":
             red = np.asarray(module.REDUCTION, dtype=float)
             free = tuple((f, tuple(e)) for f, e in module.FREE)
@@ -80,7 +113,7 @@ class ScaledBasis:
         return cls(exps, nf, red.reshape(nf, ne, -1), known, free, 1.0 / scale)
 
     def values(self, module, offsets: np.ndarray, derivative: tuple[int, ...]):
-        """Basis ``(..., F, n_free)`` and monomials ``(..., n_e)`` at scaled offsets."""
+        """Basis ``(..., F, n_free)`` and monomials ``(..., n_e)`` at scaled offsets (a node-independent basis)."""
         mono = module.monomials(*np.moveaxis(offsets, -1, 0), derivative=derivative)
         return np.stack([mono @ r for r in self.reduction], axis=-2), mono  # BLAS, per field
 
@@ -98,17 +131,30 @@ class LocalFits:
     factored (:class:`Coupling`) because its product reaches the neighbours' neighbours.
     """
 
-    patterns: np.ndarray  # (u, n_free, m, F)
+    patterns: np.ndarray  # (u, n_free, m, F), or (u, n_t, m, F) right factors with ``left``
     pattern: np.ndarray  # (N,) int: row of ``patterns`` for each node
     index: np.ndarray  # (N, m)
     offset: np.ndarray  # (N, n_free)
     condition: np.ndarray  # (N,)
     extra: Coupling | None = None
+    left: np.ndarray | None = None  # (N, n_free, n_t): node-dependent expansions, operator left @ patterns[pattern]
 
     @property
     def local(self) -> np.ndarray:
         """Every node's operator ``(N, n_free, m, F)`` (materialised: small problems, tests)."""
-        return self.patterns[self.pattern]
+        if self.left is None:
+            return self.patterns[self.pattern]
+        u, n_t, m, F = self.patterns.shape
+        return (self.left @ self.patterns[self.pattern].reshape(-1, n_t, m * F)).reshape(-1, self.left.shape[1], m, F)
+
+    def row_weights(self, nodes: np.ndarray, on_free: np.ndarray) -> np.ndarray:
+        """``on_free[r] . (free coefficients of nodes[r])`` as weights on their neighbours' values
+        ``(n, m, F)``, for per-node combinations ``on_free (n, n_free)``."""
+        u, n_t, m, F = self.patterns.shape
+        if self.left is not None:
+            on_free = np.einsum("nk,nkt->nt", on_free, self.left[nodes])
+        local = self.patterns[self.pattern[nodes]].reshape(len(nodes), n_t, m * F)
+        return (on_free[:, None, :] @ local)[:, 0].reshape(len(nodes), m, F)
 
     @property
     def H(self) -> sps.csr_matrix:
@@ -119,6 +165,8 @@ class LocalFits:
     def apply(self, values: np.ndarray) -> np.ndarray:
         """Free coefficients ``(N, n_free)`` for nodal values ``(N, F)``."""
         out = apply_patterns(self.patterns, self.pattern, self.index, values)
+        if self.left is not None:
+            out = np.einsum("nkt,nt->nk", self.left, out)
         out += self.offset
         if self.extra is not None:
             out += self.extra.apply(values.ravel()).reshape(out.shape)
@@ -215,6 +263,7 @@ def local_fits(
     # thread-seconds -> wall seconds: the kernel's share of the blocks' time, applied to their wall time
     busy = sum(r[2] for r in results)
     kernel_seconds = sum(r[1] for r in results) * (time.perf_counter() - start) / busy if busy > 0 else 0.0
+    lefts = []
     for lo, (block, _, _) in zip(starts, results, strict=True):
         centers = slice(lo, min(N, lo + step))
         patterns.append(block[0])
@@ -222,13 +271,16 @@ def local_fits(
         found += len(block[0])
         offset[centers], condition[centers] = block[2:4]
         extras = block[4:]
+        if basis.per_node:
+            lefts.append(extras[0])
     patterns = np.concatenate(patterns) if len(patterns) > 1 else patterns[0]
+    left = (np.concatenate(lefts) if len(lefts) > 1 else lefts[0]) if lefts else None
     extra = None
     if method == "dtm2":
         extra, offset = _dtm2_coupling(basis, nb, sources, offset, pattern, *extras)
     timings["kernel"] = timings.get("kernel", 0.0) + kernel_seconds
     timings["local_solve"] = timings.get("local_solve", 0.0) + (time.perf_counter() - start) - kernel_seconds
-    return LocalFits(patterns, pattern, nb.index, offset, condition, extra)
+    return LocalFits(patterns, pattern, nb.index, offset, condition, extra, left)
 
 
 def _fit_block(
@@ -267,6 +319,23 @@ def _fit_block(
         first = inverse = slice(None)
         pattern_of = np.arange(n)
     off_u, mask_u = offsets[first], mask[first]
+    if basis.per_node:  # coordinate-dependent coefficients: a factor per pattern and one per node (varying.py)
+        return _node_dependent_block(
+            module,
+            basis,
+            method,
+            off_u,
+            mask_u,
+            kernel,
+            centers,
+            pattern_of,
+            n,
+            where,
+            counts,
+            max_condition,
+            required,
+            labels,
+        )
     has_known = src is not None and basis.known is not None
     if method in ("ssph", "dtm4"):
         Hd_u, condition_u, mono_u = _least_squares_patterns(module, basis, off_u, mask_u, kernel, local_solve)
@@ -299,6 +368,39 @@ def _fit_block(
     # derivative estimates), with their offsets
     offset3, _ = solved(estimates, "dtm2 (the DTM-III fits behind its derivative estimates)")
     return system.local, pattern_of, offset, condition, system.terms, system.inverse, estimates.local, offset3
+
+
+def _node_dependent_block(
+    module, basis, method, off_u, mask_u, kernel, centers, pattern_of, n, where, counts, max_condition, required, labels
+):
+    """DTM-III / DTM-IV fits of a block of nodes with node-dependent reductions (varying.py):
+    per-pattern right factors, the nodes' patterns, offsets, conditions and per-node left factors."""
+    from .varying import least_squares_factored, moments_factored
+
+    reduction = basis.reduction[centers]
+    known = None if basis.node_known is None else basis.node_known[centers]
+
+    def values(offsets, derivative):
+        return module.monomials(*np.moveaxis(offsets, -1, 0), derivative=derivative)
+
+    if method == "dtm4":
+        right, left, offset, condition = least_squares_factored(
+            module, values, off_u, mask_u, kernel, reduction, known, pattern_of, n
+        )
+    elif method == "dtm3":
+        zero = (0,) * off_u.shape[-1]
+
+        @cache
+        def weight_of(derivative: tuple[int, ...]) -> np.ndarray:
+            return kernel(off_u, derivative) * mask_u
+
+        right, left, offset, condition = moments_factored(
+            module, basis, weight_of, values(off_u, zero), reduction, known, pattern_of, n
+        )
+    else:
+        raise LocalSystemError(f"{method} does not support coordinate-dependent coefficients; use dtm3, dtm4 or ssph")
+    _check(condition, where, counts, max_condition, method, required, labels)
+    return right, pattern_of, offset, condition, left
 
 
 def _known_offset(G_u: np.ndarray, known: np.ndarray, inverse, sources: np.ndarray) -> np.ndarray:
@@ -501,65 +603,6 @@ def _distinct_patterns(offsets: np.ndarray, mask: np.ndarray) -> tuple[np.ndarra
     np.round(keys, out=keys)
     keys[~mask] = 2.0**62
     return distinct_rows(keys.astype(np.int64).reshape(len(keys), -1))
-
-
-def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, np.ndarray]:
-    """Batched least-squares pseudo-inverses of ``sqrt(W) P`` and their condition numbers.
-
-    ``qr``: Householder QR, ``pinv = R^-1 Q^T``, the condition number from the singular values of
-    the small factor R; nodes whose R is rank-deficient or past :data:`INVERSE_CONDITION` fall back
-    to the SVD.
-    ``svd``: the SVD throughout (zero singular values are dropped).
-    """
-    n, rows, k = design.shape
-    pinv = np.empty((n, k, rows))
-    condition = np.empty(n)
-    todo = np.ones(n, dtype=bool)
-    if how == "qr" and rows >= k:
-        q, r = np.linalg.qr(design)
-        cond = _ratio(np.linalg.svd(r, compute_uv=False))
-        good = np.isfinite(cond) & (cond < INVERSE_CONDITION)
-        if good.any():
-            # R is small (n_free x n_free) and well conditioned here: inverting it and one batched
-            # matmul is far cheaper than a batched solve against the n_rows columns of Q^T
-            pinv[good] = np.linalg.inv(r[good]) @ q[good].transpose(0, 2, 1)
-            condition[good] = cond[good]
-        todo = ~good
-    if todo.any():
-        u, s, vt = np.linalg.svd(design[todo], full_matrices=False)
-        condition[todo] = _ratio(s)
-        pinv[todo] = (vt.transpose(0, 2, 1) * _inverse_singular(s, 1e-300)[:, None, :]) @ u.transpose(0, 2, 1)
-    return pinv, condition
-
-
-def _inverse_singular(s: np.ndarray, rcond: float = 1e-15) -> np.ndarray:
-    """Reciprocal singular values for a pseudo-inverse, zero below ``rcond`` times the largest
-    (numpy's ``pinv`` cut-off)."""
-    keep = s > rcond * s[:, :1]
-    return np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-
-
-def _ratio(s: np.ndarray) -> np.ndarray:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cond = s[:, 0] / s[:, -1]
-    return np.where(np.isfinite(cond), cond, np.inf)
-
-
-def _check(condition: np.ndarray, points, counts, limit: float, method: str, required=None, labels=None) -> None:
-    if required is not None and not required.any():
-        return
-    masked = np.where(np.isfinite(condition), condition, np.inf)
-    if required is not None:
-        masked = np.where(required, masked, -1.0)
-    worst = int(np.argmax(masked))
-    if not np.isfinite(condition[worst]) or condition[worst] > limit:
-        label = worst if labels is None else int(labels[worst])
-        raise LocalSystemError(
-            f"{method}: the local system of node {label} at {points[worst].tolist()} "
-            f"({counts[worst]} neighbours) has condition number {condition[worst]:.3g} "
-            f"(limit {limit:.0e}); increase rho (or d) or the h factor so more neighbours enter, "
-            "lower the order or terms, or use the svd local solve"
-        )
 
 
 def _below(beta: tuple[int, ...]):

@@ -79,20 +79,40 @@ class Lattice:
         return True
 
 
+#: ``NodeSet.part`` of an interior node, and of a fictitious node outside the domain.
+INTERIOR, FICTITIOUS = -1, -2
+
+
 @dataclass(frozen=True)
 class NodeSet:
-    """Node coordinates with their boundary parts and outward normals."""
+    """Node coordinates with their boundary parts and outward normals.
+
+    A node set for a fourth-order (or higher) equation may end in *fictitious* nodes outside
+    the domain (:mod:`~dtmgen.runtime.fictitious`): ``parent[k]`` is the boundary node the
+    fictitious node ``real_count + k`` serves and ``slot[k]`` which of that node's further
+    boundary conditions its row carries (1 for the second, ...)."""
 
     points: np.ndarray  # (N, dim)
-    part: np.ndarray  # (N,) index into parts, -1 for interior
+    part: np.ndarray  # (N,) index into parts, INTERIOR (-1) or FICTITIOUS (-2)
     parts: tuple[str, ...]
     normals: np.ndarray  # (N, dim), zero for interior nodes
     spacing: float  # the smallest grid spacing (h = h_factor * spacing)
     lattice: Lattice | None = None  # set for an uncarved tensor grid: its supports need no search
+    parent: np.ndarray | None = None  # (G,) fictitious nodes: the boundary node each serves
+    slot: np.ndarray | None = None  # (G,) fictitious nodes: 1, 2, ...
 
     @property
     def count(self) -> int:
         return len(self.points)
+
+    @property
+    def fictitious_count(self) -> int:
+        return 0 if self.parent is None else len(self.parent)
+
+    @property
+    def real_count(self) -> int:
+        """Nodes in the domain (the fictitious ones, if any, come after them)."""
+        return self.count - self.fictitious_count
 
     @property
     def dimension(self) -> int:
@@ -103,7 +123,14 @@ class NodeSet:
 
     @property
     def interior(self) -> np.ndarray:
-        return np.flatnonzero(self.part < 0)
+        return np.flatnonzero(self.part == INTERIOR)
+
+    def real(self) -> NodeSet:
+        """The nodes in the domain, without fictitious nodes."""
+        if self.parent is None:
+            return self
+        n = self.real_count
+        return NodeSet(self.points[:n], self.part[:n], self.parts, self.normals[:n], self.spacing)
 
 
 def grid_counts(

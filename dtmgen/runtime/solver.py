@@ -12,16 +12,18 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
-from ..api import as_scene, cached_module
+from ..codegen.cache import as_scene, cached_module
 from ..scene.model import Scene
 from .allocator import keep_freed_memory
 from .assembly import assemble
-from .kernels import Kernel
+from .fictitious import with_fictitious
+from .kernels import KERNELS, Kernel
 from .linear import SolveError, solve_linear
-from .local import METHODS, LocalFits, ScaledBasis, local_fits
+from .local import METHODS, LocalFits, LocalSystemError, ScaledBasis, local_fits
 from .negligible import drop_negligible
 from .neighbours import find_neighbours
-from .nodes import NodeSet, uniform_grid
+from .nodes import INTERIOR, NodeSet, uniform_grid
+from .support import default_parameter
 from .threads import serial_blas
 
 
@@ -152,16 +154,38 @@ def discretise(
     module = cached_module(scene, order, terms, family or family_for(method))
     timings["generate"] = time.perf_counter() - tick
 
+    varying = hasattr(module, "constraint_rows")
+    if varying and method in ("dtm1", "dtm2"):
+        raise LocalSystemError(
+            f"{method} does not support coordinate-dependent coefficients (its formulation moves derivatives "
+            "between the data and the kernel, which a node-dependent expansion does not commute with); "
+            "use --method dtm3, dtm4 or ssph"
+        )
+
     tick = time.perf_counter()
     node_set = nodes if isinstance(nodes, NodeSet) else uniform_grid(scene, spacing=spacing, nodes=nodes)
+    node_set = with_fictitious(scene, node_set)  # fourth-order equations: a layer outside the boundary
+    if node_set.fictitious_count and method == "dtm2":
+        raise LocalSystemError(
+            "dtm2 estimates derivatives at every neighbour from the neighbour's own fit, and the fictitious nodes "
+            "a fourth-order equation needs outside the boundary have no reliable fit; use --method dtm3, dtm4 or ssph"
+        )
+    if parameter is None and kernel in KERNELS:  # wide enough for the order (support.py); explicit values stay
+        unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
+        parameter = default_parameter(kernel, scene.dimension, unknowns, len(module.FIELDS), h_factor)
     ker = Kernel.make(kernel, parameter)
     h = h_factor * node_set.spacing
     nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)
     timings["neighbours"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
-    basis = ScaledBasis.from_module(module, h)
-    sources = module.source_coefficients(*node_set.points.T) if hasattr(module, "source_coefficients") else None
+    # known functions are evaluated in the domain: a fictitious node (whose own fit no row uses) takes its
+    # boundary node's position for them
+    at = node_set.points
+    if node_set.fictitious_count:
+        at = np.vstack([node_set.points[: node_set.real_count], node_set.points[node_set.parent]])
+    sources = module.source_coefficients(*at.T) if hasattr(module, "source_coefficients") else None
+    basis = ScaledBasis.from_module(module, h, at, sources)
     required = fit_used(module, node_set)
     local_times: dict[str, float] = {}
     fits = local_fits(
@@ -182,7 +206,7 @@ def discretise(
     timings["kernel"] = local_times.get("kernel", 0.0)
     timings["local_solve"] = local_times.get("local_solve", 0.0)
     tick_assembly = time.perf_counter()
-    system = assemble(module, basis, node_set, nb, fits, sources)
+    system = assemble(module, basis, node_set, nb, fits, sources, scene.conditions_needed)
     matrix, scale = equilibrate_rows(system.matrix, len(scene.fields), in_place=True)  # kept only scaled
     drop_negligible(matrix)
     timings["assembly"] = time.perf_counter() - tick_assembly
@@ -265,6 +289,7 @@ def solve(
         )
     values = linear.values.reshape(d.nodes.count, d.basis.fields)
     coefficients = _coefficients(d.basis, d.fits, values, d.sources)
+    real = d.nodes.real_count  # fictitious nodes (fourth-order equations) are not part of the result
     timings["total"] = time.perf_counter() - start
     result = SolveResult(
         d.scene,
@@ -273,15 +298,17 @@ def solve(
         terms,
         d.kernel,
         d.h,
-        d.nodes,
-        values,
-        coefficients,
+        d.nodes.real(),
+        values[:real],
+        coefficients[:real],
         d.basis.exponents,
         float(np.max(d.fits.condition[d.required])) if d.required.any() else 1.0,
         linear.residual,
         timings,
     )
-    result.extra["_direct"] = d.direct.reshape(d.nodes.count, d.basis.fields)
+    result.extra["_direct"] = d.direct.reshape(d.nodes.count, d.basis.fields)[:real]
+    if d.nodes.fictitious_count:
+        result.extra["fictitious_nodes"] = int(d.nodes.fictitious_count)
     result.extra["global_condition"] = linear.condition
     result.extra["solver"] = linear.solver
     result.extra["iterations"] = linear.iterations
@@ -326,8 +353,8 @@ _ROW_BLOCK = 1 << 16  # rows scaled at a time by equilibrate_rows
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:
     """Nodes whose local fit enters the global system: all but those where every field is
-    set directly by a Dirichlet row."""
-    used = nodes.part < 0
+    set directly by a Dirichlet row, and the fictitious nodes (their rows use their boundary node's fit)."""
+    used = nodes.part == INTERIOR
     for p_index, part in enumerate(nodes.parts):
         kinds = module.BOUNDARY_KIND[part]
         index = module.BOUNDARY_INDEX[part]
@@ -339,7 +366,12 @@ def fit_used(module, nodes: NodeSet) -> np.ndarray:
 
 def _coefficients(basis: ScaledBasis, fits: LocalFits, values, sources) -> np.ndarray:
     free = fits.apply(values)
-    F, ne, _ = basis.reduction.shape
+    F, ne = basis.fields, len(basis.exponents)
+    if basis.per_node:
+        scaled = np.einsum("nck,nk->nc", basis.reduction.reshape(len(free), F * ne, -1), free)
+        if basis.node_known is not None:
+            scaled += basis.node_known.reshape(len(free), -1)
+        return scaled * basis.unscale[None, :]
     scaled = np.einsum("ck,nk->nc", basis.reduction.reshape(F * ne, -1), free)
     if basis.known is not None and sources is not None:
         scaled += np.einsum("cs,ns->nc", basis.known.reshape(F * ne, -1), sources)

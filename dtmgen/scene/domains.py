@@ -255,3 +255,27 @@ class Difference(Domain):
 
     def describe(self):
         return {"kind": "difference", "base": self.base.describe(), "hole": self.hole.describe()}
+
+
+def sample_points(domain: Domain, part: str | None = None, per_axis: int = 9) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the closed domain (``part=None``) or of one boundary part, with the outward
+    normals (zero inside): a tensor grid of ``per_axis`` points per axis over the bounding box,
+    ends included, kept where it lies in the domain (or on the part), plus points along curved
+    parts. For checks of coefficients and data before anything is generated."""
+    lows = np.array([float(a) for a, _ in domain.bounds])
+    highs = np.array([float(b) for _, b in domain.bounds])
+    axes = [np.linspace(lo, hi, per_axis) for lo, hi in zip(lows, highs, strict=True)]
+    grid = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], axis=-1)
+    tol = 1e-9 * max(1.0, float(np.max(highs - lows)))
+    step = float(np.min(highs - lows)) / (per_axis - 1)
+    curved = [p for p in domain.parts if not domain.is_planar(p)]
+    if part is None:
+        points = grid[domain.contains(grid, tol)]
+        if curved:
+            points = np.vstack([points, *(domain.boundary_points(p, step) for p in curved)])
+        return points, np.zeros_like(points)
+    if domain.is_planar(part):
+        points = grid[domain.on_part(part, grid, tol)]
+    else:
+        points = domain.boundary_points(part, step)
+    return points, domain.normals(part, points)

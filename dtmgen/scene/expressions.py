@@ -2,8 +2,9 @@
 
 The text is parsed by :func:`ast.parse` (which only builds a syntax tree) and the tree is
 walked against a whitelist: declared names, numbers, arithmetic, a fixed set of elementary
-functions, ``diff(expr, x[, n], ...)`` for derivatives and ``sum(term, n, a, b)`` for finite
-series (exact solutions such as Eq. 5.8). Everything else (attribute access, subscripts,
+functions, ``diff(expr, x[, n], ...)`` (or SymPy's ``diff(expr, (x, n), ...)``) for
+derivatives and ``sum(term, n, a, b)`` for finite series (exact solutions such as Eq. 5.8).
+Everything else (attribute access, subscripts,
 keywords, lambdas, strings, unknown or dunder names) raises :class:`SceneError` quoting the
 text. Decimal literals become exact rationals, so ``0.33`` is ``33/100``.
 """
@@ -191,7 +192,15 @@ class _Builder:
             raise self.fail("diff needs an expression and at least one coordinate: diff(T, x, 2)")
         target = self.build(node.args[0], depth)
         spec: list[tuple[sp.Symbol, int]] = []
-        for arg in node.args[1:]:
+        args: list[ast.AST] = []
+        for arg in node.args[1:]:  # SymPy's tuple form diff(T, (x, 2)) is diff(T, x, 2)
+            if isinstance(arg, ast.Tuple):
+                if len(arg.elts) != 2:
+                    raise self.fail("diff: a tuple names a coordinate and a count: diff(T, (x, 2))")
+                args.extend(arg.elts)
+            else:
+                args.append(arg)
+        for arg in args:
             if isinstance(arg, ast.Constant) and type(arg.value) is int:
                 if not spec:
                     raise self.fail("diff: a count must follow a coordinate")

@@ -115,21 +115,46 @@ class Scene:
     def field_names(self) -> tuple[str, ...]:
         return tuple(f.func.__name__ for f in self.fields)
 
+    @cached_property
+    def field_orders(self) -> tuple[int, ...]:
+        """The highest order of derivative of each field in the PDEs (0: it appears undifferentiated)."""
+        orders = [0] * len(self.fields)
+        for eq in self.equations:
+            expr = (eq.lhs - eq.rhs).doit()
+            for d in expr.atoms(sp.Derivative):
+                if d.expr in self.fields:
+                    i = self.fields.index(d.expr)
+                    orders[i] = max(orders[i], sum(int(n) for _, n in d.variable_count))
+        return tuple(orders)
+
+    @cached_property
+    def conditions_needed(self) -> tuple[int, ...]:
+        """Boundary conditions each field needs on every boundary part: half the order of its
+        highest derivative, rounded up, and at least one (two for a fourth-order field: ``u`` and
+        ``du/dn`` on a clamped edge)."""
+        return tuple(max(1, -(-q // 2)) for q in self.field_orders)
+
     def conditions_on(self, part: str) -> tuple[BoundaryCondition, ...]:
         """The conditions in force on one part after later entries override earlier ones.
 
         Entries naming the part (or ``all``) are taken in order; while the part then carries
-        more equations than there are fields, the earliest entry sharing a field with the new
-        one is dropped. So ``all`` then ``right`` replaces the Dirichlet condition on the right,
-        while ``u = 0`` and a shear-traction equation on the same edge (a symmetry condition)
-        stand side by side.
+        more equations than the fields need (:attr:`conditions_needed`, one per field for
+        second-order equations), the earliest entry sharing a field with the new one is
+        dropped. So ``all`` then ``right`` replaces the Dirichlet condition on the right, while
+        ``u = 0`` and a shear-traction equation on the same edge (a symmetry condition) stand
+        side by side, as do ``u = 0`` and ``du/dn = 0`` (a clamped edge) for a fourth-order
+        field. A Dirichlet entry always replaces an earlier Dirichlet entry of its field.
         """
         active: list[int] = []
-        count = len(self.fields)
+        count = sum(self.conditions_needed)
         constrained = self._constrained
         for k, bc in enumerate(self.boundary):
             if part not in bc.parts and "all" not in bc.parts:
                 continue
+            if bc.kind == "dirichlet":  # a field has one value on a part: a new one replaces the old
+                active = [
+                    a for a in active if not (self.boundary[a].kind == "dirichlet" and constrained[a] & constrained[k])
+                ]
             active.append(k)
             while sum(len(self.boundary[a].equations) for a in active) > count:
                 older = next((a for a in active[:-1] if constrained[a] & constrained[k]), None)
@@ -228,13 +253,18 @@ def _check_boundary(scene: Scene, allowed: set[sp.Symbol]) -> None:
             raise SceneError("boundary entry has no equation", where=key)
         for j, eq in enumerate(bc.equations):
             _check_expression(scene, eq, allowed, f"{key}.equations[{j}]", need_field=True)
+    needed = scene.conditions_needed
     for part in parts:
         active = scene.conditions_on(part)
         covered: set[int] = set()
+        per_field = [0] * len(scene.fields)
         count = 0
         for bc in active:
             covered |= bc.fields(scene.fields)
-            count += len(bc.equations)
+            for eq in bc.equations:
+                count += 1
+                for i in BoundaryCondition(bc.parts, bc.kind, (eq,)).fields(scene.fields):
+                    per_field[i] += 1
         missing = [scene.field_names[i] for i in range(len(scene.fields)) if i not in covered]
         if missing:
             raise SceneError(
@@ -242,12 +272,45 @@ def _check_boundary(scene: Scene, allowed: set[sp.Symbol]) -> None:
                 'add a [[boundary]] entry for it (or use where = "all")',
                 where=f"{where}: boundary",
             )
-        if count != len(scene.fields):
-            raise SceneError(
-                f"part {part!r} carries {count} boundary equation(s) for {len(scene.fields)} "
-                "field(s); give exactly one condition per field",
-                where=f"{where}: boundary",
-            )
+        if count != sum(needed):
+            raise SceneError(_count_message(scene, part, count, per_field), where=f"{where}: boundary")
+        _check_values(scene, part, active, where)
+
+
+def _count_message(scene: Scene, part: str, count: int, per_field: list[int]) -> str:
+    """Which field has too many or too few conditions on a part, how many it needs and why."""
+    needed = scene.conditions_needed
+    names = scene.field_names
+    wrong = [i for i in range(len(names)) if per_field[i] != needed[i]] or list(range(len(names)))
+    i = wrong[0]
+    order = scene.field_orders[i]
+    why = (
+        f"its highest derivative in the PDEs has order {order}, so it needs {needed[i]} condition(s) on every part"
+        if needed[i] > 1
+        else "a second-order (or lower) equation needs one condition per field on every part"
+    )
+    example = " (e.g. u and du/dn on a clamped edge, u and d2u/dn2 on a simply supported one)" if needed[i] == 2 else ""
+    return (
+        f"part {part!r} carries {per_field[i]} condition(s) for field {names[i]!r}, but {needed[i]} are needed: "
+        f"{why}{example}; in all the part carries {count} boundary equation(s) where the fields need {sum(needed)}"
+    )
+
+
+def _check_values(scene: Scene, part: str, active: Sequence[BoundaryCondition], where: str) -> None:
+    """At most one value (Dirichlet) condition per field on a part."""
+    seen: dict[int, int] = {}
+    for bc in active:
+        if bc.kind != "dirichlet":
+            continue
+        for i in bc.fields(scene.fields):
+            if i in seen:
+                raise SceneError(
+                    f"part {part!r} carries two Dirichlet conditions for field {scene.field_names[i]!r} "
+                    f"(boundary[{seen[i]}] and boundary[{scene.boundary.index(bc)}]); a field has one value on a part: "
+                    "give its further conditions on derivatives (kind = \"equation\")",
+                    where=f"{where}: boundary",
+                )
+            seen[i] = scene.boundary.index(bc)
 
 
 def _check_expression(scene: Scene, eq: object, allowed: set[sp.Symbol], key: str, need_field: bool) -> None:

@@ -1,0 +1,155 @@
+"""Local fits of node-dependent expansions (coordinate-dependent coefficients), batched.
+
+With coordinate-dependent coefficients the generated module's reduction ``c = R_i a + K_i s_i``
+depends on the node (``module.reduction(x, y)``, the relations of Th. 6 and 13 solved at each
+node). What the neighbours contribute still depends only on the neighbour pattern, so each fit
+is split into a factor per pattern and a small factor per node, and the nodes of a uniform grid
+keep sharing their kernel evaluations and factorisations:
+
+* ``dtm4`` (weighted least squares on the reduced basis): with the QR factors of the pattern's
+  weighted monomials ``sqrt(W) M = Q S``, the design is ``Q S R_i`` and its pseudo-inverse
+  ``pinv(S R_i) Q^T``: per pattern ``Q^T sqrt(W)`` over the neighbours' values, per node the
+  pseudo-inverse of ``S R_i`` (``F min(m, n_e)`` by ``n_free``), whose condition number is the
+  design's own;
+* ``dtm3`` (test functions ``D^b W`` paired with the free coefficients, Eq. 4.44): per pattern the
+  tests' moments ``sum_j D^b W_j M_j`` and their weights on the neighbours' values, per node the
+  inverse of the moment matrix ``(sum_j D^b W_j M_j) R_i``.
+
+Either way node ``i``'s free coefficients are ``left_i (right_p T_nbr) + o_i`` with ``right_p``
+per pattern ``(n_t, m, F)`` and ``left_i`` per node ``(n_free, n_t)``; the per-node work does not
+grow with the support size. SSPH's full basis does not depend on the node; its collocation rows
+do, which the assembly applies per node.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .local_algebra import (
+    INVERSE_CONDITION,
+    LocalSystemError,
+    _inverse_singular,
+    _ratio,
+    _weighted_pseudo_inverse,
+)
+
+#: Nodes handled at once in the per-node products (bounds the gathered per-pattern factors).
+NODE_CHUNK = 2048
+
+
+def node_reduction(module, points: np.ndarray, h: float, sources: np.ndarray | None, labels=None):
+    """The module's reduction at every node, scaled by ``h``: ``(N, F, n_e, n_free)`` and the
+    known coefficients ``K_i s_i`` ``(N, F, n_e)`` (None without sources).
+
+    A node where the relations cannot be solved for the dependent coefficients (the principal
+    part's leading coefficient vanishes there: the relations of each degree are singular) is a
+    :class:`~dtmgen.runtime.local_algebra.LocalSystemError` naming it."""
+    exps = np.asarray(module.EXPONENTS)
+    nf, ne = len(module.FIELDS), len(exps)
+    coords = points.T
+    _check_pivots(module, points, labels)
+    reduced, known = module.reduction(*coords, sources=sources) if sources is not None else module.reduction(*coords)
+    scale = np.tile(float(h) ** exps.sum(axis=1), nf)  # scaled coefficient = physical * h^degree
+    free_scale = np.array([float(h) ** sum(e) for _, e in module.FREE])
+    reduced = reduced * (scale[:, None] / free_scale[None, :])
+    reduced = reduced.reshape(len(points), nf, ne, -1)
+    if sources is None or known is None:
+        return reduced, None
+    return reduced, (known * scale).reshape(len(points), nf, ne)
+
+
+def _check_pivots(module, points: np.ndarray, labels=None) -> None:
+    """The relations of each pivot degree must be solvable at every node (a batched condition
+    number of the small diagonal blocks, ``PIVOT_BLOCKS``)."""
+    rows = module.constraint_rows(*points.T)[..., module.PIVOT_ROWS, :]
+    worst, where = 0.0, 0
+    for lo, hi in module.PIVOT_BLOCKS:
+        block = rows[:, lo:hi][:, :, module.DEPENDENT_COLUMNS[lo:hi]]
+        with np.errstate(all="ignore"):
+            singular = np.linalg.svd(block, compute_uv=False)
+        cond = _ratio(singular) if singular.shape[-1] > 1 else np.where(singular[:, 0] > 0, 1.0, np.inf)
+        scale = np.abs(block).max(axis=(1, 2))
+        cond = np.where(np.isfinite(scale) & (scale > 0), cond, np.inf)
+        k = int(np.argmax(cond))
+        if cond[k] > worst:
+            worst, where = float(cond[k]), k
+    if worst > 1e12:
+        node = where if labels is None else int(labels[where])
+        raise LocalSystemError(
+            f"the PDE relations cannot be solved for the dependent coefficients at node {node} at "
+            f"{points[where].tolist()} (condition {worst:.3g}): a leading coefficient of the PDE vanishes there, "
+            "so the equation degenerates; use --method ssph (which collocates the PDE instead of building it into "
+            "the expansion), or keep the domain away from where the leading coefficient vanishes"
+        )
+
+
+def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reduction, known, inverse, n):
+    """DTM-IV on node-dependent reduced bases (module docstring). Returns the per-pattern right
+    factors ``(u, F k, m, F)``, the per-node left factors ``(n, n_free, F k)``, the offsets
+    ``(n, n_free)`` and the conditions ``(n,)``."""
+    u, width = mask_u.shape
+    fields, n_free = reduction.shape[1], reduction.shape[-1]
+    mono_u = basis_values(off_u, (0,) * off_u.shape[-1])  # (u, m, n_e)
+    root_u = np.sqrt(np.maximum(kernel(off_u) * mask_u, 0.0))  # (u, m)
+    q, s = np.linalg.qr(root_u[:, :, None] * mono_u)  # (u, m, k), (u, k, n_e)
+    k = q.shape[-1]
+    right = np.zeros((u, fields, k, width, fields))
+    for f in range(fields):
+        right[:, f, :, :, f] = (q * root_u[:, :, None]).transpose(0, 2, 1)
+    right = right.reshape(u, fields * k, width, fields)
+    left = np.empty((n, n_free, fields * k))
+    offset = np.zeros((n, n_free))
+    condition = np.empty(n)
+    for lo in range(0, n, NODE_CHUNK):
+        at = slice(lo, min(n, lo + NODE_CHUNK))
+        s_nodes = s[inverse[at]]  # (c, k, n_e)
+        design = np.einsum("cqe,cfen->cfqn", s_nodes, reduction[at]).reshape(-1, fields * k, n_free)
+        left[at], condition[at] = _weighted_pseudo_inverse(design, "qr")
+        if known is not None:
+            moments = np.einsum("cqe,cfe->cfq", s_nodes, known[at]).reshape(-1, fields * k)
+            offset[at] = -(left[at] @ moments[:, :, None])[..., 0]
+    return right, left, offset, condition
+
+
+def moments_factored(module, basis, weight_of, mono0, reduction, known, inverse, n):
+    """DTM-III on node-dependent reduced bases (module docstring): test ``D^b W`` for each free
+    coefficient ``b``. Returns right factors ``(u, n_free, m, F)``, left factors ``(n, n_free,
+    n_free)``, offsets and conditions."""
+    fields, n_free = reduction.shape[1], reduction.shape[-1]
+    u, width, _ = mono0.shape
+    tests = [(field, tuple(beta)) for field, beta in basis.free]
+    right = np.zeros((u, n_free, width, fields))
+    moments = np.empty((u, n_free, mono0.shape[-1]))
+    for t, (field, beta) in enumerate(tests):
+        wb = weight_of(beta)  # (u, m)
+        right[:, t, :, field] = wb
+        moments[:, t] = (wb[:, None, :] @ mono0)[:, 0]
+    test_field = np.array([field for field, _ in tests])
+    left = np.empty((n, n_free, n_free))
+    offset = np.zeros((n, n_free))
+    condition = np.empty(n)
+    for lo in range(0, n, NODE_CHUNK):
+        at = slice(lo, min(n, lo + NODE_CHUNK))
+        mom = moments[inverse[at]]  # (c, n_free, n_e)
+        own = reduction[at][:, test_field]  # (c, n_free tests, n_e, n_free): each test's own field
+        A = np.einsum("cte,ctek->ctk", mom, own)
+        left[at], condition[at] = _inverse(A)
+        if known is not None:
+            C = -np.einsum("cte,cte->ct", mom, known[at][:, test_field])
+            offset[at] = (left[at] @ C[:, :, None])[..., 0]
+    return right, left, offset, condition
+
+
+def _inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched inverses (LU below :data:`INVERSE_CONDITION`, the SVD pseudo-inverse above) and
+    conditions, as :func:`~dtmgen.runtime.local._solve_moments` does."""
+    singular = np.linalg.svd(A, compute_uv=False)
+    condition = _ratio(singular)
+    good = condition < INVERSE_CONDITION
+    out = np.empty_like(A)
+    if good.any():
+        out[good] = np.linalg.inv(A[good])
+    if not good.all():
+        u, sv, vt = np.linalg.svd(A[~good])
+        out[~good] = (vt.transpose(0, 2, 1) * _inverse_singular(sv)[:, None, :]) @ u.transpose(0, 2, 1)
+    return out, condition
