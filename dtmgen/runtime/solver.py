@@ -23,7 +23,7 @@ from .local import METHODS, LocalFits, LocalSystemError, ScaledBasis, local_fits
 from .negligible import drop_negligible
 from .neighbours import find_neighbours
 from .nodes import INTERIOR, NodeSet, uniform_grid
-from .support import default_parameter
+from .support import default_support
 from .threads import serial_blas
 
 
@@ -135,7 +135,7 @@ def discretise(
     nodes: int | NodeSet | None = None,
     kernel: str = "rsgf",
     parameter: float | None = None,
-    h_factor: float = 1.0,
+    h_factor: float | None = None,
     local_solve: str = "qr",
     max_condition: float = 1e12,
     family: str | None = None,
@@ -170,9 +170,10 @@ def discretise(
             "dtm2 estimates derivatives at every neighbour from the neighbour's own fit, and the fictitious nodes "
             "a fourth-order equation needs outside the boundary have no reliable fit; use --method dtm3, dtm4 or ssph"
         )
-    if parameter is None and kernel in KERNELS:  # wide enough for the order (support.py); explicit values stay
+    if kernel in KERNELS:  # a default support wide enough for the order (support.py); explicit values stay
         unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
-        parameter = default_parameter(kernel, scene.dimension, unknowns, len(module.FIELDS), h_factor)
+        fields = len(module.FIELDS)
+        parameter, h_factor = default_support(kernel, scene.dimension, unknowns, fields, parameter, h_factor)
     ker = Kernel.make(kernel, parameter)
     h = h_factor * node_set.spacing
     nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)
@@ -241,7 +242,7 @@ def solve(
     nodes: int | NodeSet | None = None,
     kernel: str = "rsgf",
     parameter: float | None = None,
-    h_factor: float = 1.0,
+    h_factor: float | None = None,
     local_solve: str = "qr",
     max_condition: float = 1e12,
     residual_tolerance: float = 1e-8,
@@ -307,6 +308,7 @@ def solve(
         timings,
     )
     result.extra["_direct"] = d.direct.reshape(d.nodes.count, d.basis.fields)[:real]
+    result.extra["h_factor"] = d.h / d.nodes.spacing
     if d.nodes.fictitious_count:
         result.extra["fictitious_nodes"] = int(d.nodes.fictitious_count)
     result.extra["global_condition"] = linear.condition

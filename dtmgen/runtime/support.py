@@ -1,30 +1,33 @@
-"""The default support size: wide enough for the local unknowns of the order asked for.
+"""The default support: wide enough for the local unknowns of the order asked for.
 
 A node's fit needs more neighbours than local unknowns, and the node that has fewest is a corner
 of the domain, whose support is the part of a ball inside one orthant. The thesis's supports (rho
-= 4 smoothing lengths for the rsgf kernel, Eq. 5.3) serve its orders (2-3); at order 8 a 2D fit
-has 17 (reduced) to 45 (full Taylor basis) unknowns, more than the 17 grid points a corner sees at
-rho = 4. When the user gives no support size, the kernel's default is widened to the smallest
-whole number whose corner support, counted on the grid, holds :data:`NEIGHBOURS_PER_UNKNOWN`
-neighbour values per local unknown in 2D and 3D (the ratio at which every case measured has a
-well-conditioned corner fit; ``tests/test_support.py``), and one more neighbour than unknowns in
-1D (a polynomial fit on distinct points of a line is never singular). An explicit ``rho`` (or shape parameter)
-is always used as given, as ``dtmgen reproduce`` does with the thesis's values.
+= 4 smoothing lengths for the rsgf kernel, h = the grid spacing; Eq. 5.3) serve its orders (2-3);
+at order 8 a 2D fit has 17 (reduced basis) to 45 (full Taylor basis) unknowns, more than the 17
+grid points a corner sees at rho = 4. When the user gives no support, the kernel's default
+parameter and the smoothing length grow together along :data:`LADDER` to the first step whose
+corner support, counted on the grid, holds :data:`NEIGHBOURS_PER_UNKNOWN` neighbour values per
+local unknown (one more neighbour than unknowns in 1D, where a polynomial fit on distinct points
+of a line is never singular). The smoothing length grows as well as the radius because the rsgf
+kernel is a Gaussian of width h cut off at rho h: a wider cut-off alone adds neighbours of weight
+e^-16 and below. The ladder and the ratio were chosen from the conditions and observed rates of
+ssph, dtm3 and dtm4 at orders 2-8 on diffusion2d and poisson2d (docs/methods.md, "Default
+support"). An explicit parameter or h factor is used as given (``dtmgen reproduce`` gives the
+thesis's).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 
 from .kernels import KERNELS
 
-#: Neighbour values (neighbours x fields) per local unknown in a corner node's support.
+#: Neighbour values (neighbours x fields) per local unknown in a corner node's support (2D, 3D).
 NEIGHBOURS_PER_UNKNOWN = 1.5
-#: The widest default support, in smoothing lengths.
-WIDEST = 16
+#: Steps of the default support: (kernel parameter / its default, h / grid spacing).
+LADDER = ((1, 1), (1.25, 1), (1.25, 1.25), (1.5, 1.25), (1.5, 1.5), (2, 1.5), (2, 2), (2.5, 2), (3, 2.5), (4, 3))
 
 
 def corner_count(radius: float, dimension: int) -> int:
@@ -35,14 +38,21 @@ def corner_count(radius: float, dimension: int) -> int:
     return int(np.sum(np.einsum("nd,nd->n", grid, grid) <= (radius * (1 + 1e-9)) ** 2))
 
 
-def default_parameter(kernel: str, dimension: int, unknowns: int, fields: int, h_factor: float) -> float:
-    """The kernel's default support parameter, widened to a whole number that gives a corner node
+def default_support(
+    kernel: str, dimension: int, unknowns: int, fields: int, parameter: float | None, h_factor: float | None
+) -> tuple[float, float]:
+    """``(kernel parameter, h factor)``: the given ones, and for those not given the first step of
+    :data:`LADDER` (only its parameter steps when the h factor is given) that gives a corner node
     enough neighbours for ``unknowns`` local unknowns (module docstring)."""
+    if parameter is not None:
+        return float(parameter), 1.0 if h_factor is None else float(h_factor)
     spec = KERNELS[kernel]
-    value = spec.default
     need = unknowns + 1 if dimension == 1 else NEIGHBOURS_PER_UNKNOWN * unknowns
-    for candidate in itertools.chain([value], range(math.ceil(value), WIDEST + 1)):
-        radius = spec.radius(float(candidate)) * h_factor  # in grid steps: h = h_factor x spacing
+    steps = LADDER if h_factor is None else tuple(dict.fromkeys((p, float(h_factor)) for p, _ in LADDER))
+    for scale, hf in steps:
+        candidate = spec.default * scale
+        radius = spec.radius(candidate) * hf  # in grid steps: h = hf x spacing
         if corner_count(radius, dimension) * fields >= need:
-            return float(candidate)
-    return float(WIDEST)
+            return float(candidate), float(hf)
+    scale, hf = steps[-1]
+    return float(spec.default * scale), float(hf)
