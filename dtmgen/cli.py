@@ -1,8 +1,17 @@
-"""Command line: ``dtmgen generate``, ``dtmgen show``, ``dtmgen scenes``."""
+"""Command line: ``dtmgen generate``, ``show``, ``solve``, ``scenes`` and the studies (``reproduce``,
+``verify``, ``trade``, ``stability``).
+
+Every option is checked before anything is solved or written: numbers, lists and names when they
+are parsed (argparse's usage error, exit status 2, naming the option), the kernel and its
+parameter when ``solve`` starts. Exit status: 0 done, 2 a refused option or scene,
+3 nothing solved (a solve refused, or a study none of whose runs solved), 4 ``verify --strict``
+found a method not converging.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -14,7 +23,7 @@ from . import __version__
 from .api import as_scene, generate, write_module
 from .codegen import default_cache_dir
 from .expansion import FAMILIES, LocalExpansion
-from .scene import SceneError, shipped_scene_names
+from .scene import SceneError
 from .shipped import SHIPPED_MODULES
 from .transform import transform, transform_boundary_general
 
@@ -29,8 +38,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+EXIT_CODES = (
+    "exit status: 0 done; 2 a refused option or scene; 3 nothing solved (a refused solve, or a study none of "
+    "whose runs solved); 4 verify --strict found a method not converging"
+)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dtmgen", description="DTM-based meshless solver generator")
+    parser = argparse.ArgumentParser(
+        prog="dtmgen", description="DTM-based meshless solver generator", epilog=EXIT_CODES
+    )
     parser.add_argument("--version", action="version", version=f"dtmgen {__version__}")
     sub = parser.add_subparsers(required=True, metavar="COMMAND")
 
@@ -38,10 +55,10 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("scene", nargs="?", help="a scene file or the name of a shipped scene")
     gen.add_argument(
         "--order",
-        type=int,
+        type=_positive_int,
         help="total degree p of the local expansion (default: PDE order, at least 2)",
     )
-    gen.add_argument("--terms", type=int, help="keep the first n free coefficients (dtm family)")
+    gen.add_argument("--terms", type=_positive_int, help="keep the first n free coefficients (dtm family)")
     gen.add_argument("--family", choices=FAMILIES, default="dtm", help="dtm: reduced basis; ssph: full basis")
     gen.add_argument("--out", type=Path, help="output folder (default: the cache folder)")
     gen.add_argument("--latex", action="store_true", help="print relations as LaTeX")
@@ -54,24 +71,31 @@ def _parser() -> argparse.ArgumentParser:
 
     show = sub.add_parser("show", help="print the transformed equations without writing anything")
     show.add_argument("scene")
-    show.add_argument("--order", type=int, help="also instantiate the relations within this truncation")
+    show.add_argument("--order", type=_positive_int, help="also instantiate the relations within this truncation")
     show.add_argument("--latex", action="store_true")
     show.set_defaults(run=_show)
 
     sol = sub.add_parser("solve", help="solve a scene with one of the meshless methods")
     sol.add_argument("scene")
     sol.add_argument("--method", required=True, choices=("ssph", "dtm1", "dtm2", "dtm3", "dtm4"))
-    sol.add_argument("--order", type=int, required=True, help="total degree p of the local expansion")
-    sol.add_argument("--terms", type=int, help="keep the first n free coefficients (DTM methods)")
+    sol.add_argument(
+        "--order",
+        type=_positive_int,
+        help="total degree p of the local expansion (default, as for generate: PDE order, at least 2)",
+    )
+    sol.add_argument("--terms", type=_positive_int, help="keep the first n free coefficients (DTM methods)")
     grid = sol.add_mutually_exclusive_group(required=True)
     grid.add_argument("--spacing", type=_fraction, help="uniform grid with this spacing (e.g. 0.25 or 1/15)")
-    grid.add_argument("--nodes", type=int, help="uniform grid whose total count is closest to N")
+    grid.add_argument("--nodes", type=_positive_int, help="uniform grid whose total count is closest to N")
     sol.add_argument("--kernel", default="rsgf", help="weight function (default: rsgf, revised super Gauss)")
-    sol.add_argument("--rho", type=float, help="support radius in units of h (rsgf and Eq. 2.7-2.11 kernels)")
-    sol.add_argument("--shape-d", type=float, help="shape parameter d of the Table 6.1 CSRBFs")
-    sol.add_argument("--h-factor", type=float, default=1.0, help="smoothing length h = C x spacing")
+    sol.add_argument("--rho", type=_positive, help="support radius in units of h (rsgf and Eq. 2.7-2.11 kernels)")
+    sol.add_argument("--shape-d", type=_positive, help="shape parameter d of the Table 6.1 CSRBFs")
+    sol.add_argument("--h-factor", type=_positive, default=1.0, help="smoothing length h = C x spacing")
     sol.add_argument(
-        "--jitter", type=float, default=0.0, help="move interior nodes by up to this fraction of the spacing"
+        "--jitter",
+        type=_jitter,
+        default=0.0,
+        help="move interior nodes by up to this fraction of the spacing (0 <= J < 0.5)",
     )
     sol.add_argument(
         "--local-solve",
@@ -99,53 +123,131 @@ def _parser() -> argparse.ArgumentParser:
     sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
     sol.set_defaults(run=_solve)
 
-    tr = sub.add_parser("trade", help="sweep configurations and measure the speed-accuracy trade (Dask)")
+    quiet = {"action": "store_true", "help": "no progress on stderr"}
+    tr = sub.add_parser(
+        "trade", help="sweep configurations and measure the speed-accuracy trade (Dask)", epilog=EXIT_CODES
+    )
     tr.add_argument("scene")
-    tr.add_argument("--methods", type=_names, help="comma-separated (default ssph,dtm3,dtm4)")
-    tr.add_argument("--orders", type=_ints, help="comma-separated (default 2,4,6,8)")
+    tr.add_argument("--methods", type=_methods, help="comma-separated (default ssph,dtm3,dtm4)")
+    tr.add_argument("--orders", type=_ints, help="comma-separated positive integers (default 2,4,6,8)")
     tr.add_argument("--spacings", type=_floats, help="comma-separated (default: 1/4, 1/8, 1/16 of the shortest side)")
-    tr.add_argument("--kernels", type=_names, help="comma-separated (default rsgf)")
+    tr.add_argument("--kernels", type=_kernels, help="comma-separated (default rsgf)")
     tr.add_argument("--params", type=_floats, dest="parameters", help="rho or shape d values (default 4,5)")
     tr.add_argument("--h-factors", type=_floats, dest="h_factors", help="comma-separated (default 1,1.5,2)")
-    tr.add_argument("--target", type=float, help="name the fastest configuration with error <= E percent")
+    tr.add_argument("--target", type=_positive, help="name the fastest configuration with error <= E percent")
     tr.add_argument("--out", type=Path, help="folder for runs.csv, runs.json, pareto.png, recommendation.json")
     tr.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
-    tr.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
+    tr.add_argument("--workers", type=_positive_int, help="workers of the local cluster (default: one per core)")
     tr.add_argument("--resume", action="store_true", help="skip runs already in OUT/runs.json")
+    tr.add_argument("--quiet", **quiet)
     tr.set_defaults(run=_trade)
 
-    st = sub.add_parser("stability", help="stability maps at the extremes of h, rho, order, jitter and node count")
+    st = sub.add_parser(
+        "stability",
+        help="stability maps at the extremes of h, rho, order, jitter and node count",
+        epilog=EXIT_CODES,
+    )
     st.add_argument("scene")
-    st.add_argument("--methods", type=_names, help="comma-separated (default: all five)")
+    st.add_argument("--methods", type=_methods, help="comma-separated (default: all five)")
     st.add_argument("--out", type=Path, required=True, help="folder for the heat maps and stability.json")
     st.add_argument("--quick", action="store_true", help="a coarse sub-grid of every map")
+    st.add_argument("--quiet", **quiet)
     st.set_defaults(run=_stability)
 
-    ver = sub.add_parser("verify", help="refinement study: errors and observed convergence rates")
-    ver.add_argument("scene")
-    ver.add_argument("--methods", type=_names, default=("ssph", "dtm3", "dtm4"))
-    ver.add_argument("--orders", type=_ints, default=(2, 4))
-    ver.add_argument("--levels", type=int, default=3, help="number of refinements (spacing halves each time)")
+    ver = sub.add_parser(
+        "verify",
+        help="refinement study: errors and observed convergence rates",
+        description="Solve on LEVELS uniform grids, the spacing halving from D, and print the L2 error (%) "
+        "against the scene's exact solution and the observed rate log2(e_D / e_D/2) between levels. "
+        "A row is marked ! when a rate is below 0.5 or the rates vary by more than 1.5 (rates from errors "
+        "at the rounding floor, below 1e-8 %, are left out of that test).",
+        epilog=EXIT_CODES,
+    )
+    ver.add_argument("scene", help="a scene file or a shipped scene name (it needs an [exact] solution)")
+    ver.add_argument(
+        "--methods",
+        type=_methods,
+        default=("ssph", "dtm3", "dtm4"),
+        help="comma-separated, among ssph,dtm1,dtm2,dtm3,dtm4 (default ssph,dtm3,dtm4)",
+    )
+    ver.add_argument(
+        "--orders", type=_ints, default=(2, 4), help="comma-separated expansion orders, positive (default 2,4)"
+    )
+    ver.add_argument(
+        "--levels",
+        type=_levels,
+        default=3,
+        help="number of grids, at least 2 (the spacing halves each time, default 3)",
+    )
+    ver.add_argument(
+        "--spacing",
+        type=_fraction,
+        metavar="D",
+        help="spacing of the coarsest grid (e.g. 0.5 or 1/4; default: a quarter of the shortest side)",
+    )
+    ver.add_argument("--strict", action="store_true", help="exit with status 4 when a row is marked ! (not converging)")
+    ver.add_argument("--quiet", **quiet)
     ver.set_defaults(run=_verify)
 
     rep = sub.add_parser("reproduce", help="recompute the thesis tables beside its numbers")
     rep.add_argument("--out", type=Path, default=Path("docs"), help="folder for reproduction.md and figures")
+    rep.add_argument("--quiet", **quiet)
     rep.set_defaults(run=_reproduce)
 
-    scenes = sub.add_parser("scenes", help="list the shipped scenes")
-    scenes.set_defaults(run=lambda args: print("\n".join(shipped_scene_names())) or 0)
+    scenes = sub.add_parser("scenes", help="list the shipped scenes with a line on each")
+    scenes.set_defaults(run=_scenes)
     return parser
 
 
-def _fraction(text: str) -> float:
+def _number(text: str) -> float:
+    """A number or a fraction (``0.25``, ``1/15``, ``1e-3``)."""
     from fractions import Fraction
 
     try:
-        value = float(Fraction(text))
-    except (ValueError, ZeroDivisionError):
-        raise argparse.ArgumentTypeError(f"not a number or fraction: {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError("the spacing must be positive")
+        return float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError, OverflowError):
+        try:
+            return float(text)  # "inf", "nan": refused by the callers with their own message
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number or fraction: {text!r}") from None
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a finite number above zero."""
+    value = _number(text)
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def _fraction(text: str) -> float:
+    """A spacing: a positive number or fraction."""
+    return _positive(text)
+
+
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def _levels(text: str) -> int:
+    value = _positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be at least 2 (a rate needs two grids), got {text!r}")
+    return value
+
+
+def _jitter(text: str) -> float:
+    """An argparse type: a fraction of the spacing in [0, 0.5) (at 0.5 neighbouring nodes could meet)."""
+    value = _number(text)
+    if not math.isfinite(value) or not 0 <= value < 0.5:
+        raise argparse.ArgumentTypeError(f"must be at least 0 and below 0.5 (a fraction of the spacing), got {text!r}")
     return value
 
 
@@ -174,16 +276,16 @@ def _solve(args) -> int:
             profiler.enable()
         nodes = args.nodes
         if args.jitter:
-            from .api import as_scene
             from .runtime import jittered_grid
 
             if args.spacing is None:
                 raise SceneError("--jitter needs --spacing")
             nodes = jittered_grid(as_scene(args.scene), args.spacing, args.jitter, seed=0)
+        order = args.order if args.order is not None else _default_order(as_scene(args.scene))
         result = solve(
             args.scene,
             method=args.method,
-            order=args.order,
+            order=order,
             terms=args.terms,
             spacing=None if nodes is not None else args.spacing,
             nodes=nodes,
@@ -200,15 +302,19 @@ def _solve(args) -> int:
     if profiler is not None:
         profiler.disable()
     data = result.as_dict()
+    data["warnings"] = _solve_warnings(result)
+    for warning in data["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
     err = data["l2_error_percent"]
+    name = "rho" if spec.parameter == "rho" else "shape d"
     print(
         f"{data['scene']}: {data['method']} order {data['order']} terms {data['terms'] or 'all'}, "
-        f"{data['nodes']} nodes, kernel {data['kernel']} ({data['kernel_parameter']:g})"
+        f"{data['nodes']} nodes, kernel {data['kernel']} ({name} = {data['kernel_parameter']:g})"
     )
     if err is not None:
         print(f"  L2 error {err:.6g} %")
     print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}")
-    print("  timings: " + ", ".join(f"{k} {v:.3f} s" for k, v in data["timings"].items()))
+    print("  timings: " + _format_timings(data["timings"]))
     if profiler is not None:
         _print_profile(data, profiler)
     if args.json:
@@ -226,19 +332,97 @@ def _solve(args) -> int:
     return 0
 
 
+LOCAL_WORK = ("kernel", "local_solve", "assembly")  # their subtotal is the timing "assemble"
+
+
+def _format_timings(timings: dict) -> str:
+    """The solve's timings in order, with the local work (``assemble``) shown as the subtotal of
+    its parts: ``local work 0.012 s (kernel 0.003, local_solve 0.004, assembly 0.005)``."""
+    parts = []
+    for key, value in timings.items():
+        if key == "assemble":
+            continue
+        if key in LOCAL_WORK:
+            if key == next(k for k in timings if k in LOCAL_WORK):
+                subtotal = timings.get("assemble", sum(timings.get(k, 0.0) for k in LOCAL_WORK))
+                inner = ", ".join(f"{k} {timings[k]:.3f}" for k in LOCAL_WORK if k in timings)
+                parts.append(f"local work {subtotal:.3f} s ({inner})")
+            continue
+        parts.append(f"{key} {value:.3f} s")
+    return ", ".join(parts)
+
+
+NOTHING_SOLVED = "every node is a boundary node with a Dirichlet condition; nothing was solved, refine the spacing"
+
+
+def _solve_warnings(result) -> list[str]:
+    """Warnings about a solve that succeeded but means little."""
+    import numpy as np
+
+    direct = result.extra.get("_direct")
+    if direct is not None and np.size(direct) and np.all(direct):
+        return [NOTHING_SOLVED]
+    return []
+
+
 def _names(text: str) -> tuple[str, ...]:
     return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
+def _nonempty(text: str) -> tuple[str, ...]:
+    names = _names(text)
+    if not names:
+        raise argparse.ArgumentTypeError(f"give at least one comma-separated value, got {text!r}")
+    return names
+
+
 def _ints(text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(t) for t in _names(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    """Comma-separated positive integers."""
+    values = []
+    for t in _nonempty(text):
+        try:
+            values.append(_positive_int(t))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"{t!r} refused: expected comma-separated positive integers") from None
+    return tuple(values)
 
 
 def _floats(text: str) -> tuple[float, ...]:
-    return tuple(_fraction(t) for t in _names(text))
+    """Comma-separated positive finite numbers or fractions."""
+    values = []
+    for t in _nonempty(text):
+        try:
+            values.append(_positive(t))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(
+                f"{t!r} refused: expected comma-separated positive finite numbers"
+            ) from None
+    return tuple(values)
+
+
+def _choices(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:
+    names = _nonempty(text)
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown {what} {', '.join(map(repr, bad))}; choose from {','.join(allowed)}")
+    return names
+
+
+def _methods(text: str) -> tuple[str, ...]:
+    from .runtime.local import METHODS
+
+    return _choices(text, METHODS, "method")
+
+
+def _kernels(text: str) -> tuple[str, ...]:
+    from .runtime.kernels import KERNELS
+
+    return _choices(text, sorted(KERNELS), "kernel")
+
+
+def _default_order(scene) -> int:
+    """``generate``'s and ``solve``'s default order: the PDE's order, at least 2."""
+    return max(2, transform(scene).order)
 
 
 def _trade(args) -> int:
@@ -253,6 +437,7 @@ def _trade(args) -> int:
         args.scheduler,
         args.workers,
         args.resume,
+        progress=not args.quiet,
         methods=args.methods,
         orders=args.orders,
         spacings=args.spacings,
@@ -260,8 +445,18 @@ def _trade(args) -> int:
         parameters=args.parameters,
         h_factors=args.h_factors,
     )
+    from .studies.trade import plotted
+
     solved = sum(r["status"] == "solved" for r in records)
     print(f"{len(records)} runs: {solved} solved, {len(records) - solved} refused or failed")
+    if not solved:
+        reasons = dict.fromkeys(r.get("reason", "") for r in records)
+        print("dtmgen: error: no run solved; pareto.png not drawn. Reasons:", file=sys.stderr)
+        for reason in list(reasons)[:5]:
+            print(f"  {reason[:300]}", file=sys.stderr)
+        return 3
+    if args.out is not None and not plotted(records):
+        print("pareto.png not drawn: no solved run has an L2 error (the scene has no exact solution)")
     print("Pareto set (fastest first):")
     print(format_front(records))
     if args.target is not None:
@@ -278,20 +473,49 @@ def _trade(args) -> int:
 def _stability(args) -> int:
     from .studies.stability import METHODS, stability
 
-    summary = stability(args.scene, args.out, methods=args.methods or METHODS, quick=args.quick)
+    summary = stability(
+        args.scene, args.out, methods=args.methods or METHODS, quick=args.quick, progress=not args.quiet
+    )
     print(f"stability of {args.scene}: largest stable h-factor (error below 10x its value at h = spacing)")
     for key, item in summary["stable_h"].items():
         print(f"  {key:<12} h <= {item['max_stable_h_factor']}  (error at h = spacing: {item['error_at_h1']})")
     for method, codes in summary["refusals"].items():
         print(f"  {method}: refusals {codes or 'none'}")
     print("heat maps: " + ", ".join(summary["figures"]))
+    if not summary["solved"]:
+        print(f"dtmgen: error: none of the {summary['runs']} runs solved (see stability.json)", file=sys.stderr)
+        return 3
     return 0
 
 
 def _verify(args) -> int:
-    from .studies.verify import format_study, verify
+    from .studies.sweep import Progress
+    from .studies.verify import NOT_CONVERGING, check_options, format_study, verify
 
-    print(format_study(verify(args.scene, args.methods, args.orders, args.levels)))
+    check_options(args.methods, args.orders, args.levels, args.spacing)
+    show = Progress(not args.quiet)
+    try:
+        study = verify(args.scene, args.methods, args.orders, args.levels, spacing=args.spacing, progress=show)
+    finally:
+        show.close()
+    print(format_study(study))
+    refused = [row for row in study["rows"] if row["refused"]]
+    if refused:
+        names = ", ".join(f"{row['method']} order {row['order']}" for row in refused)
+        print(f"dtmgen: error: refused at every level: {names}", file=sys.stderr)
+        return 3
+    if args.strict and any(row["flagged"] for row in study["rows"]):
+        print(f"dtmgen: error (--strict): {NOT_CONVERGING}", file=sys.stderr)
+        return 4
+    return 0
+
+
+def _scenes(args) -> int:
+    from .scene.catalog import shipped_catalog
+
+    catalog = shipped_catalog()
+    width = max((len(entry.name) for entry in catalog), default=0)
+    print("\n".join(entry.line(width) for entry in catalog))
     return 0
 
 
@@ -315,7 +539,7 @@ def _print_profile(data: dict, profiler) -> None:
 def _reproduce(args) -> int:
     from .studies.reproduce import main as reproduce
 
-    reproduce(out=args.out)
+    reproduce(out=args.out, quiet=args.quiet)
     return 0
 
 
@@ -339,7 +563,7 @@ def _generate(args) -> int:
     if not args.scene:
         raise SceneError("give a scene file or a shipped scene name (or --shipped)")
     scene = as_scene(args.scene)
-    order = args.order if args.order is not None else max(2, transform(scene).order)
+    order = args.order if args.order is not None else _default_order(scene)
     start = time.perf_counter()
     generated = generate(scene, order, args.terms, args.family)
     _print_expansion(generated.expansion, args.latex, brief=False)

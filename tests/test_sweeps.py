@@ -1,6 +1,7 @@
 """Sweeps on a real dask.distributed LocalCluster, trade outputs, verify, stability, guards."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,12 +14,33 @@ from dtmgen.studies.sweep import Config, local_client, pareto_front, recommend, 
 
 
 @pytest.fixture(scope="module")
-def client():
-    c = local_client(2)
-    yield c
-    cluster = c.cluster
-    c.close()
-    cluster.close()
+def worker_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("worker-cache")
+
+
+@pytest.fixture(scope="module")
+def client(worker_cache):
+    # the workers start before tests/conftest.py's per-test cache: they get one of their own
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("DTMGEN_CACHE", str(worker_cache))
+        c = local_client(2)
+        yield c
+        cluster = c.cluster
+        c.close()
+        cluster.close()
+
+
+def test_workers_do_not_write_into_the_users_cache(client, tmp_path_factory):
+    def cache_dir():
+        from dtmgen.codegen import default_cache_dir
+
+        return str(default_cache_dir())
+
+    seen = client.run(cache_dir)
+    assert len(seen) == 2
+    base = tmp_path_factory.getbasetemp()
+    for path in seen.values():
+        assert Path(path).is_relative_to(base), path  # a folder of this test session, not ~/.cache/dtmgen
 
 
 GOOD = [

@@ -13,6 +13,10 @@ the package). Configurations (docs/reproduction.md):
   expansion reduced by Eq. 5.16 (5 free coefficients; Eq. 5.18 with the relation built in).
 * RSGF rows: revised super Gauss, rho = 4, h = spacing (Eq. 5.9). CSRBF rows: Table 6.1 with
   d = 2 for DTM I and 2.1 for SSPH, h = spacing.
+
+What is written carries no time and no machine, and errors below ``ROUNDING_FLOOR`` (rounding,
+whose digits move with the BLAS and the thread count) are written as ``< 1e-08``, so a rerun
+leaves ``docs/reproduction.md`` byte for byte as it was; the times go to the terminal.
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ CSRBFS = {
 }
 METHOD_NAMES = {"DTM-I": "dtm1", "DTM-II": "dtm2", "DTM-III": "dtm3", "SSPH": "ssph"}
 BVP_RHOS = (2.0, 3.0, 4.0, 5.0)
+# L2 errors (percent) below this are rounding: their digits differ between machines and runs
+ROUNDING_FLOOR = 1e-8
 
 
 def thesis_tables() -> dict:
@@ -81,12 +87,17 @@ def _config_2d(scene: str, method: str) -> dict:
     return {"order": 2, "terms": None}
 
 
+def _scene_label(scene) -> str:
+    """A scene's name for a progress line (a scene given as a Scene object prints only its name)."""
+    return scene if isinstance(scene, str) else getattr(scene, "name", str(scene))
+
+
 def _run(progress: Callable[[str], None], **kwargs) -> tuple[float | None, str]:
     try:
         result = solve(**kwargs)
     except (LocalSystemError, KernelError) as exc:
         return None, str(exc).split(";")[0]
-    progress(f"{kwargs['scene']} {kwargs['method']} {kwargs.get('kernel', 'rsgf')}")
+    progress(f"{_scene_label(kwargs['scene'])} {kwargs['method']} {kwargs.get('kernel', 'rsgf')}")
     return result.l2_error_percent, ""
 
 
@@ -114,7 +125,8 @@ def bvp_tables(progress) -> list[Table]:
                         # operators on rounded 1D coordinates add error of that size (docs/methods.md)
                         share_patterns=False,
                     )
-                    if err is not None and (best is None or err < best[0]):
+                    # below the rounding floor every rho is as good: the first (smallest) is kept
+                    if err is not None and (best is None or max(err, ROUNDING_FLOOR) < max(best[0], ROUNDING_FLOOR)):
                         best = (err, rho)
                     reason = reason or why
                 ref = thesis[key][label][col]
@@ -126,7 +138,7 @@ def bvp_tables(progress) -> list[Table]:
                 f"Table 5.{number}: bvp1d, {terms} terms (order {terms - 1})",
                 tuple(f"{n} nodes" for n in NODES_1D),
                 rows,
-                "rsgf, best rho in {2, 3, 4, 5}, h = spacing",
+                "rsgf, best rho in {2, 3, 4, 5} (the smallest of those at the rounding floor), h = spacing",
             )
         )
     return out
@@ -359,17 +371,21 @@ BEYOND = (
 )
 
 
-def beyond_thesis(progress) -> str:
-    """poisson2d at the thesis's 629 nodes with an order-8 reduced expansion."""
+def beyond_thesis(progress, times: dict | None = None) -> str:
+    """poisson2d at the thesis's 629 nodes with an order-8 reduced expansion (its time goes into
+    ``times``, not into the text)."""
     command, kwargs = BEYOND
     result = solve(**kwargs)
     progress("beyond the thesis")
+    if times is not None:
+        times["poisson2d dtm4 order 8, 629 nodes"] = result.timings["total"]
     best = thesis_tables()["table_6_3_poisson2d_csrbf"]["DTM-I"]["Revised Gauss-IV"][2]
+    residual = f"residual {result.residual:.1e}" if result.residual >= 1e-12 else "residual below 1e-12"
     return (
         "### Beyond the thesis: poisson2d, 629 nodes, order 8\n\n"
-        f"`{command}` gives an L2 error of {result.l2_error_percent:.3g} % "
-        f"(max local condition {result.max_local_condition:.3g}, residual {result.residual:.1e}, "
-        f"{result.timings['total']:.2f} s); the thesis's best on this problem and node set is {best} % "
+        f"`{command}` gives an L2 error of {_fmt_ours(result.l2_error_percent)} % "
+        f"(max local condition {result.max_local_condition:.3g}, {residual}); "
+        f"the thesis's best on this problem and node set is {best} % "
         f"(Table 6.3, DTM I with Revised Gauss-IV), {best / result.l2_error_percent:.3g} times larger.\n\n"
     )
 
@@ -431,21 +447,31 @@ def _kirsch_figure(result, folder: Path) -> str:
     p = result.nodes.points
     sxx = derived_values(result, "sxx", p)
     err = np.abs(sxx - exact_derived(result, "sxx", p))
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4.8))
     s0 = ax[0].scatter(p[:, 0], p[:, 1], c=sxx, s=3, cmap="viridis")
-    fig.colorbar(s0, ax=ax[0])
-    ax[0].set_title("sigma_xx / S (dtm4, order 4)")
+    fig.colorbar(s0, ax=ax[0], label="sigma_xx / S")
+    ax[0].set_title("computed sigma_xx / S")
     s1 = ax[1].scatter(p[:, 0], p[:, 1], c=np.maximum(err, 1e-12), s=3, cmap="magma", norm=matplotlib.colors.LogNorm())
-    fig.colorbar(s1, ax=ax[1])
-    ax[1].set_title("|sigma_xx error|")
+    fig.colorbar(s1, ax=ax[1], label="|sigma_xx - exact| / S")
+    ax[1].set_title("error against the Kirsch solution")
     for a in ax:
         a.set_aspect("equal")
+        a.set_xlabel("x")
+        a.set_ylabel("y")
+    fig.suptitle(
+        f"Kirsch plate with a hole (radius a = 1, remote tension S along x): dtm4, order 4, "
+        f"spacing {result.nodes.spacing:g}, {result.nodes.count} nodes"
+    )
     fig.tight_layout()
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "kirsch_sxx.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    return f"![kirsch_sxx](figures/{path.name})\n"
+    return (
+        f"![kirsch_sxx](figures/{path.name})\n\n"
+        "sigma_xx / S at the nodes of the finest dtm4 order-4 run (left) and its distance from the "
+        "exact Kirsch stress (right, log scale); the concentration sits at the top of the hole, (0, a).\n"
+    )
 
 
 def plate_beyond(progress) -> str:
@@ -459,7 +485,7 @@ def plate_beyond(progress) -> str:
     best = min(thesis_tables()["table_5_7_plate_l2"]["DTM-III"])
     return (
         "### Beyond the thesis: the plate at 61x13, order 3\n\n"
-        f"`dtmgen solve plate --method dtm4 --order 3 --spacing 1/60` gives {result.l2_error_percent:.3g} % "
+        f"`dtmgen solve plate --method dtm4 --order 3 --spacing 1/60` gives {_fmt_ours(result.l2_error_percent)} % "
         f"against the thesis's best {best} % (DTM-III, Table 5.7): the exact solution (Eq. 5.29) is a cubic, "
         "which an order-3 expansion carries exactly, so the error is rounding.\n\n"
     )
@@ -471,6 +497,23 @@ def _fmt(v: float | None) -> str:
     return f"{v:.4g}" if abs(v) >= 1e-3 else f"{v:.2e}"
 
 
+def _fmt_ours(v: float | None) -> str:
+    """One of our errors: as :func:`_fmt`, or ``< 1e-08`` at the rounding floor."""
+    if v is not None and abs(v) < ROUNDING_FLOOR:
+        return f"< {ROUNDING_FLOOR:.0e}"
+    return _fmt(v)
+
+
+def _fmt_ratio(c: Cell) -> str:
+    """ours / thesis; at the rounding floor a bound, or ``-`` when the thesis is there too (a
+    ratio of rounding noise)."""
+    if c.ours is None or not c.thesis:
+        return "-"
+    if abs(c.ours) < ROUNDING_FLOOR:
+        return "-" if abs(c.thesis) < ROUNDING_FLOOR else f"< {ROUNDING_FLOOR / c.thesis:.3g}"
+    return f"{c.ratio:.3f}"
+
+
 def render_markdown(table: Table) -> str:
     head = "| method | " + " | ".join(f"{c}: ours / thesis (ratio)" for c in table.columns) + " | note |"
     lines = [f"### {table.title}", "", f"Set-up: {table.setup}.", "", head, "|" + "---|" * (len(table.columns) + 2)]
@@ -478,8 +521,7 @@ def render_markdown(table: Table) -> str:
         parts = []
         notes = []
         for c in cells:
-            ratio = f"{c.ratio:.3f}" if c.ratio is not None else "-"
-            parts.append(f"{_fmt(c.ours)} / {_fmt(c.thesis)} ({ratio})")
+            parts.append(f"{_fmt_ours(c.ours)} / {_fmt(c.thesis)} ({_fmt_ratio(c)})")
             if c.note:
                 notes.append(c.note)
         lines.append(f"| {name} | " + " | ".join(parts) + f" | {', '.join(dict.fromkeys(notes))} |")
@@ -487,39 +529,51 @@ def render_markdown(table: Table) -> str:
 
 
 def main(out: Path | None = Path("docs"), quiet: bool = False) -> list[Table]:
+    """Recompute every table, print the markdown, and with ``out`` write ``reproduction.md`` and
+    the figures there; the time taken goes to stderr (never into the file). ``quiet``: no progress."""
+    from .sweep import Progress
+
     start = time.perf_counter()
     count = [0]
+    show = Progress(not quiet)
 
     def progress(what: str) -> None:
         count[0] += 1
-        if not quiet:
-            print(f"\r[{count[0]} runs, {time.perf_counter() - start:.0f} s] {what:<60}", end="", file=sys.stderr)
+        show(f"[{count[0]} runs, {time.perf_counter() - start:.0f} s] {what}")
 
     tables = all_tables(progress)
     figures = []
     if out is not None:
         figures = profile_figures(Path(out) / "figures", progress) + plate_figures(Path(out) / "figures", progress)
-    if not quiet:
-        print(file=sys.stderr)
+    times: dict[str, float] = {}
     text = "".join(render_markdown(t) + "\n" for t in tables)
-    text += beyond_thesis(progress)
+    text += beyond_thesis(progress, times)
     text += plate_beyond(progress)
     text += kirsch_section(Path(out) / "figures" if out is not None else None, progress)
+    show.close()
     print(text)
     if out is not None:
         from ..codegen import write_atomic
 
-        body = _REPRODUCTION_HEAD.format(seconds=time.perf_counter() - start, runs=count[0]) + text
+        body = _REPRODUCTION_HEAD.format(runs=count[0], floor=f"{ROUNDING_FLOOR:.0e}") + text
         body += "\n## Fig. 5.2-5.4 and 5.13-5.18\n\n" + "".join(f"![{p.stem}](figures/{p.name})\n\n" for p in figures)
         body += _REPRODUCTION_TAIL
         write_atomic(Path(out) / "reproduction.md", body)
+    elapsed = time.perf_counter() - start
+    lines = [f"reproduce: {count[0]} solves in {elapsed:.1f} s on this machine"]
+    lines += [f"  {what}: {seconds:.3f} s" for what, seconds in times.items()]
+    if out is not None:
+        lines.append(f"  wrote {Path(out) / 'reproduction.md'} (without the times)")
+    print("\n".join(lines), file=sys.stderr)
     return tables
 
 
 _REPRODUCTION_HEAD = """# Reproduction of the thesis tables
 
-Generated by `dtmgen reproduce` ({runs} solves, {seconds:.0f} s on the 2-core CI-class machine).
-Every cell is `ours / thesis (ours / thesis)`, global L2 error norm in percent (Eq. 5.4, 5.10).
+Generated by `dtmgen reproduce` ({runs} solves; the time it took is printed, not written here).
+Every cell is `ours / thesis (ours / thesis)`, global L2 error norm in percent (Eq. 5.4, 5.10);
+our errors below {floor} % are rounding, whose digits differ from machine to machine, and read
+`< {floor}` (the ratio is then a bound, or `-` where the thesis is at rounding too).
 How each method is formulated is in `docs/methods.md`; the configuration choices are in the
 docstring of `dtmgen/studies/reproduce.py` and below.
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..api import as_scene
 from ..codegen import write_atomic
-from .sweep import Config, local_client, run_sweep
+from .sweep import Config, check_choices, local_client, run_sweep
 
 METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
 H_FACTORS = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 3.0)
@@ -77,13 +77,18 @@ def _spacing_for(scene, nodes: int) -> float:
     return uniform_grid(scene, nodes=nodes).spacing
 
 
-def stability(scene_name: str, out: Path, methods=METHODS, client=None, quick: bool = False) -> dict:
+def stability(
+    scene_name: str, out: Path, methods=METHODS, client=None, quick: bool = False, progress: bool = True
+) -> dict:
+    """Run every map's configurations, write the heat maps and ``stability.json`` into ``out``;
+    the methods are checked before anything runs (:class:`~.sweep.OptionError`)."""
+    methods = check_choices("methods", methods, METHODS)
     maps = configs(scene_name, methods, quick)
     all_configs = [c for cs in maps.values() for c in cs]
     own = client is None
     client = client or local_client()
     try:
-        records = run_sweep(all_configs, client, out=out)
+        records = run_sweep(all_configs, client, out=out, progress=progress)
     finally:
         if own:
             cluster = client.cluster
@@ -91,6 +96,8 @@ def stability(scene_name: str, out: Path, methods=METHODS, client=None, quick: b
             cluster.close()
     by_key = {r["key"]: r for r in records}
     summary = summarise(scene_name, maps, by_key)
+    summary["runs"] = len(records)
+    summary["solved"] = sum(r["status"] == "solved" for r in records)
     figures = heat_maps(scene_name, maps, by_key, Path(out))
     summary["figures"] = [str(p) for p in figures]
     write_atomic(Path(out) / "stability.json", json.dumps(summary, indent=1, default=str) + "\n")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 import sys
 import time
 import tracemalloc
@@ -22,6 +23,91 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..codegen import write_atomic
+from ..scene.errors import SceneError
+
+
+class OptionError(SceneError):
+    """A study option refused before the first run (nothing is solved or written)."""
+
+
+def check_choices(option: str, values: Iterable[str], allowed: Iterable[str]) -> tuple[str, ...]:
+    """``values`` unchanged if every one is among ``allowed``; else an :class:`OptionError` naming the
+    bad values and the allowed ones."""
+    values, allowed = tuple(values), tuple(allowed)
+    if not values:
+        raise OptionError(f"{option}: give at least one value; choose from {', '.join(allowed)}")
+    bad = [v for v in values if v not in allowed]
+    if bad:
+        raise OptionError(f"{option}: unknown {', '.join(map(repr, bad))}; choose from {', '.join(allowed)}")
+    return values
+
+
+def check_positive(option: str, values: Iterable, integer: bool = False) -> tuple:
+    """``values`` unchanged if every one is a finite positive number (a positive integer with
+    ``integer``); else an :class:`OptionError` naming the bad values."""
+    values = tuple(values)
+    if not values:
+        raise OptionError(f"{option}: give at least one value")
+    what = "positive integers" if integer else "positive finite numbers"
+
+    def ok(v) -> bool:
+        if isinstance(v, bool):
+            return False
+        if integer:
+            return isinstance(v, numbers.Integral) and v > 0
+        return isinstance(v, numbers.Real) and math.isfinite(v) and v > 0
+
+    bad = [v for v in values if not ok(v)]
+    if bad:
+        raise OptionError(f"{option}: {', '.join(map(repr, bad))} refused; the values must be {what}")
+    return values
+
+
+def check_axes(
+    methods=None, orders=None, spacings=None, kernels=None, parameters=None, h_factors=None, terms=None
+) -> None:
+    """Refuse a bad sweep axis before anything runs (``None``: the axis is not given)."""
+    from ..runtime import METHODS
+    from ..runtime.kernels import KERNELS
+
+    if methods is not None:
+        check_choices("methods", methods, METHODS)
+    if kernels is not None:
+        check_choices("kernels", kernels, sorted(KERNELS))
+    if orders is not None:
+        check_positive("orders", orders, integer=True)
+    if terms is not None and any(t is not None for t in terms):  # None: every free coefficient
+        check_positive("terms", [t for t in terms if t is not None], integer=True)
+    for option, values in (("spacings", spacings), ("parameters", parameters), ("h-factors", h_factors)):
+        if values is not None:
+            check_positive(option, values)
+
+
+class Progress:
+    """Progress on stderr: redrawn in place on a terminal, one plain line per update otherwise
+    (a log or a pipe), nothing when disabled."""
+
+    def __init__(self, enabled: bool = True, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        isatty = getattr(self.stream, "isatty", None)
+        self.in_place = bool(enabled and isatty is not None and isatty())
+        self._open = False
+
+    def __call__(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self.in_place:
+            print(f"\r{text:<78}", end="", file=self.stream, flush=True)
+            self._open = True
+        else:
+            print(text, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """End a line drawn in place."""
+        if self._open:
+            print(file=self.stream, flush=True)
+            self._open = False
 
 
 @dataclass(frozen=True)
@@ -125,8 +211,13 @@ def run_sweep(
     run: Callable[[Config], dict] = run_config,
     progress: bool = True,
 ) -> list[dict]:
-    """Run every configuration on ``client``; returns one record per configuration."""
+    """Run every configuration on ``client``; returns one record per configuration.
+
+    ``progress``: a count of runs, failures and the time left on stderr (:class:`Progress`).
+    """
     from distributed import as_completed
+
+    show = Progress(progress)
 
     done: dict[str, dict] = {}
     runs_json = Path(out) / "runs.json" if out is not None else None
@@ -157,17 +248,10 @@ def run_sweep(
         failed += record["status"] != "solved"
         if runs_json is not None:
             write_atomic(runs_json, json.dumps(list(done.values()), indent=1, default=str) + "\n")
-        if progress:
-            elapsed = time.perf_counter() - start
-            left = elapsed / finished * (len(todo) - finished)
-            print(
-                f"\r[{finished}/{len(todo)} runs, {failed} not solved, {elapsed:.0f} s, about {left:.0f} s left]",
-                end="",
-                file=sys.stderr,
-                flush=True,
-            )
-    if progress and todo:
-        print(file=sys.stderr)
+        elapsed = time.perf_counter() - start
+        left = elapsed / finished * (len(todo) - finished)
+        show(f"[{finished}/{len(todo)} runs, {failed} not solved, {elapsed:.0f} s, about {left:.0f} s left]")
+    show.close()
     return [done[c.key] for c in configs]
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..api import as_scene
 from ..codegen import write_atomic
-from .sweep import Config, local_client, pareto_front, recommend, run_sweep, run_time
+from .sweep import Config, check_axes, check_positive, local_client, pareto_front, recommend, run_sweep, run_time
 
 DEFAULTS = {
     "methods": ("ssph", "dtm3", "dtm4"),
@@ -89,7 +89,7 @@ def write_outputs(records: list[dict], out: Path, target: float | None) -> dict 
         writer.writerows(rows)
     tmp.replace(out / "runs.csv")
     write_atomic(out / "runs.json", json.dumps(records, indent=1, default=str) + "\n")
-    pareto_plot(records, out / "pareto.png")
+    pareto_plot(records, out / "pareto.png")  # not drawn when no run has an error to plot
     if target is None:
         return None
     best = recommend(records, target)
@@ -103,13 +103,22 @@ def write_outputs(records: list[dict], out: Path, target: float | None) -> dict 
     return None
 
 
-def pareto_plot(records: list[dict], path: Path) -> None:
+def plotted(records: list[dict]) -> list[dict]:
+    """The runs the Pareto plot draws: solved, with a positive error (an exact solution)."""
+    return [r for r in records if r["status"] == "solved" and r.get("l2_error_percent")]
+
+
+def pareto_plot(records: list[dict], path: Path) -> Path | None:
+    """The error-time plane of the solved runs with their Pareto front; ``None`` (nothing
+    written) when no run has an error to plot."""
+    solved = plotted(records)
+    if not solved:
+        return None
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    solved = [r for r in records if r["status"] == "solved" and r.get("l2_error_percent")]
     fig, ax = plt.subplots(figsize=(7, 5))
     for method in sorted({r["method"] for r in solved}):
         pts = [(run_time(r), r["l2_error_percent"]) for r in solved if r["method"] == method]
@@ -133,6 +142,7 @@ def pareto_plot(records: list[dict], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
 
 
 def format_front(records: list[dict]) -> str:
@@ -147,10 +157,28 @@ def format_front(records: list[dict]) -> str:
 
 
 def trade(
-    scene: str, out: Path | None, target: float | None, scheduler: str | None, workers: int | None, resume: bool, **axes
+    scene: str,
+    out: Path | None,
+    target: float | None,
+    scheduler: str | None,
+    workers: int | None,
+    resume: bool,
+    progress: bool = True,
+    **axes,
 ) -> tuple[list[dict], dict | None]:
-    spacings = axes.pop("spacings") or default_spacings(scene)
+    """Sweep the grid of ``axes`` (each defaulting to :data:`DEFAULTS`); every axis, the target and
+    the worker count are checked before the cluster starts (:class:`~.sweep.OptionError`)."""
+    as_scene(scene)  # a bad scene is refused before anything runs
+    spacings = axes.pop("spacings", None) or default_spacings(scene)
+    unknown = set(axes) - set(DEFAULTS)
+    if unknown:
+        raise TypeError(f"unknown sweep axes {sorted(unknown)}; the axes are {['spacings', *DEFAULTS]}")
     options = {k: (axes.get(k) or v) for k, v in DEFAULTS.items()}
+    check_axes(spacings=spacings, **options)
+    if target is not None:
+        check_positive("target", [target])
+    if workers is not None:
+        check_positive("workers", [workers], integer=True)
     configs = grid(scene, spacings=spacings, **options)
     if scheduler:
         from distributed import Client
@@ -159,7 +187,7 @@ def trade(
     else:
         client = local_client(workers)
     try:
-        records = run_sweep(configs, client, out=out, resume=resume)
+        records = run_sweep(configs, client, out=out, resume=resume, progress=progress)
     finally:
         cluster = getattr(client, "cluster", None)
         client.close()
