@@ -37,7 +37,7 @@ from .codegen.cache import as_scene, local_expansion
 from .scene import Scene, SceneError
 from .scene.expressions import RESERVED, Namespace, _Builder, parse_expression
 from .transform import transform
-from .transform.relations import Coef, SourceCoef, TransformedEquation, index_symbols
+from .transform.relations import Coef, TransformedEquation, index_symbols
 from .transform.taylor import node_symbols
 
 __all__ = ["assert_converges", "assert_reduced_basis", "assert_relation", "nominal_rate"]
@@ -295,10 +295,13 @@ def assert_converges(
         raise ValueError("give at least two spacings")
     expected = nominal_rate(scene, order) if rate is None else float(rate)
     errors = [solve(scene, method=method, order=order, spacing=s, **options).l2_error_percent for s in spacings]
-    rates = [math.log(a / b) / math.log(s / t) for a, b, s, t in zip(errors, errors[1:], spacings, spacings[1:])]
+    rates = [
+        math.log(a / b) / math.log(s / t)
+        for a, b, s, t in zip(errors, errors[1:], spacings, spacings[1:], strict=False)
+    ]
     study = {"spacings": list(spacings), "errors": errors, "rates": rates, "expected_rate": expected}
     table = ", ".join(f"{s:g}: {e:.3g} %" for s, e in zip(spacings, errors, strict=True))
-    if any(b >= a for a, b in zip(errors, errors[1:])):
+    if any(b >= a for a, b in zip(errors, errors[1:], strict=False)):
         raise AssertionError(f"{scene.name} {method} order {order}: the error does not fall under refinement ({table})")
     if rates[-1] < expected - tolerance:
         raise AssertionError(

@@ -86,6 +86,7 @@ class LinearSolve:
     iterations: int | None
     residual: float  # relative, ||A x - b|| / ||b||
     condition: float | None  # 1-norm estimate (direct solver only)
+    backward_error: float = 0.0  # normwise, ||A x - b|| / (||A|| ||x|| + ||b||) in the infinity norm
 
 
 def solve_linear(
@@ -125,7 +126,9 @@ def solve_linear(
         else:
             values, condition = _direct(matrix, rhs, condition_limit)
             name = "superlu"
-        return LinearSolve(values, name, None, _residual(matrix, values, rhs), condition)
+        return LinearSolve(
+            values, name, None, _residual(matrix, values, rhs), condition, backward_error(matrix, values, rhs)
+        )
     if solver == "amg":
         import pyamg
 
@@ -157,12 +160,24 @@ def solve_linear(
             f"(tolerance {tol:g}); use --solver direct (if it fits in memory) or a better-conditioned "
             "configuration (a smaller h factor, a larger rho)"
         )
-    return LinearSolve(values, solver, count[0], residual, None)
+    return LinearSolve(values, solver, count[0], residual, None, backward_error(matrix, values, rhs))
 
 
 def _residual(matrix, values, rhs) -> float:
     scale = max(np.linalg.norm(rhs), np.finfo(float).tiny)
     return float(np.linalg.norm(matrix @ values - rhs) / scale)
+
+
+def backward_error(matrix, values, rhs) -> float:
+    """The normwise backward error ``||A x - b|| / (||A|| ||x|| + ||b||)`` (infinity norms, Rigal
+    and Gaches): the relative change of ``A`` and ``b`` that makes ``x`` exact. A backward-stable
+    direct solve gives a few units of the roundoff whatever the condition; the residual relative
+    to ``||b||`` alone does not, where ``b`` is small beside ``A x`` (a fourth-order equation's
+    rows, whose right-hand sides carry h^4)."""
+    residual = np.abs(matrix @ values - rhs).max(initial=0.0)
+    norm_a = float(np.max(np.asarray(abs(matrix).sum(axis=1)), initial=0.0))
+    scale = norm_a * np.abs(values).max(initial=0.0) + np.abs(rhs).max(initial=0.0)
+    return float(residual / max(scale, np.finfo(float).tiny))
 
 
 def _unknown_order(node_order: np.ndarray | None, fields: int) -> np.ndarray | None:

@@ -84,9 +84,15 @@ class ScaledBasis:
 
     @classmethod
     def from_module(
-        cls, module, h: float, points: np.ndarray | None = None, sources: np.ndarray | None = None, labels=None
+        cls,
+        module,
+        h: float,
+        points: np.ndarray | None = None,
+        sources: np.ndarray | None = None,
+        required: np.ndarray | None = None,
     ) -> ScaledBasis:
-        """``points`` (and their ``sources``) are needed for a module whose reduction depends on the node."""
+        """``points`` (and their ``sources``, and which nodes' fits enter the global system) are
+        needed for a module whose reduction depends on the node."""
         exps = np.asarray(module.EXPONENTS)
         nf, ne = len(module.FIELDS), len(exps)
         degree = exps.sum(axis=1)
@@ -96,7 +102,7 @@ class ScaledBasis:
 
             if points is None:
                 raise ValueError("this module's reduction depends on the node: give the node coordinates")
-            red, node_known = node_reduction(module, points, h, sources, labels)
+            red, node_known = node_reduction(module, points, h, sources, required)
             free = tuple((f, tuple(e)) for f, e in module.FREE)
             return cls(exps, nf, red, None, free, 1.0 / scale, node_known)
         if module.FAMILY == "dtm":

@@ -186,8 +186,8 @@ def discretise(
     if node_set.fictitious_count:
         at = np.vstack([node_set.points[: node_set.real_count], node_set.points[node_set.parent]])
     sources = module.source_coefficients(*at.T) if hasattr(module, "source_coefficients") else None
-    basis = ScaledBasis.from_module(module, h, at, sources)
     required = fit_used(module, node_set)
+    basis = ScaledBasis.from_module(module, h, at, sources, required)
     local_times: dict[str, float] = {}
     fits = local_fits(
         module,
@@ -284,9 +284,10 @@ def solve(
         band_order=d.band_order,
     )
     timings["solve"] = time.perf_counter() - tick
-    if linear.residual > residual_tolerance:
+    if not linear.backward_error <= residual_tolerance:
         raise SolveError(
-            f"global residual {linear.residual:.3g} exceeds {residual_tolerance:g}; the system is ill-posed"
+            f"the global solve's backward error {linear.backward_error:.3g} (relative residual "
+            f"{linear.residual:.3g}) exceeds {residual_tolerance:g}; the system is ill-posed"
         )
     values = linear.values.reshape(d.nodes.count, d.basis.fields)
     coefficients = _coefficients(d.basis, d.fits, values, d.sources)
@@ -312,6 +313,7 @@ def solve(
     if d.nodes.fictitious_count:
         result.extra["fictitious_nodes"] = int(d.nodes.fictitious_count)
     result.extra["global_condition"] = linear.condition
+    result.extra["backward_error"] = linear.backward_error
     result.extra["solver"] = linear.solver
     result.extra["iterations"] = linear.iterations
     result.l2_error_percent = l2_error_percent(result)

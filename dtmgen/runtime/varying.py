@@ -37,17 +37,40 @@ from .local_algebra import (
 NODE_CHUNK = 2048
 
 
-def node_reduction(module, points: np.ndarray, h: float, sources: np.ndarray | None, labels=None):
+def node_reduction(
+    module, points: np.ndarray, h: float, sources: np.ndarray | None, required: np.ndarray | None = None
+):
     """The module's reduction at every node, scaled by ``h``: ``(N, F, n_e, n_free)`` and the
     known coefficients ``K_i s_i`` ``(N, F, n_e)`` (None without sources).
 
     A node where the relations cannot be solved for the dependent coefficients (the principal
     part's leading coefficient vanishes there: the relations of each degree are singular) is a
-    :class:`~dtmgen.runtime.local_algebra.LocalSystemError` naming it."""
+    :class:`~dtmgen.runtime.local_algebra.LocalSystemError` naming it if its fit enters the
+    global system (``required``); otherwise (a Dirichlet node, whose fit only serves derived
+    quantities) it takes the reduction of the nearest node where the relations are regular."""
     exps = np.asarray(module.EXPONENTS)
     nf, ne = len(module.FIELDS), len(exps)
-    coords = points.T
-    _check_pivots(module, points, labels)
+    required = np.ones(len(points), dtype=bool) if required is None else required
+    condition = _pivot_condition(module, points)
+    bad = ~(condition <= PIVOT_LIMIT)
+    if np.any(bad & required):
+        k = int(np.flatnonzero(bad & required)[np.argmax(condition[bad & required])])
+        raise LocalSystemError(
+            f"the PDE relations cannot be solved for the dependent coefficients at node {k} at "
+            f"{points[k].tolist()} (condition {condition[k]:.3g}): a leading coefficient of the PDE vanishes there, "
+            "so the equation degenerates; use --method ssph (which collocates the PDE instead of building it into "
+            "the expansion), or keep the domain away from where the leading coefficient vanishes"
+        )
+    at = points
+    if bad.any():
+        from scipy.spatial import cKDTree
+
+        regular = np.flatnonzero(~bad)
+        if not regular.size:
+            raise LocalSystemError("the PDE relations cannot be solved for the dependent coefficients at any node")
+        at = points.copy()
+        at[bad] = points[regular[cKDTree(points[regular]).query(points[bad])[1]]]
+    coords = at.T
     reduced, known = module.reduction(*coords, sources=sources) if sources is not None else module.reduction(*coords)
     scale = np.tile(float(h) ** exps.sum(axis=1), nf)  # scaled coefficient = physical * h^degree
     free_scale = np.array([float(h) ** sum(e) for _, e in module.FREE])
@@ -58,29 +81,25 @@ def node_reduction(module, points: np.ndarray, h: float, sources: np.ndarray | N
     return reduced, (known * scale).reshape(len(points), nf, ne)
 
 
-def _check_pivots(module, points: np.ndarray, labels=None) -> None:
-    """The relations of each pivot degree must be solvable at every node (a batched condition
-    number of the small diagonal blocks, ``PIVOT_BLOCKS``)."""
+#: Condition numbers of the pivot blocks above which the relations count as singular at a node.
+PIVOT_LIMIT = 1e12
+
+
+def _pivot_condition(module, points: np.ndarray) -> np.ndarray:
+    """Per node, the largest condition number of the relations of one pivot degree
+    (``PIVOT_BLOCKS``, small diagonal blocks of the block-triangular system)."""
     rows = module.constraint_rows(*points.T)[..., module.PIVOT_ROWS, :]
-    worst, where = 0.0, 0
+    worst = np.zeros(len(points))
     for lo, hi in module.PIVOT_BLOCKS:
         block = rows[:, lo:hi][:, :, module.DEPENDENT_COLUMNS[lo:hi]]
-        with np.errstate(all="ignore"):
-            singular = np.linalg.svd(block, compute_uv=False)
-        cond = _ratio(singular) if singular.shape[-1] > 1 else np.where(singular[:, 0] > 0, 1.0, np.inf)
-        scale = np.abs(block).max(axis=(1, 2))
-        cond = np.where(np.isfinite(scale) & (scale > 0), cond, np.inf)
-        k = int(np.argmax(cond))
-        if cond[k] > worst:
-            worst, where = float(cond[k]), k
-    if worst > 1e12:
-        node = where if labels is None else int(labels[where])
-        raise LocalSystemError(
-            f"the PDE relations cannot be solved for the dependent coefficients at node {node} at "
-            f"{points[where].tolist()} (condition {worst:.3g}): a leading coefficient of the PDE vanishes there, "
-            "so the equation degenerates; use --method ssph (which collocates the PDE instead of building it into "
-            "the expansion), or keep the domain away from where the leading coefficient vanishes"
-        )
+        finite = np.all(np.isfinite(block), axis=(1, 2))
+        block = np.where(finite[:, None, None], block, 0.0)
+        singular = np.linalg.svd(block, compute_uv=False)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = singular[:, 0] / singular[:, -1]
+        cond = np.where(finite & np.isfinite(cond), cond, np.inf)
+        worst = np.maximum(worst, cond)
+    return worst
 
 
 def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reduction, known, inverse, n):

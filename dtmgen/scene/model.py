@@ -297,20 +297,23 @@ def _count_message(scene: Scene, part: str, count: int, per_field: list[int]) ->
 
 
 def _check_values(scene: Scene, part: str, active: Sequence[BoundaryCondition], where: str) -> None:
-    """At most one value (Dirichlet) condition per field on a part."""
+    """At most one condition on a field's value (no derivative) per part: ``u = 0`` beside ``u = 1``
+    (one a Dirichlet entry, one an equation entry) contradict each other or repeat."""
     seen: dict[int, int] = {}
     for bc in active:
-        if bc.kind != "dirichlet":
-            continue
-        for i in bc.fields(scene.fields):
-            if i in seen:
-                raise SceneError(
-                    f"part {part!r} carries two Dirichlet conditions for field {scene.field_names[i]!r} "
-                    f"(boundary[{seen[i]}] and boundary[{scene.boundary.index(bc)}]); a field has one value on a part: "
-                    "give its further conditions on derivatives (kind = \"equation\")",
-                    where=f"{where}: boundary",
-                )
-            seen[i] = scene.boundary.index(bc)
+        for eq in bc.equations:
+            expr = eq.lhs - eq.rhs
+            if expr.atoms(sp.Derivative):
+                continue
+            for i in BoundaryCondition(bc.parts, bc.kind, (eq,)).fields(scene.fields):
+                if i in seen:
+                    raise SceneError(
+                        f"part {part!r} carries two conditions on the value of field {scene.field_names[i]!r} "
+                        f"(boundary[{seen[i]}] and boundary[{scene.boundary.index(bc)}]); a field has one value on a "
+                        "part: give its further conditions on derivatives",
+                        where=f"{where}: boundary",
+                    )
+                seen[i] = scene.boundary.index(bc)
 
 
 def _check_expression(scene: Scene, eq: object, allowed: set[sp.Symbol], key: str, need_field: bool) -> None:
