@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -96,7 +97,10 @@ def _context(le: LocalExpansion) -> dict:
                 index.append(flat_index(rel.index))
                 kinds.append(block.kind)
                 data.append(column(value) + ",")
-        if curved or varying:
+        temporaries = []
+        if varying:
+            temporaries, entries = _shared_entries(matrix, to_coords)
+        elif curved:
             entries = _entries(matrix, column)
         has_data = any(d != "0," for d in data)
         arguments = (coordinate_names if varying else []) + (normals if curved else [])
@@ -113,11 +117,15 @@ def _context(le: LocalExpansion) -> dict:
                 "arguments": arguments,
                 "arguments_literal": _tuple(f'"{a}"' for a in arguments),
                 "entries": entries,
+                "temporaries": temporaries,
                 "shape": (matrix.rows, matrix.cols),
             }
         )
     varying = le.varying
     column_of = {c: i for i, c in enumerate(le.coefficients)}
+    constraint_temporaries, constraint_entries = (
+        _shared_entries(le.constraint_matrix, to_coords) if varying else ([], [])
+    )
 
     context = {
         "scene_name": scene.name,
@@ -138,7 +146,8 @@ def _context(le: LocalExpansion) -> dict:
         "known": [] if varying else printer.matrix_rows(le.known),
         "varying": varying,
         "any_varying_boundary": any(p["varying"] for p in boundary),
-        "constraint_entries": _entries(le.constraint_matrix, column) if varying else [],
+        "constraint_temporaries": constraint_temporaries,
+        "constraint_entries": constraint_entries,
         "constraint_shape": (le.constraint_matrix.rows, le.constraint_matrix.cols),
         "pivot_rows": _tuple(str(r) for r in le.pivot_rows),
         "pivot_blocks": _tuple(f"({lo}, {hi})" for lo, hi in _degree_blocks(le.dependent)),
@@ -184,6 +193,24 @@ def _entries(matrix: sp.Matrix, column) -> list[tuple[int, int, str]]:
         for c in range(matrix.cols)
         if matrix[r, c] != 0
     ]
+
+
+def _shared_entries(matrix: sp.Matrix, to_coords) -> tuple[list[tuple[str, str]], list[tuple[int, int, str]]]:
+    """The nonzero entries of a node-dependent matrix with their common subexpressions computed
+    once (``_t0 = np.sin(np.pi*y)``, ...): ``(temporaries, entries)`` as numpy source. The
+    transforms of one coefficient about the node repeat its functions in every entry (diffusion2d
+    at order 4: 51 entries, 4 distinct functions)."""
+    items = [
+        (r, c, sp.sympify(matrix[r, c]).xreplace(to_coords))
+        for r in range(matrix.rows)
+        for c in range(matrix.cols)
+        if matrix[r, c] != 0
+    ]
+    names = (sp.Symbol(f"_t{i}") for i in itertools.count())
+    replacements, reduced = sp.cse([e for *_, e in items], symbols=names)
+    temporaries = [(str(name), printer.expression(value)) for name, value in replacements]
+    entries = [(r, c, printer.expression(e)) for (r, c, _), e in zip(items, reduced, strict=True)]
+    return temporaries, entries
 
 
 def _coefficient_transforms(le: LocalExpansion) -> list[str]:

@@ -280,7 +280,9 @@ def _generic_structure(st, a_mat, coefficients, position, terms, where, row_fiel
             )
         free_all = free_all[:terms]
     free = tuple(coefficients[i] for i in free_all)
-    order = sorted(range(len(dependent_idx)), key=lambda r: rank[dependent_idx[r]])
+    # by degree, and within a degree in the order the pivots were chosen: each diagonal block of the
+    # block-triangular system then factors without pivoting (as it did in the elimination here)
+    order = sorted(range(len(dependent_idx)), key=lambda r: coefficients[dependent_idx[r]].degree)
     dependent = tuple(coefficients[dependent_idx[r]] for r in order)
     return free, dependent, tuple(pivot_rows[r] for r in order)
 

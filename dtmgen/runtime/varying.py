@@ -51,13 +51,13 @@ def node_reduction(
     exps = np.asarray(module.EXPONENTS)
     nf, ne = len(module.FIELDS), len(exps)
     required = np.ones(len(points), dtype=bool) if required is None else required
-    condition = _pivot_condition(module, points)
-    bad = ~(condition <= PIVOT_LIMIT)
+    ratio = _pivot_ratio(module, points)
+    bad = ~(ratio >= PIVOT_LIMIT)
     if np.any(bad & required):
-        k = int(np.flatnonzero(bad & required)[np.argmax(condition[bad & required])])
+        k = int(np.flatnonzero(bad & required)[np.argmin(ratio[bad & required])])
         raise LocalSystemError(
             f"the PDE relations cannot be solved for the dependent coefficients at node {k} at "
-            f"{points[k].tolist()} (condition {condition[k]:.3g}): a leading coefficient of the PDE vanishes there, "
+            f"{points[k].tolist()} (Hadamard ratio {ratio[k]:.3g}): a leading coefficient of the PDE vanishes there, "
             "so the equation degenerates; use --method ssph (which collocates the PDE instead of building it into "
             "the expansion), or keep the domain away from where the leading coefficient vanishes"
         )
@@ -81,24 +81,26 @@ def node_reduction(
     return reduced, (known * scale).reshape(len(points), nf, ne)
 
 
-#: Condition numbers of the pivot blocks above which the relations count as singular at a node.
-PIVOT_LIMIT = 1e12
+#: The Hadamard ratio ``|det B| / prod_i ||B_i||`` of a pivot block below which the relations
+#: count as singular at a node (it is 1 for orthogonal rows and falls as fast as the block's
+#: inverse condition number when a leading coefficient vanishes).
+PIVOT_LIMIT = 1e-12
 
 
-def _pivot_condition(module, points: np.ndarray) -> np.ndarray:
-    """Per node, the largest condition number of the relations of one pivot degree
-    (``PIVOT_BLOCKS``, small diagonal blocks of the block-triangular system)."""
+def _pivot_ratio(module, points: np.ndarray) -> np.ndarray:
+    """Per node, the least Hadamard ratio of the relations of one pivot degree (``PIVOT_BLOCKS``,
+    the small diagonal blocks of the block-triangular system): a determinant per block, far
+    cheaper than its singular values."""
     rows = module.constraint_rows(*points.T)[..., module.PIVOT_ROWS, :]
-    worst = np.zeros(len(points))
+    worst = np.ones(len(points))
     for lo, hi in module.PIVOT_BLOCKS:
         block = rows[:, lo:hi][:, :, module.DEPENDENT_COLUMNS[lo:hi]]
         finite = np.all(np.isfinite(block), axis=(1, 2))
         block = np.where(finite[:, None, None], block, 0.0)
-        singular = np.linalg.svd(block, compute_uv=False)
+        norms = np.prod(np.sqrt(np.einsum("nij,nij->ni", block, block)), axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            cond = singular[:, 0] / singular[:, -1]
-        cond = np.where(finite & np.isfinite(cond), cond, np.inf)
-        worst = np.maximum(worst, cond)
+            ratio = np.abs(np.linalg.det(block)) / norms
+        worst = np.minimum(worst, np.where(finite & np.isfinite(ratio), ratio, 0.0))
     return worst
 
 
@@ -123,7 +125,7 @@ def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reductio
         at = slice(lo, min(n, lo + NODE_CHUNK))
         s_nodes = s[inverse[at]]  # (c, k, n_e)
         design = np.einsum("cqe,cfen->cfqn", s_nodes, reduction[at]).reshape(-1, fields * k, n_free)
-        left[at], condition[at] = _weighted_pseudo_inverse(design, "qr")
+        left[at], condition[at] = _node_pseudo_inverse(design)
         if known is not None:
             moments = np.einsum("cqe,cfe->cfq", s_nodes, known[at]).reshape(-1, fields * k)
             offset[at] = -(left[at] @ moments[:, :, None])[..., 0]
@@ -159,16 +161,46 @@ def moments_factored(module, basis, weight_of, mono0, reduction, known, inverse,
     return right, left, offset, condition
 
 
-def _inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Batched inverses (LU below :data:`INVERSE_CONDITION`, the SVD pseudo-inverse above) and
-    conditions, as :func:`~dtmgen.runtime.local._solve_moments` does."""
-    singular = np.linalg.svd(A, compute_uv=False)
-    condition = _ratio(singular)
-    good = condition < INVERSE_CONDITION
-    out = np.empty_like(A)
+def _node_pseudo_inverse(design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pseudo-inverses of tall per-node designs ``(n, rows, cols)`` by QR, ``R^-1 Q^T``, with the
+    1-norm condition ``||R||_1 ||R^-1||_1`` (within a factor ``cols`` of the 2-norm one, and free
+    given the inverse: the singular values of every ``R`` cost three times the QR at 10^5 nodes);
+    nodes whose ``R`` is near singular or past :data:`INVERSE_CONDITION` take the SVD path."""
+    n, rows, cols = design.shape
+    q, r = np.linalg.qr(design)
+    diagonal = np.abs(np.diagonal(r, axis1=1, axis2=2))
+    good = diagonal.min(axis=1) > 1e-14 * np.maximum(diagonal.max(axis=1), 1e-300)
+    pinv = np.empty((n, cols, rows))
+    condition = np.full(n, np.inf)
     if good.any():
-        out[good] = np.linalg.inv(A[good])
-    if not good.all():
-        u, sv, vt = np.linalg.svd(A[~good])
-        out[~good] = (vt.transpose(0, 2, 1) * _inverse_singular(sv)[:, None, :]) @ u.transpose(0, 2, 1)
+        inverse = np.linalg.inv(r[good])
+        condition[good] = _norm1(r[good]) * _norm1(inverse)
+        pinv[good] = inverse @ q[good].transpose(0, 2, 1)
+    fallback = ~(condition < INVERSE_CONDITION)
+    if fallback.any():
+        pinv[fallback], condition[fallback] = _weighted_pseudo_inverse(design[fallback], "svd")
+    return pinv, condition
+
+
+def _inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched inverses (LU) with their 1-norm conditions; where the LU fails or the condition
+    passes :data:`INVERSE_CONDITION`, the SVD pseudo-inverse (zero singular values dropped) and
+    the singular values' ratio, as :func:`~dtmgen.runtime.local._solve_moments` does."""
+    out = np.empty_like(A)
+    condition = np.full(len(A), np.inf)
+    try:
+        out[:] = np.linalg.inv(A)
+        condition = _norm1(A) * _norm1(out)
+    except np.linalg.LinAlgError:  # an exactly singular matrix somewhere in the batch
+        pass
+    bad = ~(condition < INVERSE_CONDITION)
+    if bad.any():
+        u, sv, vt = np.linalg.svd(A[bad])
+        out[bad] = (vt.transpose(0, 2, 1) * _inverse_singular(sv)[:, None, :]) @ u.transpose(0, 2, 1)
+        condition[bad] = _ratio(sv)
     return out, condition
+
+
+def _norm1(a: np.ndarray) -> np.ndarray:
+    """The 1-norm (largest column sum of magnitudes) of each matrix of a stack ``(n, rows, cols)``."""
+    return np.abs(a).sum(axis=1).max(axis=1)
