@@ -88,9 +88,18 @@ def _parser() -> argparse.ArgumentParser:
     grid.add_argument("--spacing", type=_fraction, help="uniform grid with this spacing (e.g. 0.25 or 1/15)")
     grid.add_argument("--nodes", type=_positive_int, help="uniform grid whose total count is closest to N")
     sol.add_argument("--kernel", default="rsgf", help="weight function (default: rsgf, revised super Gauss)")
-    sol.add_argument("--rho", type=_positive, help="support radius in units of h (rsgf and Eq. 2.7-2.11 kernels)")
+    sol.add_argument(
+        "--rho",
+        type=_positive,
+        help="support radius in units of h (rsgf and Eq. 2.7-2.11 kernels; default: the kernel's, widened with h "
+        "to fit the local unknowns of the order, docs/methods.md 'Default support')",
+    )
     sol.add_argument("--shape-d", type=_positive, help="shape parameter d of the Table 6.1 CSRBFs")
-    sol.add_argument("--h-factor", type=_positive, default=1.0, help="smoothing length h = C x spacing")
+    sol.add_argument(
+        "--h-factor",
+        type=_positive,
+        help="smoothing length h = C x spacing (default 1 with an explicit --rho or --shape-d, else chosen with rho)",
+    )
     sol.add_argument(
         "--jitter",
         type=_jitter,
@@ -309,7 +318,8 @@ def _solve(args) -> int:
     name = "rho" if spec.parameter == "rho" else "shape d"
     print(
         f"{data['scene']}: {data['method']} order {data['order']} terms {data['terms'] or 'all'}, "
-        f"{data['nodes']} nodes, kernel {data['kernel']} ({name} = {data['kernel_parameter']:g})"
+        f"{data['nodes']} nodes, kernel {data['kernel']} ({name} = {data['kernel_parameter']:g}, "
+        f"h = {data['h_factor']:g} x spacing)"
     )
     if err is not None:
         print(f"  L2 error {err:.6g} %")
@@ -583,7 +593,13 @@ def _print_expansion(le: LocalExpansion, latex: bool, brief: bool) -> None:
         print(f"{indent}relations within the truncation ({len(le.constraints)}):")
         for rel in le.constraints:
             print(f"{indent * 2}k = {rel.index}: {_fmt(_relation_expr(le, rel), latex)}")
-    if le.family == "dtm":
+    if le.family == "dtm" and le.varying:
+        print(f"{indent}free coefficients ({len(le.free)}): {[_coef_name(le, c) for c in le.free]}")
+        print(
+            f"{indent}the reduced basis depends on the node (coordinate-dependent coefficients): the generated "
+            "module's reduction(...) solves the relations above at each node"
+        )
+    elif le.family == "dtm":
         print(f"{indent}free coefficients ({len(le.free)}): {[_coef_name(le, c) for c in le.free]}")
         for name, field in zip(scene.field_names, le.basis_expressions(offsets), strict=True):
             print(f"{indent}reduced basis of {name}: {_fmt(sp.Matrix([field]), latex) if latex else field}")

@@ -158,7 +158,11 @@ class LocalFits:
         ``(n, m, F)``, for per-node combinations ``on_free (n, n_free)``."""
         u, n_t, m, F = self.patterns.shape
         if self.left is not None:
+            from .varying import per_pattern_product
+
             on_free = np.einsum("nk,nkt->nt", on_free, self.left[nodes])
+            weights = per_pattern_product(on_free[:, None, :], self.pattern[nodes], self.patterns.reshape(u, n_t, -1))
+            return weights.reshape(len(nodes), m, F)
         local = self.patterns[self.pattern[nodes]].reshape(len(nodes), n_t, m * F)
         return (on_free[:, None, :] @ local)[:, 0].reshape(len(nodes), m, F)
 

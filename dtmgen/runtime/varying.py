@@ -33,8 +33,10 @@ from .local_algebra import (
     _weighted_pseudo_inverse,
 )
 
-#: Nodes handled at once in the per-node products (bounds the gathered per-pattern factors).
-NODE_CHUNK = 2048
+#: Nodes handled at once in the per-node factorisations (bounds their temporaries).
+NODE_CHUNK = 8192
+#: Patterns shared by this many nodes or more get one matrix product for all of them.
+GROUP = 4
 
 
 def node_reduction(
@@ -104,12 +106,37 @@ def _pivot_ratio(module, points: np.ndarray) -> np.ndarray:
     return worst
 
 
+def pattern_groups(pattern: np.ndarray, smallest: int = GROUP):
+    """Nodes grouped by pattern: ``(groups, rest)`` with ``groups`` a list of ``(p, nodes)`` for the
+    patterns of at least ``smallest`` nodes (one BLAS product each serves them all) and ``rest``
+    the other nodes (gathered per node)."""
+    order = np.argsort(pattern, kind="stable")
+    used, begin, counts = np.unique(pattern[order], return_index=True, return_counts=True)
+    groups = [(int(p), order[b : b + c]) for p, b, c in zip(used, begin, counts, strict=True) if c >= smallest]
+    rest = order[np.repeat(counts < smallest, counts)]
+    return groups, rest
+
+
+def per_pattern_product(left: np.ndarray, pattern: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``left[i] @ right[pattern[i]]`` for every node: ``(n, a, b)`` from ``left (n, a, c)`` and
+    ``right (u, c, b)``, one matrix product per pattern of :data:`GROUP` or more nodes (the rest
+    gathered)."""
+    n, a, _ = left.shape
+    out = np.empty((n, a, right.shape[-1]))
+    groups, rest = pattern_groups(pattern)
+    for p, nodes in groups:
+        out[nodes] = (left[nodes].reshape(-1, left.shape[-1]) @ right[p]).reshape(len(nodes), a, -1)
+    if rest.size:
+        out[rest] = left[rest] @ right[pattern[rest]]
+    return out
+
+
 def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reduction, known, inverse, n):
     """DTM-IV on node-dependent reduced bases (module docstring). Returns the per-pattern right
     factors ``(u, F k, m, F)``, the per-node left factors ``(n, n_free, F k)``, the offsets
     ``(n, n_free)`` and the conditions ``(n,)``."""
     u, width = mask_u.shape
-    fields, n_free = reduction.shape[1], reduction.shape[-1]
+    fields, ne, n_free = reduction.shape[1], reduction.shape[2], reduction.shape[-1]
     mono_u = basis_values(off_u, (0,) * off_u.shape[-1])  # (u, m, n_e)
     root_u = np.sqrt(np.maximum(kernel(off_u) * mask_u, 0.0))  # (u, m)
     q, s = np.linalg.qr(root_u[:, :, None] * mono_u)  # (u, m, k), (u, k, n_e)
@@ -118,17 +145,20 @@ def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reductio
     for f in range(fields):
         right[:, f, :, :, f] = (q * root_u[:, :, None]).transpose(0, 2, 1)
     right = right.reshape(u, fields * k, width, fields)
+    # the designs S R_i, per field: (n, F, k, n_free) by one product per pattern
+    st = np.ascontiguousarray(s.transpose(0, 2, 1))  # (u, n_e, k)
+    stacked = np.ascontiguousarray(reduction.transpose(0, 1, 3, 2)).reshape(n, fields * n_free, ne)
+    design = per_pattern_product(stacked, inverse, st).reshape(n, fields, n_free, k)
+    design = np.ascontiguousarray(design.transpose(0, 1, 3, 2)).reshape(n, fields * k, n_free)
     left = np.empty((n, n_free, fields * k))
-    offset = np.zeros((n, n_free))
     condition = np.empty(n)
     for lo in range(0, n, NODE_CHUNK):
         at = slice(lo, min(n, lo + NODE_CHUNK))
-        s_nodes = s[inverse[at]]  # (c, k, n_e)
-        design = np.einsum("cqe,cfen->cfqn", s_nodes, reduction[at]).reshape(-1, fields * k, n_free)
-        left[at], condition[at] = _node_pseudo_inverse(design)
-        if known is not None:
-            moments = np.einsum("cqe,cfe->cfq", s_nodes, known[at]).reshape(-1, fields * k)
-            offset[at] = -(left[at] @ moments[:, :, None])[..., 0]
+        left[at], condition[at] = _node_pseudo_inverse(design[at])
+    offset = np.zeros((n, n_free))
+    if known is not None:  # o_i = -pinv(S R_i) S c_known_i
+        moments = per_pattern_product(known, inverse, st).reshape(n, fields * k)
+        offset = -np.einsum("nkt,nt->nk", left, moments)
     return right, left, offset, condition
 
 
@@ -136,28 +166,34 @@ def moments_factored(module, basis, weight_of, mono0, reduction, known, inverse,
     """DTM-III on node-dependent reduced bases (module docstring): test ``D^b W`` for each free
     coefficient ``b``. Returns right factors ``(u, n_free, m, F)``, left factors ``(n, n_free,
     n_free)``, offsets and conditions."""
-    fields, n_free = reduction.shape[1], reduction.shape[-1]
+    fields, ne, n_free = reduction.shape[1], reduction.shape[2], reduction.shape[-1]
     u, width, _ = mono0.shape
     tests = [(field, tuple(beta)) for field, beta in basis.free]
     right = np.zeros((u, n_free, width, fields))
-    moments = np.empty((u, n_free, mono0.shape[-1]))
+    moments = np.empty((u, n_free, ne))
     for t, (field, beta) in enumerate(tests):
         wb = weight_of(beta)  # (u, m)
         right[:, t, :, field] = wb
         moments[:, t] = (wb[:, None, :] @ mono0)[:, 0]
     test_field = np.array([field for field, _ in tests])
+    # A_i[t, :] = moments[p(i), t, :] @ R_i[f_t]: per field, one product per pattern
+    A = np.empty((n, n_free, n_free))
+    C = np.zeros((n, n_free))
+    mt = np.ascontiguousarray(moments.transpose(0, 2, 1))  # (u, n_e, tests)
+    for f in range(fields):
+        rows = np.flatnonzero(test_field == f)
+        if not rows.size:
+            continue
+        own = np.ascontiguousarray(reduction[:, f].transpose(0, 2, 1))  # (n, n_free, n_e)
+        A[:, rows, :] = per_pattern_product(own, inverse, mt[:, :, rows]).transpose(0, 2, 1)
+        if known is not None:
+            C[:, rows] = -per_pattern_product(known[:, f][:, None, :], inverse, mt[:, :, rows])[:, 0]
     left = np.empty((n, n_free, n_free))
-    offset = np.zeros((n, n_free))
     condition = np.empty(n)
     for lo in range(0, n, NODE_CHUNK):
         at = slice(lo, min(n, lo + NODE_CHUNK))
-        mom = moments[inverse[at]]  # (c, n_free, n_e)
-        own = reduction[at][:, test_field]  # (c, n_free tests, n_e, n_free): each test's own field
-        A = np.einsum("cte,ctek->ctk", mom, own)
-        left[at], condition[at] = _inverse(A)
-        if known is not None:
-            C = -np.einsum("cte,cte->ct", mom, known[at][:, test_field])
-            offset[at] = (left[at] @ C[:, :, None])[..., 0]
+        left[at], condition[at] = _inverse(A[at])
+    offset = np.einsum("nkt,nt->nk", left, C) if known is not None else np.zeros((n, n_free))
     return right, left, offset, condition
 
 

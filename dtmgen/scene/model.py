@@ -253,6 +253,15 @@ def _check_boundary(scene: Scene, allowed: set[sp.Symbol]) -> None:
             raise SceneError("boundary entry has no equation", where=key)
         for j, eq in enumerate(bc.equations):
             _check_expression(scene, eq, allowed, f"{key}.equations[{j}]", need_field=True)
+    for name, q in zip(scene.field_names, scene.field_orders, strict=True):
+        if q >= 3 and q % 2:
+            raise SceneError(
+                f"field {name!r} has derivatives of odd order {q} in the PDEs: an equation of odd order needs "
+                "conditions on some boundary parts and not on others (a third-order ODE: two at one end, one at the "
+                "other), which dtmgen's boundary model (the same number of conditions on every part) does not "
+                "express; odd orders above one are not supported",
+                where=f"{where}: equations",
+            )
     needed = scene.conditions_needed
     for part in parts:
         active = scene.conditions_on(part)
