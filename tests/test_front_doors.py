@@ -60,7 +60,7 @@ def test_solve_order_defaults_to_generates_rule(capsys):
 def test_solve_summary_names_the_kernel_parameter_and_the_local_work(capsys):
     assert main(SOLVE) == 0
     out = capsys.readouterr().out
-    assert "kernel rsgf (rho = 4)" in out
+    assert "kernel rsgf (rho = 4, h = 1 x spacing)" in out
     timings = next(line for line in out.splitlines() if "timings:" in line)
     assert "local work " in timings and "(kernel " in timings and ", assembly " in timings
     assert "assemble" not in timings
