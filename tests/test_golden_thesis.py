@@ -148,3 +148,32 @@ def test_eq_5_55_5_56_loaded_edge():
     assert right[0].has_source and right[1].has_source
     left = transform(scene).boundary["left"]
     assert [linear_expr(be.equation.instantiate((0, 0)), bases) for be in left] == [U[0, 0], V[0, 0]]  # Eq. 5.77
+
+
+# -- the same derivations through dtmgen.testing, as a user writes them ------------------------------
+def test_thesis_relations_through_the_testing_helpers():
+    from dtmgen.testing import assert_reduced_basis, assert_relation
+
+    assert_relation("bvp1d", "(k+1)*(k+2)*V[k+2] = F[k]", degree=6)  # Eq. 5.5
+    assert_relation("laplace2d", "(k+1)*(k+2)*T[k+2,h] + (h+1)*(h+2)*T[k,h+2] = 0")  # Eq. 5.11
+    assert_relation("poisson2d", "(k+1)*(k+2)*T[k+2,h] + (h+1)*(h+2)*T[k,h+2] = F[k,h]")  # Eq. 5.15
+    navier = (  # Eq. 5.51, both equations of the plate
+        "(k+1)*(k+2)*U[k+2,h] + (1 - nu0)/2*(h+1)*(h+2)*U[k,h+2] + (1 + nu0)/2*(k+1)*(h+1)*V[k+1,h+1] = 0",
+        "(1 + nu0)/2*(k+1)*(h+1)*U[k+1,h+1] + (1 - nu0)/2*(k+1)*(k+2)*V[k+2,h] + (h+1)*(h+2)*V[k,h+2] = 0",
+    )
+    for equation, relation in enumerate(navier):
+        assert_relation("plate", relation, equation=equation)
+    assert_reduced_basis("laplace2d", 3, ["1", "X", "Y", "X^2 - Y^2", "X*Y", "X^3 - 3*X*Y^2"], terms=6)  # Eq. 5.12
+    assert_reduced_basis("poisson2d", 2, ["1", "X", "Y", "X^2 - Y^2", "X*Y"])  # Eq. 5.16's homogeneous part
+
+
+def test_a_wrong_hand_derivation_fails_with_both_relations_printed():
+    import pytest
+
+    from dtmgen.testing import assert_relation
+
+    with pytest.raises(AssertionError) as failure:
+        assert_relation("laplace2d", "(k+1)*(k+2)*T[k+2,h] + (h+1)*(h+2)*T[k,h+1] = 0")
+    text = str(failure.value)
+    assert "expected (at k = (0, 0))" in text and "derived  (at k = (0, 0))" in text
+    assert "terms missing from the expected relation" in text and "derived relation: Eq(" in text

@@ -1,0 +1,62 @@
+"""Refinement studies of the shipped scenes with their exact solutions: writes docs/verification.md.
+
+Each scene runs ``dtmgen verify`` with the default support (docs/methods.md, "Default support")
+for ssph, dtm3 and dtm4 at the orders listed below; the table gives the L2 error (%) on each grid,
+the observed rates and the nominal rate (``p + 2 - q`` for even order ``p`` and PDE order ``q``,
+``p + 1 - q`` for odd ``p``). Run: ``.venv/bin/python benchmarks/verify_scenes.py`` (about ten
+minutes on two cores).
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+from pathlib import Path
+
+from dtmgen.codegen.cache import as_scene
+from dtmgen.studies.verify import format_study, verify
+from dtmgen.testing import nominal_rate
+
+ROOT = Path(__file__).resolve().parents[1]
+METHODS = ("ssph", "dtm3", "dtm4")
+STUDIES = [
+    ("beam", (4, 5, 6, 7, 8), "1/10", 4),
+    ("biharmonic2d", (4, 5, 6, 7, 8), "1/8", 3),
+    ("diffusion2d", (2, 3, 4, 5, 6, 7, 8), "1/8", 3),
+    ("graded_plate", (2, 3, 4, 5, 6, 7, 8), "1/8", 3),
+    ("diffusion3d", (2, 3, 4, 5, 6), "1/4", 3),
+    ("poisson2d", (2, 4, 6, 8), "1/2", 3),
+]
+
+
+def main() -> None:
+    out = [
+        "# Verification: observed convergence on the shipped scenes",
+        "",
+        "Each table is the output of the `dtmgen verify` command above it: the L2 error (%, Eq. 5.4) against",
+        "the scene's exact solution on grids whose spacing halves, the observed rate `log2(e_D / e_D/2)` between",
+        "grids, and `!` where a rate is below 0.5 or the rates vary by more than 1.5. The default support grows",
+        "with the order (docs/methods.md, \"Default support\"). `nominal` is the rate of docs/methods.md,",
+        "\"Convergence rates\": `p + 2 - q` for an expansion of even order `p` and a PDE of order `q`, `p + 1 - q`",
+        "for odd `p`. A refused run names its reason (too few neighbours on the coarsest grid, an ill-conditioned",
+        "corner fit). Produced by `.venv/bin/python benchmarks/verify_scenes.py` "
+        f"(Python {platform.python_version()}, {platform.machine()}).",
+        "",
+    ]
+    for name, orders, spacing, levels in STUDIES:
+        scene = as_scene(name)
+        numerator, denominator = (float(v) for v in spacing.split("/"))
+        study = verify(name, METHODS, orders, levels=levels, spacing=numerator / denominator)
+        command = (
+            f"dtmgen verify {name} --methods {','.join(METHODS)} --orders {','.join(map(str, orders))} "
+            f"--spacing {spacing} --levels {levels}"
+        )
+        nominal = ", ".join(f"{p}: {nominal_rate(scene, p)}" for p in orders)
+        out += [f"## {name}", "", f"{scene.origin}: nominal rates by order {nominal}.", "", "```", f"$ {command}"]
+        out += [format_study(study), "```", ""]
+        print(f"{name} done", file=sys.stderr, flush=True)
+    (ROOT / "docs" / "verification.md").write_text("\n".join(out))
+
+
+if __name__ == "__main__":
+    main()
