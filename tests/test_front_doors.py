@@ -177,7 +177,7 @@ def test_verify_marks_a_method_that_does_not_converge_and_strict_exits_4(tmp_pat
     out = capsys.readouterr().out
     rows = {line.split()[0]: line for line in out.splitlines() if line.startswith(("dtm1", "dtm3"))}
     assert "| ! |" in rows["dtm1"] and "| ! |" not in rows["dtm3"]
-    assert "rate below 0.5 or varying by more than 1.5 between levels: this method is not converging here" in out
+    assert "falling by more than 1.5 between levels, or going up and down by more than 1.5: this method is not" in out
     assert main([*argv, "--strict"]) == 4
 
 
@@ -188,6 +188,9 @@ def test_flagged_rates():
     assert flagged([4.0, 5.0, 1.0], [-0.32, 2.32])  # negative
     assert flagged([64.0, 1.0, 0.5], [6.0, 1.0])  # erratic
     assert not flagged([1e-11, 1e-10, 1e-9], [-3.3, -3.3])  # rounding floor: no verdict
+    assert flagged([1.0, 0.1, 0.01, 1e-4], [3.75, 2.70, 9.17])  # down and up (dtm2 at order 6)
+    assert not flagged([1.0, 5e-3, 1e-5], [7.70, 9.20])  # climbing to its asymptote (dtm4, diffusion2d order 6)
+    assert not flagged([1.0, 0.4, 0.03, 0.002], [1.29, 3.68, 3.91])
 
 
 # --- trade and stability: options checked before the first run, nothing written ------------------
