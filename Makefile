@@ -24,7 +24,7 @@ test: $(STAMP)  ## the test suite (under 10 minutes)
 lint: $(STAMP)
 	$(BIN)/ruff check dtmgen tests generated
 
-bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
+bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md (verify_scenes.py writes docs/verification.md)
 	$(BIN)/python benchmarks/codegen_speed.py
 	$(BIN)/python benchmarks/solve_scaling.py
 	$(BIN)/python benchmarks/local_solve.py
@@ -52,6 +52,9 @@ bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md
 	$(BIN)/python benchmarks/stability_report.py
 	$(BIN)/python benchmarks/jitter_convergence.py
 	$(BIN)/python benchmarks/scale.py
+	$(BIN)/python benchmarks/variable_coefficients.py
+	$(BIN)/python benchmarks/support_ladder.py
+	$(BIN)/python benchmarks/verify_scenes.py
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/fem_compare.py
 
