@@ -21,6 +21,8 @@ _LAZY = {
     "local_expansion": ".api",
     "write_module": ".api",
     "solve": ".runtime",
+    "SolveOptions": ".options",
+    "OptionError": ".options",
     "NORMALS": ".scene",
     "Box": ".scene",
     "Scene": ".scene",
@@ -32,6 +34,8 @@ _LAZY = {
 
 __all__ = [
     "NORMALS",
+    "OptionError",
+    "SolveOptions",
     "Box",
     "Scene",
     "SceneError",
@@ -49,6 +53,7 @@ __all__ = [
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from .api import cached_module, generate, local_expansion, write_module
+    from .options import OptionError, SolveOptions
     from .runtime import solve
     from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
 

@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from dtmgen.scene.model import NORMALS, Box, Scene, boundary_equations, dirichlet
-from dtmgen.transform import taylor_coefficient, transform
+from dtmgen.transform import TransformedEquation, decompose, taylor_coefficient, transform
 
 COORDS = sp.symbols("x y z")
 
@@ -59,9 +59,16 @@ def _scene(coords, u, lhs, exact):
     )
 
 
+def _transformed(coords, u, lhs, exact):
+    """The transformed equation ``lhs = lhs(exact)`` straight from the theorems (no scene: the
+    drawn operators include odd orders, which a scene refuses for its boundary conditions)."""
+    rhs = lhs.subs(u, exact).doit()
+    terms, source = decompose(lhs - rhs, coords, (u,), where="property test")
+    return TransformedEquation("equations[0]", "pde0", terms, source, coords, ("u",))
+
+
 def _residual(coords, u, lhs, exact, node, index):
-    scene = _scene(coords, u, lhs, exact)
-    eq = transform(scene, numeric=True).pde[0]
+    eq = _transformed(coords, u, lhs, exact)
     rel = eq.instantiate(index, node)
     values = {c: taylor_coefficient(exact, coords, c.exponent, node) for c in rel.coefficients}
     lhs_value = sp.N(rel.lhs(values), 30)

@@ -27,10 +27,10 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from ..options import SOLVERS  # noqa: F401  (re-exported: one list of the solvers for every front door)
 from .condition import inverse_norm_1
 from .threads import all_blas_threads
 
-SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 DIRECT_LIMIT = 50_000
 #: The direct solver factors with LAPACK's banded LU while the band (``(2 kl + ku + 1) n``
 #: doubles, in the grid's band order or RCM's) fits in this many bytes and the matrix fills at

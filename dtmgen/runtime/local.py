@@ -31,6 +31,7 @@ from math import comb
 import numpy as np
 import scipy.sparse as sps
 
+from ..options import LOCAL_SOLVES, METHODS  # noqa: F401  (re-exported)
 from .coupling import Coupling, apply_patterns, sparse_from_dense
 from .distinct import distinct_rows
 from .kernels import Kernel
@@ -45,9 +46,6 @@ from .local_algebra import (  # noqa: F401  (LocalSystemError and INVERSE_CONDIT
 from .negligible import prune_negligible
 from .neighbours import Neighbourhood, support_offsets
 from .threads import CHUNK, map_blocks
-
-METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
-LOCAL_SOLVES = ("qr", "svd", "normal")
 
 
 @dataclass(frozen=True)

@@ -5,21 +5,23 @@ from __future__ import annotations
 import hashlib
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
 from ..codegen.cache import as_scene, cached_module
+from ..options import OptionError, SolveOptions
 from ..scene.model import Scene
 from .allocator import keep_freed_memory
 from .assembly import assemble
 from .fictitious import with_fictitious
 from .kernels import KERNELS, Kernel
 from .linear import SolveError, solve_linear
-from .local import METHODS, LocalFits, LocalSystemError, ScaledBasis, local_fits
+from .local import LocalFits, LocalSystemError, ScaledBasis, local_fits
 from .negligible import drop_negligible
 from .neighbours import find_neighbours
 from .nodes import INTERIOR, NodeSet, uniform_grid
@@ -50,6 +52,25 @@ class SolveResult:
     @property
     def field_names(self) -> tuple[str, ...]:
         return self.scene.field_names
+
+    def field(self, name: str) -> np.ndarray:
+        """Nodal values ``(N,)`` of one field, by name (the nodes are ``result.nodes.points``)."""
+        if name not in self.field_names:
+            raise KeyError(f"unknown field {name!r}; the fields are {list(self.field_names)}")
+        return self.values[:, self.field_names.index(name)]
+
+    def derived(self, name: str, points: np.ndarray | None = None) -> np.ndarray:
+        """A ``[derived]`` quantity of the scene (a strain, a stress, a flux) at ``points``
+        (default: the nodes), from the fitted expansions."""
+        from .derived import derived_values
+
+        return derived_values(self, name, self.nodes.points if points is None else points)
+
+    def write_vtk(self, path) -> Path:
+        """A VTK (.vtu) file of the nodes with every field, derived quantity and error, for ParaView."""
+        from .vtk_output import write_vtk
+
+        return write_vtk(self, path)
 
     def evaluate(self, points: np.ndarray, derivative: tuple[int, ...] | None = None) -> np.ndarray:
         """Solution (or a derivative) at arbitrary points from the nearest node's expansion."""
@@ -116,6 +137,7 @@ class Discretisation:
     direct: np.ndarray
     timings: dict[str, float]
     family: str = "dtm"  # the local basis: "dtm" (reduced, PDE built in) or "ssph" (full, PDE collocated)
+    options: SolveOptions | None = None
 
     @property
     def band_order(self) -> np.ndarray | None:
@@ -125,33 +147,57 @@ class Discretisation:
         return None if lattice is None else lattice.band_order(self.kernel.radius * self.h)
 
 
+def resolve_options(
+    scene: Scene, options: SolveOptions | None, nodes: int | NodeSet | None, parameter: float | None, changes: dict
+) -> tuple[SolveOptions, NodeSet | None]:
+    """The options of a solve from an options object and/or keywords (``parameter`` is the older
+    name of ``rho``; ``nodes`` may be a node set), the order defaulting to the PDE's (at least 2)."""
+    changes = dict(changes)
+    if parameter is not None:
+        changes["rho"] = parameter
+    node_set = nodes if isinstance(nodes, NodeSet) else None
+    if nodes is not None and node_set is None:
+        changes["nodes"] = nodes
+    unknown = sorted(set(changes) - set(SolveOptions.names()))
+    if unknown:
+        raise OptionError(f"unknown option(s) {unknown}; the options are {list(SolveOptions.names())}")
+    options = SolveOptions(**changes) if options is None else replace(options, **changes)
+    if options.order is None:
+        options = replace(options, order=max(2, max(scene.field_orders)))
+    if node_set is None and options.spacing is None and options.nodes is None:
+        raise OptionError("give spacing or nodes (or a node set)")
+    return options, node_set
+
+
+def make_nodes(scene: Scene, options: SolveOptions) -> NodeSet:
+    """The uniform (or, with ``jitter``, jittered) grid the options ask for."""
+    if options.jitter:
+        from .nodes import jittered_grid
+
+        return jittered_grid(scene, options.spacing, options.jitter, seed=0)
+    return uniform_grid(scene, spacing=options.spacing, nodes=options.nodes)
+
+
 @serial_blas()
 def discretise(
     scene: Scene | str,
-    method: str = "dtm3",
-    order: int = 2,
-    terms: int | None = None,
-    spacing: float | None = None,
+    options: SolveOptions | None = None,
+    *,
     nodes: int | NodeSet | None = None,
-    kernel: str = "rsgf",
     parameter: float | None = None,
-    h_factor: float | None = None,
-    local_solve: str = "qr",
-    max_condition: float = 1e12,
-    family: str | None = None,
-    share_patterns: bool = True,
+    **changes,
 ) -> Discretisation:
-    """Nodes, neighbours, local fits and the assembled global system of a scene (arguments as
-    in :func:`solve`); ``timings`` holds scene, generate, neighbours, kernel, local_solve, assembly."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    """Nodes, neighbours, local fits and the assembled global system of a scene (options as in
+    :func:`solve`); ``timings`` holds scene, generate, neighbours, kernel, local_solve, assembly."""
     keep_freed_memory()  # once per process: reused memory instead of fresh page faults (allocator.py)
     timings: dict[str, float] = {}
     tick = time.perf_counter()
     scene = as_scene(scene)
     timings["scene"] = time.perf_counter() - tick  # loading and parsing a scene file (0 for a Scene)
+    options, node_set = resolve_options(scene, options, nodes, parameter, changes)
+    method, order, terms, kernel = options.method, options.order, options.terms, options.kernel
     tick = time.perf_counter()
-    module = cached_module(scene, order, terms, family or family_for(method))
+    module = cached_module(scene, order, terms, options.family or family_for(method))
     timings["generate"] = time.perf_counter() - tick
 
     varying = hasattr(module, "constraint_rows")
@@ -163,7 +209,7 @@ def discretise(
         )
 
     tick = time.perf_counter()
-    node_set = nodes if isinstance(nodes, NodeSet) else uniform_grid(scene, spacing=spacing, nodes=nodes)
+    node_set = make_nodes(scene, options) if node_set is None else node_set
     node_set = with_fictitious(scene, node_set)  # fourth-order equations: a layer outside the boundary
     if node_set.fictitious_count and method == "dtm2":
         raise LocalSystemError(
@@ -173,7 +219,9 @@ def discretise(
     if kernel in KERNELS:  # a default support wide enough for the order (support.py); explicit values stay
         unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
         fields = len(module.FIELDS)
-        parameter, h_factor = default_support(kernel, scene.dimension, unknowns, fields, parameter, h_factor)
+        parameter, h_factor = default_support(kernel, scene.dimension, unknowns, fields, options.rho, options.h_factor)
+    else:
+        parameter, h_factor = options.rho, 1.0 if options.h_factor is None else options.h_factor
     ker = Kernel.make(kernel, parameter)
     h = h_factor * node_set.spacing
     nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)
@@ -198,11 +246,11 @@ def discretise(
         ker,
         h,
         sources,
-        local_solve,
-        max_condition,
+        options.local_solve,
+        options.max_condition,
         required,
         timings=local_times,
-        share_patterns=share_patterns,
+        share_patterns=options.share_patterns,
     )
     timings["kernel"] = local_times.get("kernel", 0.0)
     timings["local_solve"] = local_times.get("local_solve", 0.0)
@@ -229,48 +277,38 @@ def discretise(
         system.direct,
         timings,
         module.FAMILY,
+        options,
     )
 
 
 @serial_blas()
 def solve(
     scene: Scene | str,
-    method: str = "dtm3",
-    order: int = 2,
-    terms: int | None = None,
-    spacing: float | None = None,
+    options: SolveOptions | None = None,
+    *,
     nodes: int | NodeSet | None = None,
-    kernel: str = "rsgf",
     parameter: float | None = None,
-    h_factor: float | None = None,
-    local_solve: str = "qr",
-    max_condition: float = 1e12,
-    residual_tolerance: float = 1e-8,
-    family: str | None = None,
-    solver: str = "auto",
-    share_patterns: bool = True,
+    **changes,
 ) -> SolveResult:
     """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
 
+    The options are a :class:`~dtmgen.options.SolveOptions`, or its fields as keywords (keywords
+    change the fields of a given options object): ``method``, ``order``, ``spacing`` or ``nodes``
+    (a count, or a :class:`~dtmgen.runtime.nodes.NodeSet`), ``kernel``, ``rho`` (``parameter`` is
+    its older name), ``h_factor``, ``jitter``, ``local_solve``, ``solver``, ...
     ``family`` picks the local basis: ``dtm`` (reduced, PDE built in; default for the DTM
     methods) or ``ssph`` (full Taylor basis, PDE collocated; default for ssph).
     ``share_patterns=False`` fits every node at its own offsets instead of sharing one operator
     among nodes with the same neighbour pattern (slower; differs at the round-off level)."""
     start = time.perf_counter()
-    d = discretise(
-        scene,
-        method=method,
-        order=order,
-        terms=terms,
-        spacing=spacing,
-        nodes=nodes,
-        kernel=kernel,
-        parameter=parameter,
-        h_factor=h_factor,
-        local_solve=local_solve,
-        max_condition=max_condition,
-        family=family,
-        share_patterns=share_patterns,
+    d = discretise(scene, options, nodes=nodes, parameter=parameter, **changes)
+    options = d.options
+    method, order, terms, solver, residual_tolerance = (
+        options.method,
+        options.order,
+        options.terms,
+        options.solver,
+        options.residual_tolerance,
     )
     timings = d.timings
     tick = time.perf_counter()
@@ -309,6 +347,7 @@ def solve(
         timings,
     )
     result.extra["_direct"] = d.direct.reshape(d.nodes.count, d.basis.fields)[:real]
+    result.extra["options"] = options.as_dict()
     result.extra["h_factor"] = d.h / d.nodes.spacing
     if d.nodes.fictitious_count:
         result.extra["fictitious_nodes"] = int(d.nodes.fictitious_count)

@@ -204,7 +204,7 @@ PLATE_VARIANTS = (
 
 def plate_table(progress) -> Table:
     """Table 5.7: the plate on 16x4, 31x7 and 61x13 nodes (order 2, rsgf rho = 4, h = spacing)."""
-    from ..api import as_scene
+    from ..codegen.cache import as_scene
     from ..runtime import uniform_grid
 
     scene = as_scene("plate")
@@ -235,7 +235,7 @@ def plate_figures(folder: Path, progress) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..api import as_scene
+    from ..codegen.cache import as_scene
     from ..runtime import exact_values, uniform_grid
     from ..runtime.derived import derived_values, exact_derived
 
@@ -283,7 +283,7 @@ def profile_figures(folder: Path, progress) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..api import as_scene
+    from ..codegen.cache import as_scene
     from ..runtime import exact_values
 
     scene = as_scene("laplace2d")
@@ -475,7 +475,7 @@ def _kirsch_figure(result, folder: Path) -> str:
 
 
 def plate_beyond(progress) -> str:
-    from ..api import as_scene
+    from ..codegen.cache import as_scene
     from ..runtime import uniform_grid
 
     scene = as_scene("plate")

@@ -23,11 +23,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..codegen import write_atomic
+from ..options import OptionError  # noqa: F401  (re-exported for the studies)
 from ..scene.errors import SceneError
-
-
-class OptionError(SceneError):
-    """A study option refused before the first run (nothing is solved or written)."""
 
 
 def check_choices(option: str, values: Iterable[str], allowed: Iterable[str]) -> tuple[str, ...]:
@@ -152,7 +149,6 @@ class Config:
 def run_config(config: Config) -> dict:
     """Solve one configuration and return its record (never raises for a bad configuration)."""
     from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, jittered_grid, solve
-    from ..scene.errors import SceneError
 
     record = {"key": config.key, "config": asdict(config)}
     tracemalloc.start()
@@ -160,7 +156,7 @@ def run_config(config: Config) -> dict:
     try:
         nodes = config.nodes
         if config.jitter:
-            from ..api import as_scene
+            from ..codegen.cache import as_scene
 
             nodes = jittered_grid(as_scene(config.scene), config.spacing, config.jitter, seed=0)
         result = solve(

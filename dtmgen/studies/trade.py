@@ -7,8 +7,8 @@ import itertools
 import json
 from pathlib import Path
 
-from ..api import as_scene
 from ..codegen import write_atomic
+from ..codegen.cache import as_scene
 from .sweep import Config, check_axes, check_positive, local_client, pareto_front, recommend, run_sweep, run_time
 
 DEFAULTS = {

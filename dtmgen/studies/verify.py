@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from ..api import as_scene
+from ..codegen.cache import as_scene
 from ..runtime import METHODS, KernelError, LocalSystemError, NodeError, SolveError, solve
 from ..scene.errors import SceneError
 from .sweep import OptionError, check_choices, check_positive
