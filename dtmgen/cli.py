@@ -21,7 +21,6 @@ import sympy as sp
 
 from . import __version__
 from .api import as_scene, generate, write_module
-from .codegen import default_cache_dir
 from .expansion import FAMILIES, LocalExpansion
 from .scene import SceneError
 from .shipped import SHIPPED_MODULES
@@ -31,6 +30,10 @@ from .transform import transform, transform_boundary_general
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.run in (_solve, _trade, _stability, _verify, _reproduce):
+        from .runtime.allocator import keep_freed_memory
+
+        keep_freed_memory()  # the command owns its process: reuse freed arrays (runtime/allocator.py)
     try:
         return args.run(args)
     except SceneError as exc:
@@ -577,7 +580,14 @@ def _generate(args) -> int:
     start = time.perf_counter()
     generated = generate(scene, order, args.terms, args.family)
     _print_expansion(generated.expansion, args.latex, brief=False)
-    path = write_module(generated, args.out or default_cache_dir())
+    if args.out:
+        path = write_module(generated, args.out)
+    else:  # into the cache, under the name the solves look for (so generating warms the cache)
+        from .codegen import write_atomic
+        from .codegen.cache import cache_path
+
+        path = cache_path(scene, order, args.terms, args.family, key=generated.key)
+        write_atomic(path, generated.text)
     print(f"wrote {path} ({time.perf_counter() - start:.2f} s)")
     return 0
 

@@ -342,3 +342,21 @@ def test_moment_systems_invert_directly_where_well_conditioned_and_by_the_svd_el
     assert system.condition[2] > 1e14 and system.condition[4] == pytest.approx(1e12)
     assert np.allclose(system.condition[[0, 1, 3, 5]], np.linalg.cond(A[[0, 1, 3, 5]]), rtol=1e-10)
     assert (system.condition[[0, 1, 3, 5]] < INVERSE_CONDITION).all()
+
+
+def test_a_library_solve_leaves_the_allocator_and_blas_threads_as_it_found_them(monkeypatch):
+    from threadpoolctl import threadpool_info
+
+    from dtmgen.runtime import allocator, solve
+
+    calls = []
+    monkeypatch.delenv("DTMGEN_TUNE_MALLOC", raising=False)
+    monkeypatch.setattr(allocator, "keep_freed_memory", lambda: calls.append(1) or True)
+    monkeypatch.setattr("dtmgen.runtime.solver.keep_freed_memory", allocator.keep_freed_memory)
+    before = [(i["internal_api"], i["num_threads"]) for i in threadpool_info()]
+    solve("poisson2d", method="dtm3", order=2, spacing=0.5)
+    assert calls == []  # a process-wide setting is not the library's to make
+    assert [(i["internal_api"], i["num_threads"]) for i in threadpool_info()] == before
+    monkeypatch.setenv("DTMGEN_TUNE_MALLOC", "1")
+    solve("poisson2d", method="dtm3", order=2, spacing=0.5)
+    assert calls == [1]  # opted in

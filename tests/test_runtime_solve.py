@@ -104,14 +104,22 @@ def test_qr_svd_and_normal_equations_agree_where_all_are_well_conditioned():
 
 
 def test_too_few_neighbours_names_the_node_and_the_remedy():
-    with pytest.raises(LocalSystemError) as err:
-        solve("poisson2d", method="ssph", order=4, spacing=1.0, kernel="rsgf", parameter=1.5)
+    with pytest.raises(LocalSystemError) as err:  # a corner node's support is a quarter of the ball
+        solve("poisson2d", method="ssph", order=4, spacing=1.0, kernel="rsgf", parameter=3)
     text = str(err.value)
     assert "node" in text and "neighbour" in text and "increase rho" in text and "[" in text
 
 
+def test_a_support_too_small_for_any_node_is_refused_before_generating(monkeypatch):
+    from dtmgen.codegen import cache
+
+    monkeypatch.setattr(cache, "generate", lambda *a, **k: pytest.fail("generated a module it could not use"))
+    with pytest.raises(LocalSystemError, match=r"order 4 has 15 local unknowns.*rho = 1.5 holds at most 9 neighbours"):
+        solve("poisson2d", method="ssph", order=4, spacing=1.0, kernel="rsgf", parameter=1.5)
+
+
 def test_ill_conditioned_local_system_names_its_condition_number():
-    with pytest.raises(LocalSystemError, match=r"condition number .* \(limit 1e\+12\)"):
+    with pytest.raises(LocalSystemError, match=r"condition number .* \(limit 1e\+12(\)|; it is rank-deficient\))"):
         solve("poisson2d", method="dtm4", order=8, spacing=0.25, kernel="rsgf", parameter=4.0)
 
 

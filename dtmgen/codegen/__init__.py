@@ -1,10 +1,11 @@
 """Codegen: jinja2 templates render the local expansion as a numpy module (fourth stage)."""
 
 from .render import GeneratedModule, module_filename, render, template_text
-from .store import DamagedModuleError, default_cache_dir, load_module, write_atomic
+from .store import DamagedModuleError, UnsafeCacheError, default_cache_dir, load_module, write_atomic
 
 __all__ = [
     "DamagedModuleError",
+    "UnsafeCacheError",
     "GeneratedModule",
     "default_cache_dir",
     "load_module",

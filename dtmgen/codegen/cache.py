@@ -11,7 +11,7 @@ from ..scene import Scene, load_scene
 from ..transform import transform
 from .hashing import request_key
 from .render import GeneratedModule, module_filename, render, template_text
-from .store import DamagedModuleError, default_cache_dir, load_module, write_atomic
+from .store import DamagedModuleError, default_cache_dir, load_module, private_cache_dir, write_atomic
 
 
 def as_scene(scene: Scene | str | Path) -> Scene:
@@ -37,6 +37,16 @@ def write_module(generated: GeneratedModule, out_dir: Path) -> Path:
     return path
 
 
+def cache_path(
+    scene: Scene, order: int, terms: int | None, family: str, cache_dir: Path | None = None, key: str | None = None
+) -> Path:
+    """Where the cache keeps the module for these options: its file name carries the scene's name
+    and the first 16 hex digits of the request key, so scenes sharing a name never collide."""
+    key = request_key(scene, family, order, terms, template_text()) if key is None else key
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    return folder / f"{Path(module_filename(scene.name, family, order, terms)).stem}_{key[:16]}.py"
+
+
 _LOADED: dict[str, tuple[ModuleType, int, int]] = {}  # memo -> (module, mtime_ns, size) of its file
 
 
@@ -56,8 +66,8 @@ def cached_module(
     """
     scene = as_scene(scene)
     key = request_key(scene, family, order, terms, template_text())
-    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = folder / f"{Path(module_filename(scene.name, family, order, terms)).stem}_{key[:16]}.py"
+    path = cache_path(scene, order, terms, family, cache_dir, key)
+    private_cache_dir(path.parent)
     memo = f"{path}:{key}"
     if memo in _LOADED and path.exists():
         module, mtime, size = _LOADED[memo]

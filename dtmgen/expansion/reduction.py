@@ -45,6 +45,8 @@ from .coefficients import check_finite_coefficients
 from .determined import check_determined
 
 FAMILIES = ("dtm", "ssph")
+#: The highest expansion order generated (docs/methods.md, "Default support").
+MAX_ORDER = 16
 
 
 @dataclass(frozen=True)
@@ -157,6 +159,12 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
         raise SceneError(f"unknown method family {family!r}; choose one of {list(FAMILIES)}")
     if not isinstance(order, int) or isinstance(order, bool) or order < 1:
         raise SceneError(f"order must be a positive integer, got {order!r}")
+    if order > MAX_ORDER:
+        raise SceneError(
+            f"order {order} is above {MAX_ORDER}, the highest order whose local fits stay solvable in double "
+            "precision (poisson2d with dtm4: 8e-5 % at order 16, rank-deficient fits at 18); lower the order and "
+            "refine the nodes instead"
+        )
     if not st.numeric:
         raise ValueError("expand() needs a transform with numeric parameters (transform(scene, numeric=True))")
     if st.order > order:

@@ -11,8 +11,11 @@ at the thesis's 629 nodes solves 1.07-1.28 times faster with it (DTM-I most). Ar
 32 MiB are still mapped and unmapped as before: peak memory at 10^6 nodes is unchanged
 (1.32-1.37 GiB either way, two runs each).
 
-The setting is process-wide; :func:`~dtmgen.runtime.solver.discretise` makes it once. Set
-``DTMGEN_SYSTEM_MALLOC=1`` to leave the allocator alone. Elsewhere than glibc it does nothing.
+The setting is process-wide and lasts, so a library call never makes it behind its caller's back:
+the ``dtmgen`` command (which owns its process) makes it at start, a Python program opts in by
+calling :func:`keep_freed_memory` or by setting ``DTMGEN_TUNE_MALLOC=1`` (then the first
+:func:`~dtmgen.runtime.solver.discretise` makes it). ``DTMGEN_SYSTEM_MALLOC=1`` keeps the command
+from making it. Elsewhere than glibc it does nothing.
 """
 
 from __future__ import annotations
@@ -38,3 +41,8 @@ def keep_freed_memory() -> bool:
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
     return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+
+
+def opted_in() -> bool:
+    """Whether the environment asks the library to make the setting (``DTMGEN_TUNE_MALLOC=1``)."""
+    return os.environ.get("DTMGEN_TUNE_MALLOC", "") not in ("", "0")

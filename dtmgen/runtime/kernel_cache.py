@@ -21,7 +21,7 @@ from sympy.printing.numpy import NumPyPrinter
 
 from .._version import __version__
 from ..codegen.seal import seal
-from ..codegen.store import default_cache_dir, load_module, write_atomic
+from ..codegen.store import default_cache_dir, load_module, private_cache_dir, write_atomic
 
 Entry = tuple[Callable[..., np.ndarray], float]
 
@@ -40,7 +40,7 @@ class KernelDerivativeCache:
 
     def __init__(self, name: str, parameter: float, dim: int, folder: Path | None = None):
         self.name, self.parameter, self.dim = name, float(parameter), dim
-        folder = Path(folder) if folder is not None else default_cache_dir() / "kernels"
+        folder = private_cache_dir(Path(folder) if folder is not None else default_cache_dir() / "kernels")
         tag = hashlib.sha256(f"{name}:{self.parameter!r}:{dim}:{_source_fingerprint()}".encode()).hexdigest()[:16]
         self.path = folder / f"{name.replace('-', '_')}_d{dim}_{tag}.py"
         self.entries: dict[tuple[int, ...], tuple[str, float]] = {}  # derivative -> (source, value at node)

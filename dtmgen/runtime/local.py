@@ -304,6 +304,13 @@ def _fit_block(
     offsets /= h  # (n, m, dim)
     mask = nb.mask[centers].astype(float)
     counts = nb.mask[centers].sum(axis=1)
+    if method in ("ssph", "dtm4"):
+        # every kernel vanishes at its support radius: a neighbour there has no weight in a
+        # least-squares fit (a grid whose spacing divides rho h has such neighbours), so it does not
+        # count; the moment methods keep it (their tests D^b W do not vanish there)
+        radius = getattr(kernel, "kernel", kernel).radius
+        inner = np.einsum("nmd,nmd->nm", offsets, offsets) < (radius * (1 - 1e-9)) ** 2
+        counts = (nb.mask[centers] & inner).sum(axis=1)
     required = required_all[centers]
     src = None if sources is None else sources[centers]
     n_free = basis.reduction.shape[-1]
@@ -313,9 +320,10 @@ def _fit_block(
     few = np.flatnonzero((counts * fields < n_free) & required)
     if few.size:
         i = few[0]
+        weighted = " with a nonzero weight" if method in ("ssph", "dtm4") else ""
         raise LocalSystemError(
-            f"node {labels[i]} at {where[i].tolist()} has {counts[i]} neighbour(s) for {n_free} local unknowns; "
-            "increase rho (or the shape parameter d), the h factor, or lower the order/terms"
+            f"node {labels[i]} at {where[i].tolist()} has {counts[i]} neighbour(s){weighted} for {n_free} local "
+            "unknowns; increase rho (or the shape parameter d) or the h factor, or lower the order/terms"
         )
     # Nodes with the same neighbour pattern (scaled offsets equal to 2^-40, e.g. the interior of a
     # uniform grid; neighbours come in a canonical order) share the basis values, the weights and

@@ -65,9 +65,17 @@ def _check(condition: np.ndarray, points, counts, limit: float, method: str, req
     worst = int(np.argmax(masked))
     if not np.isfinite(condition[worst]) or condition[worst] > limit:
         label = worst if labels is None else int(labels[worst])
+        # a rank-deficient fit (infinite condition, or past what double precision resolves) is not
+        # rescued by another factorisation; a merely ill-conditioned one may be, by the SVD
+        singular = not condition[worst] < 1e15
+        advice = (
+            "increase rho (or d) or the h factor so more neighbours enter, or lower the order or terms"
+            if singular
+            else "increase rho (or d) or the h factor so more neighbours enter, lower the order or terms, "
+            "or use the svd local solve"
+        )
         raise LocalSystemError(
             f"{method}: the local system of node {label} at {points[worst].tolist()} "
             f"({counts[worst]} neighbours) has condition number {condition[worst]:.3g} "
-            f"(limit {limit:.0e}); increase rho (or d) or the h factor so more neighbours enter, "
-            "lower the order or terms, or use the svd local solve"
+            f"(limit {limit:.0e}{'; it is rank-deficient' if singular else ''}); {advice}"
         )

@@ -14,9 +14,10 @@ import scipy.sparse as sps
 import sympy as sp
 
 from ..codegen.cache import as_scene, cached_module
+from ..expansion.reduction import MAX_ORDER
 from ..options import OptionError, SolveOptions
 from ..scene.model import Scene
-from .allocator import keep_freed_memory
+from .allocator import keep_freed_memory, opted_in
 from .assembly import assemble
 from .fictitious import with_fictitious
 from .kernels import KERNELS, Kernel
@@ -25,7 +26,7 @@ from .local import LocalFits, LocalSystemError, ScaledBasis, local_fits
 from .negligible import drop_negligible
 from .neighbours import find_neighbours
 from .nodes import INTERIOR, NodeSet, uniform_grid
-from .support import default_support
+from .support import check_support, default_support, local_unknowns
 from .threads import serial_blas
 
 
@@ -189,15 +190,29 @@ def discretise(
 ) -> Discretisation:
     """Nodes, neighbours, local fits and the assembled global system of a scene (options as in
     :func:`solve`); ``timings`` holds scene, generate, neighbours, kernel, local_solve, assembly."""
-    keep_freed_memory()  # once per process: reused memory instead of fresh page faults (allocator.py)
+    if opted_in():  # a process-wide setting: only where the program asked for it (allocator.py)
+        keep_freed_memory()
     timings: dict[str, float] = {}
     tick = time.perf_counter()
     scene = as_scene(scene)
     timings["scene"] = time.perf_counter() - tick  # loading and parsing a scene file (0 for a Scene)
     options, node_set = resolve_options(scene, options, nodes, parameter, changes)
     method, order, terms, kernel = options.method, options.order, options.terms, options.kernel
+    family = options.family or family_for(method)
+    if order > MAX_ORDER:
+        raise OptionError(f"order {order} is above {MAX_ORDER}, the highest order dtmgen generates; lower the order")
+    # what can be checked before generating (a high order can take seconds of symbolic work)
+    check_support(
+        kernel,
+        scene.dimension,
+        local_unknowns(scene, order, terms, family),
+        len(scene.fields),
+        options.rho,
+        options.h_factor,
+        order,
+    )
     tick = time.perf_counter()
-    module = cached_module(scene, order, terms, options.family or family_for(method))
+    module = cached_module(scene, order, terms, family)
     timings["generate"] = time.perf_counter() - tick
 
     varying = hasattr(module, "constraint_rows")

@@ -19,6 +19,7 @@ thesis's).
 from __future__ import annotations
 
 import math
+from math import comb
 
 import numpy as np
 
@@ -56,3 +57,57 @@ def default_support(
             return float(candidate), float(hf)
     scale, hf = steps[-1]
     return float(spec.default * scale), float(hf)
+
+
+def local_unknowns(scene, order: int, terms: int | None, family: str) -> int:
+    """The local unknowns of a node before anything is generated: the full Taylor basis's
+    coefficients (``ssph``), less one per PDE relation within the truncation (``dtm``), at most
+    ``terms``. (The relations of a system may be fewer if some are implied by others; this count
+    is then a lower bound, which is what the checks below need.)"""
+    dim, fields = scene.dimension, len(scene.fields)
+    full = fields * comb(order + dim, dim)
+    if family == "ssph":
+        return full
+    relations = 0
+    for q in (max(scene.field_orders[i], 0) for i in range(fields)):
+        if order >= q:
+            relations += comb(order - q + dim, dim)
+    free = max(full - relations, 1)
+    return min(free, terms) if terms else free
+
+
+def full_ball_count(radius: float, dimension: int) -> int:
+    """Grid points within ``radius`` (in grid steps) of a grid point, in the whole ball."""
+    reach = int(math.floor(radius * (1 + 1e-9)))
+    axis = np.arange(-reach, reach + 1)
+    grid = np.stack(np.meshgrid(*([axis] * dimension), indexing="ij"), axis=-1).reshape(-1, dimension)
+    return int(np.sum(np.einsum("nd,nd->n", grid, grid) <= (radius * (1 + 1e-9)) ** 2))
+
+
+def check_support(kernel: str, dimension: int, unknowns: int, fields: int, parameter, h_factor, order: int) -> None:
+    """Refuse, before a module is generated, an order no support can serve: the default ladder
+    exhausted at a corner, or an explicit support whose whole ball holds fewer neighbour values
+    than local unknowns."""
+    from .local_algebra import LocalSystemError
+
+    if kernel not in KERNELS:
+        return
+    spec = KERNELS[kernel]
+    if parameter is None:
+        rho, hf = default_support(kernel, dimension, unknowns, fields, None, h_factor)
+        radius = spec.radius(rho) * hf
+        need = unknowns + 1 if dimension == 1 else NEIGHBOURS_PER_UNKNOWN * unknowns
+        if corner_count(radius, dimension) * fields < need:
+            raise LocalSystemError(
+                f"order {order} has {unknowns} local unknowns per node, more than the widest default support "
+                f"(rho = {rho:g}, h = {hf:g} x spacing) gives a corner node ({corner_count(radius, dimension)} "
+                "neighbours); lower the order, or give --rho and --h-factor yourself"
+            )
+        return
+    radius = spec.radius(float(parameter)) * (1.0 if h_factor is None else float(h_factor))
+    if full_ball_count(radius, dimension) * fields < unknowns:
+        raise LocalSystemError(
+            f"order {order} has {unknowns} local unknowns per node, but a support of rho = {parameter:g} holds at "
+            f"most {full_ball_count(radius, dimension)} neighbours of a node; increase rho or the h factor, or lower "
+            "the order"
+        )
