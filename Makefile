@@ -24,34 +24,16 @@ test: $(STAMP)  ## the test suite (under 10 minutes)
 lint: $(STAMP)
 	$(BIN)/ruff check dtmgen tests generated
 
-bench: $(STAMP)  ## benchmarks: figures go to docs/benchmarks.md (verify_scenes.py writes docs/verification.md)
+bench: $(STAMP)  ## the benchmarks behind docs/benchmarks.md, stability.md, trade.md and verification.md
 	$(BIN)/python benchmarks/codegen_speed.py
-	$(BIN)/python benchmarks/solve_scaling.py
-	$(BIN)/python benchmarks/local_solve.py
-	$(BIN)/python benchmarks/lu_ordering.py
-	$(BIN)/python benchmarks/direct_solvers.py
-	$(BIN)/python benchmarks/band_limits.py
-	$(BIN)/python benchmarks/superlu_mode.py
-	$(BIN)/python benchmarks/band_order.py
-	$(BIN)/python benchmarks/krylov_solvers.py
-	$(BIN)/python benchmarks/neighbour_search.py
-	$(BIN)/python benchmarks/lattice_supports.py
-	$(BIN)/python benchmarks/pattern_sharing.py
+	$(BIN)/python benchmarks/warm_start.py
 	$(BIN)/python benchmarks/kernel_cache.py
 	$(BIN)/python benchmarks/thesis_times.py
-	$(BIN)/python benchmarks/thesis_floor.py
-	$(BIN)/python benchmarks/two_hop_product.py
-	$(BIN)/python benchmarks/blas_threads.py
-	$(BIN)/python benchmarks/condition_estimate.py
-	$(BIN)/python benchmarks/negligible_entries.py
-	$(BIN)/python benchmarks/allocator.py
-	$(BIN)/python benchmarks/warm_start.py
+	$(BIN)/python benchmarks/scale.py
 	$(BIN)/python benchmarks/sweep_scaling.py
 	$(BIN)/python benchmarks/trade_poisson2d.py
 	$(BIN)/python benchmarks/stability_maps.py
-	$(BIN)/python benchmarks/stability_report.py
 	$(BIN)/python benchmarks/jitter_convergence.py
-	$(BIN)/python benchmarks/scale.py
 	$(BIN)/python benchmarks/variable_coefficients.py
 	$(BIN)/python benchmarks/support_ladder.py
 	$(BIN)/python benchmarks/verify_scenes.py

@@ -1,4 +1,4 @@
-"""Benchmark: time to generate the poisson2d module at order 8 (issue: under 2 s).
+"""Benchmark: time to generate the poisson2d module at order 8 (target: under 2 s).
 
 Prints the in-process pipeline time (scene -> transform -> expansion -> render, with the
 derivative caches cleared before each run) and the wall time of the command line in a fresh
@@ -12,6 +12,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+from timing import machine, machine_speed
 
 from dtmgen import generate
 from dtmgen.transform import taylor
@@ -42,6 +44,8 @@ def command_line(repeats: int = 3) -> list[float]:
 
 
 def main() -> None:
+    print(machine())
+    print(machine_speed())
     inner = in_process()
     outer = command_line()
     print("poisson2d, family dtm, order 8 (45 coefficients, 28 relations, 17 free)")

@@ -1,100 +1,351 @@
-"""Benchmark: the two direct solvers on dtmgen's global systems, side by side in one run.
+"""Benchmark: the direct solvers on dtmgen's global systems, one study at a time.
 
-For each case, the row-equilibrated global matrix is solved (factorisation, solve and 1-norm
-condition estimate, all of ``solve_linear``) with SuperLU (minimum degree on A^T + A) and with
-LAPACK's banded LU in the order the solve uses (a uniform grid's own band order, else reverse
-Cuthill-McKee); prints that band, its storage, both times (best of three), the ratio and both
-residuals. ``solve_linear(..., "direct")`` takes the banded LU when its band fits in
-``BAND_LIMIT_BYTES`` and is dense enough; this benchmark is where those limits come from.
+    python benchmarks/direct_solvers.py [STUDY] [--quick]
+
+``--quick`` keeps the systems below 10^4 unknowns. The studies (docs/benchmarks.md, "Why the
+defaults are what they are"), each on the row-equilibrated matrices of real discretisations, the
+variants in one run:
+
+* ``pick`` (default): the whole ``solve_linear`` (factorisation, solve, 1-norm condition estimate,
+  residual) with LAPACK's banded LU forced and with SuperLU forced, and what ``direct`` picks;
+  the band is that of the order the solve uses (a uniform grid's own band order, else reverse
+  Cuthill-McKee). Best of three below 2 x 10^4 unknowns, one run above. The jittered DTM-II case at
+  2.3 x 10^4 unknowns takes SuperLU about three minutes. This is where ``BAND_LIMIT_BYTES`` comes
+  from.
+* ``ordering``: SuperLU's column orderings, COLAMD (its default) against minimum degree on
+  ``A^T + A`` (the runtime's): factor time, fill, residual.
+* ``superlu-mode``: SuperLU with the runtime's ordering in its default and its symmetric mode
+  (``SUPERLU_OPTIONS``).
+* ``band-order``: a tensor grid's own band order (``Lattice.band_order``) against RCM for the
+  banded LU, best of 20 (5 above 10^4 unknowns), alternating.
+* ``condition``: the banded LU's condition estimate, LAPACK's ``dgbcon`` against
+  ``condition.inverse_norm_1`` on plain ``dgbtrs`` solves (the same algorithm), BLAS on one thread.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
+import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
+from threadpoolctl import threadpool_limits
+from timing import best_ms, machine, machine_speed, thesis_sized
 
-from dtmgen.runtime import discretise, jittered_grid, uniform_grid
+from dtmgen.runtime import discretise, jittered_grid, threads, uniform_grid
+from dtmgen.runtime.condition import inverse_norm_1
 from dtmgen.runtime.linear import (
     BAND_LIMIT_BYTES,
     BAND_MIN_DENSITY,
     FORCED_BAND_LIMIT_BYTES,
+    SUPERLU_OPTIONS,
     _banded_form,
+    _norm_1,
     _unknown_order,
     solve_linear,
 )
 from dtmgen.scene import load_scene
 
+QUICK = 10_000  # unknowns
 
-def cases():
-    plate, poisson2d, poisson3d = (load_scene(name) for name in ("plate", "poisson2d", "poisson3d"))
-    for method, order in (("ssph", 2), ("dtm3", 2), ("dtm4", 4)):
-        for nodes in (None, 5_000, 15_000, 40_000):
-            extra = {"spacing": 0.25} if nodes is None else {"nodes": nodes}
-            yield f"poisson2d {method} p={order}", dict(scene="poisson2d", method=method, order=order, **extra)
-    yield "laplace2d dtm1 p=3", dict(scene="laplace2d", method="dtm1", order=3, terms=6, spacing=0.25)
-    for nodes in (None, 3_000):  # DTM-II: two-hop stencils
-        extra = {"spacing": 0.25} if nodes is None else {"nodes": nodes}
-        yield "poisson2d dtm2 p=2", dict(scene="poisson2d", method="dtm2", order=2, **extra)
-    for method in ("ssph", "dtm2", "dtm3"):
-        for counts in ((31, 7), (61, 13)):
-            yield (
-                f"plate {method} p=2",
-                dict(scene=plate, method=method, order=2, nodes=uniform_grid(plate, counts=counts)),
+
+def plate_grid(counts):
+    plate = load_scene("plate")
+    return dict(scene=plate, nodes=uniform_grid(plate, counts=counts))
+
+
+def jittered(name, spacing, jitter):
+    scene = load_scene(name)
+    return dict(scene=scene, nodes=jittered_grid(scene, spacing, jitter))
+
+
+#: study -> [(label, unknowns (about), options for discretise, made on demand)]
+CASES = {
+    "pick": [
+        *[
+            (f"poisson2d {m} p={o}", n, lambda m=m, o=o, n=n: dict(scene="poisson2d", method=m, order=o, nodes=n))
+            for m, o in (("ssph", 2), ("dtm3", 2), ("dtm4", 4))
+            for n in (629, 5_000, 15_000, 40_000)
+        ],
+        ("laplace2d dtm1 p=3", 629, lambda: dict(scene="laplace2d", method="dtm1", order=3, terms=6, spacing=0.25)),
+        *[
+            (f"plate {m} p=2", 2 * c[0] * c[1], lambda m=m, c=c: dict(**plate_grid(c), method=m, order=2))
+            for m in ("ssph", "dtm2", "dtm3")
+            for c in ((31, 7), (61, 13))
+        ],
+        ("poisson2d dtm2 p=2", 629, lambda: dict(scene="poisson2d", method="dtm2", order=2, spacing=0.25)),
+        ("poisson2d dtm2 p=2", 3_000, lambda: dict(scene="poisson2d", method="dtm2", order=2, nodes=3_000)),
+        ("poisson2d dtm2 p=2", 40_000, lambda: dict(scene="poisson2d", method="dtm2", order=2, nodes=40_000)),
+        ("poisson2d dtm2 jitter", 5_763, lambda: dict(**jittered("poisson2d", 0.08, 0.3), method="dtm2", order=2)),
+        ("poisson2d dtm2 jitter", 22_826, lambda: dict(**jittered("poisson2d", 0.04, 0.3), method="dtm2", order=2)),
+        *[
+            (
+                "poisson2d ssph rho=6",
+                n,
+                lambda n=n: dict(scene="poisson2d", method="ssph", order=2, nodes=n, parameter=6.0),
             )
-    yield "poisson2d dtm3 p=2", dict(scene="poisson2d", method="dtm3", order=2, nodes=25_000)
-    yield "poisson2d dtm3 rho=3", dict(scene="poisson2d", method="dtm3", order=2, nodes=49_000, parameter=3.0)
-    for spacing in (0.049, 0.03):  # jittered nodes: RCM's band; SuperLU's fill grows fast here
-        yield (
-            "poisson2d dtm3 jitter",
-            dict(scene=poisson2d, method="dtm3", order=2, nodes=jittered_grid(poisson2d, spacing, 0.2)),
-        )
-    for nodes in (1_000, 8_000, 15_000):
-        yield "poisson3d dtm4 p=2", dict(scene="poisson3d", method="dtm4", order=2, nodes=nodes, parameter=2.5)
-    yield (
-        "poisson3d dtm4 jitter",
-        dict(scene=poisson3d, method="dtm4", order=2, nodes=jittered_grid(poisson3d, 1 / 9, 0.2), parameter=2.5),
-    )
+            for n in (20_000, 40_000)
+        ],
+        (
+            "poisson2d dtm3 rho=3",
+            49_000,
+            lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=49_000, parameter=3.0),
+        ),
+        ("poisson2d ssph p=2", 49_000, lambda: dict(scene="poisson2d", method="ssph", order=2, nodes=49_000)),
+        ("poisson2d dtm3 jitter", 15_355, lambda: dict(**jittered("poisson2d", 0.049, 0.2), method="dtm3", order=2)),
+        ("poisson2d dtm3 jitter", 40_334, lambda: dict(**jittered("poisson2d", 0.03, 0.2), method="dtm3", order=2)),
+        *[
+            (
+                "poisson3d dtm4 p=2",
+                n,
+                lambda n=n: dict(scene="poisson3d", method="dtm4", order=2, nodes=n, parameter=2.5),
+            )
+            for n in (1_000, 8_000, 15_625, 27_000)
+        ],
+        (
+            "poisson3d dtm4 jitter",
+            1_000,
+            lambda: dict(**jittered("poisson3d", 1 / 9, 0.2), method="dtm4", order=2, parameter=2.5),
+        ),
+    ],
+    "ordering": [
+        *[
+            (f"poisson2d {m} p={o}", n, lambda m=m, o=o, n=n: dict(scene="poisson2d", method=m, order=o, nodes=n))
+            for m, o in (("ssph", 2), ("dtm3", 2), ("dtm4", 4))
+            for n in (629, 5_000, 20_000, 50_000)
+        ],
+        ("poisson2d dtm2 p=2", 629, lambda: dict(scene="poisson2d", method="dtm2", order=2, spacing=0.25)),
+        ("poisson2d dtm2 p=2", 3_000, lambda: dict(scene="poisson2d", method="dtm2", order=2, nodes=3_000)),
+        *[
+            (f"plate {m} p=2", 1_586, lambda m=m: dict(**plate_grid((61, 13)), method=m, order=2))
+            for m in ("ssph", "dtm2", "dtm3")
+        ],
+        (
+            "poisson3d dtm4 p=2",
+            8_000,
+            lambda: dict(scene="poisson3d", method="dtm4", order=2, nodes=8_000, parameter=2.5),
+        ),
+    ],
+    "superlu-mode": [
+        ("poisson2d ssph 629", 629, lambda: dict(scene="poisson2d", method="ssph", order=2, spacing=0.25)),
+        ("poisson2d dtm3 1.5e4", 15_000, lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=15_000)),
+        ("poisson2d ssph 4e4", 40_000, lambda: dict(scene="poisson2d", method="ssph", order=2, nodes=40_000)),
+        (
+            "poisson2d dtm3 rho3 4.9e4",
+            49_000,
+            lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=49_000, parameter=3.0),
+        ),
+        ("plate dtm2 793", 1_586, lambda: dict(**plate_grid((61, 13)), method="dtm2", order=2)),
+        ("plate ssph 793", 1_586, lambda: dict(**plate_grid((61, 13)), method="ssph", order=2)),
+        ("jittered dtm3 1.5e4", 15_355, lambda: dict(**jittered("poisson2d", 0.049, 0.2), method="dtm3", order=2)),
+        ("jittered dtm3 4e4", 40_334, lambda: dict(**jittered("poisson2d", 0.03, 0.2), method="dtm3", order=2)),
+        ("jittered ssph 1.5e4", 15_355, lambda: dict(**jittered("poisson2d", 0.049, 0.2), method="ssph", order=2)),
+        (
+            "poisson3d dtm4 8000",
+            8_000,
+            lambda: dict(scene="poisson3d", method="dtm4", order=2, nodes=8_000, parameter=2.5),
+        ),
+    ],
+    "band-order": [
+        ("laplace2d ssph", 629, lambda: dict(scene="laplace2d", method="ssph", order=2, spacing=0.25)),
+        ("laplace2d dtm3", 629, lambda: dict(scene="laplace2d", method="dtm3", order=3, terms=6, spacing=0.25)),
+        ("laplace2d dtm2", 629, lambda: dict(scene="laplace2d", method="dtm2", order=3, terms=6, spacing=0.25)),
+        *[
+            (f"plate {m}", 1_586, lambda m=m: dict(**plate_grid((61, 13)), method=m, order=2))
+            for m in ("ssph", "dtm3", "dtm2")
+        ],
+        ("poisson2d dtm3", 5_000, lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=5_000)),
+        ("poisson3d dtm4", 3_000, lambda: dict(scene="poisson3d", method="dtm4", order=2, nodes=3_000)),
+    ],
+    "condition": [
+        *[
+            (label, 629 if "629" in label else 1_586, lambda s=s, o=o: dict(scene=s, **o))
+            for label, s, o in thesis_sized()
+        ],
+        ("poisson2d dtm3, 10^4", 10_000, lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=10_000)),
+        ("poisson2d dtm3, 2x10^4", 20_000, lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=20_000)),
+    ],
+}
 
 
-def best_of(solver: str, d, repeats: int):
-    times = []
+def band_of(d, order=True):
+    """``(permutation, kl, ku, band)`` of the matrix in the solve's order (``order``) or RCM's."""
+    unknowns = _unknown_order(d.band_order, d.basis.fields) if order else None
+    return _banded_form(d.matrix, None, unknowns)
+
+
+def timed_solve(d, solver: str, repeats: int, band_order=True):
+    times, result = [], None
     for _ in range(repeats):
         start = time.perf_counter()
-        result = solve_linear(d.matrix, d.rhs, solver, fields=d.basis.fields, band_order=d.band_order)
+        result = solve_linear(
+            d.matrix,
+            d.rhs,
+            solver,
+            fields=d.basis.fields,
+            family=d.family,
+            band_order=d.band_order if band_order else None,
+        )
         times.append(time.perf_counter() - start)
     return min(times), result
 
 
-def main() -> None:
-    print(f"band limit {BAND_LIMIT_BYTES / 2**20:.0f} MiB, least band density {BAND_MIN_DENSITY}")
-    print(
-        f"{'case':<20} {'unknowns':>8} {'nnz':>9} {'band kl':>7} {'band MiB':>8} {'density':>7} | {'superlu ms':>10} "
-        f"{'banded ms':>9} {'ratio':>6} | {'res superlu':>11} {'res banded':>10} | direct picks"
-    )
-    for label, kwargs in cases():
-        d = discretise(**kwargs)
-        A, b = d.matrix, d.rhs
-        repeats = 3 if A.shape[0] < 20_000 else 1
-        _, kl, ku, _ = _banded_form(A, None, _unknown_order(d.band_order, d.basis.fields))
-        mib = (2 * kl + ku + 1) * A.shape[0] * 8 / 2**20
-        density = A.nnz / (A.shape[0] * (kl + ku + 1))
-        t_super, r_super = best_of("superlu", d, repeats)
-        if mib <= FORCED_BAND_LIMIT_BYTES / 2**20:  # wider bands: refused even when forced
-            t_band, r_band = best_of("banded", d, repeats)
-            band_cells = f"{t_band * 1e3:>9.1f} {t_super / t_band:>6.2f}"
-            res_band = f"{r_band.residual:>10.1e}"
-        else:
-            band_cells, res_band = f"{'-':>9} {'-':>6}", f"{'-':>10}"
-        direct = solve_linear(A, b, "direct", fields=d.basis.fields, band_order=d.band_order)
-        picks = direct.solver
-        print(
-            f"{label:<20} {A.shape[0]:>8} {A.nnz:>9} {kl:>7} {mib:>8.1f} {density:>7.3f} | "
-            f"{t_super * 1e3:>10.1f} {band_cells} | "
-            f"{r_super.residual:>11.1e} {res_band} | {picks}"
-        )
+def pick(label, d) -> None:
+    A, fields = d.matrix, d.basis.fields
+    n = A.shape[0]
+    _, kl, ku, band = band_of(d)
+    mib = band.nbytes / 2**20
+    del band
+    repeats = 3 if n < 20_000 else 1
+    t_super, r_super = timed_solve(d, "superlu", repeats)
+    if mib <= FORCED_BAND_LIMIT_BYTES / 2**20:  # wider bands are refused even when forced
+        t_band, r_band = timed_solve(d, "banded", repeats)
+        cells = f"{1e3 * t_band:>10.1f} {1e3 * t_super:>10.1f} {t_super / t_band:>6.2f} | {r_band.residual:>8.1e}"
         scale = np.abs(r_super.values).max()
-        np.testing.assert_allclose(direct.values, r_super.values, rtol=0, atol=1e-8 * scale)
+        np.testing.assert_allclose(r_band.values, r_super.values, rtol=0, atol=1e-8 * scale)
+    else:
+        cells = f"{'-':>10} {1e3 * t_super:>10.1f} {'-':>6} | {'-':>8}"
+    picks = solve_linear(A, d.rhs, "direct", fields=fields, band_order=d.band_order).solver
+    print(
+        f"{label:<22} {n:>8} {A.nnz / n / fields:>7.1f} {kl:>5} {mib:>8.1f} | "
+        f"{cells} {r_super.residual:>8.1e} | {picks}",
+        flush=True,
+    )
+
+
+def ordering(label, d) -> None:
+    A, b = d.matrix.tocsc(), d.rhs
+    cells, times = [], []
+    for spec in ("COLAMD", "MMD_AT_PLUS_A"):
+        best = np.inf
+        for _ in range(3 if A.shape[0] < 10_000 else 1):
+            start = time.perf_counter()
+            lu = spla.splu(A, permc_spec=spec)
+            best = min(best, time.perf_counter() - start)
+        x = lu.solve(b)
+        residual = np.linalg.norm(A @ x - b) / np.linalg.norm(b)
+        times.append(best)
+        cells.append(f"{best * 1e3:9.1f} {(lu.L.nnz + lu.U.nnz) / A.nnz:5.1f} {residual:8.1e}")
+    print(
+        f"{label:<22} {A.shape[0]:>8} {A.nnz:>9} | " + " | ".join(cells) + f" | {times[0] / times[1]:6.2f}", flush=True
+    )
+
+
+def superlu_mode(label, d) -> None:
+    A, b = d.matrix.tocsc(), d.rhs
+    best = {}
+    for _ in range(2 if A.shape[0] < 20_000 else 1):
+        for name, options in (("default", {}), ("symmetric", SUPERLU_OPTIONS)):
+            start = time.perf_counter()
+            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", options=options)
+            x = lu.solve(b)
+            run = (
+                time.perf_counter() - start,
+                (lu.L.nnz + lu.U.nnz) / A.nnz,
+                np.linalg.norm(A @ x - b) / np.linalg.norm(b),
+            )
+            if name not in best or run[0] < best[name][0]:
+                best[name] = run
+    (t0, f0, r0), (t1, f1, r1) = best["default"], best["symmetric"]
+    print(
+        f"{label:<26} {A.shape[0]:>8} | {t0 * 1e3:>10.1f} {f0:>5.1f} {r0:>8.1e} | "
+        f"{t1 * 1e3:>12.1f} {f1:>5.1f} {r1:>8.1e} "
+        f"| {t0 / t1:>5.2f}",
+        flush=True,
+    )
+
+
+def band_order(label, d) -> None:
+    n = d.matrix.shape[0]
+    kl_rcm, kl_grid = band_of(d, order=False)[1], band_of(d)[1]
+    best = {"rcm": np.inf, "grid": np.inf}
+    results = {}
+    for _ in range(20 if n < 10_000 else 5):
+        for name, grid in (("rcm", False), ("grid", True)):
+            t, results[name] = timed_solve(d, "banded", 1, band_order=grid)
+            best[name] = min(best[name], t)
+    scale = np.abs(results["rcm"].values).max()
+    assert np.allclose(results["grid"].values, results["rcm"].values, rtol=0, atol=1e-8 * scale)
+    print(
+        f"{label:<18} {n:>8} | {kl_rcm:>6} {kl_grid:>7} | {best['rcm'] * 1e3:>8.2f} {best['grid'] * 1e3:>8.2f} "
+        f"{best['rcm'] / best['grid']:>8.2f}",
+        flush=True,
+    )
+
+
+def condition(label, d) -> None:
+    matrix, n = d.matrix, d.matrix.shape[0]
+    _, kl, ku, band = band_of(d)
+    repeats = 20 if n < 5000 else 5
+    with threadpool_limits(1, user_api="blas"):
+        t_trf = best_ms(lambda: lapack.dgbtrf(band.copy(order="F"), kl, ku, overwrite_ab=1), repeats)
+        t_trf -= best_ms(lambda: band.copy(order="F"), repeats)
+        lu, pivots, _ = lapack.dgbtrf(band.copy(order="F"), kl, ku, overwrite_ab=1)
+        norm = _norm_1(matrix)
+
+        def solve(b, transpose):
+            return lapack.dgbtrs(lu, kl, ku, b, pivots, trans=int(transpose))[0]
+
+        t_trs = best_ms(lambda: solve(np.ones(n), False), repeats)
+        t_con = best_ms(lambda: lapack.dgbcon(kl, ku, lu, pivots, norm), repeats)
+        t_ours = best_ms(lambda: inverse_norm_1(solve, n), repeats)
+        rcond, _ = lapack.dgbcon(kl, ku, lu, pivots, norm)
+        ours = norm * inverse_norm_1(solve, n)
+    print(
+        f"{label:<24} {n:>6} {kl:>4} | {t_trf:>9.2f} {t_trs:>9.2f} {t_con:>9.2f} {t_ours:>8.2f} "
+        f"{t_con / t_ours:>10.2f} "
+        f"| {1 / rcond:>12.6g} {ours:>12.6g}",
+        flush=True,
+    )
+
+
+HEADS = {
+    "pick": (
+        f"band limit {BAND_LIMIT_BYTES / 2**20:.0f} MiB, least band density {BAND_MIN_DENSITY}; per row: entries a row "
+        "and field\n"
+        f"{'case':<22} {'unknowns':>8} {'per row':>7} {'kl':>5} {'band MiB':>8} | {'banded ms':>10} {'superlu ms':>10} "
+        f"{'ratio':>6} | {'res band':>8} {'res slu':>8} | direct picks"
+    ),
+    "ordering": (
+        f"{'case':<22} {'unknowns':>8} {'nnz':>9} | {'COLAMD ms':>9} {'fill':>5} {'residual':>8} | "
+        f"{'MMD ms':>9} {'fill':>5} {'residual':>8} | speed-up"
+    ),
+    "superlu-mode": (
+        f"{'case':<26} {'unknowns':>8} | {'default ms':>10} {'fill':>5} {'residual':>8} | "
+        f"{'symmetric ms':>12} {'fill':>5} {'residual':>8} | {'ratio':>5}"
+    ),
+    "band-order": (
+        f"{'case':<18} {'unknowns':>8} | {'RCM kl':>6} {'grid kl':>7} | {'RCM ms':>8} {'grid ms':>8} {'RCM/grid':>8}"
+    ),
+    "condition": (
+        f"{'case':<24} {'n':>6} {'kl':>4} | {'gbtrf ms':>9} {'gbtrs ms':>9} {'gbcon ms':>9} {'ours ms':>8} "
+        f"{'gbcon/ours':>10} | {'cond (gbcon)':>12} {'cond (ours)':>12}"
+    ),
+}
+STUDIES = {
+    "pick": pick,
+    "ordering": ordering,
+    "superlu-mode": superlu_mode,
+    "band-order": band_order,
+    "condition": condition,
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("study", nargs="?", default="pick", choices=list(STUDIES))
+    parser.add_argument("--quick", action="store_true", help=f"only systems below {QUICK} unknowns")
+    args = parser.parse_args()
+    print(machine())
+    print(machine_speed())
+    print(HEADS[args.study])
+    with threads.serial_blas():  # BLAS on one thread, as inside ``solve`` (large banded LUs take both)
+        for label, size, options in CASES[args.study]:
+            if args.quick and size >= QUICK:
+                continue
+            STUDIES[args.study](label, discretise(**options()))
+    print(machine_speed())
 
 
 if __name__ == "__main__":

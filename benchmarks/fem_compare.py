@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import machine, machine_speed
 
 TARGETS = (1e-2, 1e-4, 1e-6)
 
@@ -161,6 +162,8 @@ def least_time(runs: list[dict], family: str, target: float) -> dict | None:
 
 
 def main() -> None:
+    print(machine())
+    print(machine_speed())
     runs = fem_runs() + dtmgen_runs() + rbffd_runs()
     families = sorted({r["family"] for r in runs}, key=lambda f: (not f.startswith("dtmgen"), f))
     print(f"{'family':<22}" + "".join(f" | {'to ' + format(t, 'g') + ' %':>28}" for t in TARGETS))
@@ -186,7 +189,17 @@ def main() -> None:
             ours_text = f"{best_ours['time']:.3f} s" if best_ours else "not reached"
             fem_text = f"{best_fem['time']:.3f} s" if best_fem else "not reached"
             print(f"target {t:g} %: dtmgen {ours_text}, scikit-fem {fem_text}")
+    print(machine_speed())
     plot(runs, families)
+
+
+def pareto_front(runs: list[dict]) -> list[dict]:
+    """The runs no other run of the list beats in both time and error, fastest first."""
+    front = []
+    for r in sorted(runs, key=lambda r: (r["time"], r["error"])):
+        if not front or r["error"] < front[-1]["error"]:
+            front.append(r)
+    return front
 
 
 def plot(runs, families) -> None:
@@ -195,18 +208,46 @@ def plot(runs, families) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 5))
-    for family in families:
-        pts = sorted((r["time"], r["error"]) for r in runs if r["family"] == family)
-        ax.plot(*zip(*pts, strict=True), "o-" if family.startswith("FEM") else "s--", ms=3, label=family)
+    fig, ax = plt.subplots(figsize=(8, 5.4))
+    for colour, family in enumerate(families):
+        mine = [r for r in runs if r["family"] == family]
+        front = pareto_front(mine)
+        style = dict(color=f"C{colour}", ms=4)
+        ax.plot(
+            [r["time"] for r in mine],
+            [r["error"] for r in mine],
+            "o" if family.startswith("FEM") else "s",
+            alpha=0.25,
+            **style,
+        )
+        ax.plot(
+            [r["time"] for r in front],
+            [r["error"] for r in front],
+            "o-" if family.startswith("FEM") else "s-",
+            drawstyle="steps-post",
+            lw=1.4,
+            label=family,
+            **style,
+        )
     for t in TARGETS:
-        ax.axhline(t, color="0.7", lw=0.8)
+        ax.axhline(t, color="0.6", lw=0.8, ls=":")
+        ax.annotate(
+            f"target {t:g} %",
+            (1, t),
+            xycoords=("axes fraction", "data"),
+            xytext=(-4, 2),
+            textcoords="offset points",
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.4",
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("wall time (s): nodes or mesh + assembly + solve")
-    ax.set_ylabel("L2 error at the nodes (%)")
-    ax.set_title("poisson2d: error against time")
-    ax.legend(fontsize=7)
+    ax.set_xlabel("wall time per solve (s): nodes or mesh + assembly + solve, best of up to 3 warm runs")
+    ax.set_ylabel("relative L2 error at the nodes / DOFs (%)")
+    ax.set_title("poisson2d: each method's Pareto front (lines) over all its runs (faint points)", fontsize=10)
+    ax.legend(fontsize=7, loc="lower left")
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     Path("docs/figures").mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,7 @@ estimate shows how much the nodes' irregularity amplifies truncation errors.
 from __future__ import annotations
 
 import sympy as sp
+from timing import machine
 
 from dtmgen import Box, Scene, dirichlet, load_scene
 from dtmgen.runtime import jittered_grid, solve
@@ -36,6 +37,7 @@ def quadratic_scene() -> Scene:
 
 
 def main() -> None:
+    print(machine())
     poisson2d, quadratic = load_scene("poisson2d"), quadratic_scene()
     print("poisson2d, order 2: L2 error (%) at h = " + ", ".join(str(h) for h in SPACINGS))
     for jitter in JITTERS:

@@ -11,6 +11,8 @@ import subprocess
 import sys
 import tempfile
 
+from timing import machine, machine_speed
+
 CHILD = """
 import itertools, time
 from dtmgen.runtime.kernels import _derivative_function
@@ -24,6 +26,8 @@ for name, parameter in (("rsgf", 4.0), ("wendland-c4", 2.0)):
 
 
 def main() -> None:
+    print(machine())
+    print(machine_speed())
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "DTMGEN_CACHE": cache}
         for label in ("empty cache (derived with SymPy)", "filled cache (printed numpy code)"):

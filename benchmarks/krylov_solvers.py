@@ -8,11 +8,15 @@ Prints setup + solve time, iterations and residual of each, and which one ``auto
 (classical AMG for one field of the dtm family, smoothed aggregation for SSPH, ILU for systems),
 from these numbers. Classical AMG is not run on the plate: its
 interpolation breaks down there (pyamg prints "Inner denominator was zero" and GMRES stalls).
+``--quick``: every case at a tenth of its size (a check that it runs).
 """
 
 from __future__ import annotations
 
+import sys
 import time
+
+from timing import machine, machine_speed
 
 from dtmgen.runtime import SolveError, discretise, jittered_grid, linear, quasi_random, uniform_grid
 from dtmgen.runtime.linear import solve_linear
@@ -28,27 +32,32 @@ PRECONDITIONERS = (
 )
 
 
-def cases():
+def cases(shrink: int = 1):
     for method, order, nodes in (("dtm3", 2, 100_000), ("dtm4", 4, 100_000), ("ssph", 2, 60_000), ("dtm2", 2, 30_000)):
-        yield f"poisson2d {method} p={order}", dict(scene="poisson2d", method=method, order=order, nodes=nodes), True
+        kwargs = dict(scene="poisson2d", method=method, order=order, nodes=nodes // shrink)
+        yield f"poisson2d {method} p={order}", kwargs, True
     scene = load_scene("poisson2d")
-    jittered = jittered_grid(scene, 4.0 / 200, 0.3)  # 90 651 nodes moved by up to 0.3 spacings
-    scattered = quasi_random(scene, 4.0 / 200)  # boundary grid nodes, Halton interior
+    spacing = 4.0 / 200 * shrink**0.5
+    jittered = jittered_grid(scene, spacing, 0.3)  # 90 651 nodes moved by up to 0.3 spacings
+    scattered = quasi_random(scene, spacing)  # boundary grid nodes, Halton interior
     for kind, nodes in (("jittered", jittered), ("quasi-random", scattered)):
         for method, order in (("dtm4", 4), ("ssph", 2)):
             kwargs = dict(scene=scene, method=method, order=order, nodes=nodes, parameter=4.0)
             yield f"{kind} {method} p={order}", kwargs, True
-    yield "poisson3d dtm4 p=2", dict(scene="poisson3d", method="dtm4", order=2, nodes=60_000, parameter=2.5), True
+    kwargs = dict(scene="poisson3d", method="dtm4", order=2, nodes=60_000 // shrink, parameter=2.5)
+    yield "poisson3d dtm4 p=2", kwargs, True
     plate = load_scene("plate")
     for method in ("dtm3", "ssph"):
-        nodes = uniform_grid(plate, counts=(161, 33))
+        nodes = uniform_grid(plate, counts=(161, 33) if shrink == 1 else (51, 11))
         yield f"plate {method} p=2", dict(scene=plate, method=method, order=2, nodes=nodes), False
 
 
 def main() -> None:
+    print(machine())
+    print(machine_speed())
     names = [f"{p[0]:>30}" for p in PRECONDITIONERS] + [f"{'auto picks':>18}"]
     print(f"{'case':<20} {'unknowns':>8} {'nnz':>9} | " + " | ".join(names))
-    for label, kwargs, scalar in cases():
+    for label, kwargs, scalar in cases(10 if "--quick" in sys.argv[1:] else 1):
         d = discretise(**kwargs)
         cells = []
         for name, solver, fields, family, options in PRECONDITIONERS:

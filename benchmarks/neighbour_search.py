@@ -10,9 +10,11 @@ All three are checked equal.
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
+from timing import machine, machine_speed
 
 from dtmgen.runtime import neighbours, uniform_grid
 from dtmgen.runtime.kernels import Kernel
@@ -30,6 +32,8 @@ def best(points, radius, threshold: int, repeats: int, lattice=None):
 
 
 def main() -> None:
+    print(machine())
+    print(machine_speed())
     default = neighbours.KNN_FROM
     scene = load_scene("poisson2d")
     print(f"KNN_FROM = {default}")
@@ -38,7 +42,7 @@ def main() -> None:
         f"{'stencil ms':>10} {'searched/stencil':>16}"
     )
     try:
-        for nodes in (629, 10_000, 100_000, 1_000_000):
+        for nodes in (629, 10_000) if "--quick" in sys.argv[1:] else (629, 10_000, 100_000, 1_000_000):
             grid = uniform_grid(scene, nodes=nodes)
             for rho in (3.0, 4.0):
                 radius = Kernel.make("rsgf", rho).radius * grid.spacing

@@ -7,6 +7,10 @@ eps |x| / h; this prints the L2 error and the solve time of both variants side b
 
 from __future__ import annotations
 
+import sys
+
+from timing import machine, machine_speed
+
 from dtmgen.runtime import discretise, solve
 
 CASES = (
@@ -22,8 +26,11 @@ CASES = (
 
 
 def main() -> None:
+    quick = "--quick" in sys.argv[1:]
+    print(machine())
+    print(machine_speed())
     print(f"{'case':<62} {'shared L2 %':>12} {'per node L2 %':>14} {'shared s':>9} {'per node s':>11}")
-    for scene, kwargs in CASES:
+    for scene, kwargs in CASES[:-1] if quick else CASES:
         solve(scene, **kwargs)  # module and kernel derivatives cached
         shared = solve(scene, **kwargs)
         alone = solve(scene, share_patterns=False, **kwargs)
@@ -35,7 +42,7 @@ def main() -> None:
 
     print()
     print(f"{'poisson2d dtm4 p=2, rho 3':<28} {'nodes':>8} {'operators':>9} {'stored MB':>10} {'per node MB':>12}")
-    for nodes in (10_000, 100_000, 1_000_000):
+    for nodes in (10_000,) if quick else (10_000, 100_000, 1_000_000):
         d = discretise("poisson2d", method="dtm4", order=2, nodes=nodes, parameter=3.0)
         per_node = d.fits.patterns[0].nbytes * d.nodes.count / 1e6
         stored = d.fits.patterns.nbytes / 1e6

@@ -1,8 +1,11 @@
 """Benchmark: end-to-end solves from 10^3 to 10^6 nodes (2D) and 2 x 10^5 nodes (3D).
 
+    python benchmarks/scale.py [--quick]
+
 Each case runs in its own process (``python benchmarks/scale.py CASE``) so that its peak
 resident memory is its own. Prints wall time, the per-stage split, peak memory and the error,
-and writes docs/figures/scale_cost_per_node.png (local work per node against node count).
+and writes docs/figures/scale_cost_per_node.png (local work and global solve per node against
+node count). ``--quick``: the 2D cases up to 10^5 nodes, no figure.
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ import resource
 import subprocess
 import sys
 from pathlib import Path
+
+from timing import machine, machine_speed
 
 CASES = [
     *[
@@ -36,12 +41,17 @@ def run_case(scene: str, method: str, order: int, nodes: int, rho: float) -> dic
 
 
 def main() -> None:
-    if len(sys.argv) > 1:
+    if len(sys.argv) > 2:
         scene, method, order, nodes, rho = sys.argv[1:6]
         print(json.dumps(run_case(scene, method, int(order), int(nodes), float(rho))))
         return
+    quick = "--quick" in sys.argv[1:]
+    print(machine())
+    print(machine_speed())
     rows = []
     for case in CASES:
+        if quick and (case[0] != "poisson2d" or case[3] > 100_000):
+            continue
         out = subprocess.run([sys.executable, __file__, *map(str, case)], capture_output=True, text=True)
         if out.returncode != 0:
             print(f"{case}: failed\n{out.stderr[-2000:]}", flush=True)
@@ -58,7 +68,9 @@ def main() -> None:
             f"L2 {data['l2_error_percent']:.3g} %",
             flush=True,
         )
-    plot(rows)
+    print(machine_speed())
+    if not quick:
+        plot(rows)
 
 
 def plot(rows) -> None:
@@ -79,13 +91,13 @@ def plot(rows) -> None:
         ax.plot(nodes, solve, "s:", color=f"C{colour}", alpha=0.6, label=f"{label}: global solve")
     ax.set_xscale("log")
     ax.set_xlabel("nodes")
-    ax.set_ylabel("seconds per node (us)")
+    ax.set_ylabel("wall time per node (microseconds)")
     ax.set_ylim(bottom=0)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(
-        "poisson2d, rho = 3, per node: local work (neighbours + kernel + local solves\n"
-        "+ assembly) and the global solve",
+        "poisson2d (rho = 3, auto solver), per node: local work (node set, supports, kernel,\n"
+        "local solves, assembly; solid) and the global solve (dotted)",
         fontsize=9,
     )
     fig.tight_layout()

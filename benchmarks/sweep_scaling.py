@@ -10,6 +10,8 @@ import os
 import tempfile
 import time
 
+from timing import machine, machine_speed
+
 from dtmgen.studies.sweep import Config, local_client, run_sweep
 
 
@@ -25,6 +27,8 @@ def configs() -> list[Config]:
 
 
 def main() -> None:
+    print(machine())
+    print(machine_speed())
     cases = configs()
     with tempfile.TemporaryDirectory() as cache:
         os.environ["DTMGEN_CACHE"] = cache

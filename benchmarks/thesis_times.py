@@ -1,13 +1,30 @@
 """Benchmark: the thesis's CPU-time tables, Table 5.6 (laplace2d, 629 nodes; poisson2d on the same
 nodes) and Table 5.8 (plate, 64 / 217 / 793 nodes), against ours for the same runs.
 
+    python benchmarks/thesis_times.py            # the tables
+    python benchmarks/thesis_times.py --floor    # what a thousandth of the thesis's time leaves
+
 The thesis's times are Matlab on an Intel Core i7 2.0 GHz laptop. Ours: the whole ``solve``
-(cached module, neighbours, local systems, assembly, global solve), best of ten warm runs.
+(cached module, neighbours, local systems, assembly, global solve with its condition estimate),
+best of ten warm runs; rsgf, rho = 4, h = spacing; the laplace2d DTM methods on Eq. 5.12 (order 3,
+6 terms), everything else order 2.
+
+``--floor`` times, for the thesis-sized SSPH and DTM-II runs (the ones furthest from a thousandth
+of the thesis's time), the compiled kernels no solve of the same discretisation can skip, best
+of 50 each, BLAS on one thread as in ``solve``: the global direct solve (the faster of LAPACK's
+banded LU with its solve and condition estimate, in the order the solve uses, and SuperLU), a
+support search where the node set needs one (a uniform grid on a box takes its supports from its
+stencil), and for DTM-II the sparse product that forms its two-hop rows (``Coupling.rows`` on the
+operands of the real discretisation), both as the solve forms them on a lattice (one product per
+distinct row key, copied shifted) and with every row multiplied; then the sum beside the whole
+solve and the budget.
 """
 
 from __future__ import annotations
 
-from timing import machine_speed
+import sys
+
+from timing import best_ms, machine, machine_speed
 
 from dtmgen.runtime import solve, uniform_grid
 from dtmgen.scene import load_scene
@@ -16,6 +33,12 @@ TABLE_5_6 = {"dtm1": 15.3, "dtm2": 20.8, "dtm3": 15.0, "ssph": 1.68}  # laplace2
 TABLE_5_8 = {"dtm2": (0.31, 2.91, 50.33), "dtm3": (0.23, 2.38, 42.16), "ssph": (0.04, 0.11, 3.99)}
 GRIDS = ((16, 4), (31, 7), (61, 13))
 REPEATS = 10  # best of ten warm runs: the minimum is the stable statistic for millisecond timings
+FLOOR_CASES = [  # scene, method, thesis seconds (Tables 5.6, 5.8), options
+    ("laplace2d", "ssph", 1.68, dict(order=2, spacing=0.25)),
+    ("plate", "ssph", 3.99, dict(order=2, counts=(61, 13))),
+    ("laplace2d", "dtm2", 20.8, dict(order=3, terms=6, spacing=0.25)),
+    ("plate", "dtm2", 50.33, dict(order=2, counts=(61, 13))),
+]
 
 
 def best(scene, **kwargs):
@@ -23,8 +46,7 @@ def best(scene, **kwargs):
     return min((solve(scene, **kwargs) for _ in range(REPEATS)), key=lambda r: r.timings["total"])
 
 
-def main() -> None:
-    print(machine_speed())
+def tables() -> None:
     head = ("scene", "method", "nodes", "ours (s)", "thesis (s)", "thesis / ours", "L2 %")
     print(f"{head[0]:<10} {head[1]:<6} {head[2]:>6} {head[3]:>9} {head[4]:>10} {head[5]:>13} {head[6]:>8}")
     for scene in ("laplace2d", "poisson2d"):
@@ -34,7 +56,8 @@ def main() -> None:
             t = r.timings["total"]
             print(
                 f"{scene:<10} {method:<6} {r.nodes.count:>6} {t:>9.4f} {reference:>10.2f} {reference / t:>13.0f} "
-                f"{r.l2_error_percent:>8.3g}"
+                f"{r.l2_error_percent:>8.3g}",
+                flush=True,
             )
     plate = load_scene("plate")
     for method, thesis in TABLE_5_8.items():
@@ -43,8 +66,112 @@ def main() -> None:
             t = r.timings["total"]
             print(
                 f"{'plate':<10} {method:<6} {r.nodes.count:>6} {t:>9.4f} {reference:>10.2f} {reference / t:>13.0f} "
-                f"{r.l2_error_percent:>8.3g}"
+                f"{r.l2_error_percent:>8.3g}",
+                flush=True,
             )
+
+
+def direct_floor(matrix, rhs, order=None) -> tuple[str, float]:
+    """The faster direct solve: the banded LU in the order the solve uses (``order``), or SuperLU."""
+    import scipy.sparse.linalg as spla
+    from scipy.linalg import lapack
+
+    from dtmgen.runtime.linear import _banded_condition, _banded_form
+
+    permutation, kl, ku, band = _banded_form(matrix, None, order)
+    copy = best_ms(lambda: band.copy(order="F"))
+
+    def banded():
+        lu, pivots, _ = lapack.dgbtrf(band.copy(order="F"), kl, ku, overwrite_ab=1)
+        lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
+        _banded_condition(lu, pivots, kl, ku, 1.0)  # the solve's estimate: dgbcon's algorithm
+
+    csc = matrix.tocsc()
+    t_banded = best_ms(banded) - copy
+    t_superlu = best_ms(lambda: spla.splu(csc, permc_spec="MMD_AT_PLUS_A").solve(rhs))
+    if t_banded <= t_superlu:
+        return f"banded LU + solve + cond (kl = {kl}, ku = {ku})", t_banded
+    return "SuperLU factor + solve", t_superlu
+
+
+def two_hop_rows(scene, opts) -> tuple[float, float]:
+    """The assembly's two-hop rows on the operands of a real discretisation: (shared across the
+    lattice, as the solve forms them on these grids; every row by the product), best of 20, ms."""
+    import numpy as np
+
+    from dtmgen.runtime import coupling, discretise
+
+    seen = []
+    original = coupling.Coupling.rows
+
+    def spy(self, *args, **kwargs):
+        seen.append((self, args))
+        return original(self, *args, **kwargs)
+
+    coupling.Coupling.rows = spy
+    try:
+        discretise(scene, method="dtm2", **opts)
+    finally:
+        coupling.Coupling.rows = original
+    c, (nodes, on_free, own, *_) = seen[-1]
+    shared = c.rows(nodes, on_free, own, on_lattice=True)
+    every = c.rows(nodes, on_free, own, on_lattice=False)
+    assert abs(shared - every).max() <= 1e-12 * abs(every).max(), "the shared rows differ"
+    assert np.isfinite(shared.data).all()
+    return (
+        best_ms(lambda: c.rows(nodes, on_free, own, on_lattice=True), repeats=20),
+        best_ms(lambda: c.rows(nodes, on_free, own, on_lattice=False), repeats=20),
+    )
+
+
+def floor() -> None:
+    from scipy.spatial import cKDTree
+
+    from dtmgen.runtime import discretise
+    from dtmgen.runtime.linear import _unknown_order
+
+    for scene_name, method, thesis_s, raw in FLOOR_CASES:
+        scene = load_scene(scene_name)
+        opts = dict(raw)
+        if "counts" in opts:
+            opts["nodes"] = uniform_grid(scene, counts=opts.pop("counts"))
+        d = discretise(scene, method=method, **opts)
+        parts = {}
+        if d.nodes.lattice is None:  # a tensor grid's supports need no search
+            radius = d.kernel.radius * d.h
+            parts["KD-tree + pair query"] = best_ms(lambda: cKDTree(d.nodes.points).query_pairs(radius))  # noqa: B023
+        name, t = direct_floor(d.matrix, d.rhs, _unknown_order(d.band_order, d.basis.fields))
+        parts[name] = t
+        extra = ""
+        if method == "dtm2":
+            shared, every = two_hop_rows(scene, opts)
+            parts["two-hop rows (Coupling.rows, shared)"] = shared
+            extra = f"  (every row multiplied: {every:.3f} ms, {every / shared:.2f} times the shared rows)"
+        whole = min(solve(scene, method=method, **opts).timings["total"] for _ in range(10)) * 1e3
+        budget = thesis_s  # ms: a thousandth of the thesis's seconds
+        total = sum(parts.values())
+        print(f"{scene_name} {method}, {d.nodes.count} nodes, {d.matrix.shape[0]} unknowns, {d.matrix.nnz} nonzeros")
+        for part, ms in parts.items():
+            print(f"  {part:<46} {ms:8.3f} ms")
+        if extra:
+            print(extra)
+        print(f"  {'sum of the compiled kernels':<46} {total:8.3f} ms")
+        print(f"  {'whole solve (best of 10)':<46} {whole:8.3f} ms")
+        print(f"  thesis / 1000: {budget:.2f} ms; floor / budget {total / budget:.2f}, ", end="")
+        print(f"whole / budget {whole / budget:.2f}")
+        print(flush=True)
+
+
+def main() -> None:
+    from dtmgen.runtime import threads
+
+    print(machine())
+    print(machine_speed())
+    if "--floor" in sys.argv[1:]:
+        with threads.serial_blas():  # BLAS on one thread, as inside ``solve`` for these sizes
+            floor()
+    else:
+        tables()
     print(machine_speed())
 
 

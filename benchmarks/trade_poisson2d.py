@@ -8,10 +8,13 @@ thesis's best (0.5553 %, Table 6.3) at no more than its 629 nodes.
 
 from __future__ import annotations
 
+import datetime
 import shutil
 import time
 from collections import defaultdict
 from pathlib import Path
+
+from timing import machine
 
 from dtmgen.studies.sweep import run_time
 from dtmgen.studies.trade import format_front, trade
@@ -59,10 +62,18 @@ def main() -> None:
     text = [
         "# The speed-accuracy trade on poisson2d",
         "",
-        f"Command: `.venv/bin/python benchmarks/trade_poisson2d.py` (the default `dtmgen trade poisson2d` grid: "
-        f"{len(records)} runs, {len(solved)} solved, {wall:.0f} s wall on a 2-worker local Dask cluster, 2026-12-12).",
+        "`dtmgen trade poisson2d` with its default grid (methods ssph, dtm3, dtm4; orders 2, 4, 6, 8; spacings "
+        "1, 0.5, 0.25; rsgf with rho 4 and 5; h = 1, 1.5, 2 spacings) solves every configuration, records its "
+        "error and time, and draws the Pareto front. This page is written by "
+        "`.venv/bin/python benchmarks/trade_poisson2d.py` "
+        f"({len(records)} runs, {len(solved)} solved, {wall:.0f} s wall on a local Dask cluster of 2 workers, "
+        f"{datetime.date.today().isoformat()}; {machine().removeprefix('machine: ')}).",
         "",
         "![pareto](figures/trade_pareto.png)",
+        "",
+        "*Every solved configuration's L2 error against its solve time (code generation excluded; log-log), "
+        "coloured by method; the black staircase is the Pareto front, the runs no other run beats in both "
+        "error and time.*",
         "",
         "## The thesis's qualitative findings",
         "",

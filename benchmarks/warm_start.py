@@ -17,6 +17,8 @@ import sys
 import tempfile
 import time
 
+from timing import machine, machine_speed
+
 ARGS = ["poisson2d", "--method", "dtm4", "--order", "6", "--spacing", "0.25", "--rho", "5"]
 
 IN_PROCESS = """
@@ -39,6 +41,8 @@ def cli(json_path: str, env: dict) -> tuple[float, dict]:
 
 
 def main() -> None:
+    print(machine())
+    print(machine_speed())
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "DTMGEN_CACHE": cache}
         out = os.path.join(cache, "r.json")
