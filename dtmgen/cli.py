@@ -80,7 +80,14 @@ def _parser() -> argparse.ArgumentParser:
 
     sol = sub.add_parser("solve", help="solve a scene with one of the meshless methods")
     sol.add_argument("scene")
-    sol.add_argument("--method", required=True, choices=("ssph", "dtm1", "dtm2", "dtm3", "dtm4"))
+    sol.add_argument(
+        "--method",
+        required=True,
+        choices=("ssph", "dtm1", "dtm2", "dtm3", "dtm4"),
+        help="ssph, dtm3, dtm4: consistent on every node set, order and equation dtmgen solves; dtm2: on uniform "
+        "grids to order 4, constant coefficients, second order (it warns elsewhere); dtm1: not consistent, kept "
+        "for the thesis's tables (it warns)",
+    )
     sol.add_argument(
         "--order",
         type=_positive_int,
@@ -372,10 +379,11 @@ def _solve_warnings(result) -> list[str]:
     """Warnings about a solve that succeeded but means little."""
     import numpy as np
 
+    warnings = list(result.extra.get("warnings", []))
     direct = result.extra.get("_direct")
     if direct is not None and np.size(direct) and np.all(direct):
-        return [NOTHING_SOLVED]
-    return []
+        warnings.insert(0, NOTHING_SOLVED)
+    return warnings
 
 
 def _names(text: str) -> tuple[str, ...]:

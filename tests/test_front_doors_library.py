@@ -117,3 +117,18 @@ def test_stale_temporaries_of_a_killed_write_are_removed(tmp_path, monkeypatch):
     store._SWEPT.discard(folder)
     cached_module("poisson2d", 2)
     assert not stale.exists() and fresh.exists()  # a young one may be another process's write
+
+
+def test_methods_outside_their_consistency_warn_in_the_result_and_on_the_command_line(capsys):
+    from dtmgen.runtime import jittered_grid
+
+    assert (
+        "dtm1 (DTM-I) is not consistent" in solve("poisson2d", method="dtm1", order=2, spacing=0.5).extra["warnings"][0]
+    )
+    scattered = jittered_grid(dtmgen.load_scene("poisson2d"), 0.5, 0.2)
+    warned = solve("poisson2d", method="dtm2", order=2, nodes=scattered).extra["warnings"]
+    assert warned and "does not converge on scattered nodes" in warned[0]
+    assert solve("poisson2d", method="dtm2", order=2, spacing=0.5).extra["warnings"] == []
+    assert solve("poisson2d", method="dtm4", order=2, nodes=scattered).extra["warnings"] == []
+    assert main(["solve", "poisson2d", "--method", "dtm1", "--spacing", "0.5"]) == 0
+    assert "warning: dtm1 (DTM-I) is not consistent" in capsys.readouterr().err

@@ -366,12 +366,37 @@ def solve(
     result.extra["h_factor"] = d.h / d.nodes.spacing
     if d.nodes.fictitious_count:
         result.extra["fictitious_nodes"] = int(d.nodes.fictitious_count)
+    result.extra["warnings"] = method_warnings(method, order, d.nodes)
     result.extra["global_condition"] = linear.condition
     result.extra["backward_error"] = linear.backward_error
     result.extra["solver"] = linear.solver
     result.extra["iterations"] = linear.iterations
     result.l2_error_percent = l2_error_percent(result)
     return result
+
+
+def method_warnings(method: str, order: int, nodes: NodeSet) -> list[str]:
+    """Where a method runs outside what it is consistent for (measured: docs/stability.md,
+    docs/verification.md). DTM-I and DTM-II stay for the thesis's tables."""
+    warnings = []
+    if method == "dtm1":
+        warnings.append(
+            "dtm1 (DTM-I) is not consistent: its reading of Eq. 4.14-4.21 leaves an error that does not vanish "
+            "under refinement (a quadratic solution comes out 0.9 % wrong on a grid), so its errors can grow as the "
+            "nodes are refined; it is kept for the thesis's tables: use dtm3 or dtm4"
+        )
+    if method == "dtm2" and nodes.lattice is None:
+        warnings.append(
+            "dtm2 (DTM-II) does not converge on scattered nodes (its neighbour-derivative estimates amplify the "
+            "truncation error: 88 / 6.5 / 11.8 % on 10 %-jittered grids that dtm3 solves to 1.4 / 0.37 / 0.094 %); "
+            "use dtm3 or dtm4"
+        )
+    elif method == "dtm2" and order > 4:
+        warnings.append(
+            f"dtm2 (DTM-II) converges erratically above order 4 (observed rates 3.75, 2.70, 9.17 at order 6); "
+            f"order {order}: use dtm3 or dtm4"
+        )
+    return warnings
 
 
 def equilibrate_rows(
