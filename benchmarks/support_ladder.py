@@ -30,7 +30,8 @@ def main() -> None:
                 errors, condition = [], None
                 for spacing in spacings:
                     try:
-                        r = solve("diffusion2d", method=method, order=order, spacing=spacing, parameter=rho, h_factor=hf)
+                        options = dict(method=method, order=order, spacing=spacing, rho=rho, h_factor=hf)
+                        r = solve("diffusion2d", **options)
                         errors.append(r.l2_error_percent)
                         condition = r.max_local_condition
                     except (LocalSystemError, SolveError, KernelError):

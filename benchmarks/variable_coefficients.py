@@ -62,7 +62,8 @@ def main() -> None:
             tv, ev = local_work(variable, method, order, nodes)
             tc, ec = local_work(constant, method, order, nodes)
             best_v, best_c = min(best_v, tv), min(best_c, tc)
-        print(f"{method:<6} {order:>5} | {best_v:>10.3f} {ev:>9.2e} | {best_c:>10.3f} {ec:>9.2e} | {best_v / best_c:5.2f}")
+        row = f"{method:<6} {order:>5} | {best_v:>10.3f} {ev:>9.2e} | {best_c:>10.3f} {ec:>9.2e}"
+        print(f"{row} | {best_v / best_c:5.2f}")
     print(machine_speed())
 
 

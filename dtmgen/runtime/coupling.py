@@ -17,7 +17,7 @@ once, in order). Two ways to form them, equal to rounding:
   row's combination and one-hop part, ``i``'s pattern, its neighbours' patterns), and its
   columns are ``i`` plus offsets those patterns fix. Each distinct key is formed once (by the
   same product) and copied to every row with that key, shifted by the node's number: 225 of
-  laplace2d's 525 rows at 629 nodes, 420 of the plate's 1564 at 793 (benchmarks/two_hop_product.py).
+  laplace2d's 525 rows at 629 nodes, 420 of the plate's 1564 at 793 (benchmarks/thesis_times.py --floor).
 """
 
 from __future__ import annotations
@@ -63,9 +63,9 @@ def sparse_from_dense(H: np.ndarray, index: np.ndarray, n_nodes: int) -> sps.csr
 
 #: Above this many gathered operator floats (2 MiB) a block of nodes is applied one pattern at a
 #: time, each pattern shared by :data:`GROUP` or more of its nodes in one BLAS product and the
-#: rest by the gather (DTM-II's coupling on the plate's 793 nodes: 4.3 -> 0.75 ms in the sixth
-#: session; at 629 nodes with five coefficients, 0.63 -> 0.32 ms; below it the gather, in cache,
-#: is faster).
+#: rest by the gather (DTM-II's coupling on the plate's 793 nodes: 0.75 ms against 4.3 ms gathered;
+#: at 629 nodes with five coefficients, 0.32 against 0.63 ms; below it the gather, in cache, is
+#: faster).
 GATHER_LIMIT = 1 << 18
 GROUP = 4
 

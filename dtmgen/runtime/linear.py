@@ -34,17 +34,15 @@ from .threads import all_blas_threads
 DIRECT_LIMIT = 50_000
 #: The direct solver factors with LAPACK's banded LU while the band (``(2 kl + ku + 1) n``
 #: doubles, in the grid's band order or RCM's) fits in this many bytes and the matrix fills at
-#: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU (symmetric mode). The fifth session
-#: set 256 MiB, where SuperLU caught up (1.9x faster at 4.9 x 10^4 unknowns with rho 3). Since
-#: then the banded LU's condition estimate runs on plain solves (seventh session; LAPACK's `dgbcon`
-#: had cost up to 1.9 times the factorisation), and the banded LU is faster on every system
-#: measured up to 2 GiB (eighth session, benchmarks/band_limits.py, both on the same matrices in
-#: one process, two runs): one-hop stencils 1.6-7.7x (2D grids at 4-4.9 x 10^4 unknowns, 335-500
-#: MiB, 1.95-3.2x; jittered 2D at 4 x 10^4, 729 MiB, 1.6x; 3D at 1.6-2.7 x 10^4, 456-1132 MiB,
-#: 4.2-7.7x) and wide ones 4.4-113x (SSPH at rho 6; DTM-II's two-hop rows: on jittered nodes at
-#: 2.3 x 10^4 unknowns, 604 MiB, 1.4-2.4 s against 159-160 s). So the limit is now a memory bound,
-#: the forced one. A random sparse matrix has a band of its whole size and under 0.1 % of it
-#: filled: SuperLU.
+#: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU (symmetric mode). With its condition
+#: estimate on plain solves (:mod:`~dtmgen.runtime.condition`; LAPACK's `dgbcon` costs up to 1.9
+#: times the factorisation), the banded LU is faster on every system measured up to 2 GiB
+#: (``benchmarks/direct_solvers.py pick``, both on the same matrices in one process, two runs):
+#: one-hop stencils 1.6-7.7x (2D grids at 4-4.9 x 10^4 unknowns, 335-500 MiB, 1.95-3.2x;
+#: jittered 2D at 4 x 10^4, 729 MiB, 1.6x; 3D at 1.6-2.7 x 10^4, 456-1132 MiB, 4.2-7.7x) and
+#: wide ones 4.4-113x (SSPH at rho 6; DTM-II's two-hop rows: on jittered nodes at 2.3 x 10^4
+#: unknowns, 604 MiB, 1.4-2.4 s against 159-160 s). So the limit is a memory bound, the forced
+#: one. A random sparse matrix has a band of its whole size and under 0.1 % of it filled: SuperLU.
 BAND_LIMIT_BYTES = 2 * 2**30
 BAND_MIN_DENSITY = 0.015
 #: Classical AMG for the ``dtm`` family: direct interpolation (a cheaper setup) and one
@@ -63,7 +61,7 @@ FAMILIES = ("dtm", "ssph")
 #: SuperLU's symmetric mode, the companion of its ``MMD_AT_PLUS_A`` ordering: the elimination tree
 #: comes from ``A + A^T`` too, not ``A^T A`` (partial pivoting unchanged: the default threshold).
 #: Same fill and residuals; on jittered nodes 1.9-2.0x faster at 1.5 x 10^4 unknowns and 11x at
-#: 4 x 10^4 (1.9 s against 22 s), 0.82-1.17x on regular grids (benchmarks/superlu_mode.py).
+#: 4 x 10^4 (1.9 s against 22 s), 0.82-1.17x on regular grids (benchmarks/direct_solvers.py superlu-mode).
 SUPERLU_OPTIONS = {"SymmetricMode": True}
 #: ``--solver banded`` skips the density rule but not this memory bound.
 FORCED_BAND_LIMIT_BYTES = BAND_LIMIT_BYTES
@@ -71,7 +69,7 @@ FORCED_BAND_LIMIT_BYTES = BAND_LIMIT_BYTES
 _PLACE_DTYPE = np.int32 if FORCED_BAND_LIMIT_BYTES // 8 < 2**31 else np.int64
 #: A banded LU of more multiply-adds (``n kl (kl + ku)``) than this runs on all BLAS threads;
 #: smaller ones stay on the one thread a solve gives BLAS (:func:`~dtmgen.runtime.threads.serial_blas`),
-#: which is faster there in whole solves (benchmarks/blas_threads.py).
+#: which is faster there in whole solves (benchmarks/runtime_switches.py blas-threads).
 BLAS_THREADED_WORK = 2e9
 
 
@@ -234,7 +232,7 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndar
 #: faster from 1586 to 2 x 10^4 unknowns (the plate at 793 nodes to poisson2d at 2 x 10^4), where
 #: ``dgbcon`` took 0.5-1.9 times the factorisation; below it, at 629 nodes (1.3-2.6 x 10^5),
 #: ``dgbcon`` is 1.4-1.7 times faster, its solves free of the Python calls' overhead
-#: (benchmarks/condition_estimate.py, two runs).
+#: (benchmarks/direct_solvers.py condition, two runs).
 PLAIN_SOLVE_WORK = 300_000
 
 
@@ -296,7 +294,7 @@ def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
 
     The column ordering is minimum degree on ``A^T + A``: the stencils are structurally near
     symmetric, and this ordering factors 2-4x faster than SuperLU's default COLAMD here (629 to
-    5 x 10^4 unknowns, benchmarks/lu_ordering.py) with lower residuals. SuperLU runs in its
+    5 x 10^4 unknowns, benchmarks/direct_solvers.py ordering) with lower residuals. SuperLU runs in its
     symmetric mode (:data:`SUPERLU_OPTIONS`), which that ordering is made for."""
     try:
         lu = spla.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", options=SUPERLU_OPTIONS)
