@@ -20,7 +20,8 @@ _LAZY = {
     "generate": ".api",
     "local_expansion": ".api",
     "write_module": ".api",
-    "solve": ".runtime",
+    "solve": ".api",
+    "ResultWarning": ".api",
     "SolveOptions": ".options",
     "OptionError": ".options",
     "NORMALS": ".scene",
@@ -34,6 +35,7 @@ _LAZY = {
 
 __all__ = [
     "NORMALS",
+    "ResultWarning",
     "OptionError",
     "SolveOptions",
     "Box",
@@ -52,9 +54,8 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
-    from .api import cached_module, generate, local_expansion, write_module
+    from .api import ResultWarning, cached_module, generate, local_expansion, solve, write_module
     from .options import OptionError, SolveOptions
-    from .runtime import solve
     from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
 
 

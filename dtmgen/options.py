@@ -38,7 +38,9 @@ class SolveOptions:
     support radius in smoothing lengths, or the shape parameter d of the CSRBF kernels) and
     ``h_factor`` the smoothing length over the grid spacing, both chosen to fit the order when
     None (docs/methods.md, "Default support"); ``jitter`` moves interior nodes by up to that
-    fraction of the spacing."""
+    fraction of the spacing. ``estimate`` and ``strict`` are read by the front doors
+    (:func:`dtmgen.solve`, ``dtmgen solve``): the error estimate of every result (docs/estimates.md)
+    and whether its warnings are an error."""
 
     method: str = "dtm3"
     order: int | None = None
@@ -55,6 +57,8 @@ class SolveOptions:
     max_condition: float = 1e12
     residual_tolerance: float = 1e-8
     family: str | None = None
+    estimate: bool = True  # the front door's a-posteriori error estimate (a second, higher-order solve)
+    strict: bool = False  # the front door turns a result's warnings into an error
 
     def __post_init__(self) -> None:
         _choice("method", self.method, METHODS)

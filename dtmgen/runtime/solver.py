@@ -19,6 +19,7 @@ from ..options import OptionError, SolveOptions
 from ..scene.model import Scene
 from .allocator import keep_freed_memory, opted_in
 from .assembly import assemble
+from .consistency import reproduction_error
 from .fictitious import with_fictitious
 from .kernels import KERNELS, Kernel
 from .linear import SolveError, solve_linear
@@ -139,6 +140,8 @@ class Discretisation:
     timings: dict[str, float]
     family: str = "dtm"  # the local basis: "dtm" (reduced, PDE built in) or "ssph" (full, PDE collocated)
     options: SolveOptions | None = None
+    module: object = None  # the generated module
+    neighbours: object = None  # the supports (Neighbourhood)
 
     @property
     def band_order(self) -> np.ndarray | None:
@@ -293,6 +296,8 @@ def discretise(
         timings,
         module.FAMILY,
         options,
+        module,
+        nb,
     )
 
 
@@ -367,12 +372,43 @@ def solve(
     if d.nodes.fictitious_count:
         result.extra["fictitious_nodes"] = int(d.nodes.fictitious_count)
     result.extra["warnings"] = method_warnings(method, order, d.nodes)
+    consistency = reproduction_error(d.module, d.basis, d.fits, d.nodes.points, d.neighbours, d.h, d.required)
+    result.extra["consistency_error"] = consistency
+    # a consistent fit reproduces to about its condition times the rounding: an ill-conditioned one
+    # is reported as such by its condition number, not as inconsistent
+    limit = max(CONSISTENCY_LIMIT, 100 * np.finfo(float).eps * result.max_local_condition)
+    if consistency is not None and consistency > limit:
+        result.extra["warnings"].append(
+            f"the local fits do not reproduce the functions their expansion carries (largest error {consistency:.2g}, "
+            f"rounding would give about 1e-12): {method} is inconsistent here, its error need not vanish under "
+            "refinement; use dtm3 or dtm4"
+        )
+    if linear.condition is not None and linear.condition * linear.backward_error > SOLVE_ACCURACY_LIMIT:
+        result.extra["warnings"].append(
+            f"the global solve may have lost accuracy: condition {linear.condition:.3g} times backward error "
+            f"{linear.backward_error:.3g} bounds the relative error of the solution by "
+            f"{linear.condition * linear.backward_error:.3g}; a better-conditioned configuration (fewer nodes at a "
+            "higher order, a smaller h factor) helps"
+        )
+    if np.all(result.extra["_direct"]):
+        result.extra["warnings"].append(
+            "every node is a boundary node with a Dirichlet condition; nothing was solved: refine the spacing"
+        )
     result.extra["global_condition"] = linear.condition
     result.extra["backward_error"] = linear.backward_error
     result.extra["solver"] = linear.solver
     result.extra["iterations"] = linear.iterations
     result.l2_error_percent = l2_error_percent(result)
     return result
+
+
+#: A fit's polynomial reproduction error above which the result warns (rounding gives 1e-16 to
+#: 1e-10 on the shipped scenes, DTM-I 0.2 on poisson2d), or 100 times the rounding times the largest
+#: local condition number if that is more.
+CONSISTENCY_LIMIT = 1e-7
+#: Condition times backward error above which the result warns (a bound on the relative error the
+#: global solve itself may add).
+SOLVE_ACCURACY_LIMIT = 1e-6
 
 
 def method_warnings(method: str, order: int, nodes: NodeSet) -> list[str]:

@@ -16,7 +16,8 @@ def write_vtk(result: SolveResult, path: Path) -> Path:
 
     Point data: every field, every derived quantity of the scene, the boundary part index
     (-1 inside) and the outward normal; with an exact solution also ``<name>_exact`` and
-    ``<name>_error`` for fields and derived quantities.
+    ``<name>_error`` for fields and derived quantities, and with an error estimate (the front
+    door's :func:`dtmgen.solve`) ``<name>_estimate``, its magnitude at each node.
     """
     nodes = result.nodes
     points = np.zeros((nodes.count, 3))
@@ -26,11 +27,14 @@ def write_vtk(result: SolveResult, path: Path) -> Path:
     normals[:, : nodes.dimension] = nodes.normals
     data["normal"] = normals
     exact = exact_values(result.scene, nodes.points)
+    estimate = result.extra.get("_estimate_nodes")
     for f, name in enumerate(result.field_names):
         data[name] = result.values[:, f]
         if exact is not None:
             data[f"{name}_exact"] = exact[:, f]
             data[f"{name}_error"] = result.values[:, f] - exact[:, f]
+        if estimate is not None:
+            data[f"{name}_estimate"] = estimate[:, f]  # the estimated error's magnitude at each node
     for name in result.scene.derived:
         values = derived_values(result, name, nodes.points)
         data[name] = values

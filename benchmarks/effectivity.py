@@ -1,0 +1,160 @@
+"""The error estimate's effectivity (estimate / true error) on the shipped scenes and on scenes made
+for it (jittered nodes, a curved domain, systems, the configurations that used to pass silently),
+and its cost at 10^5 nodes: writes docs/estimates.md.
+
+Every row is one ``dtmgen.solve`` with its default error estimate (the larger difference from
+DTM-IV solves of orders p + 1 and p + 2 on the same nodes, dtmgen/drivers/estimate.py). Run:
+``.venv/bin/python benchmarks/effectivity.py`` (about ten minutes on two cores; ``--quick`` for a
+subset).
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import dtmgen
+from dtmgen.runtime import KernelError, LocalSystemError, NodeError, SolveError, jittered_grid
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CASES = [
+    # (scene, method, order, spacings, extra options, label)
+    ("bvp1d", "ssph", 2, (1 / 5, 1 / 20), {}, ""),
+    ("bvp1d", "dtm3", 4, (1 / 5, 1 / 20), {}, ""),
+    ("laplace2d", "dtm3", 2, (0.5, 0.25), {}, "discontinuous boundary data"),
+    ("laplace2d", "ssph", 2, (0.5, 0.25), {}, "discontinuous boundary data"),
+    ("poisson2d", "ssph", 2, (0.5, 0.25, 0.125), {}, ""),
+    ("poisson2d", "dtm3", 2, (0.5, 0.25, 0.125), {}, ""),
+    ("poisson2d", "dtm4", 4, (0.5, 0.25, 0.125), {}, ""),
+    ("poisson2d", "dtm4", 8, (0.5, 0.25), {}, ""),
+    ("poisson2d", "dtm1", 2, (0.5, 0.25), {}, "inconsistent method"),
+    ("poisson2d", "dtm2", 2, (0.5, 0.25), {}, ""),
+    ("poisson2d", "dtm3", 2, (0.25, 0.125), {"jitter": 0.2}, "jittered nodes"),
+    ("poisson2d", "dtm4", 4, (0.25, 0.125), {"jitter": 0.2}, "jittered nodes"),
+    ("poisson2d", "ssph", 2, (0.5, 0.25), {"rho": 4, "h_factor": 3}, "h factor 3"),
+    ("poisson2d", "dtm3", 2, (0.5, 0.25), {"rho": 4, "h_factor": 5}, "h factor 5"),
+    ("poisson2d", "dtm4", 2, (0.5, 0.25), {"rho": 4, "h_factor": 10}, "h factor 10"),
+    ("poisson3d", "dtm4", 2, (0.25, 0.125), {}, ""),
+    ("plate", "dtm4", 2, (1 / 15, 1 / 30), {}, "system"),
+    ("plate", "ssph", 2, (1 / 15, 1 / 30), {}, "system"),
+    ("kirsch", "dtm4", 2, (0.25, 0.125), {}, "curved part, system"),
+    ("kirsch", "dtm4", 4, (0.25, 0.125), {}, "curved part, system"),
+    ("beam", "dtm4", 4, (1 / 10, 1 / 20), {}, "fourth order"),
+    ("beam", "ssph", 6, (1 / 10, 1 / 20), {}, "fourth order"),
+    ("biharmonic2d", "dtm4", 4, (1 / 8, 1 / 16), {}, "fourth order"),
+    ("diffusion2d", "dtm4", 2, (1 / 8, 1 / 16), {}, "variable coefficients"),
+    ("diffusion2d", "ssph", 4, (1 / 8, 1 / 16), {}, "variable coefficients"),
+    ("diffusion2d", "dtm3", 4, (1 / 8, 1 / 16), {"jitter": 0.2}, "variable coefficients, jittered"),
+    ("diffusion3d", "dtm4", 2, (1 / 4, 1 / 8), {}, "variable coefficients"),
+    ("graded_plate", "dtm4", 2, (1 / 8, 1 / 16), {}, "variable coefficients, system"),
+    ("graded_plate", "dtm4", 4, (1 / 8, 1 / 16), {}, "variable coefficients, system"),
+]
+QUICK = {0, 4, 6, 10, 12, 16, 18, 20, 23}
+COST = [("poisson2d", "dtm4", 2), ("poisson2d", "dtm4", 4), ("poisson2d", "ssph", 2), ("diffusion2d", "dtm4", 2)]
+
+
+def run_case(scene, method, order, spacing, options):
+    options = dict(options)
+    jitter = options.pop("jitter", 0.0)
+    nodes = jittered_grid(dtmgen.load_scene(scene), spacing, jitter, seed=0) if jitter else None
+    kwargs = {"nodes": nodes} if nodes is not None else {"spacing": spacing}
+    return dtmgen.solve(scene, method=method, order=order, **kwargs, **options)
+
+
+def main() -> None:
+    quick = "--quick" in sys.argv
+    rows, ratios = [], []
+    for k, (scene, method, order, spacings, options, label) in enumerate(CASES):
+        if quick and k not in QUICK:
+            continue
+        for spacing in spacings:
+            try:
+                result = run_case(scene, method, order, spacing, options)
+            except (LocalSystemError, SolveError, KernelError, NodeError, dtmgen.SceneError) as exc:
+                rows.append(
+                    f"| {scene} | {method} | {order} | {spacing:.4g} | refused: {str(exc).split(';')[0][:60]} |||||"
+                )
+                continue
+            true, estimate = result.l2_error_percent, result.extra["estimated_error_percent"]
+            ratio = estimate / true if estimate is not None and true else None
+            if ratio is not None:
+                ratios.append((ratio, label))
+            warned = "yes" if result.extra["warnings"] else ""
+            note = ", ".join(filter(None, [label, "jitter 0.2" if options.get("jitter") else ""])).strip(", ")
+            rows.append(
+                f"| {scene} | {method} | {order} | {spacing:.4g} | {result.nodes.count} | {true:.3g} | "
+                f"{_fmt(estimate)} | {_fmt(ratio, 2)} | {warned} | {note} |"
+            )
+            print(rows[-1], flush=True)
+    cost_rows = [] if quick else cost()
+    inside = sum(0.5 <= r <= 2 for r, _ in ratios)
+    lowest = min(ratios, default=(math.nan, ""))
+    text = [
+        "# The error estimate: effectivity and cost",
+        "",
+        "Every result of `dtmgen solve` and `dtmgen.solve` carries `estimated_error_percent`: the Eq. 5.4 norm of the",
+        "larger difference between the solve and DTM-IV solves of orders p + 1 and p + 2 on the same nodes (default",
+        'supports), relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, "Error estimate").',
+        "The effectivity is the estimate over the true error against the scene's `[exact]`. `warned`: the result",
+        "carries a warning (an estimate above 10 %, a method outside its consistency, an inconsistent fit, a corner where the boundary data jump, a solve",
+        "that may have lost accuracy). Produced by `.venv/bin/python benchmarks/effectivity.py` "
+        f"(Python {platform.python_version()}, {platform.machine()}, 2 cores).",
+        "",
+        f"Of {len(ratios)} solves, {inside} have an effectivity between 0.5 and 2; the lowest is "
+        f"{lowest[0]:.2f} ({lowest[1] or 'no label'}).",
+        "",
+        "| scene | method | order | spacing | nodes | true error % | estimate % | effectivity | warned | case |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+    if cost_rows:
+        text += [
+            "## Cost at 10^5 nodes",
+            "",
+            "The estimate's second solve against the solve it accompanies, in one process after a warm-up (modules",
+            "and kernels cached), best of two; `dtmgen solve --no-estimate` (or `estimate=False`) skips it.",
+            "",
+            "| scene | method | order | solve (s) | estimate (s) | ratio |",
+            "|---|---|---|---|---|---|",
+            *cost_rows,
+            "",
+        ]
+    (ROOT / "docs" / ("estimates_quick.md" if quick else "estimates.md")).write_text("\n".join(text))
+
+
+def cost() -> list[str]:
+    rows = []
+    for scene, method, order in COST:
+        dtmgen.solve(scene, method=method, order=order, nodes=2000)  # warm the caches
+        best_solve = best_estimate = math.inf
+        for _ in range(2):
+            tick = time.perf_counter()
+            result = dtmgen.solve(scene, method=method, order=order, nodes=100_000, estimate=False)
+            best_solve = min(best_solve, time.perf_counter() - tick)
+            from dtmgen.drivers.estimate import estimate_error
+            from dtmgen.options import SolveOptions
+
+            tick = time.perf_counter()
+            estimate_error(result, SolveOptions(**result.extra["options"]))
+            best_estimate = min(best_estimate, time.perf_counter() - tick)
+        ratio = best_estimate / best_solve
+        rows.append(f"| {scene} | {method} | {order} | {best_solve:.2f} | {best_estimate:.2f} | {ratio:.2f} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
+def _fmt(value, digits=3) -> str:
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}g}" if digits == 3 else f"{value:.2f}"
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,143 @@
+"""An a-posteriori error estimate for every solve: the difference from a higher-order solve on
+the same nodes (a hierarchical estimate, as p-adaptive methods use).
+
+The solve of order ``p`` is compared with DTM-IV solves of orders ``p + 1`` and ``p + 2`` on the
+same node set, with the default support for each order: where the expansion's truncation error
+dominates, a higher-order solution is more accurate and its difference from the first is the
+first's error, node by node. The estimate in percent is Eq. 5.4's norm of the larger of the two
+differences, relative to that reference (the nodes set by Dirichlet rows agree exactly in all). Two
+references, because on a node set too coarse for the geometry the orders do not converge yet (the
+Kirsch plate at spacing 0.25: 5.8, 22, 6.6 % at orders 4, 5, 6) and one reference may agree with
+the first solve by chance (0.8 % from order 6 alone). DTM-IV is the reference because it is
+consistent on every node set, order and equation dtmgen solves; comparing a method with itself
+would hide an error the method makes at every order (DTM-II's: docs/methods.md). Where DTM-IV is
+refused at an order, SSPH is tried.
+
+What it cannot see: an error no higher order reduces, as near a singularity of the solution
+(discontinuous boundary data at a corner, checked and warned about separately: ``corner_jumps``).
+Measured effectivities (estimate / true error) are in docs/estimates.md.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..expansion.reduction import MAX_ORDER
+from ..options import SolveOptions
+from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
+from ..runtime.solver import SolveResult
+from ..scene.errors import SceneError
+
+
+@dataclass(frozen=True)
+class ErrorEstimate:
+    """``percent``: the estimate of Eq. 5.4's L2 error; ``nodes``: the estimated error per node and
+    field ``(N, F)``; the reference solve's ``order`` and ``method``; ``seconds`` it took; or a
+    ``reason`` why there is none."""
+
+    percent: float | None
+    nodes: np.ndarray | None
+    order: int | None
+    method: str | None
+    seconds: float
+    reason: str = ""
+
+    def as_dict(self) -> dict:
+        return {"order": self.order, "method": self.method, "seconds": self.seconds, "reason": self.reason or None}
+
+
+def estimate_error(result: SolveResult, options: SolveOptions) -> ErrorEstimate:
+    """The estimate for ``result``, solved with ``options`` (module docstring): the larger of its
+    differences from the solves of orders ``p + 1`` and ``p + 2``."""
+    start = time.perf_counter()
+    order = options.order
+    best: tuple[float, np.ndarray, int, str] | None = None
+    reasons = []
+    for higher in (order + 2, order + 1):
+        reference = _reference(result, options, higher, reasons)
+        if reference is None:
+            continue
+        fine, method = reference
+        difference = result.values - fine.values
+        scale = np.linalg.norm(fine.values)
+        norm = float(np.linalg.norm(difference))
+        percent = 100 * norm / scale if scale > 0 else norm
+        if best is None or percent > best[0]:
+            best = (percent, np.abs(difference), higher, method)
+    seconds = time.perf_counter() - start
+    if best is None:
+        return ErrorEstimate(None, None, None, None, seconds, "; ".join(reasons))
+    return ErrorEstimate(best[0], best[1], best[2], best[3], seconds)
+
+
+def _reference(result: SolveResult, options: SolveOptions, higher: int, reasons: list[str]):
+    """A solve of order ``higher`` on the result's nodes, DTM-IV or else SSPH, or None."""
+    if higher > MAX_ORDER:
+        reasons.append(f"order {higher} is above {MAX_ORDER}")
+        return None
+    for method in ("dtm4", "ssph"):
+        reference = replace(
+            options, method=method, order=higher, rho=None, h_factor=None, terms=None, family=None, jitter=0.0
+        )
+        try:
+            return solve(result.scene, reference, nodes=result.nodes), method
+        except (LocalSystemError, SolveError, KernelError, NodeError, SceneError) as exc:
+            reasons.append(f"{method} order {higher}: {str(exc).split(';')[0]}")
+    return None
+
+
+def corner_jumps(result: SolveResult, tolerance: float = 1e-6) -> list[str]:
+    """Corners (nodes on two or more boundary parts) where the Dirichlet data of the parts meeting
+    there disagree: the solution is singular at such a corner, its error falls slowly under
+    refinement, and the estimate (which compares orders) does not see it."""
+    scene, nodes = result.scene, result.nodes
+    module_free = [p for p in scene.domain.parts if scene.domain.is_planar(p)]
+    if len(module_free) < 2:
+        return []
+    import sympy as sp
+
+    from ..runtime.solver import exact_values  # noqa: F401  (the scene's expressions, compiled once)
+
+    values = {}
+    for part in module_free:
+        for bc in scene.conditions_on(part):
+            if bc.kind != "dirichlet":
+                continue
+            eq = bc.equations[0]
+            field = scene.fields.index(eq.lhs)
+            values.setdefault(field, []).append((part, scene.substitute_parameters(eq.rhs)))
+    warnings = []
+    points = nodes.points
+    tol = 1e-9 * max(1.0, float(np.ptp(points)))
+    for field, entries in values.items():
+        for (part_a, value_a), (part_b, value_b) in _pairs(entries):
+            on_a = scene.domain.on_part(part_a, points, tol)
+            on_b = scene.domain.on_part(part_b, points, tol)
+            both = np.flatnonzero(on_a & on_b)
+            if not both.size:
+                continue
+            fa = sp.lambdify(scene.coordinates, value_a, modules="numpy")
+            fb = sp.lambdify(scene.coordinates, value_b, modules="numpy")
+            with np.errstate(all="ignore"):
+                va = np.broadcast_to(np.asarray(fa(*points[both].T), dtype=float), both.shape)
+                vb = np.broadcast_to(np.asarray(fb(*points[both].T), dtype=float), both.shape)
+            scale = max(1.0, float(np.max(np.abs(np.concatenate([va, vb])))))
+            jump = np.abs(va - vb) > tolerance * scale
+            if jump.any():
+                k = both[np.flatnonzero(jump)[0]]
+                i = int(np.flatnonzero(jump)[0])
+                warnings.append(
+                    f"the Dirichlet data of {scene.field_names[field]!r} jump at the corner {points[k].tolist()} "
+                    f"({part_a}: {va[i]:.6g}, {part_b}: {vb[i]:.6g}): the solution is singular there, its error "
+                    "falls slowly under refinement, and the error estimate (which compares orders) does not see it"
+                )
+    return warnings
+
+
+def _pairs(entries):
+    for i in range(len(entries)):
+        for j in range(i + 1, len(entries)):
+            yield entries[i], entries[j]

@@ -1,0 +1,49 @@
+"""A consistency self-check of the local fits: applied to data that a node's expansion carries
+exactly (its own basis functions, sampled at its neighbours), a fit must return those functions'
+coefficients to rounding (``H Phi = I``, the polynomial reproduction of least-squares and moment
+methods). A fit that does not is inconsistent: its error does not vanish under refinement (DTM-I's
+reading of Eq. 4.14-4.21 moves the data's derivatives onto the kernel by parts, which the discrete
+sums do not commute with). Checked per neighbour pattern (a few hundred on a grid) or, with
+node-dependent bases, on a sample of nodes; DTM-II's fits couple neighbouring nodes and are not
+checked here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .local import LocalFits, ScaledBasis
+from .neighbours import Neighbourhood, support_offsets
+
+#: Nodes checked when every node has its own operator.
+SAMPLE = 2000
+
+
+def reproduction_error(
+    module, basis: ScaledBasis, fits: LocalFits, points: np.ndarray, nb: Neighbourhood, h: float, required: np.ndarray
+) -> float | None:
+    """The largest ``|H Phi - I|`` entry over the checked fits whose fit enters the global system,
+    relative to one (the coefficients are scaled by h), or None where it is not checked (DTM-II)."""
+    if fits.extra is not None:
+        return None
+    candidates = np.flatnonzero(required)
+    if not candidates.size:
+        return 0.0
+    if fits.left is None:  # one operator per pattern: check a node of each pattern in use
+        _, first = np.unique(fits.pattern[candidates], return_index=True)
+        nodes = candidates[first]
+    else:
+        nodes = candidates[np.linspace(0, len(candidates) - 1, min(SAMPLE, len(candidates))).astype(int)]
+    columns = np.ascontiguousarray(points.T)
+    offsets = support_offsets(columns, nb.index[nodes], nodes) / h  # (n, m, dim)
+    mono = module.monomials(*np.moveaxis(offsets, -1, 0))  # (n, m, n_e)
+    reduction = basis.reduction[nodes] if basis.per_node else basis.reduction[None]
+    phi = np.einsum("nme,nfek->nmfk", mono, np.broadcast_to(reduction, (len(nodes), *reduction.shape[1:])))
+    phi = phi * nb.mask[nodes][:, :, None, None]  # padding slots carry no data
+    operators = fits.patterns[fits.pattern[nodes]]
+    if fits.left is not None:  # node-dependent: left factor per node times the pattern's right factor
+        u, n_t, m, F = fits.patterns.shape
+        operators = (fits.left[nodes] @ operators.reshape(len(nodes), n_t, m * F)).reshape(len(nodes), -1, m, F)
+    n_free = phi.shape[-1]
+    product = np.einsum("nkmf,nmfj->nkj", operators, phi)
+    return float(np.max(np.abs(product - np.eye(n_free)[None])))
