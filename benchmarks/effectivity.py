@@ -98,13 +98,14 @@ def main() -> None:
     text = [
         "# The error estimate: effectivity and cost",
         "",
-        "Every result of `dtmgen solve` and `dtmgen.solve` carries `estimated_error_percent`: the Eq. 5.4 norm of the",
-        "larger difference between the solve and DTM-IV solves of orders p + 1 and p + 2 on the same nodes (default",
-        'supports), relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, "Error estimate").',
-        "The effectivity is the estimate over the true error against the scene's `[exact]`. `warned`: the result",
-        "carries a warning (an estimate above 10 %, a method outside its consistency, an inconsistent fit, a corner where the boundary data jump, a solve",
-        "that may have lost accuracy). Produced by `.venv/bin/python benchmarks/effectivity.py` "
-        f"(Python {platform.python_version()}, {platform.machine()}, 2 cores).",
+        "Every result of `dtmgen solve` and `dtmgen.solve` carries `estimated_error_percent`: the Eq. 5.4 norm",
+        "of the larger difference between the solve and DTM-IV solves of orders p + 1 and p + 2 on the same nodes",
+        "(default supports), relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, \"Error",
+        "estimate\"). The effectivity is the estimate over the true error against the scene's `[exact]`. `warned`:",
+        "the result carries a warning (an estimate above 10 %, a method outside its consistency, an inconsistent",
+        "fit, a corner where the boundary data jump, a solve that may have lost accuracy). Produced by",
+        f"`.venv/bin/python benchmarks/effectivity.py` (Python {platform.python_version()}, {platform.machine()},",
+        "2 cores).",
         "",
         f"Of {len(ratios)} solves, {inside} have an effectivity between 0.5 and 2; the lowest is "
         f"{lowest[0]:.2f} ({lowest[1] or 'no label'}).",
