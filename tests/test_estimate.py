@@ -56,11 +56,16 @@ def test_a_huge_smoothing_length_no_longer_passes_silently(method, h_factor):
         dtmgen.solve("poisson2d", method=method, order=2, spacing=0.5, rho=4, h_factor=h_factor, strict=True)
 
 
-def test_a_method_that_does_not_converge_on_a_mixed_derivative_is_seen_by_the_estimate():
+def test_a_mixed_derivative_converges_with_dtm3_and_the_estimate_follows_it():
+    """u_xx + u_xy + u_yy = f: solved for U(1,1) at order 2, DTM-III converged to a wrong solution;
+    U(1,1) now stays free (docs/methods.md, "Reduced basis")."""
     scene = _mixed()
+    errors = []
     for spacing in (0.25, 0.125):
         result = dtmgen.solve(scene, method="dtm3", order=2, spacing=spacing)
-        assert result.extra["estimated_error_percent"] > 0.5 * result.l2_error_percent
+        errors.append(result.l2_error_percent)
+        assert 0.5 < result.extra["estimated_error_percent"] / result.l2_error_percent < 2
+    assert errors[1] < errors[0] / 3  # rate 1.8
     dtm1 = dtmgen.solve(scene, method="dtm1", order=2, spacing=0.25)
     assert dtm1.extra["estimated_error_percent"] > 0.5 * dtm1.l2_error_percent
     warnings = " ".join(dtm1.extra["warnings"])

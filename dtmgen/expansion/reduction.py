@@ -151,6 +151,18 @@ def _preference(coef: Coef, position: Mapping[tuple[int, ...], int]) -> tuple[in
     return (coef.degree, position[coef.exponent], coef.field)
 
 
+def _pivot_preference(coef: Coef, position: Mapping[tuple[int, ...], int]) -> tuple[int, int, int, int]:
+    """Which coefficient a relation is solved for: the highest degree, then one whose exponent is
+    not multilinear (a mixed exponent of first powers only: xy, xz, yz, xyz), then the latest in the
+    graded order. For Laplace-type operators this is the thesis's choice (T(0,2) at degree 2,
+    T(1,2) and T(2,1) at degree 3: Eq. 5.6, 5.12); with a mixed derivative of the equation's own
+    field (``u_xx + u_xy + u_yy``) it keeps U(1,1) free, which the DTM-III tests need to see the
+    data's xy-content: solved for U(1,1) instead, DTM-III at order 2 converges to a wrong solution
+    (0.77 to 0.95 % under refinement)."""
+    multilinear = all(e <= 1 for e in coef.exponent) and sum(1 for e in coef.exponent if e) >= 2
+    return (coef.degree, int(not multilinear), position[coef.exponent], coef.field)
+
+
 def expand(st: SceneTransform, order: int, terms: int | None = None, family: str = "dtm") -> LocalExpansion:
     """Truncate at total degree ``order`` and (family ``dtm``) reduce by the PDE relations."""
     scene = st.scene
@@ -297,7 +309,7 @@ def _generic_structure(st, a_mat, coefficients, position, terms, where, row_fiel
 
 def _float_pivots(values: np.ndarray, coefficients, position, row_fields) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """Pivot columns and their rows under the rule of :func:`_reduce`, in floating point."""
-    rank = {i: _preference(coefficients[i], position) for i in range(len(coefficients))}
+    pivot_rank = {i: _pivot_preference(coefficients[i], position) for i in range(len(coefficients))}
     pivots: dict[int, np.ndarray] = {}
     pivot_row: dict[int, int] = {}
     for r in range(values.shape[0]):
@@ -311,7 +323,7 @@ def _float_pivots(values: np.ndarray, coefficients, position, row_fields) -> tup
         if not candidates.size:
             continue
         own = [j for j in candidates if coefficients[j].field == row_fields[r]]
-        col = max(own or list(candidates), key=lambda j: rank[j])
+        col = max(own or list(candidates), key=lambda j: pivot_rank[j])
         row = row / row[col]
         for other in pivots:
             if pivots[other][col] != 0:
@@ -325,13 +337,15 @@ def _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields):
     """Gauss-Jordan elimination with the pivot rule of the module docstring.
 
     Row ``r`` (a relation of the PDE for field ``row_fields[r]``) is solved for a coefficient
-    of its own field when it has one, the latest in the graded order among them; otherwise for
-    the latest coefficient of any field. For one field this is "the latest coefficient"
+    of its own field when it has one, by :func:`_pivot_preference` (the highest degree, a pure
+    power before a mixed one, the latest in the graded order); otherwise for such a coefficient of
+    any field. For one field this is "the latest coefficient"
     (Eq. 5.6, 5.12); for systems it keeps each equation governing its own field, so the
     elimination never removes the mixed terms that carry the coupling (Eq. 5.52).
     """
     n_full, n_src = len(coefficients), b_mat.cols
     rank = {i: _preference(coefficients[i], position) for i in range(n_full)}
+    pivot_rank = {i: _pivot_preference(coefficients[i], position) for i in range(n_full)}
     pivot_rows: dict[int, list] = {}  # pivot column -> row over [coefficients | sources]
     for r in range(a_mat.rows):
         row = [sp.Rational(a_mat[r, j]) for j in range(n_full)] + [sp.Rational(b_mat[r, j]) for j in range(n_src)]
@@ -345,7 +359,7 @@ def _reduce(a_mat, b_mat, coefficients, position, terms, where, row_fields):
                 raise SceneError("the PDE relations are inconsistent (a source term without unknowns)", where=where)
             continue  # a relation implied by the others
         own = [j for j in candidates if coefficients[j].field == row_fields[r]]
-        col = max(own or candidates, key=lambda j: rank[j])
+        col = max(own or candidates, key=lambda j: pivot_rank[j])
         row = [v / row[col] for v in row]
         for other, prow in pivot_rows.items():
             if prow[col] != 0:
