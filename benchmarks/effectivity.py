@@ -56,7 +56,64 @@ CASES = [
     ("graded_plate", "dtm4", 4, (1 / 8, 1 / 16), {}, "variable coefficients, system"),
 ]
 QUICK = {0, 4, 6, 10, 12, 16, 18, 20, 23}
+SILENT = [
+    (
+        "poisson2d, ssph, h factor 3, spacing 0.5",
+        "poisson2d",
+        {"method": "ssph", "order": 2, "spacing": 0.5, "rho": 4, "h_factor": 3},
+    ),
+    (
+        "poisson2d, ssph, h factor 3, spacing 0.125",
+        "poisson2d",
+        {"method": "ssph", "order": 2, "spacing": 0.125, "rho": 4, "h_factor": 3},
+    ),
+    (
+        "poisson2d, dtm3, h factor 5, spacing 0.25",
+        "poisson2d",
+        {"method": "dtm3", "order": 2, "spacing": 0.25, "rho": 4, "h_factor": 5},
+    ),
+    (
+        "poisson2d, dtm4, h factor 10, spacing 0.25",
+        "poisson2d",
+        {"method": "dtm4", "order": 2, "spacing": 0.25, "rho": 4, "h_factor": 10},
+    ),
+    (
+        "poisson2d, dtm3, h factor 10, spacing 0.5",
+        "poisson2d",
+        {"method": "dtm3", "order": 2, "spacing": 0.5, "rho": 4, "h_factor": 10},
+    ),
+    (
+        "poisson2d, every node a Dirichlet node (spacing 100)",
+        "poisson2d",
+        {"method": "dtm3", "order": 2, "spacing": 100},
+    ),
+    (
+        "a mixed derivative (u_xx + u_xy + u_yy = f), dtm3 at order 2, spacing 0.125",
+        "mixed",
+        {"method": "dtm3", "order": 2, "spacing": 0.125},
+    ),
+    ("the same with dtm1", "mixed", {"method": "dtm1", "order": 2, "spacing": 0.125}),
+]
 COST = [("poisson2d", "dtm4", 2), ("poisson2d", "dtm4", 4), ("poisson2d", "ssph", 2), ("diffusion2d", "dtm4", 2)]
+
+
+def mixed_scene():
+    """u_xx + u_xy + u_yy = f on [0, 2]^2, Dirichlet data from the exact solution."""
+    import sympy as sp
+
+    x, y = sp.symbols("x y")
+    u = sp.Function("u")(x, y)
+    exact = sp.sin(x) * sp.cos(y) + sp.exp(x * y / 4)
+    lhs = u.diff(x, 2) + u.diff(x, y) + u.diff(y, 2)
+    return dtmgen.Scene(
+        name="mixed",
+        coordinates=(x, y),
+        fields=(u,),
+        equations=(sp.Eq(lhs, lhs.subs(u, exact).doit()),),
+        domain=dtmgen.Box([[0, 2], [0, 2]]),
+        boundary=(dtmgen.dirichlet("all", u, exact),),
+        exact={u: exact},
+    )
 
 
 def run_case(scene, method, order, spacing, options):
@@ -100,7 +157,7 @@ def main() -> None:
         "",
         "Every result of `dtmgen solve` and `dtmgen.solve` carries `estimated_error_percent`: the Eq. 5.4 norm",
         "of the larger difference between the solve and DTM-IV solves of orders p + 1 and p + 2 on the same nodes",
-        "(default supports), relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, \"Error",
+        '(default supports), relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, "Error',
         "estimate\"). The effectivity is the estimate over the true error against the scene's `[exact]`. `warned`:",
         "the result carries a warning (an estimate above 10 %, a method outside its consistency, an inconsistent",
         "fit, a corner where the boundary data jump, a solve that may have lost accuracy). Produced by",
@@ -115,6 +172,20 @@ def main() -> None:
         *rows,
         "",
     ]
+    text += ["## Results that used to pass silently", ""]
+    text += [
+        "Each solve below used to exit with status 0 and no warning. `dtmgen solve` now prints each warning on",
+        "stderr and adds it to the JSON's `warnings`; `--strict` makes it an error (exit status 4).",
+        "",
+    ]
+    for label, scene, options in SILENT:
+        result = dtmgen.solve(mixed_scene() if scene == "mixed" else scene, **options)
+        shown = "; ".join(w[:160] for w in result.extra["warnings"]) or "(no warning)"
+        text.append(
+            f"* {label}: L2 error {_fmt(result.l2_error_percent)} %, estimate "
+            f'{_fmt(result.extra.get("estimated_error_percent"))} %: "{shown}"'
+        )
+    text.append("")
     if cost_rows:
         text += [
             "## Cost at 10^5 nodes",
