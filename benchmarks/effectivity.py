@@ -88,7 +88,8 @@ SILENT = [
         {"method": "dtm3", "order": 2, "spacing": 100},
     ),
     (
-        "a mixed derivative (u_xx + u_xy + u_yy = f), dtm3 at order 2, spacing 0.125",
+        "a mixed derivative (u_xx + u_xy + u_yy = f), dtm3 at order 2, spacing 0.125 (it converged to a wrong "
+        "solution; with U(1,1) kept free it converges, docs/methods.md)",
         "mixed",
         {"method": "dtm3", "order": 2, "spacing": 0.125},
     ),
