@@ -16,6 +16,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import SceneError
+from .expressions import check_name
 
 #: Faces of a box: name -> (axis, side). Axis 0 is the first coordinate.
 FACES: dict[str, tuple[int, int]] = {
@@ -161,7 +162,7 @@ class Disk(Domain):
         if not r > 0:
             raise SceneError(f"disk radius must be positive, got {r}", where="domain")
         object.__setattr__(self, "radius", r)
-        object.__setattr__(self, "part", str(part))
+        object.__setattr__(self, "part", check_name(part, "domain.part", "boundary part"))
 
     dimension = 2
 
@@ -213,6 +214,7 @@ class Difference(Domain):
     def __post_init__(self):
         if not isinstance(self.base, Box) or not isinstance(self.hole, Disk) or self.base.dimension != 2:
             raise SceneError("a difference domain is a 2D box minus a disk", where="domain")
+        check_name(self.hole.part, "domain.hole.part", "boundary part")
         if self.hole.part in self.base.parts:
             raise SceneError(f"the hole's part name {self.hole.part!r} clashes with a box face", where="domain")
 

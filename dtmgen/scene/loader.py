@@ -10,8 +10,15 @@ import sympy as sp
 
 from .domains import Box, Difference, Disk, Domain
 from .errors import SceneError
-from .expressions import Namespace, parse_equation, parse_expression
-from .model import NORMALS, BoundaryCondition, Scene, _check_name
+from .expressions import (
+    MAX_EXPANDED_SERIES_TERMS,
+    MAX_SERIES_TERMS,
+    Namespace,
+    check_name,
+    parse_equation,
+    parse_expression,
+)
+from .model import NORMALS, BoundaryCondition, Scene
 
 KNOWN_KEYS = {
     "name",
@@ -89,12 +96,13 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
         if key not in data:
             raise SceneError(f"missing required key {key!r}", where=origin)
 
+    check_name(data["name"], f"{origin}: name", "scene name")  # every name before any expression is read
     coordinates = _string_list(data["coordinates"], f"{origin}: coordinates")
     fields = _string_list(data["fields"], f"{origin}: fields")
     for n in coordinates:
-        _check_name(n, f"{origin}: coordinates")
+        check_name(n, f"{origin}: coordinates", "coordinate")
     for n in fields:
-        _check_name(n, f"{origin}: fields")
+        check_name(n, f"{origin}: fields", "field")
     seen: dict[str, str] = {}
     for kind, names in (
         ("coordinates", coordinates),
@@ -112,7 +120,12 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
     if not isinstance(params_raw, dict):
         raise SceneError("parameters must be a table name = number", where=f"{origin}: parameters")
     for n in params_raw:
-        _check_name(n, f"{origin}: parameters")
+        check_name(n, f"{origin}: parameters", "parameter")
+    derived_raw = data.get("derived", {})
+    if not isinstance(derived_raw, dict):
+        raise SceneError("derived must be a table name = expression", where=f"{origin}: derived")
+    for k in derived_raw:
+        check_name(k, f"{origin}: derived", "derived quantity")
     params = {sp.Symbol(k): v for k, v in params_raw.items()}
     for k, v in params_raw.items():
         if isinstance(v, bool) or not isinstance(v, int | float):
@@ -120,19 +133,22 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
 
     symbols = {c.name: c for c in coords} | {p.name: p for p in params}
     applied = {f: sp.Function(f)(*coords) for f in fields}
-    pde_ns = Namespace(symbols=symbols, fields=applied, coordinates=coords)
+    # equations, boundary values and derived quantities are expanded symbolically: fewer series terms
+    expanded = MAX_EXPANDED_SERIES_TERMS
+    pde_ns = Namespace(symbols=symbols, fields=applied, coordinates=coords, max_series_terms=expanded)
     bc_ns = Namespace(
         symbols=symbols | {n.name: n for n in NORMALS[: len(coords)]},
         fields=applied,
         coordinates=coords,
+        max_series_terms=expanded,
     )
-    exact_ns = Namespace(symbols=symbols, coordinates=coords)
+    exact_ns = Namespace(symbols=symbols, coordinates=coords, max_series_terms=MAX_SERIES_TERMS)
 
     eq_texts = data["equations"]
     if not isinstance(eq_texts, list):
         raise SceneError("equations must be a list of strings", where=f"{origin}: equations")
+    domain = _domain(data["domain"], f"{origin}: domain")  # its part names, with the other names, first
     equations = [parse_equation(t, pde_ns, where=f"{origin}: equations[{i}]") for i, t in enumerate(eq_texts)]
-    domain = _domain(data["domain"], f"{origin}: domain")
     boundary = _boundary(data["boundary"], bc_ns, applied, origin)
     exact_raw = data.get("exact", {})
     if not isinstance(exact_raw, dict):
@@ -145,12 +161,8 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
                 where=f"{origin}: exact",
             )
         exact[applied[k]] = parse_expression(v, exact_ns, where=f"{origin}: exact.{k}")
-    derived_raw = data.get("derived", {})
-    if not isinstance(derived_raw, dict):
-        raise SceneError("derived must be a table name = expression", where=f"{origin}: derived")
     derived = {}
     for k, v in derived_raw.items():
-        _check_name(k, f"{origin}: derived")
         derived[k] = parse_expression(v, pde_ns, where=f"{origin}: derived.{k}")
     return Scene(
         name=data["name"],
@@ -180,7 +192,7 @@ def _domain(raw: object, where: str) -> Domain:
         center, radius = raw.get("center"), raw.get("radius")
         if not isinstance(center, list) or radius is None:
             raise SceneError("a disk needs center = [x, y] and radius", where=where)
-        return Disk(center, radius, str(raw.get("part", "circle")))
+        return Disk(center, radius, check_name(raw.get("part", "circle"), f"{where}.part", "boundary part"))
     if kind == "difference":
         base = _domain(raw.get("base"), f"{where}.base")
         hole = _domain(raw.get("hole"), f"{where}.hole")
@@ -217,7 +229,7 @@ def _boundary(raw: object, ns: Namespace, applied: dict, origin: str) -> list[Bo
                 )
             if "value" not in entry:
                 raise SceneError("a dirichlet entry needs a value", where=key)
-            value_ns = Namespace(symbols=ns.symbols, coordinates=ns.coordinates)
+            value_ns = Namespace(symbols=ns.symbols, coordinates=ns.coordinates, max_series_terms=ns.max_series_terms)
             value = parse_expression(entry["value"], value_ns, where=f"{key}.value")
             eqs = (sp.Eq(applied[name], value, evaluate=False),)
         elif kind == "equation":

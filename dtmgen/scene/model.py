@@ -7,8 +7,6 @@ happens at construction, so a :class:`Scene` that exists is one the pipeline can
 
 from __future__ import annotations
 
-import keyword
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -19,15 +17,13 @@ from sympy.core.function import AppliedUndef, UndefinedFunction
 
 from .domains import FACES, Box, Difference, Disk, Domain, exact_number  # noqa: F401  (re-exported)
 from .errors import SceneError
-from .expressions import RESERVED
+from .expressions import GENERATED_NAMES, IDENTIFIER, SCENE_NAME, check_name  # noqa: F401  (re-exported)
 
 #: Components of the outward unit normal, usable in boundary equations (Eq. 5.27).
 NORMALS: tuple[sp.Symbol, ...] = sp.symbols("nx ny nz")
 
-SCENE_NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
-IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-#: Names used by generated modules; user names must not shadow them.
-GENERATED_NAMES = frozenset({"np", "math", "shape", "one", "columns", "dx", "dy", "dz", "derivative", "sources"})
+#: What each kind of declared name is called in messages (dtmgen.scene.expressions.check_name).
+NAME_KINDS = {"coordinates": "coordinate", "fields": "field", "parameters": "parameter"}
 
 
 @dataclass(frozen=True)
@@ -176,12 +172,7 @@ class Scene:
 # -- validation --------------------------------------------------------------------
 def _validate(scene: Scene) -> None:
     where = scene.origin
-    if not isinstance(scene.name, str) or not SCENE_NAME.match(scene.name):
-        raise SceneError(
-            "scene name must match [a-z][a-z0-9_]* (it names the generated module)",
-            where=f"{where}: name",
-            text=str(scene.name),
-        )
+    check_name(scene.name, f"{where}: name", "scene name")
     coords = scene.coordinates
     if not 1 <= len(coords) <= 3:
         raise SceneError("a scene has 1, 2 or 3 coordinates", where=f"{where}: coordinates")
@@ -192,7 +183,7 @@ def _validate(scene: Scene) -> None:
         ("parameters", [p.name for p in scene.parameters]),
     ):
         for n in items:
-            _check_name(n, f"{where}: {kind}")
+            check_name(n, f"{where}: {kind}", NAME_KINDS[kind])
             if n in names:
                 raise SceneError(
                     f"name {n!r} is declared twice (as {names[n]} and as {kind})",
@@ -212,12 +203,14 @@ def _validate(scene: Scene) -> None:
             f"the domain must be {len(coords)}-dimensional, one dimension per coordinate",
             where=f"{where}: domain",
         )
+    for part in scene.domain.parts:  # written into the generated module (BOUNDARY_PARTS, boundary_rows_<part>)
+        check_name(part, f"{where}: domain", "boundary part")
     allowed = set(coords) | set(scene.parameters)
     for i, eq in enumerate(scene.equations):
         _check_expression(scene, eq, allowed, f"{where}: equations[{i}]", need_field=True)
     _check_boundary(scene, allowed | set(NORMALS[: len(coords)]))
     for name, expr in scene.derived.items():
-        _check_name(name, f"{where}: derived")
+        check_name(name, f"{where}: derived", "derived quantity")
         if name in names:
             raise SceneError(f"derived quantity {name!r} clashes with a declared name", where=f"{where}: derived")
         _check_expression(scene, sp.Eq(expr, 0), allowed, f"{where}: derived.{name}", need_field=True)
@@ -345,17 +338,6 @@ def _check_expression(scene: Scene, eq: object, allowed: set[sp.Symbol], key: st
         raise SceneError(f"undeclared names {sorted(map(str, bad))}", where=key, text=str(eq))
     if need_field and not applied:
         raise SceneError("the equation contains no field", where=key, text=str(eq))
-
-
-def _check_name(name: str, where: str) -> None:
-    if not IDENTIFIER.match(name) or keyword.iskeyword(name):
-        raise SceneError(
-            "names must be identifiers [A-Za-z][A-Za-z0-9_]* and not Python keywords",
-            where=where,
-            text=name,
-        )
-    if name in RESERVED or name in GENERATED_NAMES:
-        raise SceneError(f"name {name!r} is reserved; choose another", where=where)
 
 
 def _applied(f: object, coords: tuple[sp.Symbol, ...], origin: str) -> sp.Expr:
