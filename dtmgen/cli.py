@@ -22,6 +22,7 @@ import sympy as sp
 from . import __version__
 from .api import as_scene, generate, write_module
 from .expansion import FAMILIES, LocalExpansion
+from .outputs import OutputError, check_outputs
 from .scene import SceneError
 from .shipped import SHIPPED_MODULES
 from .transform import transform, transform_boundary_general
@@ -30,6 +31,11 @@ from .transform import transform, transform_boundary_general
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    try:
+        check_outputs(args)  # every output path, before any work (dtmgen/outputs.py)
+    except OutputError as exc:
+        print(f"dtmgen: error: {exc}", file=sys.stderr)
+        return 2
     if args.run in (_solve, _trade, _stability, _verify, _reproduce):
         from .runtime.allocator import keep_freed_memory
 
