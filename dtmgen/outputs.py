@@ -68,7 +68,7 @@ def check_file(path: str | Path, option: str, suffix: str | None = None) -> Path
             raise OutputError(option, f"{path} lies under {ancestor}, which is not a folder")
         raise OutputError(option, f"the folder {folder} does not exist; create it first")
     if not folder.is_dir():
-        raise OutputError(option, f"{folder} is not a folder")
+        raise OutputError(option, f"{path} lies under {folder}, which is not a folder")
     if not _writable(folder):
         raise OutputError(option, f"cannot write in {folder} (no permission)")
     if path.exists() and not os.access(path, os.W_OK):
