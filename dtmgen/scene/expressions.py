@@ -422,6 +422,20 @@ class _Builder:
         for op, item in self._chain(node, (ast.Add, ast.Sub)):
             value = self.build(item, depth)
             terms.append(-value if isinstance(op, ast.Sub) else value)
+        # SymPy collects like terms (x/2 + x/3 + x/5 + ...: denominators multiply); add their
+        # coefficients here first, term by term, so an explosion stops at the limit
+        collected: dict[sp.Expr, sp.Expr] = {}
+        for term in terms:
+            for part in term.args if term.is_Add else (term,):
+                coefficient, rest = part.as_coeff_Mul()
+                if coefficient.is_Rational:
+                    total = collected.get(rest, sp.Integer(0)) + coefficient
+                    if _digits(total) > MAX_DIGITS:
+                        raise self.fail(
+                            f"the coefficients of {_short(rest)} add up to a number of more than {MAX_DIGITS} digits; "
+                            f"exact numbers may have at most {MAX_DIGITS} digits"
+                        )
+                    collected[rest] = total
         return sp.Add(*terms)
 
     def _factors(self, node: ast.BinOp, depth: int) -> sp.Expr:
