@@ -288,26 +288,18 @@ def constraint_rows(x, y):
     return rows
 
 
-def reduction(x, y, sources=None):
-    """REDUCTION and KNOWN at nodes: a node's full coefficients are ``REDUCTION @ free + KNOWN @ s``,
-    shapes ``(..., 15, 9)`` and ``(..., 15, 6)``; given the nodes' ``sources``
-    (source_coefficients()), the second is the known part ``KNOWN @ sources`` ``(..., 15)``.
+def eliminate(rows, rhs):
+    """Solve the relations ``rows (..., 6, 15)`` (the rows PIVOT_ROWS) for the DEPENDENT
+    coefficients: ``rows @ c = rhs`` with ``rhs (..., 6, r)`` gives ``REDUCTION (..., 15, 9)``
+    (the FREE coefficients' part of c) and the part of c that the right-hand sides give, ``(..., 15, r)``.
 
-    The relations PIVOT_ROWS are solved for the DEPENDENT coefficients at each node, one pivot
-    degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a higher
-    degree than its own pivot, so the system is block lower triangular, and each block is
-    eliminated in the order its pivots were chosen. Nodes come last in the work arrays, so
-    every step is one operation over all nodes."""
-    rows = constraint_rows(x, y)[..., PIVOT_ROWS, :]
+    One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
+    higher degree than its own pivot, so the system is block lower triangular, and each block is
+    eliminated in the order its pivots were chosen. Nodes come last in the work arrays, so every
+    step is one operation over all nodes."""
     shape = rows.shape[:-2]
     a = np.moveaxis(rows[..., DEPENDENT_COLUMNS], (-2, -1), (0, 1))  # (dependent, dependent, nodes...)
-    b = -rows[..., FREE_COLUMNS]
-    known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
-    if sources is None:
-        known_rhs = np.broadcast_to(known_rows, shape + known_rows.shape)
-    else:
-        known_rhs = np.einsum("ds,...s->...d", known_rows, sources)[..., None]
-    b = np.concatenate([b, known_rhs], axis=-1)
+    b = np.concatenate([-rows[..., FREE_COLUMNS], rhs], axis=-1)
     b = np.ascontiguousarray(np.moveaxis(b, (-2, -1), (0, 1)))  # (dependent, columns, nodes...)
     for lo, hi in PIVOT_BLOCKS:
         for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
@@ -326,13 +318,23 @@ def reduction(x, y, sources=None):
     reduced = np.zeros(shape + (15, 9))
     reduced[..., FREE_COLUMNS, np.arange(9)] = 1.0
     reduced[..., DEPENDENT_COLUMNS, :] = solved[..., :9]
-    if sources is not None:
-        known = np.zeros(shape + (15,))
-        known[..., DEPENDENT_COLUMNS] = solved[..., 9]
-        return reduced, known
-    known = np.zeros(shape + (15, 6))
+    known = np.zeros(shape + (15, rhs.shape[-1]))
     known[..., DEPENDENT_COLUMNS, :] = solved[..., 9:]
     return reduced, known
+
+
+def reduction(x, y, sources=None):
+    """REDUCTION and KNOWN at nodes: a node's full coefficients are ``REDUCTION @ free + KNOWN @ s``,
+    shapes ``(..., 15, 9)`` and ``(..., 15, 6)``; given the nodes' ``sources``
+    (source_coefficients()), the second is the known part ``KNOWN @ sources`` ``(..., 15)``.
+
+    The relations PIVOT_ROWS are solved for the DEPENDENT coefficients at each node (eliminate())."""
+    rows = constraint_rows(x, y)[..., PIVOT_ROWS, :]
+    known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
+    if sources is None:
+        return eliminate(rows, np.broadcast_to(known_rows, rows.shape[:-2] + known_rows.shape))
+    reduced, known = eliminate(rows, np.einsum("ds,...s->...d", known_rows, sources)[..., None])
+    return reduced, known[..., 0]
 
 
 def basis(x, y, dx, dy):
@@ -440,4 +442,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:e11af8b0fc539bd0a5346368b7361fcd182a373ce14780d626eee4c824d030cf
+# dtmgen-checksum: sha256:cbcfcc56afcf0012093e690f0607f4933aab04cb194998b5bb3eb157baddb549

@@ -419,26 +419,18 @@ def constraint_rows(x, y):
     return rows
 
 
-def reduction(x, y, sources=None):
-    """REDUCTION and KNOWN at nodes: a node's full coefficients are ``REDUCTION @ free + KNOWN @ s``,
-    shapes ``(..., 30, 18)`` and ``(..., 30, 12)``; given the nodes' ``sources``
-    (source_coefficients()), the second is the known part ``KNOWN @ sources`` ``(..., 30)``.
+def eliminate(rows, rhs):
+    """Solve the relations ``rows (..., 12, 30)`` (the rows PIVOT_ROWS) for the DEPENDENT
+    coefficients: ``rows @ c = rhs`` with ``rhs (..., 12, r)`` gives ``REDUCTION (..., 30, 18)``
+    (the FREE coefficients' part of c) and the part of c that the right-hand sides give, ``(..., 30, r)``.
 
-    The relations PIVOT_ROWS are solved for the DEPENDENT coefficients at each node, one pivot
-    degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a higher
-    degree than its own pivot, so the system is block lower triangular, and each block is
-    eliminated in the order its pivots were chosen. Nodes come last in the work arrays, so
-    every step is one operation over all nodes."""
-    rows = constraint_rows(x, y)[..., PIVOT_ROWS, :]
+    One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
+    higher degree than its own pivot, so the system is block lower triangular, and each block is
+    eliminated in the order its pivots were chosen. Nodes come last in the work arrays, so every
+    step is one operation over all nodes."""
     shape = rows.shape[:-2]
     a = np.moveaxis(rows[..., DEPENDENT_COLUMNS], (-2, -1), (0, 1))  # (dependent, dependent, nodes...)
-    b = -rows[..., FREE_COLUMNS]
-    known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
-    if sources is None:
-        known_rhs = np.broadcast_to(known_rows, shape + known_rows.shape)
-    else:
-        known_rhs = np.einsum("ds,...s->...d", known_rows, sources)[..., None]
-    b = np.concatenate([b, known_rhs], axis=-1)
+    b = np.concatenate([-rows[..., FREE_COLUMNS], rhs], axis=-1)
     b = np.ascontiguousarray(np.moveaxis(b, (-2, -1), (0, 1)))  # (dependent, columns, nodes...)
     for lo, hi in PIVOT_BLOCKS:
         for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
@@ -457,13 +449,23 @@ def reduction(x, y, sources=None):
     reduced = np.zeros(shape + (30, 18))
     reduced[..., FREE_COLUMNS, np.arange(18)] = 1.0
     reduced[..., DEPENDENT_COLUMNS, :] = solved[..., :18]
-    if sources is not None:
-        known = np.zeros(shape + (30,))
-        known[..., DEPENDENT_COLUMNS] = solved[..., 18]
-        return reduced, known
-    known = np.zeros(shape + (30, 12))
+    known = np.zeros(shape + (30, rhs.shape[-1]))
     known[..., DEPENDENT_COLUMNS, :] = solved[..., 18:]
     return reduced, known
+
+
+def reduction(x, y, sources=None):
+    """REDUCTION and KNOWN at nodes: a node's full coefficients are ``REDUCTION @ free + KNOWN @ s``,
+    shapes ``(..., 30, 18)`` and ``(..., 30, 12)``; given the nodes' ``sources``
+    (source_coefficients()), the second is the known part ``KNOWN @ sources`` ``(..., 30)``.
+
+    The relations PIVOT_ROWS are solved for the DEPENDENT coefficients at each node (eliminate())."""
+    rows = constraint_rows(x, y)[..., PIVOT_ROWS, :]
+    known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
+    if sources is None:
+        return eliminate(rows, np.broadcast_to(known_rows, rows.shape[:-2] + known_rows.shape))
+    reduced, known = eliminate(rows, np.einsum("ds,...s->...d", known_rows, sources)[..., None])
+    return reduced, known[..., 0]
 
 
 def basis(x, y, dx, dy):
@@ -592,4 +594,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:58a27bc13ff10ceae67e025dd41c6d87ec45b28d6254d9f86c904a0eea37cde6
+# dtmgen-checksum: sha256:4a829d08421e3bd098a8ca6de28ece269a9e148fd7f605a625077abd00bd5aea

@@ -19,15 +19,17 @@ def as_scene(scene: Scene | str | Path) -> Scene:
 
 
 def local_expansion(
-    scene: Scene | str | Path, order: int, terms: int | None = None, family: str = "dtm"
+    scene: Scene | str | Path, order: int, terms: int | None = None, family: str = "dtm", keep: tuple[str, ...] = ()
 ) -> LocalExpansion:
     """The reduced (``dtm``) or full (``ssph``) local expansion of a scene."""
-    return expand(transform(as_scene(scene), numeric=True), order, terms, family)
+    return expand(transform(as_scene(scene), numeric=True), order, terms, family, keep)
 
 
-def generate(scene: Scene | str | Path, order: int, terms: int | None = None, family: str = "dtm") -> GeneratedModule:
+def generate(
+    scene: Scene | str | Path, order: int, terms: int | None = None, family: str = "dtm", keep: tuple[str, ...] = ()
+) -> GeneratedModule:
     """Render the module text for a scene (nothing is written)."""
-    return render(local_expansion(scene, order, terms, family))
+    return render(local_expansion(scene, order, terms, family, keep))
 
 
 def write_module(generated: GeneratedModule, out_dir: Path) -> Path:
@@ -38,11 +40,17 @@ def write_module(generated: GeneratedModule, out_dir: Path) -> Path:
 
 
 def cache_path(
-    scene: Scene, order: int, terms: int | None, family: str, cache_dir: Path | None = None, key: str | None = None
+    scene: Scene,
+    order: int,
+    terms: int | None,
+    family: str,
+    cache_dir: Path | None = None,
+    key: str | None = None,
+    keep: tuple[str, ...] = (),
 ) -> Path:
     """Where the cache keeps the module for these options: its file name carries the scene's name
     and the first 16 hex digits of the request key, so scenes sharing a name never collide."""
-    key = request_key(scene, family, order, terms, template_text()) if key is None else key
+    key = request_key(scene, family, order, terms, template_text(), keep) if key is None else key
     folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     return folder / f"{Path(module_filename(scene.name, family, order, terms)).stem}_{key[:16]}.py"
 
@@ -56,8 +64,10 @@ def cached_module(
     terms: int | None = None,
     family: str = "dtm",
     cache_dir: Path | None = None,
+    keep: tuple[str, ...] = (),
 ) -> ModuleType:
-    """Import the generated module for these options, generating it once per cache key.
+    """Import the generated module for these options, generating it once per cache key
+    (``keep``: parameters of a nonlinear scene left symbolic, arguments of its functions).
 
     The key hashes the normalised scene, the options, the template text, the dtmgen version
     and the generator's source fingerprint; it is computed without running the pipeline, so a
@@ -65,8 +75,9 @@ def cached_module(
     fails is regenerated, never imported.
     """
     scene = as_scene(scene)
-    key = request_key(scene, family, order, terms, template_text())
-    path = cache_path(scene, order, terms, family, cache_dir, key)
+    keep = tuple(keep)
+    key = request_key(scene, family, order, terms, template_text(), keep)
+    path = cache_path(scene, order, terms, family, cache_dir, key, keep)
     private_cache_dir(path.parent)
     memo = f"{path}:{key}"
     if memo in _LOADED and path.exists():
@@ -81,7 +92,7 @@ def cached_module(
         except DamagedModuleError:
             module = None
     if module is None:
-        generated = generate(scene, order, terms, family)
+        generated = generate(scene, order, terms, family, keep)
         write_atomic(path, generated.text)
         module = load_module(path)
     stat = path.stat()

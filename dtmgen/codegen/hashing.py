@@ -74,19 +74,21 @@ def generator_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def request_key(scene: Scene, family: str, order: int, terms: int | None, template_text: str) -> str:
-    """Cache key: the normalised scene, the options, the template text, the version and the
-    generator's source fingerprint."""
-    payload = json.dumps(
-        {
-            "scene": scene_hash(scene),
-            "family": family,
-            "order": order,
-            "terms": terms,
-            "template": hashlib.sha256(template_text.encode()).hexdigest(),
-            "version": __version__,
-            "generator": generator_fingerprint(),
-        },
-        sort_keys=True,
-    )
+def request_key(
+    scene: Scene, family: str, order: int, terms: int | None, template_text: str, keep: tuple[str, ...] = ()
+) -> str:
+    """Cache key: the normalised scene, the options (and the parameters kept symbolic), the
+    template text, the version and the generator's source fingerprint."""
+    request = {
+        "scene": scene_hash(scene),
+        "family": family,
+        "order": order,
+        "terms": terms,
+        "template": hashlib.sha256(template_text.encode()).hexdigest(),
+        "version": __version__,
+        "generator": generator_fingerprint(),
+    }
+    if keep:
+        request["keep"] = list(keep)
+    payload = json.dumps(request, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()

@@ -13,6 +13,7 @@ import sympy as sp
 from .._version import __version__
 from ..expansion.reduction import LocalExpansion
 from ..scene.model import NORMALS
+from ..transform.series import coefficient_symbol
 from ..transform.taylor import node_symbols
 from . import printer
 from .hashing import request_key, scene_hash
@@ -62,7 +63,8 @@ def render(expansion: LocalExpansion) -> GeneratedModule:
     )
     body = env.from_string(text).render(**_context(expansion))
     scene = expansion.transform.scene
-    key = request_key(scene, expansion.family, expansion.order, expansion.terms, text)
+    keep = tuple(p.name for p in expansion.parameters)
+    key = request_key(scene, expansion.family, expansion.order, expansion.terms, text, keep)
     return GeneratedModule(expansion, seal(body), key)
 
 
@@ -124,7 +126,7 @@ def _context(le: LocalExpansion) -> dict:
     varying = le.varying
     column_of = {c: i for i, c in enumerate(le.coefficients)}
     constraint_temporaries, constraint_entries = (
-        _shared_entries(le.constraint_matrix, to_coords) if varying else ([], [])
+        _shared_entries(le.constraint_matrix, to_coords) if varying and not le.nonlinear else ([], [])
     )
 
     context = {
@@ -154,6 +156,8 @@ def _context(le: LocalExpansion) -> dict:
         "dependent_columns": _tuple(str(column_of[c]) for c in le.dependent),
         "free_columns": _tuple(str(column_of[c]) for c in le.free),
         "coefficient_transforms": _coefficient_transforms(le),
+        "nonlinear": le.nonlinear,
+        **(_nonlinear_context(le, to_coords) if le.nonlinear else {}),
         "constraint_equation": _tuple(str(int(r.label.split("[")[1].rstrip("]"))) for r in le.constraints),
         "coordinates_literal": _tuple(f'"{c.name}"' for c in scene.coordinates),
         "fields_literal": _tuple(f'"{f}"' for f in scene.field_names),
@@ -187,12 +191,7 @@ def _degree_blocks(dependent) -> list[tuple[int, int]]:
 
 def _entries(matrix: sp.Matrix, column) -> list[tuple[int, int, str]]:
     """``(row, column, numpy source)`` of a matrix's nonzero entries, node symbols as coordinates."""
-    return [
-        (r, c, column(matrix[r, c]))
-        for r in range(matrix.rows)
-        for c in range(matrix.cols)
-        if matrix[r, c] != 0
-    ]
+    return [(r, c, column(matrix[r, c])) for r in range(matrix.rows) for c in range(matrix.cols) if matrix[r, c] != 0]
 
 
 def _shared_entries(matrix: sp.Matrix, to_coords) -> tuple[list[tuple[str, str]], list[tuple[int, int, str]]]:
@@ -211,6 +210,54 @@ def _shared_entries(matrix: sp.Matrix, to_coords) -> tuple[list[tuple[str, str]]
     temporaries = [(str(name), printer.expression(value)) for name, value in replacements]
     entries = [(r, c, printer.expression(e)) for (r, c, _), e in zip(items, reduced, strict=True)]
     return temporaries, entries
+
+
+def _nonlinear_context(le: LocalExpansion, to_coords) -> dict:
+    """The residuals of a nonlinear expansion's relations and their Jacobian (and the residuals'
+    derivative in the symbolic parameters) as numpy source with shared subexpressions: the
+    coefficient symbols become the columns ``_c<j> = c[..., j]``."""
+    symbols = [coefficient_symbol(c.field, c.exponent) for c in le.coefficients]
+    columns = {s: sp.Symbol(f"_c{j}") for j, s in enumerate(symbols)}
+    replace = {**to_coords, **columns}
+    residuals = [sp.sympify(g).xreplace(replace) for g in le.residuals]
+    jacobian = [
+        (r, c, le.constraint_matrix[r, c].xreplace(replace))
+        for r in range(le.constraint_matrix.rows)
+        for c in range(le.constraint_matrix.cols)
+        if le.constraint_matrix[r, c] != 0
+    ]
+    derivatives = [
+        (r, k, sp.diff(g, p).xreplace(replace))
+        for k, p in enumerate(le.parameters)
+        for r, g in enumerate(le.residuals)
+        if sp.diff(g, p) != 0
+    ]
+    expressions = residuals + [e for *_, e in jacobian] + [e for *_, e in derivatives]
+    names = (sp.Symbol(f"_t{i}") for i in itertools.count())
+    replacements, reduced = sp.cse(expressions, symbols=names)
+    used = sorted(
+        {
+            int(str(s)[2:])
+            for e in [*expressions, *(v for _, v in replacements)]
+            for s in e.free_symbols
+            if str(s).startswith("_c")
+        }
+    )
+    n_r = len(residuals)
+    n_j = len(jacobian)
+    return {
+        "nonlinear_columns": [(f"_c{j}", j) for j in used],
+        "nonlinear_temporaries": [(str(n), printer.expression(v)) for n, v in replacements],
+        "residual_entries": [(r, printer.expression(e)) for r, e in enumerate(reduced[:n_r]) if e != 0],
+        "jacobian_entries": [
+            (r, c, printer.expression(e)) for (r, c, _), e in zip(jacobian, reduced[n_r : n_r + n_j], strict=True)
+        ],
+        "parameter_entries": [
+            (r, k, printer.expression(e)) for (r, k, _), e in zip(derivatives, reduced[n_r + n_j :], strict=True)
+        ],
+        "kept_parameters": [p.name for p in le.parameters],
+        "residual_count": n_r,
+    }
 
 
 def _coefficient_transforms(le: LocalExpansion) -> list[str]:

@@ -40,6 +40,7 @@ from ..scene.model import NORMALS
 from ..transform.engine import SceneTransform
 from ..transform.multiindex import graded_exponents
 from ..transform.relations import Coef, Relation, SourceCoef
+from ..transform.series import coefficient_symbol, equation_series
 from ..transform.taylor import node_symbols
 from .coefficients import check_finite_coefficients
 from .determined import check_determined
@@ -86,6 +87,9 @@ class LocalExpansion:
     boundary: Mapping[str, tuple[BoundaryBlock, ...]]
     varying: bool = False  # constraint rows depend on the node coordinates
     pivot_rows: tuple[int, ...] = ()  # varying dtm: the independent constraint rows, one per dependent coefficient
+    nonlinear: bool = False  # the relations are nonlinear in the coefficients: residuals and their Jacobian
+    residuals: tuple[sp.Expr, ...] = ()  # nonlinear: each relation's left-hand side (= 0), in coefficient symbols
+    parameters: tuple[sp.Symbol, ...] = ()  # nonlinear: parameters left symbolic (continuation), in this order
 
     @property
     def dimension(self) -> int:
@@ -163,8 +167,13 @@ def _pivot_preference(coef: Coef, position: Mapping[tuple[int, ...], int]) -> tu
     return (coef.degree, int(not multilinear), position[coef.exponent], coef.field)
 
 
-def expand(st: SceneTransform, order: int, terms: int | None = None, family: str = "dtm") -> LocalExpansion:
-    """Truncate at total degree ``order`` and (family ``dtm``) reduce by the PDE relations."""
+def expand(
+    st: SceneTransform, order: int, terms: int | None = None, family: str = "dtm", keep: tuple[str, ...] = ()
+) -> LocalExpansion:
+    """Truncate at total degree ``order`` and (family ``dtm``) reduce by the PDE relations.
+
+    ``keep`` names parameters of a nonlinear scene left symbolic in its relations (the parameter
+    a continuation follows)."""
     scene = st.scene
     where = f"{scene.origin}"
     if family not in FAMILIES:
@@ -185,16 +194,17 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
             f"use --order {st.order} or higher",
             where=where,
         )
+    if family == "ssph" and terms is not None:
+        raise SceneError("terms selects free coefficients of the reduced (dtm) family; ssph uses the full basis")
     if not st.is_linear:
-        raise SceneError(
-            "the scene is nonlinear: its relations are derived (dtmgen show) but the reduced "
-            "expansion and code generation need linear equations",
-            where=where,
-        )
+        return _nonlinear_expansion(st, order, terms, family, keep)
+    if keep:
+        raise SceneError(f"parameters {list(keep)} are kept symbolic only for nonlinear scenes (continuation)")
     if family == "ssph" and terms is not None:
         raise SceneError("terms selects free coefficients of the reduced (dtm) family; ssph uses the full basis")
     check_finite_coefficients(st)
-    check_determined(scene)
+    if st.is_linear:  # a polynomial mode of a nonlinear equation is no null space of it
+        check_determined(scene)
 
     exponents = tuple(graded_exponents(scene.dimension, order))
     position = {e: i for i, e in enumerate(exponents)}
@@ -256,6 +266,78 @@ def expand(st: SceneTransform, order: int, terms: int | None = None, family: str
     )
 
 
+def _nonlinear_expansion(st: SceneTransform, order: int, terms, family: str, keep: tuple[str, ...]) -> LocalExpansion:
+    """The expansion of a nonlinear scene: each relation within the truncation as a residual in the
+    local coefficients (the Taylor coefficient of the equation on the local series,
+    :func:`~dtmgen.transform.series.equation_series`), its exact Jacobian, and for the ``dtm``
+    family the dependent coefficients, chosen on the Jacobian at a generic point and state (the
+    principal part, as for node-dependent linear relations)."""
+    scene = st.scene
+    where = scene.origin
+    names = {p.name: p for p in scene.parameters}
+    unknown = [k for k in keep if k not in names]
+    if unknown:
+        raise SceneError(f"unknown parameter(s) {unknown} to keep symbolic; the parameters are {sorted(names)}")
+    kept = tuple(names[k] for k in keep)
+    values = {p: v for p, v in scene.parameters.items() if p not in kept}
+    exponents = tuple(graded_exponents(scene.dimension, order))
+    position = {e: i for i, e in enumerate(exponents)}
+    coefficients = tuple(Coef(f, e) for f in range(len(scene.fields)) for e in exponents)
+    column = {c: i for i, c in enumerate(coefficients)}
+    symbols = [coefficient_symbol(c.field, c.exponent) for c in coefficients]
+    relations, residuals = [], []
+    for i, (eq, te) in enumerate(zip(scene.equations, st.pde, strict=True)):
+        indices = te.indices(order)
+        degree = max((sum(k) for k in indices), default=0)
+        series = equation_series(
+            (eq.lhs - eq.rhs).xreplace(values),
+            scene.coordinates,
+            scene.fields,
+            degree,
+            where=f"{where}: equations[{i}]",
+        )
+        for k in indices:
+            relations.append(Relation(f"equations[{i}]", k, {}, {}, None))
+            residuals.append(series[k])
+    jacobian = sp.Matrix([[sp.diff(g, s) for s in symbols] for g in residuals])
+    pivot_rows: tuple[int, ...] = ()
+    if family == "ssph":
+        free, dependent = coefficients, ()
+    else:
+        row_fields = [int(r.label.split("[")[1].rstrip("]")) for r in relations]
+        free, dependent, pivot_rows = _generic_structure(
+            st, jacobian, coefficients, position, terms, where, row_fields, state=symbols, kept=kept
+        )
+    boundary = {
+        part: tuple(_boundary_block(be, order, column, not scene.domain.is_planar(part)) for be in items)
+        for part, items in st.boundary.items()
+    }
+    n = len(coefficients)
+    return LocalExpansion(
+        st,
+        family,
+        order,
+        terms,
+        exponents,
+        coefficients,
+        tuple(relations),
+        jacobian,
+        sp.zeros(len(relations), 0),
+        (),
+        (),
+        free,
+        dependent,
+        sp.eye(n) if family == "ssph" else None,
+        sp.zeros(n, 0) if family == "ssph" else None,
+        boundary,
+        True,
+        pivot_rows,
+        True,
+        tuple(residuals),
+        kept,
+    )
+
+
 #: Fractions of the bounding box at which the pivot structure of node-dependent relations is taken
 #: (irrational, so no coefficient vanishes there by accident), and a second point to confirm it.
 GENERIC_FRACTIONS = (
@@ -264,20 +346,24 @@ GENERIC_FRACTIONS = (
 )
 
 
-def _generic_structure(st, a_mat, coefficients, position, terms, where, row_fields):
+def _generic_structure(st, a_mat, coefficients, position, terms, where, row_fields, state=(), kept=()):
     """Free and dependent coefficients of node-dependent relations, and the independent rows.
 
     The pivot rule of :func:`_reduce`, run in floating point on ``A(x_i)`` at two generic points of
-    the domain (entries below 1e-9 of their row's largest count as zero); both must agree."""
+    the domain (entries below 1e-9 of their row's largest count as zero); both must agree. Rows of
+    nonlinear relations (a Jacobian) are taken at a generic local state too (``state``: the
+    coefficient symbols; ``kept``: symbolic parameters, at their scene values)."""
     scene = st.scene
     lows = np.array([float(a) for a, _ in scene.domain.bounds])
     highs = np.array([float(b) for _, b in scene.domain.bounds])
-    func = sp.lambdify(node_symbols(scene.coordinates), a_mat, modules="numpy")
+    arguments = (*node_symbols(scene.coordinates), *state, *kept)
+    func = sp.lambdify(arguments, a_mat, modules="numpy")
     structures = []
-    for fractions in GENERIC_FRACTIONS:
+    for s, fractions in enumerate(GENERIC_FRACTIONS):
         point = lows + (highs - lows) * np.array(fractions[: scene.dimension])
+        generic_state = [0.1 + 0.05 * ((7 * j + 3 * s) % 11) / 11 for j in range(len(state))]
         with np.errstate(all="ignore"):
-            values = np.asarray(func(*point), dtype=float)
+            values = np.asarray(func(*point, *generic_state, *(float(scene.parameters[p]) for p in kept)), dtype=float)
         if not np.all(np.isfinite(values)):
             raise SceneError(
                 f"the PDE coefficients are not finite at the point {point.tolist()} of the domain", where=where

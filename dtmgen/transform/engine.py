@@ -10,6 +10,7 @@ import sympy as sp
 
 from ..scene.model import NORMALS, Scene
 from .relations import TransformedEquation
+from .series import NonlinearEquation, has_field_function
 from .terms import decompose
 
 
@@ -60,7 +61,11 @@ def transform(scene: Scene, *, numeric: bool = False) -> SceneTransform:
     pde = []
     for i, eq in enumerate(scene.equations):
         where = f"{scene.origin}: equations[{i}]"
-        terms, source = decompose(prepare(eq), coords, fields, where=where)
+        expr = prepare(eq)
+        if has_field_function(expr.doit(), fields):  # exp(u), sqrt(u), 1/u, ...: relations from the series
+            pde.append(NonlinearEquation(f"equations[{i}]", f"pde{i}", expr, coords, fields, names))
+            continue
+        terms, source = decompose(expr, coords, fields, where=where)
         if not terms:
             raise ValueError(f"{where}: equation has no field term")
         pde.append(TransformedEquation(f"equations[{i}]", f"pde{i}", terms, source, coords, names))
