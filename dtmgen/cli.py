@@ -378,18 +378,9 @@ def _format_timings(timings: dict) -> str:
     return ", ".join(parts)
 
 
-NOTHING_SOLVED = "every node is a boundary node with a Dirichlet condition; nothing was solved, refine the spacing"
-
-
 def _solve_warnings(result) -> list[str]:
-    """Warnings about a solve that succeeded but means little."""
-    import numpy as np
-
-    warnings = list(result.extra.get("warnings", []))
-    direct = result.extra.get("_direct")
-    if direct is not None and np.size(direct) and np.all(direct):
-        warnings.insert(0, NOTHING_SOLVED)
-    return warnings
+    """Warnings about a solve that succeeded but means little (the runtime and the estimate add them)."""
+    return list(result.extra.get("warnings", []))
 
 
 def _names(text: str) -> tuple[str, ...]:

@@ -81,7 +81,7 @@ def test_solve_keeps_the_json_timing_keys(tmp_path):
 def test_solve_warns_when_every_node_is_a_dirichlet_node(grid, tmp_path, capsys):
     path = tmp_path / "r.json"
     assert main(["solve", "poisson2d", "--method", "dtm3", "--order", "2", *grid, "--json", str(path)]) == 0
-    warning = "every node is a boundary node with a Dirichlet condition; nothing was solved, refine the spacing"
+    warning = "every node is a boundary node with a Dirichlet condition; nothing was solved: refine the spacing"
     assert f"warning: {warning}" in capsys.readouterr().err
     assert json.loads(path.read_text())["warnings"] == [warning]
 

@@ -164,13 +164,13 @@ def test_python_front_door_validates_too():
         )
     with pytest.raises(SceneError, match="sympy Function"):
         Scene(name="s", coordinates=(x,), fields=(3,), equations=[], domain=Box([[0, 1]]), boundary=[])
-    with pytest.raises(SceneError, match="inside a function"):
+    with pytest.raises(SceneError, match="no DTM rule for this function of a field"):
         local_expansion(
             Scene(
                 name="s",
                 coordinates=(x,),
                 fields=(u,),
-                equations=[sp.Eq(sp.sin(u(x)), 0)],
+                equations=[sp.Eq(sp.Abs(u(x)), 0)],
                 domain=Box([[0, 1]]),
                 boundary=[dirichlet("all", u(x), 0)],
             ),
