@@ -5,7 +5,8 @@ Every option is checked before anything is solved or written: numbers, lists and
 are parsed (argparse's usage error, exit status 2, naming the option), the kernel and its
 parameter when ``solve`` starts. Exit status: 0 done, 2 a refused option or scene,
 3 nothing solved (a solve refused, or a study none of whose runs solved), 4 ``verify --strict``
-found a method not converging.
+found a method not converging, or ``solve --strict`` a result with warnings (printed as errors; the
+outputs asked for, ``--json`` with its ``warnings``, are still written).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 EXIT_CODES = (
     "exit status: 0 done; 2 a refused option or scene; 3 nothing solved (a refused solve, or a study none of "
-    "whose runs solved); 4 verify --strict found a method not converging"
+    "whose runs solved); 4 verify --strict found a method not converging, or solve --strict a result with warnings"
 )
 
 
@@ -84,7 +85,7 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("--latex", action="store_true")
     show.set_defaults(run=_show)
 
-    sol = sub.add_parser("solve", help="solve a scene with one of the meshless methods")
+    sol = sub.add_parser("solve", help="solve a scene with one of the meshless methods", epilog=EXIT_CODES)
     sol.add_argument("scene")
     sol.add_argument(
         "--method",
@@ -143,6 +144,19 @@ def _parser() -> argparse.ArgumentParser:
         help="fit every node at its own offsets (slower; nodes with the same neighbour pattern share one by default)",
     )
     sol.add_argument("--profile", action="store_true", help="print where the time goes (stages and hot functions)")
+    sol.add_argument(
+        "--no-estimate",
+        dest="estimate",
+        action="store_false",
+        help="skip the error estimate (a second solve of higher order on the same nodes, 1-2.8x the time of the "
+        "solve, docs/estimates.md)",
+    )
+    sol.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit with status 4 when the result has warnings (a large estimated error, an inconsistent method or "
+        "fit, a lost accuracy); the outputs asked for are still written",
+    )
     sol.add_argument("--json", type=Path, help="write the result as JSON")
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
     sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
@@ -277,9 +291,61 @@ def _jitter(text: str) -> float:
 
 
 def _solve(args) -> int:
-    import json
+    from . import api
+    from .runtime import KernelError, LocalSystemError, NodeError, SolveError
+    from .runtime.kernels import KERNELS
 
-    from .runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
+    options = _solve_options(args)
+    try:
+        profiler = None
+        if args.profile:
+            import cProfile
+
+            profiler = cProfile.Profile()
+            profiler.enable()
+        try:
+            result = api.solve(args.scene, options)
+        except api.ResultWarning as exc:  # --strict: reported after the summary, the outputs still written
+            result = exc.result
+    except (KernelError, LocalSystemError, NodeError, SolveError) as exc:
+        print(f"dtmgen: error: {exc}", file=sys.stderr)
+        return 3
+    if profiler is not None:
+        profiler.disable()
+    data = result.as_dict()
+    data["warnings"] = _solve_warnings(result)
+    data["estimated_error_percent"] = result.extra.get("estimated_error_percent")
+    data["estimate"] = result.extra.get("estimate")
+    if not args.strict:
+        for warning in data["warnings"]:
+            print(f"warning: {warning}", file=sys.stderr)
+    name = "rho" if KERNELS[args.kernel].parameter == "rho" else "shape d"
+    print(
+        f"{data['scene']}: {data['method']} order {data['order']} terms {data['terms'] or 'all'}, "
+        f"{data['nodes']} nodes, kernel {data['kernel']} ({name} = {data['kernel_parameter']:g}, "
+        f"h = {data['h_factor']:g} x spacing)"
+    )
+    print("  " + _error_line(data, options))
+    print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}")
+    timings = _format_timings(data["timings"])
+    if data["estimate"] is not None:
+        timings += f"; error estimate {data['estimate']['seconds']:.3f} s"
+    print("  timings: " + timings)
+    if profiler is not None:
+        _print_profile(data, profiler)
+    _write_solve_outputs(args, result, data)
+    if args.strict and data["warnings"]:
+        for warning in data["warnings"]:
+            print(f"dtmgen: error (--strict): {warning}", file=sys.stderr)
+        return 4
+    return 0
+
+
+def _solve_options(args):
+    """``solve``'s arguments as one :class:`~dtmgen.options.SolveOptions` (a refused value is a
+    :class:`~dtmgen.options.OptionError`, exit status 2): the kernel's parameter is ``--rho`` or
+    ``--shape-d`` as the kernel takes, and the order defaults to ``generate``'s."""
+    from .options import SolveOptions
     from .runtime.kernels import KERNELS
 
     spec = KERNELS.get(args.kernel)
@@ -292,57 +358,42 @@ def _solve(args) -> int:
         raise SceneError(
             f"{wrong} does not apply to kernel {args.kernel!r} (it takes --{spec.parameter.replace('d', 'shape-d')})"
         )
-    try:
-        profiler = None
-        if args.profile:
-            import cProfile
-
-            profiler = cProfile.Profile()
-            profiler.enable()
-        nodes = args.nodes
-        if args.jitter:
-            from .runtime import jittered_grid
-
-            if args.spacing is None:
-                raise SceneError("--jitter needs --spacing")
-            nodes = jittered_grid(as_scene(args.scene), args.spacing, args.jitter, seed=0)
-        order = args.order if args.order is not None else _default_order(as_scene(args.scene))
-        result = solve(
-            args.scene,
-            method=args.method,
-            order=order,
-            terms=args.terms,
-            spacing=None if nodes is not None else args.spacing,
-            nodes=nodes,
-            kernel=args.kernel,
-            parameter=parameter,
-            h_factor=args.h_factor,
-            local_solve=args.local_solve,
-            solver=args.solver,
-            share_patterns=args.share_patterns,
-        )
-    except (KernelError, LocalSystemError, NodeError, SolveError) as exc:
-        print(f"dtmgen: error: {exc}", file=sys.stderr)
-        return 3
-    if profiler is not None:
-        profiler.disable()
-    data = result.as_dict()
-    data["warnings"] = _solve_warnings(result)
-    for warning in data["warnings"]:
-        print(f"warning: {warning}", file=sys.stderr)
-    err = data["l2_error_percent"]
-    name = "rho" if spec.parameter == "rho" else "shape d"
-    print(
-        f"{data['scene']}: {data['method']} order {data['order']} terms {data['terms'] or 'all'}, "
-        f"{data['nodes']} nodes, kernel {data['kernel']} ({name} = {data['kernel_parameter']:g}, "
-        f"h = {data['h_factor']:g} x spacing)"
+    if args.jitter and args.spacing is None:
+        raise SceneError("--jitter needs --spacing")
+    return SolveOptions(
+        method=args.method,
+        order=args.order if args.order is not None else _default_order(as_scene(args.scene)),
+        terms=args.terms,
+        spacing=args.spacing,
+        nodes=args.nodes,
+        kernel=args.kernel,
+        rho=parameter,
+        h_factor=args.h_factor,
+        jitter=args.jitter,
+        local_solve=args.local_solve,
+        solver=args.solver,
+        share_patterns=args.share_patterns,
+        estimate=args.estimate,
+        strict=args.strict,
     )
-    if err is not None:
-        print(f"  L2 error {err:.6g} %")
-    print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}")
-    print("  timings: " + _format_timings(data["timings"]))
-    if profiler is not None:
-        _print_profile(data, profiler)
+
+
+def _error_line(data: dict, options) -> str:
+    """The L2 error against the exact solution and the estimated error, each where there is one;
+    without an estimate, why not."""
+    err, estimated = data["l2_error_percent"], data["estimated_error_percent"]
+    if estimated is not None:
+        if err is None:
+            return f"estimated error {estimated:.3g} %"
+        return f"L2 error {err:.6g} % (estimated {estimated:.3g} %)"
+    why = "--no-estimate" if not options.estimate else (data["estimate"] or {}).get("reason") or "no reference solve"
+    return f"L2 error {err:.6g} % (no error estimate: {why})" if err is not None else f"no error estimate: {why}"
+
+
+def _write_solve_outputs(args, result, data: dict) -> None:
+    """``--json``, ``--plot`` and ``--vtk`` (the per-node estimate as ``<field>_estimate``)."""
+    import json
+
     if args.json:
         from .codegen import write_atomic
 
@@ -355,7 +406,6 @@ def _solve(args) -> int:
         from .runtime.vtk_output import write_vtk
 
         print(f"  wrote {write_vtk(result, args.vtk)}")
-    return 0
 
 
 LOCAL_WORK = ("kernel", "local_solve", "assembly")  # their subtotal is the timing "assemble"
@@ -548,6 +598,8 @@ def _print_profile(data: dict, profiler) -> None:
         print(f"    {stage:<12} {t.get(stage, 0.0):9.3f} s  {100 * t.get(stage, 0.0) / total:5.1f} %")
     if data.get("solver"):
         print(f"    global solver: {data['solver']}, iterations: {data.get('iterations')}")
+    if data.get("estimate"):
+        print(f"    error estimate {data['estimate']['seconds']:9.3f} s  (beside the solve; --no-estimate skips it)")
     stream = io.StringIO()
     pstats.Stats(profiler, stream=stream).sort_stats("cumulative").print_stats(15)
     print("  hot functions (cumulative):")
@@ -603,10 +655,15 @@ def _print_expansion(le: LocalExpansion, latex: bool, brief: bool) -> None:
     indent = "    "
     print(f"{indent}scene {scene.name}: family {le.family}, order {le.order}, terms {le.terms or 'all'}")
     for eq in le.transform.pde:
-        print(f"{indent}PDE {eq.label}: {_fmt(eq.symbolic(), latex)}")
+        print(f"{indent}PDE {_pde_text(eq, latex)}")
     if not brief:
         print(f"{indent}relations within the truncation ({len(le.constraints)}):")
-        for rel in le.constraints:
+        for i, rel in enumerate(le.constraints):
+            if le.nonlinear:  # the relation is the residual (= 0) in the series' coefficient symbols
+                bases = le.transform.pde[0].coefficient_bases()
+                lhs = _series_lhs(le.residuals[i], bases, scene.dimension, le.order)
+                print(f"{indent * 2}k = {rel.index}: {_fmt(sp.Eq(lhs, 0, evaluate=False), latex)}")
+                continue
             print(f"{indent * 2}k = {rel.index}: {_fmt(_relation_expr(le, rel), latex)}")
     if le.family == "dtm" and le.varying:
         print(f"{indent}free coefficients ({len(le.free)}): {[_coef_name(le, c) for c in le.free]}")
@@ -644,6 +701,31 @@ def _relation_lhs(rel, bases) -> sp.Expr:
     return lhs
 
 
+def _from_series(eq) -> bool:
+    """Whether a transformed PDE has a function of a field (``exp(u)``): its relations come from the
+    local series (``relations(order)``, transform/series.py), not term by term."""
+    return not eq.is_linear and hasattr(eq, "relations")
+
+
+def _pde_text(eq, latex: bool) -> str:
+    """``label: relation`` of a PDE; a series-form PDE shows its equation (``... = 0``)."""
+    if _from_series(eq):
+        return f"{eq.label} (nonlinear): {_fmt(sp.Eq(eq.expression, 0, evaluate=False), latex)}"
+    return f"{eq.label}: {_fmt(eq.symbolic(), latex)}"
+
+
+def _series_lhs(expr: sp.Expr, bases, dimension: int, order: int) -> sp.Expr:
+    """A relation from the local series (``U0_2_0`` symbols, transform/series.py) with the thesis's
+    coefficient names (``U[2, 0]``)."""
+    from .transform.multiindex import graded_exponents
+    from .transform.series import coefficient_symbol
+
+    names = {
+        coefficient_symbol(f, e): base[e] for f, base in enumerate(bases) for e in graded_exponents(dimension, order)
+    }
+    return expr.xreplace(names)
+
+
 def _relation_expr(le: LocalExpansion, rel) -> sp.Eq:
     lhs = _relation_lhs(rel, le.transform.pde[0].coefficient_bases())
     rhs = sp.IndexedBase("F" + rel.source.key[3:])[rel.source.exponent] if rel.source else sp.Integer(0)
@@ -658,7 +740,13 @@ def _show(args) -> int:
         f"fields {list(scene.field_names)}"
     )
     for eq in st.pde:
-        print(f"PDE {eq.label}: {_fmt(eq.symbolic(), args.latex)}")
+        print(f"PDE {_pde_text(eq, args.latex)}")
+        if _from_series(eq):
+            print(
+                "    its relation at k is the k-th Taylor coefficient of the left-hand side on the local series"
+                + ("" if args.order is not None else " (--order N lists them)")
+            )
+            continue
         for base, c in eq.coefficient_transforms().items():
             print(f"    {base} = transform of {c}")
         if eq.has_source:
@@ -673,6 +761,12 @@ def _show(args) -> int:
         if numeric.order > args.order:
             raise SceneError(f"the PDE has order {numeric.order}; --order must be at least that")
         for eq in numeric.pde:
+            if _from_series(eq):
+                bases = eq.coefficient_bases()
+                for alpha, lhs in eq.relations(args.order).items():
+                    lhs = _series_lhs(lhs, bases, eq.dimension, args.order)
+                    print(f"    {eq.label} at k = {alpha}: {_fmt(sp.Eq(lhs, 0, evaluate=False), args.latex)}")
+                continue
             for alpha in eq.indices(args.order):
                 lhs = _relation_lhs(eq.instantiate(alpha), eq.coefficient_bases())
                 rhs = eq.source_coefficient(alpha) if eq.has_source else 0
