@@ -11,11 +11,21 @@ from dataclasses import replace
 
 from .codegen.cache import as_scene, cached_module, generate, local_expansion, write_module
 from .drivers.estimate import corner_jumps, estimate_error
+from .drivers.newton import NewtonError, solve_nonlinear
 from .options import SolveOptions
 from .runtime import solve as solve_discretised
-from .runtime.solver import SolveResult
+from .runtime.solver import SolveResult, prepare
 
-__all__ = ["ResultWarning", "as_scene", "cached_module", "generate", "local_expansion", "solve", "write_module"]
+__all__ = [
+    "NewtonError",
+    "ResultWarning",
+    "as_scene",
+    "cached_module",
+    "generate",
+    "local_expansion",
+    "solve",
+    "write_module",
+]
 
 #: An estimated error (percent) above which a result warns.
 LARGE_ERROR_PERCENT = 10.0
@@ -34,8 +44,14 @@ def solve(scene, options: SolveOptions | None = None, *, nodes=None, parameter=N
     the command line's names: ``method``, ``order``, ``spacing``, ``rho``, ``h_factor``, ...), with
     the error estimate in ``result.extra["estimated_error_percent"]`` (unless ``estimate=False``)
     and every warning in ``result.extra["warnings"]``; ``strict=True`` raises
-    :class:`ResultWarning` when there is one."""
-    result = solve_discretised(scene, options, nodes=nodes, parameter=parameter, **changes)
+    :class:`ResultWarning` when there is one. A nonlinear scene is solved by Newton's method
+    (``initial``, ``newton_tol``, ``max_newton``; a :class:`NewtonError` when it does not
+    converge)."""
+    setup = prepare(scene, options, nodes=nodes, parameter=parameter, **changes)
+    if setup.nonlinear:  # fields in products or inside functions: Newton's method (drivers/newton.py)
+        result = solve_nonlinear(setup.scene, setup=setup)
+    else:
+        result = solve_discretised(setup.scene, setup=setup)
     options = SolveOptions(**result.extra["options"])
     warnings = result.extra["warnings"]
     if options.estimate:

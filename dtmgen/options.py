@@ -40,7 +40,11 @@ class SolveOptions:
     None (docs/methods.md, "Default support"); ``jitter`` moves interior nodes by up to that
     fraction of the spacing. ``estimate`` and ``strict`` are read by the front doors
     (:func:`dtmgen.solve`, ``dtmgen solve``): the error estimate of every result (docs/estimates.md)
-    and whether its warnings are an error."""
+    and whether its warnings are an error. A nonlinear scene is solved by Newton's method
+    (:mod:`dtmgen.drivers.newton`): ``initial`` maps field names to expressions of the
+    coordinates (the first iterate; default the scene's ``[guess]`` table, else zero),
+    ``newton_tol`` bounds the scaled residual of the local relations at convergence and
+    ``max_newton`` the iterations."""
 
     method: str = "dtm3"
     order: int | None = None
@@ -59,6 +63,9 @@ class SolveOptions:
     family: str | None = None
     estimate: bool = True  # the front door's a-posteriori error estimate (a second, higher-order solve)
     strict: bool = False  # the front door turns a result's warnings into an error
+    newton_tol: float = 1e-10
+    max_newton: int = 30
+    initial: dict[str, str] | None = None
 
     def __post_init__(self) -> None:
         _choice("method", self.method, METHODS)
@@ -66,11 +73,11 @@ class SolveOptions:
         _choice("solver", self.solver, SOLVERS)
         if self.family is not None:
             _choice("family", self.family, FAMILIES)
-        for name in ("order", "terms", "nodes"):
+        for name in ("order", "terms", "nodes", "max_newton"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise OptionError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("spacing", "rho", "h_factor", "max_condition", "residual_tolerance"):
+        for name in ("spacing", "rho", "h_factor", "max_condition", "residual_tolerance", "newton_tol"):
             value = getattr(self, name)
             if value is not None and not _positive(value):
                 raise OptionError(f"{name} must be a positive finite number, got {value!r}")
@@ -80,6 +87,11 @@ class SolveOptions:
             raise OptionError("give spacing or nodes, not both")
         if self.jitter and self.spacing is None:
             raise OptionError("jitter needs spacing (a jittered grid starts from the uniform grid of that spacing)")
+        pairs = self.initial.items() if isinstance(self.initial, dict) else ()
+        if self.initial is not None and not (
+            isinstance(self.initial, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in pairs)
+        ):
+            raise OptionError(f"initial must map field names to expressions (strings), got {self.initial!r}")
         if not isinstance(self.kernel, str):
             raise OptionError(f"kernel must be a kernel's name, got {self.kernel!r}")
 

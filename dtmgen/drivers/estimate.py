@@ -30,6 +30,7 @@ from ..options import SolveOptions
 from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
 from ..runtime.solver import SolveResult
 from ..scene.errors import SceneError
+from .newton import solve_nonlinear
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,8 @@ def _reference(result: SolveResult, options: SolveOptions, higher: int, reasons:
             options, method=method, order=higher, rho=None, h_factor=None, terms=None, family=None, jitter=0.0
         )
         try:
-            return solve(result.scene, reference, nodes=result.nodes), method
+            nonlinear = "newton_iterations" in result.extra
+            return (solve_nonlinear if nonlinear else solve)(result.scene, reference, nodes=result.nodes), method
         except (LocalSystemError, SolveError, KernelError, NodeError, SceneError) as exc:
             reasons.append(f"{method} order {higher}: {str(exc).split(';')[0]}")
     return None

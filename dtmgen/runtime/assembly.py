@@ -179,10 +179,14 @@ def assemble(
     fits: LocalFits,
     sources: np.ndarray | None,
     conditions: tuple[int, ...] | None = None,
+    collocation: list[tuple[int, np.ndarray, np.ndarray]] | None = None,
 ) -> GlobalSystem:
     """The global system. ``conditions[f]`` is how many boundary conditions field ``f`` carries on
     each part (default one): the first is the boundary node's own row, the ``s``-th further one
-    the row of its ``s``-th fictitious node (:mod:`~dtmgen.runtime.fictitious`)."""
+    the row of its ``s``-th fictitious node (:mod:`~dtmgen.runtime.fictitious`). ``collocation``
+    replaces the full basis' interior rows by given ones, ``(equation, L, data)`` with one row of
+    ``L (n_interior, F n_e)`` over the physical coefficients per interior node (a Newton step's
+    linearised PDE, :mod:`dtmgen.drivers.newton`)."""
     N, F = nodes.count, basis.fields
     ne = len(basis.exponents)
     nfree = basis.n_free
@@ -239,7 +243,10 @@ def assemble(
         direct[row_ids] = True
 
     interior = nodes.interior
-    if module.FAMILY == "ssph":
+    if collocation is not None:
+        for e, L, data in collocation:
+            fit_rows(interior, interior * F + e, np.ascontiguousarray(L), data)
+    elif module.FAMILY == "ssph":
         index0 = [r for r, idx in enumerate(module.CONSTRAINT_INDEX) if not any(idx)]
         table = constraint_table(module, nodes.points[interior]) if hasattr(module, "constraint_rows") else None
         for r in index0:

@@ -182,21 +182,54 @@ def make_nodes(scene: Scene, options: SolveOptions) -> NodeSet:
     return uniform_grid(scene, spacing=options.spacing, nodes=options.nodes)
 
 
-@serial_blas()
-def discretise(
+@dataclass
+class Setup:
+    """What a discretisation needs before its local fits: the scene, its options and generated
+    module, the nodes (with the fictitious layer of fourth-order equations), the kernel and
+    smoothing length, the supports, the known functions' transforms at each node (``sources``,
+    evaluated at ``at``: a fictitious node takes its boundary node's position) and which nodes'
+    fits enter the global system (``required``). The linear solve fits once; Newton's method
+    refits every iteration from the same setup (:mod:`dtmgen.drivers.newton`)."""
+
+    scene: Scene
+    options: SolveOptions
+    module: object
+    nodes: NodeSet
+    at: np.ndarray
+    kernel: Kernel
+    h: float
+    neighbours: object
+    sources: np.ndarray | None
+    required: np.ndarray
+    timings: dict[str, float]
+    started: float = 0.0  # perf_counter() when the setup began (the solve's total time counts from it)
+
+    @property
+    def nonlinear(self) -> bool:
+        return is_nonlinear(self.module)
+
+
+def is_nonlinear(module) -> bool:
+    """Whether a generated module holds nonlinear relations (solved by Newton's method)."""
+    return hasattr(module, "relation_residuals")
+
+
+def prepare(
     scene: Scene | str,
     options: SolveOptions | None = None,
     *,
     nodes: int | NodeSet | None = None,
     parameter: float | None = None,
+    keep: tuple[str, ...] = (),
     **changes,
-) -> Discretisation:
-    """Nodes, neighbours, local fits and the assembled global system of a scene (options as in
-    :func:`solve`); ``timings`` holds scene, generate, neighbours, kernel, local_solve, assembly."""
+) -> Setup:
+    """Everything of a discretisation up to the local fits (:class:`Setup`); ``keep`` names
+    parameters of a nonlinear scene that stay arguments of the generated functions
+    (continuation)."""
     if opted_in():  # a process-wide setting: only where the program asked for it (allocator.py)
         keep_freed_memory()
     timings: dict[str, float] = {}
-    tick = time.perf_counter()
+    tick = started = time.perf_counter()
     scene = as_scene(scene)
     timings["scene"] = time.perf_counter() - tick  # loading and parsing a scene file (0 for a Scene)
     options, node_set = resolve_options(scene, options, nodes, parameter, changes)
@@ -215,13 +248,17 @@ def discretise(
         order,
     )
     tick = time.perf_counter()
-    module = cached_module(scene, order, terms, family)
+    if keep:
+        module = cached_module(scene, order, terms, family, keep=keep)
+    else:
+        module = cached_module(scene, order, terms, family)
     timings["generate"] = time.perf_counter() - tick
 
-    varying = hasattr(module, "constraint_rows")
+    varying = hasattr(module, "constraint_rows") or is_nonlinear(module)
     if varying and method in ("dtm1", "dtm2"):
+        what = "nonlinear equations" if is_nonlinear(module) else "coordinate-dependent coefficients"
         raise LocalSystemError(
-            f"{method} does not support coordinate-dependent coefficients (its formulation moves derivatives "
+            f"{method} does not support {what} (its formulation moves derivatives "
             "between the data and the kernel, which a node-dependent expansion does not commute with); "
             "use --method dtm3, dtm4 or ssph"
         )
@@ -245,7 +282,6 @@ def discretise(
     nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)
     timings["neighbours"] = time.perf_counter() - tick
 
-    tick = time.perf_counter()
     # known functions are evaluated in the domain: a fictitious node (whose own fit no row uses) takes its
     # boundary node's position for them
     at = node_set.points
@@ -253,6 +289,42 @@ def discretise(
         at = np.vstack([node_set.points[: node_set.real_count], node_set.points[node_set.parent]])
     sources = module.source_coefficients(*at.T) if hasattr(module, "source_coefficients") else None
     required = fit_used(module, node_set)
+    return Setup(scene, options, module, node_set, at, ker, h, nb, sources, required, timings, started)
+
+
+@serial_blas()
+def discretise(
+    scene: Scene | str,
+    options: SolveOptions | None = None,
+    *,
+    nodes: int | NodeSet | None = None,
+    parameter: float | None = None,
+    setup: Setup | None = None,
+    **changes,
+) -> Discretisation:
+    """Nodes, neighbours, local fits and the assembled global system of a scene (options as in
+    :func:`solve`, or a prepared ``setup``); ``timings`` holds scene, generate, neighbours, kernel,
+    local_solve, assembly."""
+    if setup is None:
+        setup = prepare(scene, options, nodes=nodes, parameter=parameter, **changes)
+    if setup.nonlinear:
+        raise SolveError(
+            f"scene {setup.scene.name!r} is nonlinear: its fields appear in products or inside functions, so one "
+            "linear solve cannot solve it; use dtmgen.solve (or `dtmgen solve`), which runs Newton's method "
+            "(dtmgen.drivers.newton)"
+        )
+    scene, options, module, node_set = setup.scene, setup.options, setup.module, setup.nodes
+    method, order, terms = options.method, options.order, options.terms
+    ker, h, nb, sources, required, at, timings = (
+        setup.kernel,
+        setup.h,
+        setup.neighbours,
+        setup.sources,
+        setup.required,
+        setup.at,
+        setup.timings,
+    )
+    tick = time.perf_counter()
     basis = ScaledBasis.from_module(module, h, at, sources, required)
     local_times: dict[str, float] = {}
     fits = local_fits(
@@ -308,9 +380,10 @@ def solve(
     *,
     nodes: int | NodeSet | None = None,
     parameter: float | None = None,
+    setup: Setup | None = None,
     **changes,
 ) -> SolveResult:
-    """Solve a scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
+    """Solve a linear scene with one of ``ssph, dtm1, dtm2, dtm3, dtm4`` (see docs/methods.md).
 
     The options are a :class:`~dtmgen.options.SolveOptions`, or its fields as keywords (keywords
     change the fields of a given options object): ``method``, ``order``, ``spacing`` or ``nodes``
@@ -319,17 +392,14 @@ def solve(
     ``family`` picks the local basis: ``dtm`` (reduced, PDE built in; default for the DTM
     methods) or ``ssph`` (full Taylor basis, PDE collocated; default for ssph).
     ``share_patterns=False`` fits every node at its own offsets instead of sharing one operator
-    among nodes with the same neighbour pattern (slower; differs at the round-off level)."""
-    start = time.perf_counter()
-    d = discretise(scene, options, nodes=nodes, parameter=parameter, **changes)
+    among nodes with the same neighbour pattern (slower; differs at the round-off level). A
+    prepared ``setup`` (:func:`prepare`) replaces the scene and options."""
+    if setup is None:
+        setup = prepare(scene, options, nodes=nodes, parameter=parameter, **changes)
+    start = setup.started
+    d = discretise(scene, setup=setup)
     options = d.options
-    method, order, terms, solver, residual_tolerance = (
-        options.method,
-        options.order,
-        options.terms,
-        options.solver,
-        options.residual_tolerance,
-    )
+    solver, residual_tolerance = options.solver, options.residual_tolerance
     timings = d.timings
     tick = time.perf_counter()
     linear = solve_linear(
@@ -349,8 +419,16 @@ def solve(
         )
     values = linear.values.reshape(d.nodes.count, d.basis.fields)
     coefficients = _coefficients(d.basis, d.fits, values, d.sources)
-    real = d.nodes.real_count  # fictitious nodes (fourth-order equations) are not part of the result
     timings["total"] = time.perf_counter() - start
+    return result_of(d, linear, values, coefficients)
+
+
+def result_of(d: Discretisation, linear, values: np.ndarray, coefficients: np.ndarray) -> SolveResult:
+    """The result of a solved discretisation (nodal ``values (N, F)``, physical local
+    ``coefficients``), with the checks every result carries: the method's range, the fits'
+    polynomial reproduction, the global solve's accuracy bound and an all-Dirichlet node set."""
+    options, method, order, terms, timings = d.options, d.method, d.order, d.terms, d.timings
+    real = d.nodes.real_count  # fictitious nodes (fourth-order equations) are not part of the result
     result = SolveResult(
         d.scene,
         method,

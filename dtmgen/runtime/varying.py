@@ -53,7 +53,7 @@ def node_reduction(
     exps = np.asarray(module.EXPONENTS)
     nf, ne = len(module.FIELDS), len(exps)
     required = np.ones(len(points), dtype=bool) if required is None else required
-    ratio = _pivot_ratio(module, points)
+    ratio = pivot_ratio(module, points)
     bad = ~(ratio >= PIVOT_LIMIT)
     if np.any(bad & required):
         k = int(np.flatnonzero(bad & required)[np.argmin(ratio[bad & required])])
@@ -89,11 +89,13 @@ def node_reduction(
 PIVOT_LIMIT = 1e-12
 
 
-def _pivot_ratio(module, points: np.ndarray) -> np.ndarray:
+def pivot_ratio(module, points: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
     """Per node, the least Hadamard ratio of the relations of one pivot degree (``PIVOT_BLOCKS``,
     the small diagonal blocks of the block-triangular system): a determinant per block, far
-    cheaper than its singular values."""
-    rows = module.constraint_rows(*points.T)[..., module.PIVOT_ROWS, :]
+    cheaper than its singular values. ``rows`` are the pivot rows (default the module's
+    ``constraint_rows`` at the points; a Newton step gives its linearised relations)."""
+    if rows is None:
+        rows = module.constraint_rows(*points.T)[..., module.PIVOT_ROWS, :]
     worst = np.ones(len(points))
     for lo, hi in module.PIVOT_BLOCKS:
         block = rows[:, lo:hi][:, :, module.DEPENDENT_COLUMNS[lo:hi]]

@@ -30,6 +30,7 @@ KNOWN_KEYS = {
     "domain",
     "boundary",
     "exact",
+    "guess",
     "description",
 }
 
@@ -150,17 +151,17 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
     domain = _domain(data["domain"], f"{origin}: domain")  # its part names, with the other names, first
     equations = [parse_equation(t, pde_ns, where=f"{origin}: equations[{i}]") for i, t in enumerate(eq_texts)]
     boundary = _boundary(data["boundary"], bc_ns, applied, origin)
-    exact_raw = data.get("exact", {})
-    if not isinstance(exact_raw, dict):
-        raise SceneError("exact must be a table field = expression", where=f"{origin}: exact")
-    exact = {}
-    for k, v in exact_raw.items():
-        if k not in applied:
-            raise SceneError(
-                f"exact solution for unknown field {k!r}; fields are {fields}",
-                where=f"{origin}: exact",
-            )
-        exact[applied[k]] = parse_expression(v, exact_ns, where=f"{origin}: exact.{k}")
+    tables = {}
+    for table, what in (("exact", "exact solution"), ("guess", "initial guess")):
+        raw = data.get(table, {})
+        if not isinstance(raw, dict):
+            raise SceneError(f"{table} must be a table field = expression", where=f"{origin}: {table}")
+        tables[table] = {}
+        for k, v in raw.items():
+            if k not in applied:
+                raise SceneError(f"{what} for unknown field {k!r}; fields are {fields}", where=f"{origin}: {table}")
+            tables[table][applied[k]] = parse_expression(v, exact_ns, where=f"{origin}: {table}.{k}")
+    exact = tables["exact"]
     derived = {}
     for k, v in derived_raw.items():
         derived[k] = parse_expression(v, pde_ns, where=f"{origin}: derived.{k}")
@@ -175,6 +176,7 @@ def scene_from_mapping(data: dict, origin: str) -> Scene:
         exact=exact,
         derived=derived,
         origin=origin,
+        guess=tables["guess"],
     )
 
 

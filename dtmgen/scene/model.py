@@ -84,6 +84,7 @@ class Scene:
     exact: Mapping[sp.Expr, sp.Expr] = field(default_factory=dict)
     derived: Mapping[str, sp.Expr] = field(default_factory=dict)
     origin: str = "<python>"
+    guess: Mapping[sp.Expr, sp.Expr] = field(default_factory=dict)  # Newton's initial iterate, per field
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -99,6 +100,8 @@ class Scene:
         set_(self, "parameters", MappingProxyType(params))
         exact = {_applied(k, coords, self.origin): sp.sympify(v) for k, v in dict(self.exact).items()}
         set_(self, "exact", MappingProxyType(exact))
+        guess = {_applied(k, coords, self.origin): sp.sympify(v) for k, v in dict(self.guess).items()}
+        set_(self, "guess", MappingProxyType(guess))
         set_(self, "derived", MappingProxyType({str(k): sp.sympify(v) for k, v in dict(self.derived).items()}))
         _validate(self)
 
@@ -214,17 +217,18 @@ def _validate(scene: Scene) -> None:
         if name in names:
             raise SceneError(f"derived quantity {name!r} clashes with a declared name", where=f"{where}: derived")
         _check_expression(scene, sp.Eq(expr, 0), allowed, f"{where}: derived.{name}", need_field=True)
-    for fld, value in scene.exact.items():
-        if fld not in scene.fields:
-            raise SceneError(f"exact solution given for unknown field {fld}", where=f"{where}: exact")
-        if value.atoms(AppliedUndef):
-            raise SceneError("an exact solution may not contain fields", where=f"{where}: exact")
-        bad = value.free_symbols - allowed
-        if bad:
-            raise SceneError(
-                f"exact solution uses undeclared names {sorted(map(str, bad))}",
-                where=f"{where}: exact.{fld.func.__name__}",
-            )
+    for table, what in (("exact", "exact solution"), ("guess", "initial guess")):
+        for fld, value in getattr(scene, table).items():
+            if fld not in scene.fields:
+                raise SceneError(f"{what} given for unknown field {fld}", where=f"{where}: {table}")
+            if value.atoms(AppliedUndef):
+                raise SceneError(f"an {what} may not contain fields", where=f"{where}: {table}")
+            bad = value.free_symbols - allowed
+            if bad:
+                raise SceneError(
+                    f"{what} uses undeclared names {sorted(map(str, bad))}",
+                    where=f"{where}: {table}.{fld.func.__name__}",
+                )
 
 
 def _check_boundary(scene: Scene, allowed: set[sp.Symbol]) -> None:
