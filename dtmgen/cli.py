@@ -1,5 +1,5 @@
-"""Command line: ``dtmgen generate``, ``show``, ``solve``, ``scenes`` and the studies (``reproduce``,
-``verify``, ``trade``, ``stability``).
+"""Command line: ``dtmgen generate``, ``show``, ``solve``, ``continue``, ``scenes`` and the studies
+(``reproduce``, ``verify``, ``trade``, ``stability``).
 
 Every option is checked before anything is solved or written: numbers, lists and names when they
 are parsed (argparse's usage error, exit status 2, naming the option), the kernel and its
@@ -37,7 +37,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OutputError as exc:
         print(f"dtmgen: error: {exc}", file=sys.stderr)
         return 2
-    if args.run in (_solve, _trade, _stability, _verify, _reproduce):
+    if args.run in (_solve, _continue, _trade, _stability, _verify, _reproduce):
         from .runtime.allocator import keep_freed_memory
 
         keep_freed_memory()  # the command owns its process: reuse freed arrays (runtime/allocator.py)
@@ -157,12 +157,38 @@ def _parser() -> argparse.ArgumentParser:
         help="exit with status 4 when the result has warnings (a large estimated error, an inconsistent method or "
         "fit, a lost accuracy); the outputs asked for are still written",
     )
+    _newton_arguments(sol)
     sol.add_argument("--json", type=Path, help="write the result as JSON")
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
     sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
     sol.set_defaults(run=_solve)
 
     quiet = {"action": "store_true", "help": "no progress on stderr"}
+    con = sub.add_parser(
+        "continue",
+        help="follow a nonlinear scene's solution branch in a parameter, through its folds",
+        epilog=EXIT_CODES,
+    )
+    con.add_argument("scene")
+    con.add_argument("--parameter", required=True, help="the scene parameter to follow the branch in (e.g. lam)")
+    con.add_argument("--stop", type=_number, required=True, help="end the branch where the parameter reaches this")
+    con.add_argument("--start", type=_number, help="the parameter's first value (default: the scene's value)")
+    con.add_argument("--method", choices=("ssph", "dtm3", "dtm4"), default="dtm3", help="default dtm3")
+    con.add_argument("--order", type=_positive_int, help="total degree of the local expansion (default 4)")
+    con.add_argument("--spacing", type=_fraction, default=0.1, help="uniform grid spacing (default 0.1)")
+    con.add_argument(
+        "--step", type=_positive, help="first arclength step (default a twentieth of |stop - start|; it adapts)"
+    )
+    con.add_argument("--max-steps", type=_positive_int, default=200, help="most branch points (default 200)")
+    con.add_argument(
+        "--max-norm", type=_positive, default=5.0, help="end the branch where norm_inf passes this (default 5)"
+    )
+    _newton_arguments(con)
+    con.add_argument(
+        "--out", type=Path, required=True, help="folder for branch.json, branch.csv, branch.png, fold.json"
+    )
+    con.add_argument("--quiet", **quiet)
+    con.set_defaults(run=_continue)
     tr = sub.add_parser(
         "trade", help="sweep configurations and measure the speed-accuracy trade (Dask)", epilog=EXIT_CODES
     )
@@ -327,6 +353,9 @@ def _solve(args) -> int:
     )
     print("  " + _error_line(data, options))
     print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}")
+    if "newton_iterations" in result.extra:
+        residuals = ", ".join(f"{r:.1e}" for r in result.extra["newton_residuals"])
+        print(f"  Newton: {result.extra['newton_iterations']} iterations, residuals [{residuals}]")
     timings = _format_timings(data["timings"])
     if data["estimate"] is not None:
         timings += f"; error estimate {data['estimate']['seconds']:.3f} s"
@@ -339,6 +368,37 @@ def _solve(args) -> int:
             print(f"dtmgen: error (--strict): {warning}", file=sys.stderr)
         return 4
     return 0
+
+
+def _newton_arguments(parser) -> None:
+    """Newton's options (nonlinear scenes), shared by solve and continue."""
+    parser.add_argument(
+        "--initial",
+        action="append",
+        metavar="[FIELD=]EXPR",
+        help="first Newton iterate of a field, an expression of the coordinates and parameters (repeat per field; "
+        "default the scene's [guess] table, else 0)",
+    )
+    parser.add_argument(
+        "--newton-tol", type=_positive, default=1e-10, help="Newton's scaled residual tolerance (default 1e-10)"
+    )
+    parser.add_argument("--max-newton", type=_positive_int, default=30, help="most Newton iterations (default 30)")
+
+
+def _initial(args, scene) -> dict[str, str] | None:
+    """``--initial`` as field name -> expression (a bare expression names the only field)."""
+    if not args.initial:
+        return None
+    out = {}
+    for text in args.initial:
+        name, sep, expr = text.partition("=")
+        if sep and name.strip() in scene.field_names:
+            out[name.strip()] = expr
+        elif len(scene.field_names) == 1:
+            out[scene.field_names[0]] = text
+        else:
+            raise SceneError(f"--initial {text!r}: name the field (FIELD=EXPR), one of {list(scene.field_names)}")
+    return out
 
 
 def _solve_options(args):
@@ -375,6 +435,9 @@ def _solve_options(args):
         share_patterns=args.share_patterns,
         estimate=args.estimate,
         strict=args.strict,
+        newton_tol=args.newton_tol,
+        max_newton=args.max_newton,
+        initial=_initial(args, as_scene(args.scene)),
     )
 
 
@@ -553,6 +616,63 @@ def _stability(args) -> int:
     if not summary["solved"]:
         print(f"dtmgen: error: none of the {summary['runs']} runs solved (see stability.json)", file=sys.stderr)
         return 3
+    return 0
+
+
+def _continue(args) -> int:
+    from .drivers.continuation import continue_branch
+    from .options import SolveOptions
+    from .runtime import KernelError, LocalSystemError, NodeError, SolveError
+    from .studies.branch import write_branch
+    from .studies.sweep import Progress
+
+    scene = as_scene(args.scene)
+    options = SolveOptions(
+        method=args.method,
+        order=args.order if args.order is not None else max(4, _default_order(scene)),
+        spacing=args.spacing,
+        newton_tol=args.newton_tol,
+        max_newton=args.max_newton,
+        initial=_initial(args, scene),
+        estimate=False,
+    )
+    show = Progress(not args.quiet)
+    start = time.perf_counter()
+
+    def progress(point, number: int) -> None:
+        show(
+            f"continue {scene.name}: point {number}, {args.parameter} = {point.parameter:.6g}, "
+            f"norm_inf {point.norm_inf:.5g}, {point.newton_iterations} Newton iterations, "
+            f"{time.perf_counter() - start:.1f} s"
+        )
+
+    try:
+        branch = continue_branch(
+            scene,
+            args.parameter,
+            args.stop,
+            options,
+            start=args.start,
+            step=args.step,
+            max_steps=args.max_steps,
+            max_norm=args.max_norm,
+            progress=progress,
+        )
+    except (KernelError, LocalSystemError, NodeError, SolveError) as exc:
+        show.close()
+        print(f"dtmgen: error: {exc}", file=sys.stderr)
+        return 3
+    show.close()
+    paths = write_branch(branch, args.out)
+    print(
+        f"{scene.name}: {len(branch.points)} points, {args.parameter} from {branch.points[0].parameter:g} to "
+        f"{branch.points[-1].parameter:.6g} (ended: {branch.stopped}), {branch.seconds:.1f} s"
+    )
+    for fold in branch.folds:
+        print(f"  fold at {args.parameter} = {fold['parameter']:.10g}, norm_inf {fold['norm_inf']:.6g}")
+    if not branch.folds:
+        print("  no fold on this stretch of the branch")
+    print("  wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
 

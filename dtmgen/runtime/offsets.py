@@ -16,22 +16,52 @@ from .local import LocalFits
 from .neighbours import Neighbourhood, support_offsets
 from .threads import CHUNK
 
+#: Bytes of neighbour monomials kept between calls (a Newton iteration's nodes do not move).
+KEEP_MONOMIALS = 256 * 2**20
+
+
+class SupportMonomials:
+    """The monomials of every node's scaled neighbour offsets ``(N, m, n_e)``, in chunks,
+    computed once and kept when they fit :data:`KEEP_MONOMIALS` (else made again on each use)."""
+
+    def __init__(self, module, points: np.ndarray, nb: Neighbourhood, h: float):
+        self.module, self.nb, self.h = module, nb, h
+        self.columns = np.ascontiguousarray(points.T)
+        self.count = len(points)
+        size = self.count * nb.index.shape[1] * len(module.EXPONENTS) * 8
+        self.kept: dict[int, np.ndarray] | None = {} if size <= KEEP_MONOMIALS else None
+
+    def chunk(self, lo: int, ids: np.ndarray) -> np.ndarray:
+        if self.kept is not None and lo in self.kept:
+            return self.kept[lo]
+        offsets = support_offsets(self.columns, self.nb.index[ids], ids) / self.h  # (n, m, dim)
+        mono = self.module.monomials(*np.moveaxis(offsets, -1, 0))  # (n, m, n_e)
+        if self.kept is not None:
+            self.kept[lo] = mono
+        return mono
+
 
 def known_offsets(
-    module, fits: LocalFits, points: np.ndarray, nb: Neighbourhood, h: float, known: np.ndarray
+    module,
+    fits: LocalFits,
+    points: np.ndarray,
+    nb: Neighbourhood,
+    h: float,
+    known: np.ndarray,
+    monomials: SupportMonomials | None = None,
 ) -> np.ndarray:
     """``o_i = -H_i kappa_i`` ``(N, n_free)`` for scaled known parts ``known (N, F, n_e)``
-    (fits of a single-hop method: ssph, dtm1, dtm3, dtm4)."""
+    (fits of a single-hop method: ssph, dtm1, dtm3, dtm4); ``monomials`` may carry the support
+    monomials from an earlier call on the same nodes."""
     if fits.extra is not None:
         raise ValueError("DTM-II's fits couple neighbouring nodes; their offsets are not of this form")
     N = len(points)
     n_free = fits.offset.shape[1]
     out = np.empty((N, n_free))
-    columns = np.ascontiguousarray(points.T)
+    monomials = SupportMonomials(module, points, nb, h) if monomials is None else monomials
     for lo in range(0, N, CHUNK):
         ids = np.arange(lo, min(N, lo + CHUNK))
-        offsets = support_offsets(columns, nb.index[ids], ids) / h  # (n, m, dim)
-        mono = module.monomials(*np.moveaxis(offsets, -1, 0))  # (n, m, n_e)
+        mono = monomials.chunk(lo, ids)
         kappa = np.einsum("nme,nfe->nmf", mono, known[ids]) * nb.mask[ids][:, :, None]
         right = fits.patterns[fits.pattern[ids]]  # (n, n_t, m, F)
         z = np.einsum("ntmf,nmf->nt", right, kappa)

@@ -1,0 +1,324 @@
+"""Pseudo-arclength continuation of a nonlinear scene's solution branch in one of its parameters.
+
+The branch is followed in the arclength ``s`` of the curve ``(T(s), lam(s))`` (Keller's method),
+so it passes turning points where ``lam`` itself stops growing. Each point is a predictor along the
+unit tangent ``t = (t_T, t_lam)`` and a corrector: Newton's method on the bordered system
+
+    J dT + r_lam dlam = -r        (the discretised PDE, linearised: drivers/newton.py)
+    w t_T . (T - T_p) + t_lam (lam - lam_p) = 0    (the hyperplane through the predictor)
+
+solved by block elimination with one factorisation per iteration: ``A T_b = b`` and ``A T_lam =
+b_lam`` share the sparse LU, then the scalar ``dlam`` follows from the hyperplane (the bordering
+algorithm). ``w = 1 / n`` weighs the nodal values as a mean square, so the step size does not
+depend on the node count. The tangent at a converged point is ``(A^-1 b_lam, 1)``, normalised and
+oriented along the previous one; a fold lies where its ``lam`` component changes sign, and is
+located by a secant iteration on that component over the arclength from the point before it
+(each secant step a corrector solve), to a tangent component below ``FOLD_TOLERANCE``.
+
+The step size adapts to the corrector and to the branch's curvature: halved (and the step
+retried) when the corrector fails to converge in ``CORRECTOR_ITERATIONS`` or the tangent turns by
+more than ``arccos(LEAST_COSINE)`` (18 degrees), grown by 1.5 (up to twice the first step) after a
+corrector of 3 or fewer iterations.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from ..options import SolveOptions
+from ..runtime.linear import SolveError
+from ..runtime.local import LocalSystemError
+from ..runtime.solver import prepare
+from ..scene.errors import SceneError
+from ..scene.model import Scene
+from .newton import NewtonError, NonlinearProblem, guess_expressions, newton
+
+#: Corrector iterations before a step is retried at half the size.
+CORRECTOR_ITERATIONS = 8
+#: The tangent's parameter component at a located fold.
+FOLD_TOLERANCE = 1e-9
+#: Halvings of one step before the continuation gives up.
+MAX_HALVINGS = 12
+#: The least cosine between consecutive unit tangents: a step that turns the branch further is
+#: retried at half the size (it may have jumped across a fold to another part of the branch).
+LEAST_COSINE = 0.95
+
+
+@dataclass
+class BranchPoint:
+    """One converged point of the branch (``values`` the nodal values ``(N, F)``; ``tangent_lam``
+    the parameter component of the unit tangent there)."""
+
+    parameter: float
+    norm_inf: float
+    norm_l2: float
+    newton_iterations: int
+    tangent_lam: float
+    values: np.ndarray = field(repr=False)
+    coefficients: np.ndarray = field(repr=False)
+    tangent: np.ndarray = field(repr=False)  # (n + 1,): nodal values' part, then the parameter's
+    step: object = field(default=None, repr=False)  # the linearisation at the point (its tangent's)
+
+    def as_dict(self) -> dict:
+        return {
+            "parameter": self.parameter,
+            "norm_inf": self.norm_inf,
+            "norm_l2": self.norm_l2,
+            "newton_iterations": self.newton_iterations,
+        }
+
+
+@dataclass
+class Branch:
+    """A followed branch: its points in order, the folds located on it, why it ended, timings."""
+
+    scene: str
+    parameter: str
+    points: list[BranchPoint]
+    folds: list[dict]
+    stopped: str
+    options: dict
+    seconds: float
+
+    def as_dict(self) -> dict:
+        return {
+            "scene": self.scene,
+            "parameter": self.parameter,
+            "stopped": self.stopped,
+            "options": self.options,
+            "seconds": self.seconds,
+            "points": [p.as_dict() for p in self.points],
+            "folds": self.folds,
+        }
+
+
+class _Corrector:
+    """The bordered Newton corrector of one problem (module docstring)."""
+
+    def __init__(self, problem: NonlinearProblem, tol: float):
+        self.problem, self.tol = problem, tol
+        self.weight = None  # 1 / number of nodal unknowns, set at the first point
+
+    def linear(self, c, lam):
+        step = self.problem.linearise(c, lam, with_parameter=True)
+        try:
+            lu = spla.splu(step.matrix.tocsc())
+        except RuntimeError as exc:  # exactly singular: a bifurcation point, not a fold
+            raise SolveError(f"the bordered system is singular at parameter {lam:.10g} ({exc})") from None
+        solved = lu.solve(np.column_stack([step.rhs, step.rhs_parameter]))
+        return step, solved[:, 0], solved[:, 1]
+
+    def tangent(self, c, lam, previous: np.ndarray | None, direction: float):
+        """The unit tangent ``(t_T, t_lam)`` at a converged point, along ``previous`` (or with
+        ``t_lam`` of sign ``direction`` at the first point), and the linearisation there."""
+        step, _, z = self.linear(c, lam)
+        t = np.concatenate([z, [1.0]])
+        t /= self.norm(t)
+        if previous is not None:
+            if self.dot(t, previous) < 0:
+                t = -t
+        elif t[-1] * direction < 0:
+            t = -t
+        return t, step
+
+    def norm(self, v: np.ndarray) -> float:
+        return float(np.sqrt(self.dot(v, v)))
+
+    def dot(self, a: np.ndarray, b: np.ndarray) -> float:
+        return float(self.weight * (a[:-1] @ b[:-1]) + a[-1] * b[-1])
+
+    def correct(self, point: BranchPoint, ds: float):
+        """Predict ``ds`` along the point's tangent and correct onto the branch: ``(values, c, lam,
+        iterations)``, or None when the corrector does not converge."""
+        t = point.tangent
+        shape = point.values.shape
+        T_p = point.values.ravel() + ds * t[:-1]
+        lam_p = point.parameter + ds * t[-1]
+        # the coefficients' tangent: their affine dependence on (values, parameter) at the point
+        step = point.step
+        base = step.coefficients(point.values)
+        c = base + ds * (step.coefficients(point.values + t[:-1].reshape(shape), change=t[-1]) - base)
+        T, lam = T_p.copy(), lam_p
+        residual = float("inf")
+        for iteration in range(1, CORRECTOR_ITERATIONS + 1):
+            try:
+                step, T_b, T_lam = self.linear(c, lam)
+            except (NewtonError, SolveError, LocalSystemError, ArithmeticError):
+                return None  # a predictor too far off: the caller halves the step
+            a = self.weight * (t[:-1] @ (T_b - T_p)) + t[-1] * (lam - lam_p)
+            b = self.weight * (t[:-1] @ T_lam) + t[-1]
+            if b == 0 or not np.isfinite(a / b):
+                return None
+            change = -a / b
+            T_new = T_b + change * T_lam
+            c = step.coefficients(T_new.reshape(shape), change=change)
+            lam += change
+            moved = float(np.max(np.abs(T_new - T))) / max(1.0, float(np.max(np.abs(T_new))))
+            T = T_new
+            residual = self.problem.residual(T.reshape(shape), c, lam)
+            if not np.isfinite(residual):
+                return None
+            if residual <= self.tol and moved <= 1e-8:
+                return T.reshape(shape), c, lam, iteration
+        return None
+
+
+def continue_branch(
+    scene: Scene | str,
+    parameter: str,
+    stop: float,
+    options: SolveOptions | None = None,
+    *,
+    start: float | None = None,
+    step: float | None = None,
+    max_steps: int = 200,
+    max_norm: float = 10.0,
+    progress: Callable[[BranchPoint, int], None] | None = None,
+    **changes,
+) -> Branch:
+    """Follow the branch of ``scene``'s solutions in ``parameter`` from ``start`` (default the
+    scene's value) until the parameter reaches ``stop``, ``max_steps`` points, or ``norm_inf``
+    passes ``max_norm`` (module docstring). ``step`` is the first arclength step (default a
+    twentieth of ``|stop - start|``); options as in :func:`dtmgen.solve`."""
+    began = time.perf_counter()
+    known = _parameters(scene)
+    if parameter not in known:
+        raise SceneError(
+            f"the scene has no parameter {parameter!r}; continuation follows one of its parameters {sorted(known)}"
+        )
+    setup = prepare(scene, options, keep=(parameter,), **changes)
+    if not setup.nonlinear:
+        raise SceneError(
+            f"scene {setup.scene.name!r} is linear: its solution is linear in {parameter!r}, "
+            "there is no branch to follow"
+        )
+    names = {p.name: p for p in setup.scene.parameters}
+    lam0 = float(setup.scene.parameters[names[parameter]]) if start is None else float(start)
+    if not (np.isfinite(stop) and np.isfinite(lam0)) or stop == lam0:
+        raise SceneError(f"--stop ({stop:g}) must differ from the start ({lam0:g}) and both must be finite")
+    o = setup.options
+    problem = NonlinearProblem(setup, parameter)
+    values, c = problem.initial(guess_expressions(setup.scene, o.initial))
+    if problem.family == "ssph":
+        c = problem.coefficients_of(values)
+    run = newton(problem, values, c, lam0, tol=o.newton_tol, max_newton=o.max_newton)
+    corrector = _Corrector(problem, o.newton_tol)
+    corrector.weight = 1.0 / run.values.size
+    direction = np.sign(stop - lam0)
+    tangent = corrector.tangent(run.coefficients, lam0, None, direction)
+    points = [_point(run.values, run.coefficients, lam0, len(run.history) - 1, tangent, setup)]
+    if progress is not None:
+        progress(points[-1], 0)
+    ds = abs(stop - lam0) / 20 if step is None else float(step)
+    largest = 2 * ds
+    folds: list[dict] = []
+    stopped = f"{max_steps} steps"
+    for number in range(1, max_steps + 1):
+        point = points[-1]
+        corrected = None
+        for _ in range(MAX_HALVINGS):
+            corrected = corrector.correct(point, ds)
+            if corrected is not None:
+                T, c, lam, iterations = corrected
+                tangent = corrector.tangent(c, lam, point.tangent, direction)
+                if corrector.dot(tangent[0], point.tangent) >= LEAST_COSINE:
+                    break
+                corrected = None
+            ds /= 2
+        if corrected is None:
+            raise NewtonError(
+                f"continuation step {number} from {parameter} = {point.parameter:.8g}: the corrector did not converge "
+                f"down to step {ds:.3g}; the branch may end or bifurcate here (try a smaller --step or a finer node "
+                "set)",
+                [],
+            )
+        new = _point(T, c, lam, iterations, tangent, setup)
+        if np.sign(new.tangent_lam) != np.sign(point.tangent_lam) and point.tangent_lam != 0:
+            folds.append(_locate_fold(corrector, point, new, ds, setup))
+        if (point.parameter - stop) * (new.parameter - stop) <= 0:  # the parameter reached stop: land on it
+            landed = newton(problem, T, c, float(stop), tol=o.newton_tol, max_newton=o.max_newton)
+            tangent = corrector.tangent(landed.coefficients, float(stop), point.tangent, direction)
+            points.append(_point(landed.values, landed.coefficients, float(stop), iterations, tangent, setup))
+            stopped = f"{parameter} reached {stop:g}"
+            if progress is not None:
+                progress(points[-1], number)
+            break
+        points.append(new)
+        if progress is not None:
+            progress(new, number)
+        if new.norm_inf > max_norm:
+            stopped = f"norm_inf passed {max_norm:g}"
+            break
+        if iterations <= 3:
+            ds = min(1.5 * ds, largest)
+    return Branch(
+        setup.scene.name,
+        parameter,
+        points,
+        folds,
+        stopped,
+        o.as_dict(),
+        time.perf_counter() - began,
+    )
+
+
+def _parameters(scene) -> set[str]:
+    from ..codegen.cache import as_scene
+
+    return {p.name for p in as_scene(scene).parameters}
+
+
+def _point(values, c, lam, iterations, tangent_and_step, setup) -> BranchPoint:
+    tangent, step = tangent_and_step
+    real = values[: setup.nodes.real_count]
+    return BranchPoint(
+        float(lam),
+        float(np.max(np.abs(real))),
+        float(np.sqrt(np.mean(real**2))),
+        int(iterations),
+        float(tangent[-1]),
+        values,
+        c,
+        tangent,
+        step,
+    )
+
+
+def _locate_fold(corrector: _Corrector, before: BranchPoint, after: BranchPoint, ds: float, setup) -> dict:
+    """The fold between two points whose tangents' parameter components differ in sign: the root
+    of that component over the arclength from ``before``, by the Illinois variant of regula falsi
+    inside the bracket ``[0, ds]`` (superlinear, and never leaves the bracket)."""
+    s0, f0 = 0.0, before.tangent_lam
+    s1, f1 = ds, after.tangent_lam
+    best, side = after, 0
+    for _ in range(40):
+        s = (s0 * f1 - s1 * f0) / (f1 - f0)
+        corrected = corrector.correct(before, s)
+        if corrected is None:
+            raise NewtonError(f"the corrector failed while locating the fold near parameter {before.parameter:.8g}", [])
+        T, c, lam, iterations = corrected
+        tangent = corrector.tangent(c, lam, before.tangent, 1.0)
+        best = _point(T, c, lam, iterations, tangent, setup)
+        f = best.tangent_lam
+        if abs(f) < FOLD_TOLERANCE:
+            break
+        if np.sign(f) == np.sign(f1):
+            s1, f1 = s, f
+            if side == -1:
+                f0 /= 2
+            side = -1
+        else:
+            s0, f0 = s, f
+            if side == 1:
+                f1 /= 2
+            side = 1
+    return {
+        "parameter": best.parameter,
+        "norm_inf": best.norm_inf,
+        "tangent_parameter_component": best.tangent_lam,
+    }
