@@ -77,7 +77,8 @@ class NewtonError(SolveError):
 
 ADVICE = (
     "try a parameter continuation towards this problem (`dtmgen continue`), an initial guess closer to the "
-    "solution (--initial, or the scene's [guess] table), a finer node set or a lower order"
+    "solution (--initial, or the scene's [guess] table), another method (dtm4 converges where dtm3's moment fits "
+    "are ill-conditioned), a finer node set or a lower order"
 )
 
 
@@ -403,9 +404,12 @@ def newton(
         new_values = linear.values.reshape(values.shape)
         new_c = step.coefficients(new_values)
         alpha, trial = 1.0, problem.residual(new_values, new_c, value)
-        # Armijo on the residual; its linear parts (fits, global rows) are exact after a full step,
-        # so only the relations' residual is weighed
-        while not trial <= (1 - DECREASE * alpha) * history[-1] and alpha > SMALLEST_STEP:
+        # Armijo on the residual from the second step on: the first full step satisfies the linear
+        # parts of the discrete system (fits, global and boundary rows), which the first iterate need
+        # not (u = 0 satisfies a homogeneous PDE's relations but not its boundary data); damped steps
+        # between two such iterates keep them, so only the relations' residual is weighed
+        first = iteration == 1
+        while not first and not trial <= (1 - DECREASE * alpha) * history[-1] and alpha > SMALLEST_STEP:
             alpha /= 2
             trial_values = values + alpha * (new_values - values)
             trial_c = c + alpha * (new_c - c)
@@ -420,7 +424,7 @@ def newton(
                 f"{_history(history)}; {ADVICE}",
                 history,
             )
-        if not trial <= (1 - DECREASE * alpha) * history[-1]:
+        if not first and not trial <= (1 - DECREASE * alpha) * history[-1]:
             if history[-1] <= ROUNDING_FLOOR and change <= 1e-9:
                 notes.append(
                     f"Newton stopped at the rounding floor: residual {history[-1]:.2g} (asked for {tol:g}) after "

@@ -28,6 +28,7 @@ degenerate; it is made once, at a generic point of the domain, and the generated
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
@@ -346,35 +347,52 @@ GENERIC_FRACTIONS = (
 )
 
 
+#: Sample points per axis over the bounding box at which a pivot structure must stay regular.
+SAMPLES_PER_AXIS = 5
+#: A preferred pivot whose magnitude relative to its row falls below this at some sample (it vanishes
+#: there) is passed over for the candidate whose least relative magnitude is largest. Only then: the
+#: graded-order choice otherwise stays, since the moment fits of dtm3 pair their tests with the free
+#: coefficients and are sensitive to which ones they are (graded_plate's dtm3 error grows sixfold
+#: with a free set chosen for the largest pivots).
+PIVOT_VANISHES = 1e-6
+
+
 def _generic_structure(st, a_mat, coefficients, position, terms, where, row_fields, state=(), kept=()):
     """Free and dependent coefficients of node-dependent relations, and the independent rows.
 
-    The pivot rule of :func:`_reduce`, run in floating point on ``A(x_i)`` at two generic points of
-    the domain (entries below 1e-9 of their row's largest count as zero); both must agree. Rows of
-    nonlinear relations (a Jacobian) are taken at a generic local state too (``state``: the
-    coefficient symbols; ``kept``: symbolic parameters, at their scene values)."""
+    The pivot rule of :func:`_reduce`, run in floating point on ``A(x_i)`` at samples over the
+    domain's bounding box (a grid of :data:`SAMPLES_PER_AXIS` per axis and two generic points;
+    entries below 1e-9 of their row's largest count as zero), passing over a pivot that vanishes at
+    a sample (:func:`_float_pivots`): a coefficient that a generic point alone would pick can vanish
+    elsewhere in the domain (a mixed term's coefficient ``x y``) or at Newton's starting state. Rows
+    of nonlinear relations (a Jacobian) are sampled at the zero local state and at generic ones too
+    (``state``: the coefficient symbols; ``kept``: symbolic parameters, at their scene values)."""
     scene = st.scene
     lows = np.array([float(a) for a, _ in scene.domain.bounds])
     highs = np.array([float(b) for _, b in scene.domain.bounds])
     arguments = (*node_symbols(scene.coordinates), *state, *kept)
     func = sp.lambdify(arguments, a_mat, modules="numpy")
-    structures = []
-    for s, fractions in enumerate(GENERIC_FRACTIONS):
-        point = lows + (highs - lows) * np.array(fractions[: scene.dimension])
-        generic_state = [0.1 + 0.05 * ((7 * j + 3 * s) % 11) / 11 for j in range(len(state))]
-        with np.errstate(all="ignore"):
-            values = np.asarray(func(*point, *generic_state, *(float(scene.parameters[p]) for p in kept)), dtype=float)
-        if not np.all(np.isfinite(values)):
-            raise SceneError(
-                f"the PDE coefficients are not finite at the point {point.tolist()} of the domain", where=where
-            )
-        structures.append(_float_pivots(values, coefficients, position, row_fields))
-    if structures[0] != structures[1]:
-        raise SceneError(
-            "the PDE's principal part changes its structure between points of the domain (a leading coefficient "
-            "vanishes on part of it); dtmgen's reduced expansion needs leading coefficients that do not vanish",
-            where=where,
-        )
+    grid = np.linspace(0.0, 1.0, SAMPLES_PER_AXIS)
+    fractions = [np.array(f[: scene.dimension]) for f in GENERIC_FRACTIONS]
+    fractions += [np.array(f) for f in itertools.product(grid, repeat=scene.dimension)]
+    states = [[0.1 + 0.05 * ((7 * j + 3 * s) % 11) / 11 for j in range(len(state))] for s in range(2)]
+    if state:
+        states.append([0.0] * len(state))
+    parameters = [float(scene.parameters[p]) for p in kept]
+    samples = []
+    for i, fraction in enumerate(fractions):
+        point = lows + (highs - lows) * fraction
+        for j, values in enumerate(states):
+            with np.errstate(all="ignore"):
+                matrix = np.asarray(func(*point, *values, *parameters), dtype=float)
+            if not np.all(np.isfinite(matrix)):
+                if i < len(GENERIC_FRACTIONS) and j < 2:
+                    raise SceneError(
+                        f"the PDE coefficients are not finite at the point {point.tolist()} of the domain", where=where
+                    )
+                continue  # a sample outside the domain proper (a hole) or at a singular state
+            samples.append(matrix)
+    structures = [_float_pivots(samples, coefficients, position, row_fields)]
     dependent_idx, pivot_rows = structures[0]
     rank = {i: _preference(coefficients[i], position) for i in range(len(coefficients))}
     free_all = sorted((i for i in range(len(coefficients)) if i not in dependent_idx), key=lambda i: rank[i])
@@ -393,27 +411,45 @@ def _generic_structure(st, a_mat, coefficients, position, terms, where, row_fiel
     return free, dependent, tuple(pivot_rows[r] for r in order)
 
 
-def _float_pivots(values: np.ndarray, coefficients, position, row_fields) -> tuple[tuple[int, ...], tuple[int, ...]]:
-    """Pivot columns and their rows under the rule of :func:`_reduce`, in floating point."""
+def _float_pivots(
+    samples: list[np.ndarray], coefficients, position, row_fields
+) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Pivot columns and their rows under the rule of :func:`_reduce`, in floating point, on all
+    ``samples`` of the relations at once (the first is the generic point that decides which
+    entries are nonzero). A row's pivot is the preferred (latest graded) candidate unless it vanishes at
+    a sample (:data:`PIVOT_VANISHES`); then the candidate of the same degree largest at its worst
+    sample."""
     pivot_rank = {i: _pivot_preference(coefficients[i], position) for i in range(len(coefficients))}
-    pivots: dict[int, np.ndarray] = {}
+    stack = np.stack(samples)  # (s, rows, columns)
+    alive = np.ones(len(stack), dtype=bool)  # samples where every pivot so far is nonzero
+    pivots: dict[int, np.ndarray] = {}  # column -> its normalised pivot row at every sample (s, columns)
     pivot_row: dict[int, int] = {}
-    for r in range(values.shape[0]):
-        row = values[r].copy()
-        scale = np.abs(row).max(initial=0.0)
+    for r in range(stack.shape[1]):
+        row = stack[:, r, :].copy()
+        scale = np.abs(row).max(axis=1, keepdims=True)
         for col, prow in pivots.items():
-            if row[col] != 0:
-                row = row - row[col] * prow
-        row[np.abs(row) <= 1e-9 * max(scale, 1e-300)] = 0.0
-        candidates = np.flatnonzero(row)
+            row = row - row[:, col : col + 1] * prow
+        row[np.abs(row) <= 1e-9 * np.maximum(scale, 1e-300)] = 0.0
+        candidates = np.flatnonzero(row[0])
         if not candidates.size:
             continue
         own = [j for j in candidates if coefficients[j].field == row_fields[r]]
-        col = max(own or list(candidates), key=lambda j: pivot_rank[j])
-        row = row / row[col]
+        pool = own or list(candidates)
+        size = np.maximum(np.abs(row[alive]).max(axis=1), 1e-300)
+        score = {j: float(np.min(np.abs(row[alive, j]) / size)) for j in pool}
+        col = max(pool, key=lambda j: pivot_rank[j])
+        # only a pivot of the preferred one's degree may replace it: a lower one would change which
+        # coefficients the principal part determines (x u'' + u' at x = 0 is refused, not reduced for u')
+        peers = [j for j in pool if coefficients[j].degree == coefficients[col].degree]
+        best = max(peers, key=lambda j: (score[j], pivot_rank[j]))
+        if score[col] < PIVOT_VANISHES and score[best] > score[col]:
+            col = best
+        alive &= row[:, col] != 0  # a sample where even the best pivot vanishes is left to the runtime's check
+        with np.errstate(all="ignore"):
+            row = row / row[:, col : col + 1]
+        row[~alive] = 0.0
         for other in pivots:
-            if pivots[other][col] != 0:
-                pivots[other] = pivots[other] - pivots[other][col] * row
+            pivots[other] = pivots[other] - pivots[other][:, col : col + 1] * row
         pivots[col] = row
         pivot_row[col] = r
     return tuple(pivots), tuple(pivot_row[c] for c in pivots)
