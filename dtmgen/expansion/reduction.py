@@ -189,6 +189,7 @@ def expand(
         )
     if not st.numeric:
         raise ValueError("expand() needs a transform with numeric parameters (transform(scene, numeric=True))")
+    _refuse_nonlinear_boundary(scene)
     if st.order > order:
         raise SceneError(
             f"the PDE has derivatives of order {st.order} but the expansion carries order {order}; "
@@ -265,6 +266,29 @@ def expand(
         varying,
         pivot_rows,
     )
+
+
+def _refuse_nonlinear_boundary(scene) -> None:
+    """Boundary conditions must be linear in the fields (Newton's method linearises the PDE only)."""
+    from sympy.core.function import AppliedUndef
+
+    for i, bc in enumerate(scene.boundary):
+        for eq in bc.equations:
+            expr = eq.lhs - eq.rhs
+            atoms = expr.atoms(sp.Derivative) | expr.atoms(AppliedUndef)
+            if not atoms:
+                continue
+            # derivatives first, so that a field inside a derivative goes with the derivative
+            ordered = sorted(atoms, key=lambda a: (-len(a.args), sp.default_sort_key(a)))
+            symbols = sp.symbols(f"_b0:{len(ordered)}")
+            flat = expr.subs(list(zip(ordered, symbols, strict=True)))
+            if any(sp.diff(flat, a).free_symbols & set(symbols) for a in symbols):
+                raise SceneError(
+                    f"boundary condition {bc.label or i} on {list(bc.parts)} is nonlinear in the fields ({eq}); dtmgen "
+                    "solves nonlinear PDEs with linear boundary conditions: write it as a linear condition, or move "
+                    "the nonlinearity into the equation",
+                    where=scene.origin,
+                )
 
 
 def _nonlinear_expansion(st: SceneTransform, order: int, terms, family: str, keep: tuple[str, ...]) -> LocalExpansion:

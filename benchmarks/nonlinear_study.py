@@ -1,0 +1,223 @@
+"""The measurements behind docs/nonlinear.md: Newton's convergence, observed rates, folds, the
+Burgers layer at falling viscosity, and the cost of a Newton step beside a linear solve.
+
+    python benchmarks/nonlinear_study.py [--quick] [--only rates,folds,burgers,cost,newton]
+
+Prints markdown tables (machine first). ``--quick`` drops the finest grids and the 1e5-node cost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import re
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dtmgen.api import solve
+from dtmgen.drivers.continuation import continue_branch
+from dtmgen.drivers.newton import NewtonError, NonlinearProblem, guess_expressions
+from dtmgen.runtime import LocalSystemError, SolveError
+from dtmgen.runtime.solver import prepare
+
+BRATU1D_FOLD = 3.513830719
+BRATU2D_FOLD = 6.808124423
+
+
+def machine() -> str:
+    model = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{os.cpu_count()} cores, {model}"
+
+
+def rate(errors: list[float], spacings: list[float]) -> list[str]:
+    out = []
+    for i in range(len(errors) - 1):
+        e0, e1, h0, h1 = errors[i], errors[i + 1], spacings[i], spacings[i + 1]
+        out.append(f"{math.log(e0 / e1) / math.log(h0 / h1):.2f}" if e0 > 0 and e1 > 0 else "-")
+    return out
+
+
+def rates(quick: bool) -> None:
+    print("\n### Observed rates (L2 error %, Eq. 5.4, against the exact solution)\n")
+    cases = [
+        ("bratu1d", [0.1, 0.05, 0.025] + ([] if quick else [0.0125])),
+        ("burgers1d", [0.05, 0.025, 0.0125] + ([] if quick else [0.00625])),
+        ("nonlinear_heat2d", [0.2, 0.1, 0.05] + ([] if quick else [0.025])),
+        ("minimal_surface", [0.2, 0.1, 0.05] + ([] if quick else [0.025])),
+    ]
+    print("| scene | method | order | errors over the spacings | observed rates | Newton iterations |")
+    print("|---|---|---|---|---|---|")
+    for scene, spacings in cases:
+        for method in ("dtm3", "dtm4", "ssph"):
+            for order in (2, 4, 6, 8):
+                errors, iterations, note = [], [], ""
+                for h in spacings:
+                    try:
+                        r = solve(scene, method=method, order=order, spacing=h, estimate=False)
+                    except (NewtonError, LocalSystemError, SolveError) as exc:
+                        note = f"h = {h:g}: {type(exc).__name__}: {str(exc).split(';')[0][:90]}"
+                        break
+                    errors.append(r.l2_error_percent)
+                    iterations.append(r.extra["newton_iterations"])
+                if not errors:
+                    print(f"| {scene} | {method} | {order} | {note} | | |")
+                    continue
+                cells = ", ".join(f"{e:.2e}" for e in errors)
+                spacing_text = ", ".join(f"{h:g}" for h in spacings[: len(errors)])
+                print(
+                    f"| {scene} | {method} | {order} | {cells} (h = {spacing_text}){' ' + note if note else ''} | "
+                    f"{', '.join(rate(errors, spacings))} | {', '.join(map(str, iterations))} |"
+                )
+
+
+def newton_histories() -> None:
+    print("\n### Newton's residual per iteration (scaled relation residual, from u = 0 or the scene's guess)\n")
+    print("| scene | method | order | spacing | residuals |")
+    print("|---|---|---|---|---|")
+    for scene, h in (("bratu2d", 0.05), ("nonlinear_heat2d", 0.05), ("minimal_surface", 0.05), ("burgers1d", 0.0125)):
+        for method in ("dtm3", "dtm4", "ssph"):
+            for order in (4, 6):
+                try:
+                    r = solve(scene, method=method, order=order, spacing=h, estimate=False)
+                    text = ", ".join(f"{x:.1e}" for x in r.extra["newton_residuals"])
+                except (NewtonError, LocalSystemError, SolveError) as exc:
+                    text = f"{type(exc).__name__}: {str(exc).split(';')[0][:100]}"
+                print(f"| {scene} | {method} | {order} | {h:g} | {text} |")
+
+
+def folds(quick: bool) -> None:
+    print("\n### Folds located by `dtmgen continue` (from lam = 0, until norm_inf passes 5)\n")
+    print(
+        "| scene | method | order | spacing | nodes | fold lam_c | relative error | norm_inf at fold | points "
+        "| seconds |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    cases = [
+        ("bratu1d", BRATU1D_FOLD, [0.1, 0.05, 0.025]),
+        ("bratu2d", BRATU2D_FOLD, [0.1, 0.05] + ([] if quick else [1 / 30])),
+    ]
+    for scene, reference, spacings in cases:
+        for method, order in (("dtm3", 4), ("dtm3", 6), ("dtm4", 6), ("ssph", 6), ("dtm4", 8)):
+            for h in spacings:
+                try:
+                    b = continue_branch(
+                        scene, "lam", 20.0, start=0.0, step=0.5, max_norm=5.0, method=method, order=order, spacing=h
+                    )
+                except (NewtonError, LocalSystemError, SolveError) as exc:
+                    print(f"| {scene} | {method} | {order} | {h:.4g} | | {type(exc).__name__} | | | | |")
+                    continue
+                if not b.folds:
+                    print(f"| {scene} | {method} | {order} | {h:.4g} | | no fold ({b.stopped}) | | | | |")
+                    continue
+                f = b.folds[0]
+                n = len(b.points[0].values)
+                print(
+                    f"| {scene} | {method} | {order} | {h:.4g} | {n} | {f['parameter']:.9f} | "
+                    f"{abs(f['parameter'] - reference) / reference:.1e} | {f['norm_inf']:.5f} | {len(b.points)} | "
+                    f"{b.seconds:.1f} |"
+                )
+
+
+def burgers(quick: bool) -> None:
+    print("\n### Burgers' layer at falling viscosity (dtm4, L2 error %, estimate beside it)\n")
+    text = Path("dtmgen/scenes/burgers1d.toml").read_text()
+    print("| nu | order | spacing | L2 error % | estimated % | Newton iterations | note |")
+    print("|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for nu in (0.5, 0.1, 0.05, 0.02, 0.01):
+            path = Path(tmp) / f"burgers_{nu}.toml"
+            path.write_text(re.sub(r"parameters = \{ nu = [0-9.]+ \}", f"parameters = {{ nu = {nu} }}", text))
+            for order in (4, 8):
+                for h in (0.05, 0.0125) + (() if quick else (0.003125,)):
+                    try:
+                        r = solve(path, method="dtm4", order=order, spacing=h)
+                        note = "; ".join(w[:60] for w in r.extra["warnings"])
+                        est = r.extra.get("estimated_error_percent")
+                        print(
+                            f"| {nu:g} | {order} | {h:g} | {r.l2_error_percent:.2e} | "
+                            f"{'-' if est is None else f'{est:.2e}'} | {r.extra['newton_iterations']} | {note} |"
+                        )
+                    except (NewtonError, LocalSystemError, SolveError) as exc:
+                        print(
+                            f"| {nu:g} | {order} | {h:g} | | | | {type(exc).__name__}: {str(exc).split(';')[0][:80]} |"
+                        )
+
+
+def cost(quick: bool) -> None:
+    print("\n### One Newton step beside one linear solve of the same size (dtm3 / dtm4 / ssph, order 4)\n")
+    print("| scene | method | nodes | linear solve s | Newton step s | ratio | of which linearise s | solve s |")
+    print("|---|---|---|---|---|---|---|---|")
+    sizes = [(0.01, "poisson-like")] + ([] if quick else [(1 / 316, "1e5")])
+    for h, _ in sizes:
+        for method in ("dtm3", "dtm4", "ssph"):
+            tick = time.perf_counter()
+            linear = solve(_unit_poisson(), method=method, order=4, spacing=h, estimate=False)
+            linear_seconds = time.perf_counter() - tick
+            setup = prepare("bratu2d", method=method, order=4, spacing=h)
+            problem = NonlinearProblem(setup)
+            values, c = problem.initial(guess_expressions(setup.scene, None))
+            if problem.family == "ssph":
+                c = problem.coefficients_of(values)
+            problem.linearise(c)  # warm (the ssph fits are made once, here)
+            tick = time.perf_counter()
+            step = problem.linearise(c)
+            mid = time.perf_counter()
+            problem.solve_step(step)
+            end = time.perf_counter()
+            ratio = (end - tick) / linear.timings["total"]
+            print(
+                f"| bratu2d | {method} | {len(values)} | {linear.timings['total']:.2f} ({linear_seconds:.2f} with "
+                f"setup) | {end - tick:.2f} | {ratio:.2f} | {mid - tick:.2f} | {end - mid:.2f} |"
+            )
+
+
+def _unit_poisson():
+    from dtmgen.scene.loader import scene_from_toml
+
+    return scene_from_toml(
+        """
+name = "unit_poisson"
+coordinates = ["x", "y"]
+fields = ["u"]
+equations = ["diff(u, x, 2) + diff(u, y, 2) = -2*pi^2*sin(pi*x)*sin(pi*y)"]
+[domain]
+kind = "box"
+bounds = [[0, 1], [0, 1]]
+[[boundary]]
+where = "all"
+kind = "dirichlet"
+field = "u"
+value = "0"
+""",
+        "<unit_poisson>",
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--only", default="newton,rates,folds,burgers,cost")
+    args = parser.parse_args()
+    print(f"machine: {machine()}; numpy {np.__version__}")
+    parts = {"newton": newton_histories, "rates": rates, "folds": folds, "burgers": burgers, "cost": cost}
+    for name in args.only.split(","):
+        tick = time.perf_counter()
+        fn = parts[name.strip()]
+        fn() if name.strip() == "newton" else fn(args.quick)
+        print(f"\n({name}: {time.perf_counter() - tick:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
