@@ -148,7 +148,7 @@ class _Corrector:
         for iteration in range(1, CORRECTOR_ITERATIONS + 1):
             try:
                 step, T_b, T_lam = self.linear(c, lam)
-            except (NewtonError, SolveError, LocalSystemError, ArithmeticError):
+            except (NewtonError, SolveError, LocalSystemError, ArithmeticError, np.linalg.LinAlgError):
                 return None  # a predictor too far off: the caller halves the step
             a = self.weight * (t[:-1] @ (T_b - T_p)) + t[-1] * (lam - lam_p)
             b = self.weight * (t[:-1] @ T_lam) + t[-1]

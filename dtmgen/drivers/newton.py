@@ -232,7 +232,18 @@ class NonlinearProblem:
         rhs = -residual[:, m.PIVOT_ROWS, None]
         if dparam is not None:
             rhs = np.concatenate([rhs, -dparam[:, m.PIVOT_ROWS, :1]], axis=-1)
-        reduced, known = m.eliminate(rows, rhs)  # physical: dc = reduced da + known
+        with np.errstate(all="ignore"):
+            reduced, known = m.eliminate(rows, rhs)  # physical: dc = reduced da + known
+        finite = np.all(np.isfinite(reduced), axis=(1, 2)) & np.all(np.isfinite(known), axis=(1, 2))
+        if not np.all(finite[s.required]):
+            node = int(np.flatnonzero(~finite & s.required)[0])
+            raise NewtonError(
+                f"the linearised relations overflow at node {node} at {s.nodes.points[node].tolist()} "
+                "(the iterate diverged)",
+                [],
+            )
+        if not finite.all():  # nodes whose fits serve derived quantities only
+            reduced[~finite], known[~finite] = reduced[finite][0], known[finite][0]
         free_cols = np.asarray(m.FREE_COLUMNS)
         a = c[:, free_cols]
         node_known = c - np.einsum("nck,nk->nc", reduced, a) + known[..., 0]
@@ -397,10 +408,21 @@ def newton(
     for iteration in range(1, max_newton + 1):
         try:
             step = problem.linearise(c, value)
+        except LocalSystemError as exc:
+            if iteration == 1:
+                raise  # the first iterate's fits: the node set and support, not Newton
+            message = f"Newton iteration {iteration}: {exc}; residuals {_history(history)}; {ADVICE}"
+            raise NewtonError(message, history) from None
         except NewtonError as exc:
             message = f"Newton iteration {iteration}: {exc}; residuals {_history(history)}; {ADVICE}"
             raise NewtonError(message, history) from None
-        linear = problem.solve_step(step)
+        try:
+            linear = problem.solve_step(step)
+        except SolveError as exc:
+            if isinstance(exc, NewtonError):
+                raise
+            message = f"Newton iteration {iteration}: {exc}; residuals {_history(history)}; {ADVICE}"
+            raise NewtonError(message, history) from None
         new_values = linear.values.reshape(values.shape)
         new_c = step.coefficients(new_values)
         alpha, trial = 1.0, problem.residual(new_values, new_c, value)
@@ -442,6 +464,12 @@ def newton(
         if progress is not None:
             progress(iteration, trial)
         if trial <= tol and alpha == 1.0:
+            return NewtonRun(step, linear, values, c, history, notes)
+        if trial <= ROUNDING_FLOOR and change <= 1e-12:  # the iterate no longer moves: rounding decides
+            notes.append(
+                f"Newton stopped at the rounding floor: residual {trial:.2g} (asked for {tol:g}) after {iteration} "
+                "iterations, the iterate no longer changing"
+            )
             return NewtonRun(step, linear, values, c, history, notes)
     raise NewtonError(
         f"Newton's method did not converge in {max_newton} iterations (residual {history[-1]:.3g}, asked for "
