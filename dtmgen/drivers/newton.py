@@ -21,7 +21,9 @@ of coordinate-dependent coefficients:
 
 The residual that decides convergence is the largest relation residual of the nodes that enter
 the global system, row ``k`` scaled by ``h^(|k| + q)`` (``q`` the equation's order: what the
-relation is in the scaled coefficients) and divided by ``max(1, |T|_inf)``. Each step is damped by
+relation is in the scaled coefficients) and divided by ``max(1, |T|_inf)``; Newton stops when it
+is below ``newton_tol`` after a full step that changed the nodal values by at most
+:data:`STEP_TOLERANCE` relative to ``max(1, |T|_inf)``. Each step is damped by
 a backtracking line search on that residual; a step that cannot lower it, a residual that is not
 finite, or ``max_newton`` steps without convergence is a :class:`NewtonError` that names the
 iteration, the residual history and what to try.
@@ -61,6 +63,11 @@ from ..scene.model import Scene
 SMALLEST_STEP = 2.0**-10
 #: Armijo's sufficient decrease.
 DECREASE = 1e-4
+#: The largest relative change of the nodal values in the last step at convergence: with the residual
+#: below ``newton_tol`` alone, the iterate is only as accurate as the residual times the condition of
+#: the discrete problem (Burgers at nu = 0.1, order 8: 1.4e-6 % left); one more quadratically
+#: converging step leaves about the square of this.
+STEP_TOLERANCE = 1e-9
 #: A residual below which a step that cannot lower it further counts as converged at the rounding
 #: floor (the fits' condition times the rounding), with a note in the result.
 ROUNDING_FLOOR = 1e-7
@@ -463,7 +470,7 @@ def newton(
         history.append(trial)
         if progress is not None:
             progress(iteration, trial)
-        if trial <= tol and alpha == 1.0:
+        if trial <= tol and alpha == 1.0 and change <= STEP_TOLERANCE:
             return NewtonRun(step, linear, values, c, history, notes)
         if trial <= ROUNDING_FLOOR and change <= 1e-12:  # the iterate no longer moves: rounding decides
             notes.append(
