@@ -17,8 +17,8 @@ located by a secant iteration on that component over the arclength from the poin
 
 The step size adapts to the corrector and to the branch's curvature: halved (and the step
 retried) when the corrector fails to converge in ``CORRECTOR_ITERATIONS`` or the tangent turns by
-more than ``arccos(LEAST_COSINE)`` (18 degrees), grown by 1.5 (up to twice the first step) after a
-corrector of 3 or fewer iterations.
+more than ``arccos(LEAST_COSINE)`` (18 degrees), and scaled by ``GROWTH`` after each point (1.5
+after a corrector of 3 or fewer iterations, up to twice the first step).
 """
 
 from __future__ import annotations
@@ -44,6 +44,8 @@ CORRECTOR_ITERATIONS = 8
 FOLD_TOLERANCE = 1e-9
 #: Halvings of one step before the continuation gives up.
 MAX_HALVINGS = 12
+#: The next step's factor by the corrector's iterations (more than five: 0.7).
+GROWTH = {1: 1.5, 2: 1.5, 3: 1.5, 4: 1.2, 5: 1.1}
 #: The least cosine between consecutive unit tangents: a step that turns the branch further is
 #: retried at half the size (it may have jumped across a fold to another part of the branch).
 LEAST_COSINE = 0.95
@@ -254,8 +256,7 @@ def continue_branch(
         if new.norm_inf > max_norm:
             stopped = f"norm_inf passed {max_norm:g}"
             break
-        if iterations <= 3:
-            ds = min(1.5 * ds, largest)
+        ds = min(ds * GROWTH.get(iterations, 0.7), largest)
     return Branch(
         setup.scene.name,
         parameter,

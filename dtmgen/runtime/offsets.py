@@ -15,6 +15,7 @@ import numpy as np
 from .local import LocalFits
 from .neighbours import Neighbourhood, support_offsets
 from .threads import CHUNK
+from .varying import per_pattern_product
 
 #: Bytes of neighbour monomials kept between calls (a Newton iteration's nodes do not move).
 KEEP_MONOMIALS = 256 * 2**20
@@ -59,12 +60,14 @@ def known_offsets(
     n_free = fits.offset.shape[1]
     out = np.empty((N, n_free))
     monomials = SupportMonomials(module, points, nb, h) if monomials is None else monomials
+    u, n_t = fits.patterns.shape[:2]
+    right_t = np.ascontiguousarray(fits.patterns.reshape(u, n_t, -1).transpose(0, 2, 1))  # (u, m F, n_t)
     for lo in range(0, N, CHUNK):
         ids = np.arange(lo, min(N, lo + CHUNK))
         mono = monomials.chunk(lo, ids)
         kappa = np.einsum("nme,nfe->nmf", mono, known[ids]) * nb.mask[ids][:, :, None]
-        right = fits.patterns[fits.pattern[ids]]  # (n, n_t, m, F)
-        z = np.einsum("ntmf,nmf->nt", right, kappa)
+        # z_i = right_p(i) . kappa_i, one product per pattern (no per-node copy of the right factors)
+        z = per_pattern_product(kappa.reshape(len(ids), 1, -1), fits.pattern[ids], right_t)[:, 0]
         if fits.left is not None:
             z = np.einsum("nkt,nt->nk", fits.left[ids], z)
         out[ids] = -z
