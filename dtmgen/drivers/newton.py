@@ -410,6 +410,7 @@ def newton(
     """Newton's method with a backtracking line search from ``(values, c)`` (module docstring)."""
     history = [problem.residual(values, c, value)]
     notes: list[str] = []
+    previous_change = float("inf")
     if not np.isfinite(history[0]):
         raise NewtonError(f"the initial iterate's residual is not finite; {ADVICE}", history)
     for iteration in range(1, max_newton + 1):
@@ -437,7 +438,8 @@ def newton(
         # parts of the discrete system (fits, global and boundary rows), which the first iterate need
         # not (u = 0 satisfies a homogeneous PDE's relations but not its boundary data); damped steps
         # between two such iterates keep them, so only the relations' residual is weighed
-        first = iteration == 1
+        # (and below the tolerance, where the residual is at rounding level and only the step is judged)
+        first = iteration == 1 or history[-1] <= tol
         while not first and not trial <= (1 - DECREASE * alpha) * history[-1] and alpha > SMALLEST_STEP:
             alpha /= 2
             trial_values = values + alpha * (new_values - values)
@@ -470,8 +472,11 @@ def newton(
         history.append(trial)
         if progress is not None:
             progress(iteration, trial)
-        if trial <= tol and alpha == 1.0 and change <= STEP_TOLERANCE:
+        # converged: a small residual after a full step that was small too, or that no longer
+        # shrinks (the nodal values then move by the global solve's rounding, not by Newton)
+        if trial <= tol and alpha == 1.0 and (change <= STEP_TOLERANCE or change > previous_change / 4):
             return NewtonRun(step, linear, values, c, history, notes)
+        previous_change = change
         if trial <= ROUNDING_FLOOR and change <= 1e-12:  # the iterate no longer moves: rounding decides
             notes.append(
                 f"Newton stopped at the rounding floor: residual {trial:.2g} (asked for {tol:g}) after {iteration} "
