@@ -34,6 +34,7 @@ from ..options import SolveOptions
 from ..runtime.linear import SolveError
 from ..runtime.local import LocalSystemError
 from ..runtime.solver import prepare
+from ..runtime.threads import serial_blas
 from ..scene.errors import SceneError
 from ..scene.model import Scene
 from .newton import NewtonError, NonlinearProblem, guess_expressions, newton
@@ -170,6 +171,7 @@ class _Corrector:
         return None
 
 
+@serial_blas()
 def continue_branch(
     scene: Scene | str,
     parameter: str,
@@ -179,7 +181,7 @@ def continue_branch(
     start: float | None = None,
     step: float | None = None,
     max_steps: int = 200,
-    max_norm: float = 10.0,
+    max_norm: float = 5.0,
     progress: Callable[[BranchPoint, int], None] | None = None,
     **changes,
 ) -> Branch:
