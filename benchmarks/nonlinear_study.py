@@ -24,6 +24,7 @@ from dtmgen.drivers.continuation import continue_branch
 from dtmgen.drivers.newton import NewtonError, NonlinearProblem, guess_expressions
 from dtmgen.runtime import LocalSystemError, SolveError
 from dtmgen.runtime.solver import prepare
+from dtmgen.runtime.threads import serial_blas
 
 BRATU1D_FOLD = 3.513830719
 BRATU2D_FOLD = 6.808124423
@@ -170,12 +171,13 @@ def cost(quick: bool) -> None:
             values, c = problem.initial(guess_expressions(setup.scene, None))
             if problem.family == "ssph":
                 c = problem.coefficients_of(values)
-            problem.linearise(c)  # warm (the ssph fits are made once, here)
-            tick = time.perf_counter()
-            step = problem.linearise(c)
-            mid = time.perf_counter()
-            problem.solve_step(step)
-            end = time.perf_counter()
+            with serial_blas():  # as dtmgen's solves run it (runtime/threads.py)
+                problem.linearise(c)  # warm (the ssph fits are made once, here)
+                tick = time.perf_counter()
+                step = problem.linearise(c)
+                mid = time.perf_counter()
+                problem.solve_step(step)
+                end = time.perf_counter()
             ratio = (end - tick) / linear.timings["total"]
             print(
                 f"| bratu2d | {method} | {len(values)} | {linear.timings['total']:.2f} ({linear_seconds:.2f} with "

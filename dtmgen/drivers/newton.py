@@ -43,7 +43,7 @@ from ..runtime.linear import LinearSolve, SolveError, solve_linear
 from ..runtime.local import LocalSystemError, ScaledBasis, local_fits
 from ..runtime.negligible import drop_negligible
 from ..runtime.nodes import INTERIOR, NodeSet
-from ..runtime.offsets import SupportMonomials, known_offsets
+from ..runtime.offsets import known_offsets
 from ..runtime.solver import (
     Discretisation,
     Setup,
@@ -152,7 +152,6 @@ class NonlinearProblem:
         self.coords = setup.at.T
         self._fixed_fits = None
         self._ssph_basis = None
-        self._monomials = SupportMonomials(m, nodes.points, setup.neighbours, setup.h)
 
     # -- the residual ------------------------------------------------------------------------
     def _args(self, ids, c, value):
@@ -274,7 +273,7 @@ class NonlinearProblem:
             s.required,
             share_patterns=o.share_patterns,
         )
-        offset = known_offsets(m, fits, s.nodes.points, s.neighbours, s.h, known_scaled, self._monomials)
+        offset = known_offsets(m, fits, s.nodes.points, s.neighbours, s.h, known_scaled)
         basis = replace(basis, node_known=known_scaled)
         fits = replace(fits, offset=offset)
         system = assemble(m, basis, s.nodes, s.neighbours, fits, None, s.scene.conditions_needed)
@@ -283,7 +282,7 @@ class NonlinearProblem:
         step = Linearisation(basis, fits, matrix, system.rhs * row_scale, system.direct)
         if dparam is not None:
             k_param = (known[..., 1] * self.scale).reshape(N, F, ne)
-            o_param = known_offsets(m, fits, s.nodes.points, s.neighbours, s.h, k_param, self._monomials)
+            o_param = known_offsets(m, fits, s.nodes.points, s.neighbours, s.h, k_param)
             shifted = assemble(
                 m,
                 replace(basis, node_known=known_scaled + k_param),
