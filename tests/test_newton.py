@@ -191,3 +191,30 @@ def test_cli_continue_on_a_linear_scene_is_refused(capsys):
     argv = ["continue", "bvp1d", "--parameter", "lam", "--stop", "1", "--out", "unused"]
     assert main(argv) == 2
     assert "no parameter 'lam'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("method", ["dtm3", "dtm4", "ssph"])
+def test_a_nonlinear_system_converges(method):
+    """Two fields coupled through a product and an exponential, manufactured exact solution."""
+    x, y = sp.symbols("x y")
+    u, v = sp.Function("u"), sp.Function("v")
+    ue, ve = sp.sin(x) * sp.exp(y), sp.cos(x * y)
+
+    def lap(f):
+        return f.diff(x, 2) + f.diff(y, 2)
+
+    scene = Scene(
+        name="nlsys",
+        coordinates=(x, y),
+        fields=(u, v),
+        equations=[
+            sp.Eq(lap(u(x, y)) - u(x, y) * v(x, y), lap(ue) - ue * ve),
+            sp.Eq(lap(v(x, y)) + u(x, y) ** 2 - sp.exp(v(x, y)), lap(ve) + ue**2 - sp.exp(ve)),
+        ],
+        domain=Box([[0, 1], [0, 1]]),
+        boundary=[dirichlet("all", u(x, y), ue), dirichlet("all", v(x, y), ve)],
+        exact={u: ue, v: ve},
+    )
+    coarse, fine = (solve(scene, method=method, order=4, spacing=s, estimate=False) for s in (0.1, 0.05))
+    assert fine.l2_error_percent < coarse.l2_error_percent / 8  # rate above 3 at order 4
+    assert fine.extra["newton_iterations"] <= 5 and fine.extra["newton_residuals"][-1] < 1e-14
