@@ -84,8 +84,9 @@ def _reference(result: SolveResult, options: SolveOptions, higher: int, reasons:
             options, method=method, order=higher, rho=None, h_factor=None, terms=None, family=None, jitter=0.0
         )
         try:
-            nonlinear = "newton_iterations" in result.extra
-            return (solve_nonlinear if nonlinear else solve)(result.scene, reference, nodes=result.nodes), method
+            if "newton_iterations" in result.extra:  # Newton from the solve it checks: 1-3 iterations
+                return solve_nonlinear(result.scene, reference, nodes=result.nodes, start_from=result), method
+            return solve(result.scene, reference, nodes=result.nodes), method
         except (LocalSystemError, SolveError, KernelError, NodeError, SceneError) as exc:
             reasons.append(f"{method} order {higher}: {str(exc).split(';')[0]}")
     return None

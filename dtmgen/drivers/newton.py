@@ -194,6 +194,20 @@ class NonlinearProblem:
             raise SceneError("the initial guess is not finite at every node; give one defined on the whole domain")
         return values, c
 
+    def from_result(self, result: SolveResult) -> tuple[np.ndarray, np.ndarray]:
+        """The first iterate from a result on the same nodes: its nodal values, and its local
+        coefficients where its expansion has them (zero for the higher-degree ones)."""
+        values = np.array(result.values, dtype=float)
+        c = np.zeros((len(values), self.F * self.ne))
+        place = {tuple(e): i for i, e in enumerate(self.exponents)}
+        ne_old = len(result.exponents)
+        for j, exponent in enumerate(result.exponents):
+            i = place.get(tuple(exponent))
+            if i is not None:
+                for f in range(self.F):
+                    c[:, f * self.ne + i] = result.coefficients[:, f * ne_old + j]
+        return values, c
+
     # -- one Newton step's linear problem -------------------------------------------------------
     def linearise(self, c: np.ndarray, value: float | None = None, with_parameter: bool = False) -> Linearisation:
         s, m = self.setup, self.module
@@ -501,11 +515,14 @@ def solve_nonlinear(
     nodes: int | NodeSet | None = None,
     parameter: float | None = None,
     setup: Setup | None = None,
+    start_from: SolveResult | None = None,
     **changes,
 ) -> SolveResult:
     """Solve a nonlinear scene by Newton's method (options as in :func:`dtmgen.runtime.solve`,
     plus ``initial``, ``newton_tol`` and ``max_newton``; or a prepared ``setup``). The result's
-    ``extra`` adds ``newton_iterations`` and ``newton_residuals`` (one per iteration)."""
+    ``extra`` adds ``newton_iterations`` and ``newton_residuals`` (one per iteration).
+    ``start_from``, a result on the same nodes (of another order or method), is the first iterate
+    instead (the error estimate's higher-order solves start from the solve they check)."""
     if setup is None:
         setup = prepare(scene, options, nodes=nodes, parameter=parameter, **changes)
     start = setup.started
@@ -513,7 +530,10 @@ def solve_nonlinear(
         raise SolveError(f"scene {setup.scene.name!r} is linear; solve it with dtmgen.runtime.solve")
     options = setup.options
     problem = NonlinearProblem(setup)
-    values, c = problem.initial(guess_expressions(setup.scene, options.initial))
+    if start_from is not None and len(start_from.values) == setup.nodes.count:
+        values, c = problem.from_result(start_from)
+    else:
+        values, c = problem.initial(guess_expressions(setup.scene, options.initial))
     if problem.family == "ssph":  # its state is the nodal values: the coefficients are their fits
         c = problem.coefficients_of(values)
     tick = time.perf_counter()
