@@ -37,8 +37,11 @@ bench: $(STAMP)  ## the benchmarks behind docs/benchmarks.md, stability.md, trad
 	$(BIN)/python benchmarks/variable_coefficients.py
 	$(BIN)/python benchmarks/support_ladder.py
 	$(BIN)/python benchmarks/verify_scenes.py
+	$(BIN)/python benchmarks/nonlinear_study.py
+	$(BIN)/python benchmarks/continuation_pacopy.py
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/fem_compare.py
+	$(BIN)/python benchmarks/bratu_fem.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
