@@ -533,12 +533,14 @@ def main() -> None:
         (wall, how), (cpu, _) = time_to_target(family_rows), time_to_target(family_rows, "cpu")
         reached[family] = (wall, cpu)
         print(f"| {family} | {wall:.3g} | {cpu:.3g} | {how} |")
-    dtm = min((reached[f], f) for f in ("dtm3", "dtm4") if f in reached)
     fem = reached.get("skfem P2", (math.inf, math.inf))
-    if math.isfinite(dtm[0][0]) and math.isfinite(fem[0]):
+    families = [f for f in ("dtm3", "dtm4") if f in reached]
+    wall = min((reached[f][0], f) for f in families)
+    cpu = min((reached[f][1], f) for f in families)
+    if math.isfinite(wall[0]) and math.isfinite(fem[0]):
         print(
-            f"\nratio best dtmgen ({dtm[1]}) / skfem P2 at 6 digits: wall {dtm[0][0] / fem[0]:.3g}, "
-            f"CPU {dtm[0][1] / fem[1]:.3g}"
+            f"\nratio best dtmgen / skfem P2 at 6 digits: wall {wall[0] / fem[0]:.3g} ({wall[1]}), "
+            f"CPU {cpu[0] / fem[1]:.3g} ({cpu[1]})"
         )
     else:
         print("\nratio: not available (a family did not reach 6 digits in this run)")
