@@ -42,6 +42,7 @@ bench: $(STAMP)  ## the benchmarks behind docs/benchmarks.md, stability.md, trad
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/fem_compare.py
 	$(BIN)/python benchmarks/bratu_fem.py
+	$(BIN)/python benchmarks/bratu_fold_fem.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
