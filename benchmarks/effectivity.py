@@ -54,6 +54,12 @@ CASES = [
     ("diffusion3d", "dtm4", 2, (1 / 4, 1 / 8), {}, "variable coefficients"),
     ("graded_plate", "dtm4", 2, (1 / 8, 1 / 16), {}, "variable coefficients, system"),
     ("graded_plate", "dtm4", 4, (1 / 8, 1 / 16), {}, "variable coefficients, system"),
+    ("bratu1d", "dtm3", 4, (1 / 10, 1 / 20), {}, "nonlinear (Newton)"),
+    ("bratu1d", "ssph", 6, (1 / 10, 1 / 20), {}, "nonlinear (Newton)"),
+    ("burgers1d", "dtm4", 4, (1 / 20, 1 / 40), {}, "nonlinear, layer"),
+    ("nonlinear_heat2d", "dtm3", 4, (1 / 10, 1 / 20), {}, "nonlinear"),
+    ("minimal_surface", "dtm4", 4, (1 / 10, 1 / 20), {}, "nonlinear, three factors"),
+    ("minimal_surface", "ssph", 4, (1 / 10, 1 / 20), {}, "nonlinear, three factors"),
 ]
 QUICK = {0, 4, 6, 10, 12, 16, 18, 20, 23}
 SILENT = [

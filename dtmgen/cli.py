@@ -148,7 +148,7 @@ def _parser() -> argparse.ArgumentParser:
         "--no-estimate",
         dest="estimate",
         action="store_false",
-        help="skip the error estimate (a second solve of higher order on the same nodes, 1-2.8x the time of the "
+        help="skip the error estimate (a second solve of higher order on the same nodes, 1-3x the time of the "
         "solve, docs/estimates.md)",
     )
     sol.add_argument(
