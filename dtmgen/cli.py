@@ -145,7 +145,13 @@ def _parser() -> argparse.ArgumentParser:
     sol.add_argument("--profile", action="store_true", help="print where the time goes (stages and hot functions)")
     sol.add_argument("--json", type=Path, help="write the result as JSON")
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
-    sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
+    sol.add_argument(
+        "--vtk",
+        type=Path,
+        help="VTK (.vtu) file of nodes, fields, derived quantities and errors; a transient scene: a ParaView time "
+        "series (.pvd, with one .vtu per kept time beside it)",
+    )
+    _time_arguments(sol)
     sol.set_defaults(run=_solve)
 
     quiet = {"action": "store_true", "help": "no progress on stderr"}
@@ -276,6 +282,21 @@ def _jitter(text: str) -> float:
     return value
 
 
+def _time_arguments(sol) -> None:
+    """The options of a transient scene's solve (docs/transient.md)."""
+    from .drivers.integrators import INTEGRATORS
+
+    sol.add_argument("--dt", type=_positive, help="transient scenes: the time step (rounded to whole steps)")
+    sol.add_argument("--steps", type=_positive_int, help="transient scenes: the number of time steps")
+    sol.add_argument(
+        "--integrator",
+        choices=INTEGRATORS,
+        help="transient scenes: taylor (the DTM in time, explicit), cn (Crank-Nicolson), bdf2, or auto (default: "
+        "taylor where dt is within its stability limit, else cn)",
+    )
+    sol.add_argument("--time-order", type=_positive_int, help="transient scenes: the order of taylor (1-8, default 4)")
+
+
 def _solve(args) -> int:
     import json
 
@@ -292,6 +313,12 @@ def _solve(args) -> int:
         raise SceneError(
             f"{wrong} does not apply to kernel {args.kernel!r} (it takes --{spec.parameter.replace('d', 'shape-d')})"
         )
+    from .scene.time import is_transient_file
+    from .transient_cli import refuse_time_options, solve_transient
+
+    if is_transient_file(args.scene):
+        return solve_transient(args, parameter)
+    refuse_time_options(args)
     try:
         profiler = None
         if args.profile:

@@ -16,8 +16,12 @@ from pathlib import Path
 #: ``argparse`` destination -> option, for every folder option of the command line.
 FOLDER_OPTIONS = {"out": "--out"}
 #: ``argparse`` destination -> (option, required suffix or None).
-FILE_OPTIONS = {"json": ("--json", None), "plot": ("--plot", ".png"), "vtk": ("--vtk", ".vtu")}
-SUFFIX_MEANING = {".png": "the plot is a PNG image", ".vtu": "a VTK unstructured grid, as ParaView reads it"}
+FILE_OPTIONS = {"json": ("--json", None), "plot": ("--plot", ".png"), "vtk": ("--vtk", (".vtu", ".pvd"))}
+SUFFIX_MEANING = {
+    ".png": "the plot is a PNG image",
+    ".vtu": "a VTK unstructured grid, as ParaView reads it",
+    ".pvd": "a ParaView time series of a transient scene",
+}
 
 
 class OutputError(ValueError):
@@ -52,15 +56,18 @@ def check_folder(path: str | Path, option: str) -> Path:
     return path
 
 
-def check_file(path: str | Path, option: str, suffix: str | None = None) -> Path:
-    """``path`` as a file to write: not a folder, in a folder that exists and is writable."""
+def check_file(path: str | Path, option: str, suffix: str | tuple[str, ...] | None = None) -> Path:
+    """``path`` as a file to write: not a folder, in a folder that exists and is writable, ending
+    in ``suffix`` (one of them, for a tuple)."""
     path = Path(path)
     if path.is_dir():
         raise OutputError(option, f"{path} is a folder; give a file name")
     if path.exists() and not path.is_file():
         raise OutputError(option, f"{path} is not a regular file; give a file name")
-    if suffix is not None and path.suffix.lower() != suffix:
-        raise OutputError(option, f"{path} must end in {suffix} ({SUFFIX_MEANING.get(suffix, 'its format')})")
+    suffixes = (suffix,) if isinstance(suffix, str) else suffix
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        meaning = " or ".join(f"{s} ({SUFFIX_MEANING.get(s, 'its format')})" for s in suffixes)
+        raise OutputError(option, f"{path} must end in {meaning}")
     folder = path.parent
     if not folder.exists():
         ancestor = _existing_ancestor(folder)

@@ -48,15 +48,8 @@ from ..runtime.nodes import NodeSet
 from ..runtime.solver import discretise, equilibrate_rows
 from ..scene.errors import SceneError
 from ..scene.time import TransientScene
+from .integrators import DEFAULT_TAYLOR_ORDER, IMPLICIT_ORDERS, INTEGRATORS, TAYLOR_ORDERS
 
-#: The integrators (``auto`` picks taylor or cn by the stability limit, :func:`choose_integrator`).
-INTEGRATORS = ("auto", "taylor", "cn", "bdf2")
-#: The orders of the Taylor integrator.
-TAYLOR_ORDERS = tuple(range(1, 9))
-#: The Taylor order ``auto`` and ``taylor`` use unless told.
-DEFAULT_TAYLOR_ORDER = 4
-#: Implicit integrators and their orders.
-IMPLICIT_ORDERS = {"cn": 2, "bdf2": 2}
 #: A solution whose largest magnitude passes this many times its data's is reported as blown up.
 BLOW_UP_FACTOR = 1e8
 #: History records kept (evenly spaced steps, the last one always).
@@ -724,7 +717,11 @@ def integrate(
     nodes = op.nodes
     real = nodes.real_count * len(scene.field_names)
     t0 = scene.time.start
-    scale = max(1e-300, float(np.max(np.abs(u))), float(np.max(np.abs(op.boundary_data(t0)), initial=0.0)))
+    span_scale = [float(np.max(np.abs(u))), float(np.max(np.abs(op.boundary_data(t0)), initial=0.0))]
+    span_scale.append(span * float(np.max(np.abs(op.source(t0)), initial=0.0)))
+    if v is not None:
+        span_scale.append(span * float(np.max(np.abs(v))))
+    scale = max(span_scale) or 1.0  # the data's magnitude, against which a blow-up is told
     record_every = max(1, count // HISTORY_POINTS)
     snapshot_every = max(1, count // snapshots) if snapshots else 0
     history, kept = [], []

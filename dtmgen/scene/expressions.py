@@ -531,7 +531,13 @@ class _Builder:
             else:
                 if not isinstance(arg, ast.Name) or arg.id not in {c.name for c in self.ns.coordinates}:
                     coords = [c.name for c in self.ns.coordinates]
-                    raise self.fail(f"diff: differentiate with respect to a coordinate {coords}")
+                    hint = ""
+                    if isinstance(arg, ast.Name) and arg.id not in self.ns.symbols:  # e.g. diff(u, t) in a steady scene
+                        hint = (
+                            f"; a derivative in time needs a [time] table naming {arg.id!r} (coordinate, start, stop) "
+                            "and [initial] data (docs/transient.md)"
+                        )
+                    raise self.fail(f"diff: differentiate with respect to a coordinate {coords}{hint}")
                 spec.append((self.ns.symbols[arg.id], 1))
             order = sum(count for _, count in spec)
             if order > MAX_DERIVATIVE_ORDER:

@@ -86,6 +86,13 @@ def scene_from_toml(text: str, origin: str = "<toml>") -> Scene:
 
 
 def scene_from_mapping(data: dict, origin: str) -> Scene:
+    timed = [key for key in ("time", "initial", "initial_rate") if key in data]
+    if timed:  # dtmgen/scene/time.py reads these
+        raise SceneError(
+            f"[{timed[0]}]: a transient scene is stepped in time by `dtmgen solve SCENE --method M --spacing D "
+            "--dt DT` (or --steps N; docs/transient.md); this command takes steady scenes",
+            where=origin,
+        )
     unknown = set(data) - KNOWN_KEYS
     if unknown:
         raise SceneError(
