@@ -52,6 +52,8 @@ from .integrators import DEFAULT_TAYLOR_ORDER, IMPLICIT_ORDERS, INTEGRATORS, TAY
 
 #: A solution whose largest magnitude passes this many times its data's is reported as blown up.
 BLOW_UP_FACTOR = 1e8
+#: Unknowns up to which the spectrum is computed in full (dense), for the explicit limit.
+DENSE_SPECTRUM = 800
 #: History records kept (evenly spaced steps, the last one always).
 HISTORY_POINTS = 200
 
@@ -389,21 +391,42 @@ class Stability:
         }
 
 
-def spectrum(op: SpaceOperator, count: int = 12) -> tuple[np.ndarray, str]:
-    """Eigenvalues of largest magnitude of the eliminated operator (all of them below 800 unknowns)."""
+def spectrum(op: SpaceOperator, count: int = 6) -> tuple[np.ndarray, str]:
+    """Eigenvalues of largest magnitude of the eliminated operator: all of them below 800 unknowns,
+    else ARPACK's ``count`` of largest magnitude to 1e-3 (the limit needs no more), else (ARPACK not
+    converged) the spectral radius from power iterations, the eigenvalue taken on the negative real axis."""
     n = len(op.interior)
     if n == 0:
         return np.zeros(0, dtype=complex), "none"
-    if n <= 800:
+    if n <= DENSE_SPECTRUM:
         return np.linalg.eigvals(op.dense_eliminated()), "dense eigenvalues"
     k = min(count, n - 2)
+    operator = op.eliminated()
     try:
-        values = spla.eigs(op.eliminated(), k=k, which="LM", tol=1e-6, maxiter=20 * n, return_eigenvectors=False)
+        values = spla.eigs(
+            operator, k=k, which="LM", tol=1e-3, ncv=min(n, 4 * k + 8), maxiter=100, return_eigenvectors=False
+        )
+        return np.asarray(values), f"ARPACK, {k} eigenvalues of largest magnitude"
     except spla.ArpackNoConvergence as exc:
-        values = exc.eigenvalues
-        if not len(values):
-            raise TransientError("the spectral radius estimate (ARPACK) did not converge") from None
-    return np.asarray(values), f"ARPACK, {k} eigenvalues of largest magnitude"
+        if len(exc.eigenvalues):
+            return np.asarray(exc.eigenvalues), f"ARPACK, {len(exc.eigenvalues)} converged eigenvalues"
+    radius = power_radius(operator)
+    return np.array([-radius]), "power iterations (radius only; eigenvalue assumed real and negative)"
+
+
+def power_radius(operator, iterations: int = 200, seed: int = 0) -> float:
+    """The spectral radius from power iterations (the growth of ``K^k v``, normalised each step)."""
+    rng = np.random.default_rng(seed)
+    v = rng.standard_normal(operator.shape[0])
+    v /= np.linalg.norm(v)
+    estimate = 0.0
+    for _ in range(iterations):
+        w = operator.matvec(v)
+        estimate = float(np.linalg.norm(w))
+        if estimate == 0:
+            return 0.0
+        v = w / estimate
+    return estimate
 
 
 def system_eigenvalues(op: SpaceOperator, eigenvalues: np.ndarray) -> np.ndarray:
@@ -512,9 +535,8 @@ class _Implicit:
             top = I_rows - weight * op.K_I
             matrix = sps.vstack([top, op.A_B]).tocsr()
             order = np.concatenate([op.interior, op.boundary])  # rows back in unknown order
-            permuted = sps.csr_matrix((n, n))
             permuted = matrix[np.argsort(order)]
-            self._lus[kind] = spla.splu(permuted.tocsc())
+            self._lus[kind] = spla.splu(permuted.tocsc())  # COLAMD: 5x faster here than the steady solve's MMD
             self.factor_seconds += time.perf_counter() - tick
         return self._lus[kind]
 
