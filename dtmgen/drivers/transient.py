@@ -448,30 +448,47 @@ def taylor_polynomial(z: np.ndarray, order: int) -> np.ndarray:
     return total
 
 
-def ray_limit(eigenvalue: complex, order: int, tolerance: float = 1e-9) -> float:
-    """The largest step ``s`` with ``|R_q(s lambda)| <= max(1, |exp(s lambda)|) (1 + tolerance)``
-    (the Taylor integrator amplifies no mode beyond the exact solution's growth)."""
-    size = abs(eigenvalue)
-    if size == 0:
-        return math.inf
-    sigma = np.linspace(1e-4, 12.0, 24000)
-    z = sigma * eigenvalue / size
-    bound = np.maximum(1.0, np.abs(np.exp(z))) * (1 + tolerance)
-    bad = np.abs(taylor_polynomial(z, order)) > bound
-    if not bad.any():
-        return 12.0 / size
-    first = int(np.argmax(bad))
-    if first == 0:
-        return 0.0
-    lo, hi = sigma[first - 1], sigma[first]
-    for _ in range(50):
+def ray_limits(eigenvalues: np.ndarray, order: int, tolerance: float = 1e-9) -> np.ndarray:
+    """For each eigenvalue ``lambda`` the largest step ``s`` with ``|R_q(s lambda)| <= max(1, |exp(s
+    lambda)|) (1 + tolerance)`` (the Taylor integrator amplifies no mode beyond the exact solution's
+    growth): the first failure on a grid of ``s |lambda|`` in (0, 12], refined by bisection, all
+    eigenvalues at once."""
+    lam = np.asarray(eigenvalues, dtype=complex)
+    size = np.abs(lam)
+    out = np.full(len(lam), math.inf)
+    live = size > 0
+    lam, size = lam[live], size[live]
+    if not len(lam):
+        return out
+    direction = lam / size
+
+    def bad(sigma):  # sigma: (n, m) steps in units of 1 / |lambda|
+        z = sigma * direction[:, None]
+        return np.abs(taylor_polynomial(z, order)) > np.maximum(1.0, np.abs(np.exp(z))) * (1 + tolerance)
+
+    grid = np.linspace(1e-4, 12.0, 6000)
+    failed = np.zeros((len(lam), len(grid)), dtype=bool)
+    for lo in range(0, len(lam), 256):  # blocks of eigenvalues: a few MB at a time
+        failed[lo : lo + 256] = bad(np.broadcast_to(grid, (len(lam[lo : lo + 256]), len(grid))))
+    first = np.where(failed.any(axis=1), failed.argmax(axis=1), -1)
+    limits = np.where(first < 0, 12.0, 0.0)
+    refine = first > 0
+    lo, hi = grid[np.maximum(first - 1, 0)][refine], grid[first][refine]
+    d = direction[refine]
+    for _ in range(45):
         mid = 0.5 * (lo + hi)
-        zm = mid * eigenvalue / size
-        if abs(taylor_polynomial(np.array([zm]), order)[0]) > max(1.0, abs(np.exp(zm))) * (1 + tolerance):
-            hi = mid
-        else:
-            lo = mid
-    return lo / size
+        z = mid * d
+        fails = np.abs(taylor_polynomial(z, order)) > np.maximum(1.0, np.abs(np.exp(z))) * (1 + tolerance)
+        hi = np.where(fails, mid, hi)
+        lo = np.where(fails, lo, mid)
+    limits[refine] = lo
+    out[live] = limits / size
+    return out
+
+
+def ray_limit(eigenvalue: complex, order: int, tolerance: float = 1e-9) -> float:
+    """:func:`ray_limits` of one eigenvalue."""
+    return float(ray_limits(np.array([eigenvalue]), order, tolerance)[0])
 
 
 def stability_limit(op: SpaceOperator, order: int, eigenvalues: np.ndarray | None = None) -> Stability:
@@ -483,7 +500,8 @@ def stability_limit(op: SpaceOperator, order: int, eigenvalues: np.ndarray | Non
     lam = system_eigenvalues(op, eigenvalues)
     if not len(lam):
         return Stability(order, math.inf, 0.0, lam, method, time.perf_counter() - start)
-    limit = min(ray_limit(complex(v), order) for v in lam)
+    upper = lam[lam.imag >= 0]  # |R(conj z)| = |R(z)|: one of each conjugate pair
+    limit = float(np.min(ray_limits(upper if len(upper) else lam, order)))
     return Stability(order, limit, float(np.max(np.abs(lam))), lam, method, time.perf_counter() - start)
 
 
