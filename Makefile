@@ -24,7 +24,7 @@ test: $(STAMP)  ## the test suite (under 10 minutes)
 lint: $(STAMP)
 	$(BIN)/ruff check dtmgen tests generated
 
-bench: $(STAMP)  ## the benchmarks behind docs/benchmarks.md, stability.md, trade.md and verification.md
+bench: $(STAMP)  ## the benchmarks behind docs/benchmarks.md, stability.md, trade.md, verification.md and transient.md
 	$(BIN)/python benchmarks/codegen_speed.py
 	$(BIN)/python benchmarks/warm_start.py
 	$(BIN)/python benchmarks/kernel_cache.py
@@ -37,8 +37,13 @@ bench: $(STAMP)  ## the benchmarks behind docs/benchmarks.md, stability.md, trad
 	$(BIN)/python benchmarks/variable_coefficients.py
 	$(BIN)/python benchmarks/support_ladder.py
 	$(BIN)/python benchmarks/verify_scenes.py
+	$(BIN)/python benchmarks/transient_orders.py
+	$(BIN)/python benchmarks/transient_stability.py
+	$(BIN)/python benchmarks/wave_energy.py
+	$(BIN)/python benchmarks/transient_step_cost.py
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/fem_compare.py
+	$(BIN)/python benchmarks/transient_fem.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -323,3 +323,76 @@ def test_shipped_transient_scenes_solve_to_their_exact_solutions(name, spacing, 
     scene = load_transient_scene(name)
     result = integrate(scene, SolveOptions(method="dtm4", order=4, spacing=spacing), **options)
     assert result.l2_error_percent < bound
+
+
+SYSTEM = """
+name = "coupled_heat"
+coordinates = ["x"]
+fields = ["u", "v"]
+equations = ["diff(u, t) = diff(u, x, 2) + v - 2*u", "diff(v, t) = diff(v, x, 2) + 4*u - 2*v"]
+[time]
+start = 0
+stop = 0.1
+[initial]
+u = "sin(pi*x)"
+v = "2*sin(pi*x)"
+[domain]
+kind = "box"
+bounds = [[0, 1]]
+[[boundary]]
+where = "all"
+kind = "dirichlet"
+field = "u"
+value = "0"
+[[boundary]]
+where = "all"
+kind = "dirichlet"
+field = "v"
+value = "0"
+[exact]
+u = "exp(-pi^2*t)*sin(pi*x)"
+v = "2*exp(-pi^2*t)*sin(pi*x)"
+"""
+
+BEAM = """
+name = "beam_heat"
+coordinates = ["x"]
+fields = ["u"]
+equations = ["diff(u, t) = -diff(u, x, 4)"]
+[time]
+start = 0
+stop = 0.01
+[initial]
+u = "sin(pi*x)"
+[domain]
+kind = "box"
+bounds = [[0, 1]]
+[[boundary]]
+where = "all"
+kind = "dirichlet"
+field = "u"
+value = "0"
+[[boundary]]
+where = "all"
+kind = "equation"
+equations = ["diff(u, x, 2) = 0"]
+[exact]
+u = "exp(-pi^4*t)*sin(pi*x)"
+"""
+
+
+@pytest.mark.parametrize("integrator", ["taylor", "cn"])
+def test_a_coupled_system_steps_both_fields(integrator):
+    """Two fields coupled through their sources; the exact solution keeps v = 2 u."""
+    scene = transient_from_toml(SYSTEM, "coupled.toml")
+    result = integrate(scene, SolveOptions(method="dtm4", order=6, spacing=0.05), integrator=integrator, steps=200)
+    assert result.values.shape[1] == 2
+    assert result.l2_error_percent < 0.05
+    assert np.allclose(result.field("v"), 2 * result.field("u"), atol=1e-4)
+
+
+def test_a_fourth_order_space_operator_with_fictitious_nodes_steps():
+    scene = transient_from_toml(BEAM, "beam.toml")
+    result = integrate(scene, SolveOptions(method="dtm4", order=6, spacing=0.05), integrator="cn", steps=50)
+    assert result.operator.nodes.fictitious_count > 0
+    assert result.l2_error_percent < 0.5

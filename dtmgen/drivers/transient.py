@@ -334,7 +334,7 @@ def initial_state(op: SpaceOperator) -> tuple[np.ndarray, np.ndarray | None]:
         u = u.ravel()
         k = 0 if key == "initial" else 1
         _check_dirichlet(op, u, k, key)
-        rhs = op.boundary_data(t0, k) * (1 if k == 0 else 1)
+        rhs = op.boundary_data(t0, k)  # k = 1: the data's rate
         values.append(op.pin(u[op.interior], rhs))
     return values[0], values[1]
 
