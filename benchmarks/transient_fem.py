@@ -107,11 +107,13 @@ def main() -> None:
     for order in (6, 8):
         for spacing in (1 / 8, 1 / 12, 1 / 16, 1 / 24):
             seconds, (error, steps) = timed(dtmgen_run, order, spacing, "taylor", None)
-            runs.append((f"dtmgen dtm4 p{order} + taylor 8", f"h = 1/{round(1 / spacing)}, {steps} steps", seconds, error))
+            where = f"h = 1/{round(1 / spacing)}, {steps} steps"
+            runs.append((f"dtmgen dtm4 p{order} + taylor 8", where, seconds, error))
             print(f"dtm4 p{order} h = 1/{round(1 / spacing)} taylor8 {steps} steps: {error:.3g} % in {seconds:.3f} s")
             for steps in (200, 400, 800):
                 seconds, (error, _) = timed(dtmgen_run, order, spacing, "cn", steps)
-                runs.append((f"dtmgen dtm4 p{order} + cn", f"h = 1/{round(1 / spacing)}, {steps} steps", seconds, error))
+                where = f"h = 1/{round(1 / spacing)}, {steps} steps"
+                runs.append((f"dtmgen dtm4 p{order} + cn", where, seconds, error))
                 print(f"dtm4 p{order} h = 1/{round(1 / spacing)} cn {steps} steps: {error:.3g} % in {seconds:.3f} s")
     print(f"\nfastest at or below {args.target:g} %:")
     print("| family | configuration | error (%) | seconds |")
@@ -129,7 +131,10 @@ def main() -> None:
     for key in ("scikit-fem P1", "scikit-fem P2"):
         if key not in best:
             closest = min((r for r in runs if r[0].startswith(key)), key=lambda r: r[3])
-            print(f"{key} did not reach the target; its smallest error: {closest[3]:.3g} % ({closest[1]}, {closest[2]:.2f} s)")
+            print(
+                f"{key} did not reach the target; its smallest error: {closest[3]:.3g} % "
+                f"({closest[1]}, {closest[2]:.2f} s)"
+            )
 
 
 if __name__ == "__main__":

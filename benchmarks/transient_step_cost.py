@@ -45,7 +45,7 @@ def main() -> None:
     built = time.perf_counter() - start
     n = op.nodes.real_count
     print(f"heat2d, {args.method} order {args.order}, {n} nodes, {op.unknowns} unknowns, K_I nnz {op.K_I.nnz}")
-    print(f"space operator: {built:.2f} s (of which discretise {op.timings.get('assemble', 0) + op.timings.get('neighbours', 0):.2f} s)")
+    print(f"space operator: {built:.2f} s")
     start = time.perf_counter()
     stability = stability_limit(op, 4)
     print(f"stability estimate ({stability.method}): {time.perf_counter() - start:.2f} s, limit {stability.limit:.3g}")
@@ -60,20 +60,20 @@ def main() -> None:
     def implicit():
         state[0], _ = cn.step(0.0, state[0], None)
 
-    print(f"cn step after the factorisation: {1e3 * median_seconds(implicit, 10):.1f} ms")
+    print(f"cn step after the factorisation: {1e3 * median_seconds(implicit, 20):.1f} ms")
     rows = []
     for q in range(1, 9):
-        state = [u]
+        current = [u]
 
-        def explicit(q=q):
-            state[0], _ = taylor_step(op, 0.0, dt, state[0], None, q)
+        def explicit(q=q, current=current):
+            current[0], _ = taylor_step(op, 0.0, dt, current[0], None, q)
 
-        ms = 1e3 * median_seconds(explicit, 10)
+        ms = 1e3 * median_seconds(explicit, 20)
         rows.append((q, ms))
         print(f"taylor step, order {q}: {ms:.1f} ms", flush=True)
     print("| step | ms |")
     print("|---|---|")
-    print(f"| cn (after factorisation) | {1e3 * median_seconds(implicit, 10):.1f} |")
+    print(f"| cn (after factorisation) | {1e3 * median_seconds(implicit, 20):.1f} |")
     for q, ms in rows:
         print(f"| taylor order {q} | {ms:.1f} |")
 
