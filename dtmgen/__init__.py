@@ -31,6 +31,8 @@ _LAZY = {
     "boundary_equations": ".scene",
     "dirichlet": ".scene",
     "load_scene": ".scene",
+    "solve_transient": ".transient",
+    "load_transient_scene": ".scene.time",
 }
 
 __all__ = [
@@ -47,8 +49,10 @@ __all__ = [
     "dirichlet",
     "generate",
     "load_scene",
+    "load_transient_scene",
     "local_expansion",
     "solve",
+    "solve_transient",
     "transform",
     "write_module",
 ]
@@ -57,6 +61,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from .api import ResultWarning, cached_module, generate, local_expansion, solve, write_module
     from .options import OptionError, SolveOptions
     from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
+    from .scene.time import load_transient_scene
+    from .transient import solve_transient
 
 
 def __getattr__(name: str):

@@ -396,3 +396,14 @@ def test_a_fourth_order_space_operator_with_fictitious_nodes_steps():
     result = integrate(scene, SolveOptions(method="dtm4", order=6, spacing=0.05), integrator="cn", steps=50)
     assert result.operator.nodes.fictitious_count > 0
     assert result.l2_error_percent < 0.5
+
+
+def test_the_python_front_door():
+    import dtmgen
+
+    result = dtmgen.solve_transient("wave1d", method="dtm4", order=4, spacing=1 / 16, steps=100, integrator="cn")
+    assert result.integrator == "cn" and result.steps == 100
+    assert result.l2_error_percent < 0.1 and result.field("u").shape == (17,)
+    assert result.history[0]["t"] == 0.0 and result.history[-1]["t"] == pytest.approx(2.0)
+    scene = dtmgen.load_transient_scene("heat2d")
+    assert dtmgen.solve_transient(scene, method="ssph", order=4, spacing=0.25, steps=5).steps == 5

@@ -123,6 +123,7 @@ class SpaceOperator:
     sources: list  # (rows into interior, _Datum)
     data: list  # (rows into boundary, factor, _Datum)
     direct: np.ndarray  # (|B|,) bool: Dirichlet rows
+    which: np.ndarray  # (|B|,) the marker of each boundary row (its datum in scene.boundary_data)
     timings: dict = field(default_factory=dict)
 
     @property
@@ -188,7 +189,15 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
     start = time.perf_counter()
     space = scene.space
     options = _space_options(scene, options)
-    d = discretise(space, options)
+    try:
+        d = discretise(space, options)
+    except SceneError as exc:
+        if "do not determine the solution" not in str(exc):
+            raise
+        raise SceneError(
+            f"{exc} (the transient problem is well posed, but its space part is checked as a steady scene: "
+            "natural conditions on every part are not supported in transient scenes yet)"
+        ) from None
     system = assemble(d.module, d.basis, d.nodes, d.neighbours, d.fits, d.sources, space.conditions_needed)
     matrix, scale = equilibrate_rows(system.matrix, len(space.fields))
     drop_negligible(matrix)
@@ -292,10 +301,10 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
         sources,
         data,
         system.direct[boundary],
+        which,
         dict(d.timings),
     )
     op.timings["space_operator"] = time.perf_counter() - start
-    op._which = which  # noqa: SLF001  (the marker of each boundary row, for the initial-data check)
     return op
 
 
@@ -357,7 +366,7 @@ def _check_dirichlet(op: SpaceOperator, u: np.ndarray, k: int, key: str) -> None
         F = len(scene.field_names)
         row = op.boundary[rows[worst]]
         node, f = row // F, row % F
-        marker = int(op._which[rows[worst]])
+        marker = int(op.which[rows[worst]])
         where = scene.boundary_data[marker].where
         what = "value" if k == 0 else "rate (d/dt)"
         raise SceneError(
