@@ -407,3 +407,50 @@ def test_the_python_front_door():
     assert result.history[0]["t"] == 0.0 and result.history[-1]["t"] == pytest.approx(2.0)
     scene = dtmgen.load_transient_scene("heat2d")
     assert dtmgen.solve_transient(scene, method="ssph", order=4, spacing=0.25, steps=5).steps == 5
+
+
+DISK = """
+name = "disk_heat"
+coordinates = ["x", "y"]
+fields = ["u"]
+equations = ["diff(u, t) = diff(u, x, 2) + diff(u, y, 2) - 4*exp(-4*t)*(x^2 + y^2) - 4*exp(-4*t)"]
+[time]
+start = 0
+stop = 0.2
+[initial]
+u = "x^2 + y^2"
+[domain]
+kind = "disk"
+center = [0, 0]
+radius = 1
+[[boundary]]
+where = "circle"
+kind = "equation"
+equations = ["nx*diff(u, x) + ny*diff(u, y) + u = 3*exp(-4*t)"]
+[exact]
+u = "exp(-4*t)*(x^2 + y^2)"
+"""
+
+
+def test_a_robin_condition_on_a_curved_boundary_takes_its_normal_per_node():
+    """A quadratic solution on a disk with a time-dependent Robin condition: exact in space, so
+    taylor of order 4 leaves only rounding."""
+    scene = transient_from_toml(DISK, "disk.toml")
+    result = integrate(scene, SolveOptions(method="dtm4", order=4, spacing=0.1), integrator="taylor", steps=400)
+    assert result.l2_error_percent < 1e-8
+
+
+def test_a_space_operator_with_a_growing_mode_is_refused_before_stepping():
+    """Jittered nodes on the disk: the collocated operator has an eigenvalue of real part ~1600."""
+    scene = transient_from_toml(DISK, "disk.toml")
+    options = SolveOptions(method="ssph", order=4, spacing=0.1, jitter=0.2)
+    steps = []
+    with pytest.raises(TransientError, match="growing mode .* whatever the integrator"):
+        integrate(scene, options, integrator="cn", steps=100, on_step=lambda *a: steps.append(a))
+    assert steps == []
+
+
+@pytest.mark.parametrize("method", ["dtm1", "dtm2"])
+def test_dtm1_and_dtm2_are_refused_for_transient_scenes(heat, method):
+    with pytest.raises(OptionError, match="use --method dtm3, dtm4 or ssph"):
+        integrate(heat[0], SolveOptions(method=method, order=4, spacing=0.1), integrator="cn", steps=4)

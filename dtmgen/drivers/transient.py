@@ -308,8 +308,19 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
     return op
 
 
+#: Methods whose fits the transient driver does not take (docs/transient.md).
+REFUSED_METHODS = {
+    "dtm1": "dtm1 (DTM-I) is not consistent (82 % error on heat2d, whose steady problems it also misses)",
+    "dtm2": "dtm2's neighbour-derivative coupling does not carry over to the full-basis rows of a transient "
+    "scene (its operator there has eigenvalues with real parts of 1e10)",
+}
+
+
 def _space_options(scene: TransientScene, options: SolveOptions) -> SolveOptions:
     from dataclasses import replace
+
+    if options.method in REFUSED_METHODS:
+        raise OptionError(f"{REFUSED_METHODS[options.method]}; for a transient scene use --method dtm3, dtm4 or ssph")
 
     order = options.order if options.order is not None else max(2, max(scene.space.field_orders))
     return replace(options, order=order, family="ssph", estimate=False, strict=False)
@@ -512,6 +523,22 @@ def stability_limit(op: SpaceOperator, order: int, eigenvalues: np.ndarray | Non
     upper = lam[lam.imag >= 0]  # |R(conj z)| = |R(z)|: one of each conjugate pair
     limit = float(np.min(ray_limits(upper if len(upper) else lam, order)))
     return Stability(order, limit, float(np.max(np.abs(lam))), lam, method, time.perf_counter() - start)
+
+
+def growing_modes(eigenvalues: np.ndarray, span: float) -> tuple[float, float]:
+    """The largest real part among the space operator's eigenvalues (of the first-order system)
+    and the factor ``exp(span * real part)`` by which such a mode grows over the interval
+    (``(0, 1)`` when none grows beyond rounding)."""
+    if not len(eigenvalues):
+        return 0.0, 1.0
+    real = float(np.max(eigenvalues.real))
+    if real <= 1e-9 * float(np.max(np.abs(eigenvalues))):
+        return real, 1.0
+    return real, math.exp(min(700.0, span * real))
+
+
+#: A growing mode of the space operator that gains more than this over the interval is refused.
+GROWTH_REFUSED = 1e6
 
 
 # -- integrators --------------------------------------------------------------------------------
@@ -760,6 +787,24 @@ def integrate(
     span = scene.time.stop - scene.time.start
     if stability is not None:
         timings["stability"] = stability.seconds
+    eigenvalues = stability.eigenvalues if stability is not None else None
+    if eigenvalues is None and len(op.interior) <= DENSE_SPECTRUM:
+        eigenvalues = system_eigenvalues(op, spectrum(op)[0])
+    warnings = []
+    if eigenvalues is not None:
+        real, factor = growing_modes(eigenvalues, span)
+        if factor > GROWTH_REFUSED:
+            raise TransientError(
+                f"the space operator on this node set has a growing mode (an eigenvalue with real part {real:.4g}), "
+                f"which would grow by a factor {factor:.3g} over [{scene.time.start:g}, {scene.time.stop:g}] whatever "
+                "the integrator: a spurious mode of the meshless discretisation (jittered nodes near a curved "
+                "boundary, for one); use an unjittered grid, another order or support (--rho, --h-factor)"
+            )
+        if factor > 1.01:
+            warnings.append(
+                f"the space operator has a growing mode (eigenvalue real part {real:.3g}): it grows by {factor:.3g} "
+                "over the interval whatever the integrator"
+            )
     if name == "taylor":
         check_explicit_step(stability, dt, span)
     u, v = initial_state(op)
@@ -800,10 +845,15 @@ def integrate(
         t_new = t0 + step * dt
         peak = float(np.max(np.abs(u)))
         if not math.isfinite(peak) or peak > BLOW_UP_FACTOR * scale:
+            advice = (
+                "the integration is unstable: take a smaller dt or --integrator cn"
+                if stepper is None
+                else f"{name} is A-stable, so the space operator itself has a growing mode on this node set: use an "
+                "unjittered grid, another order or support (--rho, --h-factor)"
+            )
             raise TransientError(
                 f"the solution grows without bound: its largest magnitude is {peak:.3g} at t = {t_new:.6g} (step "
-                f"{step} of {count}, {BLOW_UP_FACTOR:g} times the data's {scale:.3g}); the integration is unstable, "
-                "take a smaller dt or --integrator cn"
+                f"{step} of {count}, {BLOW_UP_FACTOR:g} times the data's {scale:.3g}); {advice}"
             )
         if step % record_every == 0 or step == count:
             record(step, t_new, u, v)
@@ -838,6 +888,7 @@ def integrate(
         timings,
     )
     result.extra["integrator_choice"] = reason
+    result.extra["warnings"] = warnings
     if stability is not None:
         result.extra["stability"] = stability.as_dict()
     if energy0 is not None:
