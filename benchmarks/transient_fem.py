@@ -93,28 +93,35 @@ def timed(fn, *args):
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--target", type=float, default=1e-4)
+    parser.add_argument("--quick", action="store_true", help="only the configurations near the target")
     args = parser.parse_args()
     print(machine())
     runs = []
-    for p, sizes in ((1, (64, 128, 256, 512)), (2, (16, 32, 64, 128))):
+    fem_grid = ((1, (64, 128, 256, 512)), (2, (16, 32, 64, 128)))
+    step_grid = (100, 200, 400, 800, 1600)
+    dtm_grid = [(order, spacing) for order in (6, 8) for spacing in (1 / 8, 1 / 12, 1 / 16, 1 / 24)]
+    cn_steps = (200, 400, 800)
+    if args.quick:
+        fem_grid, step_grid = ((1, (256, 512)), (2, (32, 64))), (200, 400, 800, 1600)
+        dtm_grid, cn_steps = [(6, 1 / 16), (6, 1 / 24), (8, 1 / 12), (8, 1 / 16)], (400, 800)
+    for p, sizes in fem_grid:
         for n in sizes:
-            for steps in (100, 200, 400, 800, 1600):
+            for steps in step_grid:
                 seconds, error = timed(fem_run, p, n, steps)
                 runs.append((f"scikit-fem P{p} + cn", f"n = {n}, {steps} steps", seconds, error))
                 print(f"P{p} n = {n} steps = {steps}: {error:.3g} % in {seconds:.3f} s", flush=True)
                 if seconds > 60:
                     break
-    for order in (6, 8):
-        for spacing in (1 / 8, 1 / 12, 1 / 16, 1 / 24):
-            seconds, (error, steps) = timed(dtmgen_run, order, spacing, "taylor", None)
+    for order, spacing in dtm_grid:
+        seconds, (error, steps) = timed(dtmgen_run, order, spacing, "taylor", None)
+        where = f"h = 1/{round(1 / spacing)}, {steps} steps"
+        runs.append((f"dtmgen dtm4 p{order} + taylor 8", where, seconds, error))
+        print(f"dtm4 p{order} h = 1/{round(1 / spacing)} taylor8 {steps} steps: {error:.3g} % in {seconds:.3f} s")
+        for steps in cn_steps:
+            seconds, (error, _) = timed(dtmgen_run, order, spacing, "cn", steps)
             where = f"h = 1/{round(1 / spacing)}, {steps} steps"
-            runs.append((f"dtmgen dtm4 p{order} + taylor 8", where, seconds, error))
-            print(f"dtm4 p{order} h = 1/{round(1 / spacing)} taylor8 {steps} steps: {error:.3g} % in {seconds:.3f} s")
-            for steps in (200, 400, 800):
-                seconds, (error, _) = timed(dtmgen_run, order, spacing, "cn", steps)
-                where = f"h = 1/{round(1 / spacing)}, {steps} steps"
-                runs.append((f"dtmgen dtm4 p{order} + cn", where, seconds, error))
-                print(f"dtm4 p{order} h = 1/{round(1 / spacing)} cn {steps} steps: {error:.3g} % in {seconds:.3f} s")
+            runs.append((f"dtmgen dtm4 p{order} + cn", where, seconds, error))
+            print(f"dtm4 p{order} h = 1/{round(1 / spacing)} cn {steps} steps: {error:.3g} % in {seconds:.3f} s")
     print(f"\nfastest at or below {args.target:g} %:")
     print("| family | configuration | error (%) | seconds |")
     print("|---|---|---|---|")

@@ -538,6 +538,12 @@ def _verify(args) -> int:
     from .studies.verify import NOT_CONVERGING, check_options, format_study, verify
 
     check_options(args.methods, args.orders, args.levels, args.spacing)
+    from .scene.time import is_transient_file
+
+    if is_transient_file(args.scene):
+        from .transient_cli import verify_transient_scene
+
+        return verify_transient_scene(args)
     show = Progress(not args.quiet)
     try:
         study = verify(args.scene, args.methods, args.orders, args.levels, spacing=args.spacing, progress=show)

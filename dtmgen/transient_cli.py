@@ -132,3 +132,16 @@ def _progress():
             progress.update(task, completed=step, t=t)
 
     return progress, on_step
+
+
+def verify_transient_scene(args) -> int:
+    """``dtmgen verify`` of a transient scene: space and time refinement (drivers/transient_verify.py)."""
+    from .drivers.transient_verify import format_transient_study, verify_transient
+    from .scene.time import load_transient_scene
+
+    scene = load_transient_scene(args.scene)
+    methods = [m for m in args.methods if m not in ("dtm1", "dtm2")] or ["dtm4"]
+    say = (lambda text: print(f"  ... {text}", file=sys.stderr)) if not args.quiet else None
+    study = verify_transient(scene, methods, args.orders, args.levels, args.spacing, progress=say)
+    print(format_transient_study(study))
+    return 0

@@ -454,3 +454,18 @@ def test_a_space_operator_with_a_growing_mode_is_refused_before_stepping():
 def test_dtm1_and_dtm2_are_refused_for_transient_scenes(heat, method):
     with pytest.raises(OptionError, match="use --method dtm3, dtm4 or ssph"):
         integrate(heat[0], SolveOptions(method=method, order=4, spacing=0.1), integrator="cn", steps=4)
+
+
+def test_verify_refines_a_transient_scene_in_space_and_in_time(capsys):
+    argv = ["verify", "heat2d", "--methods", "dtm4", "--orders", "4", "--levels", "2", "--spacing", "1/4", "--quiet"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "space refinement" in out and "time refinement" in out
+    space = next(line for line in out.splitlines() if line.strip().startswith("dtm4 order 4"))
+    assert float(space.split("rates ")[1]) > 3  # fourth order in space
+    rates = {
+        line.split(":")[0].strip(): float(line.split("rates ")[1].split(",")[-1])
+        for line in out.splitlines()
+        if "steps:" in line
+    }
+    assert abs(rates["taylor order 4"] - 4) < 0.5 and abs(rates["cn order 2"] - 2) < 0.5, rates
