@@ -469,3 +469,14 @@ def test_verify_refines_a_transient_scene_in_space_and_in_time(capsys):
         if "steps:" in line
     }
     assert abs(rates["taylor order 4"] - 4) < 0.5 and abs(rates["cn order 2"] - 2) < 0.5, rates
+
+
+def test_the_step_limits_of_many_eigenvalues_at_once_match_one_at_a_time():
+    rng = np.random.default_rng(1)
+    eigenvalues = -rng.uniform(0, 100, 700) + 1j * rng.uniform(-30, 30, 700)
+    together = tr.ray_limits(eigenvalues, 4)
+    assert together.shape == (700,)
+    for i in (0, 255, 256, 699):
+        assert together[i] == pytest.approx(tr.ray_limit(eigenvalues[i], 4), rel=1e-12)
+    assert tr.ray_limit(-1.0, 1) == pytest.approx(2.0, rel=1e-9)
+    assert tr.ray_limit(1j, 4) == pytest.approx(2 * math.sqrt(2), rel=1e-6)

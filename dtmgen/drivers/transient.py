@@ -482,14 +482,14 @@ def ray_limits(eigenvalues: np.ndarray, order: int, tolerance: float = 1e-9) -> 
         return out
     direction = lam / size
 
-    def bad(sigma):  # sigma: (n, m) steps in units of 1 / |lambda|
-        z = sigma * direction[:, None]
+    def bad(sigma, directions):  # sigma: steps in units of 1 / |lambda|, one row per direction
+        z = sigma * directions[:, None]
         return np.abs(taylor_polynomial(z, order)) > np.maximum(1.0, np.abs(np.exp(z))) * (1 + tolerance)
 
     grid = np.linspace(1e-4, 12.0, 6000)
     failed = np.zeros((len(lam), len(grid)), dtype=bool)
     for lo in range(0, len(lam), 256):  # blocks of eigenvalues: a few MB at a time
-        failed[lo : lo + 256] = bad(np.broadcast_to(grid, (len(lam[lo : lo + 256]), len(grid))))
+        failed[lo : lo + 256] = bad(grid[None, :], direction[lo : lo + 256])
     first = np.where(failed.any(axis=1), failed.argmax(axis=1), -1)
     limits = np.where(first < 0, 12.0, 0.0)
     refine = first > 0
