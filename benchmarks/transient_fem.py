@@ -102,7 +102,7 @@ def main() -> None:
     dtm_grid = [(order, spacing) for order in (6, 8) for spacing in (1 / 8, 1 / 12, 1 / 16, 1 / 24)]
     cn_steps = (200, 400, 800)
     if args.quick:
-        fem_grid, step_grid = ((1, (256, 512)), (2, (32, 64))), (200, 400, 800, 1600)
+        fem_grid, step_grid = ((1, (256, 512)), (2, (32, 64))), (400, 800, 1600)
         dtm_grid, cn_steps = [(6, 1 / 16), (6, 1 / 24), (8, 1 / 12), (8, 1 / 16)], (400, 800)
     for p, sizes in fem_grid:
         for n in sizes:
@@ -110,7 +110,7 @@ def main() -> None:
                 seconds, error = timed(fem_run, p, n, steps)
                 runs.append((f"scikit-fem P{p} + cn", f"n = {n}, {steps} steps", seconds, error))
                 print(f"P{p} n = {n} steps = {steps}: {error:.3g} % in {seconds:.3f} s", flush=True)
-                if seconds > 60:
+                if seconds > 60 or (args.quick and p == 1):
                     break
     for order, spacing in dtm_grid:
         seconds, (error, steps) = timed(dtmgen_run, order, spacing, "taylor", None)

@@ -53,7 +53,7 @@ from .integrators import DEFAULT_TAYLOR_ORDER, IMPLICIT_ORDERS, INTEGRATORS, TAY
 #: A solution whose largest magnitude passes this many times its data's is reported as blown up.
 BLOW_UP_FACTOR = 1e8
 #: Unknowns up to which the spectrum is computed in full (dense), for the explicit limit.
-DENSE_SPECTRUM = 800
+DENSE_SPECTRUM = 400
 #: History records kept (evenly spaced steps, the last one always).
 HISTORY_POINTS = 200
 
@@ -125,6 +125,7 @@ class SpaceOperator:
     direct: np.ndarray  # (|B|,) bool: Dirichlet rows
     which: np.ndarray  # (|B|,) the marker of each boundary row (its datum in scene.boundary_data)
     timings: dict = field(default_factory=dict)
+    spectrum_cache: dict = field(default_factory=dict)  # spectrum(): computed once per operator
 
     @property
     def unknowns(self) -> int:
@@ -412,9 +413,16 @@ class Stability:
 
 
 def spectrum(op: SpaceOperator, count: int = 6) -> tuple[np.ndarray, str]:
-    """Eigenvalues of largest magnitude of the eliminated operator: all of them below 800 unknowns,
+    """Eigenvalues of largest magnitude of the eliminated operator: all of them up to 400 unknowns,
     else ARPACK's ``count`` of largest magnitude to 1e-3 (the limit needs no more), else (ARPACK not
     converged) the spectral radius from power iterations, the eigenvalue taken on the negative real axis."""
+    if count in op.spectrum_cache:
+        return op.spectrum_cache[count]
+    op.spectrum_cache[count] = _spectrum(op, count)
+    return op.spectrum_cache[count]
+
+
+def _spectrum(op: SpaceOperator, count: int) -> tuple[np.ndarray, str]:
     n = len(op.interior)
     if n == 0:
         return np.zeros(0, dtype=complex), "none"
@@ -486,7 +494,7 @@ def ray_limits(eigenvalues: np.ndarray, order: int, tolerance: float = 1e-9) -> 
         z = sigma * directions[:, None]
         return np.abs(taylor_polynomial(z, order)) > np.maximum(1.0, np.abs(np.exp(z))) * (1 + tolerance)
 
-    grid = np.linspace(1e-4, 12.0, 6000)
+    grid = np.linspace(1e-3, 12.0, 2400)
     failed = np.zeros((len(lam), len(grid)), dtype=bool)
     for lo in range(0, len(lam), 256):  # blocks of eigenvalues: a few MB at a time
         failed[lo : lo + 256] = bad(grid[None, :], direction[lo : lo + 256])
