@@ -47,6 +47,7 @@ from ..runtime.negligible import drop_negligible
 from ..runtime.nodes import NodeSet
 from ..runtime.solver import discretise, equilibrate_rows
 from ..scene.errors import SceneError
+from ..scene.model import NORMALS
 from ..scene.time import TransientScene
 from .integrators import DEFAULT_TAYLOR_ORDER, IMPLICIT_ORDERS, INTEGRATORS, TAYLOR_ORDERS
 
@@ -219,8 +220,6 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
         at_index[nodes.real_count :] = nodes.parent
     points, normals = nodes.points[at_index], nodes.normals[at_index]
     coords, t = scene.coordinates, scene.t
-    from ..scene.model import NORMALS
-
     normal_symbols = NORMALS[: nodes.dimension]
 
     # interior rows: rhs = kappa * m_e, the row is kappa * G_e
@@ -234,10 +233,10 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
         fn = _lambdify(sp.sympify(a), coords)
         value = np.broadcast_to(np.asarray(fn(*points[row_node[interior[rows]]].T), dtype=float), (len(rows),))
         if np.any(value == 0) or not np.all(np.isfinite(value)):
-            bad = rows[np.flatnonzero((value == 0) | ~np.isfinite(value))[0]]
+            worst = int(np.flatnonzero((value == 0) | ~np.isfinite(value))[0])
             raise SceneError(
-                f"the coefficient of the time derivative of field {space.field_names[e]!r} is {value[0]:g} or not "
-                f"finite at node {points[row_node[interior[bad]]].tolist()}",
+                f"the coefficient of the time derivative of field {space.field_names[e]!r} is {value[worst]:g} at "
+                f"the node {points[row_node[interior[rows[worst]]]].tolist()}; it must be finite and nonzero",
                 where=f"{scene.origin}: equations[{e}]",
             )
         a_values[rows] = value
