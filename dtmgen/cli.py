@@ -295,6 +295,12 @@ def _time_arguments(sol) -> None:
         "taylor where dt is within its stability limit, else cn)",
     )
     sol.add_argument("--time-order", type=_positive_int, help="transient scenes: the order of taylor (1-8, default 4)")
+    sol.add_argument(
+        "--tolerance",
+        type=_positive,
+        help="transient scenes: taylor with adaptive steps, each step's local error estimate (its series' last "
+        "term relative to the solution) at most this; --dt/--steps then set only the first step",
+    )
 
 
 def _solve(args) -> int:

@@ -9,7 +9,13 @@ import sys
 from .scene import SceneError
 
 #: Options that only a transient scene takes (argparse destination -> option).
-TIME_OPTIONS = {"dt": "--dt", "steps": "--steps", "integrator": "--integrator", "time_order": "--time-order"}
+TIME_OPTIONS = {
+    "dt": "--dt",
+    "steps": "--steps",
+    "integrator": "--integrator",
+    "time_order": "--time-order",
+    "tolerance": "--tolerance",
+}
 #: States kept for ``--vtk out.pvd`` and ``--plot`` (evenly spaced, the last always).
 SNAPSHOTS = 50
 
@@ -63,6 +69,7 @@ def solve_transient(args, parameter) -> int:
             time_order=args.time_order,
             snapshots=SNAPSHOTS if (args.vtk or args.plot) else 0,
             on_step=on_step,
+            tolerance=args.tolerance,
         )
     except (KernelError, LocalSystemError, NodeError, SolveError, TransientError) as exc:
         print(f"dtmgen: error: {exc}", file=sys.stderr)
@@ -79,7 +86,14 @@ def solve_transient(args, parameter) -> int:
         f"t = {data['start']:g} .. {data['stop']:g}"
     )
     print(f"  {result.extra['integrator_choice']}")
-    print(f"  {data['integrator']} of order {data['time_order']}: {data['steps']} steps of dt = {data['dt']:.6g}")
+    adaptive = data.get("adaptive")
+    if adaptive is None:
+        print(f"  {data['integrator']} of order {data['time_order']}: {data['steps']} steps of dt = {data['dt']:.6g}")
+    else:
+        print(
+            f"  {data['integrator']} of order {data['time_order']}: {adaptive['accepted']} steps "
+            f"(dt {adaptive['dt_min']:.4g} .. {adaptive['dt_max']:.4g}), {adaptive['rejected']} rejected"
+        )
     stability = data.get("stability")
     if stability is not None:
         print(

@@ -480,3 +480,17 @@ def test_the_step_limits_of_many_eigenvalues_at_once_match_one_at_a_time():
         assert together[i] == pytest.approx(tr.ray_limit(eigenvalues[i], 4), rel=1e-12)
     assert tr.ray_limit(-1.0, 1) == pytest.approx(2.0, rel=1e-9)
     assert tr.ray_limit(1j, 4) == pytest.approx(2 * math.sqrt(2), rel=1e-6)
+
+
+def test_adaptive_taylor_steps_follow_the_tolerance(heat):
+    scene, op = heat
+    runs = [integrate(scene, OPTIONS, operator=op, tolerance=tol, time_order=4) for tol in (1e-5, 1e-8)]
+    for r in runs:
+        assert r.integrator == "taylor" and r.history[-1]["t"] == 1.0
+        assert r.extra["adaptive"]["accepted"] == r.steps
+        assert r.extra["adaptive"]["dt_max"] <= 0.95 * stability_limit(op, 4).limit * (1 + 1e-12)
+    loose, tight = runs
+    assert tight.steps > 2 * loose.steps
+    assert tight.l2_error_percent < loose.l2_error_percent / 50
+    with pytest.raises(OptionError, match="adaptive steps .* are taylor's"):
+        integrate(scene, OPTIONS, operator=op, tolerance=1e-6, integrator="cn")

@@ -55,6 +55,8 @@ from .integrators import DEFAULT_TAYLOR_ORDER, IMPLICIT_ORDERS, INTEGRATORS, TAY
 BLOW_UP_FACTOR = 1e8
 #: Unknowns up to which the spectrum is computed in full (dense), for the explicit limit.
 DENSE_SPECTRUM = 400
+#: Rejected adaptive steps after which the integration gives up.
+MAX_REJECTED = 10_000
 #: History records kept (evenly spaced steps, the last one always).
 HISTORY_POINTS = 200
 
@@ -549,8 +551,18 @@ GROWTH_REFUSED = 1e6
 
 
 # -- integrators --------------------------------------------------------------------------------
-def taylor_step(op: SpaceOperator, t: float, dt: float, u: np.ndarray, v: np.ndarray | None, order: int):
-    """One step of the DTM in time (module docstring); ``v`` is dT/dt for second order in time."""
+def taylor_step(
+    op: SpaceOperator,
+    t: float,
+    dt: float,
+    u: np.ndarray,
+    v: np.ndarray | None,
+    order: int,
+    estimate: list | None = None,
+):
+    """One step of the DTM in time (module docstring); ``v`` is dT/dt for second order in time.
+    With ``estimate`` (a list), the step's local error estimate is appended to it: the last term of
+    the series, ``|U(Q) dt^Q|``, relative to the new state (both largest magnitudes)."""
     q = op.scene.time_order
     U = [u] if q == 1 else [u, v]
     top = order if q == 1 else order + 1
@@ -561,6 +573,9 @@ def taylor_step(op: SpaceOperator, t: float, dt: float, u: np.ndarray, v: np.nda
     for k in range(order - 1, -1, -1):  # Horner
         new_u *= dt
         new_u += U[k]
+    if estimate is not None:
+        last = float(np.max(np.abs(U[order]))) * dt**order
+        estimate.append(last / max(float(np.max(np.abs(new_u))), 1e-300))
     if q == 1:
         return new_u, None
     new_v = (order + 1) * U[order + 1]
@@ -783,15 +798,28 @@ def integrate(
     snapshots: int = 0,
     on_step: Callable[[int, int, float], None] | None = None,
     operator: SpaceOperator | None = None,
+    tolerance: float | None = None,
 ) -> TransientResult:
     """Integrate a transient scene from ``start`` to ``stop`` (module docstring); ``snapshots``
-    keeps that many evenly spaced states (and the last) for a time series."""
+    keeps that many evenly spaced states (and the last) for a time series. ``tolerance``: taylor
+    with adaptive steps (:func:`_adaptive`), ``dt``/``steps`` then only the first step."""
     total_start = time.perf_counter()
+    span = scene.time.stop - scene.time.start
+    if tolerance is not None:
+        if not (isinstance(tolerance, int | float) and math.isfinite(tolerance) and 0 < tolerance < 1):
+            raise OptionError(f"tolerance must be a number in (0, 1), got {tolerance!r}")
+        if integrator not in ("auto", "taylor"):
+            raise OptionError(f"adaptive steps (a tolerance) are taylor's; {integrator} takes a fixed dt or steps")
+        integrator = "taylor"
+        if dt is None and steps is None:
+            steps = 100
     count, dt = resolve_steps(scene, dt, steps)
     op = space_operator(scene, options) if operator is None else operator
     timings = {"space_operator": op.timings.get("space_operator", 0.0)}
     name, order, stability, reason = choose_integrator(op, integrator, dt, time_order)
-    span = scene.time.stop - scene.time.start
+    if tolerance is not None:  # the first step within the limit
+        dt = min(dt, 0.95 * stability.limit) if stability.limit > 0 else dt
+        reason = f"taylor of order {order} with adaptive steps (local error {tolerance:g})"
     if stability is not None:
         timings["stability"] = stability.seconds
     eigenvalues = stability.eigenvalues if stability is not None else None
@@ -812,8 +840,10 @@ def integrate(
                 f"the space operator has a growing mode (eigenvalue real part {real:.3g}): it grows by {factor:.3g} "
                 "over the interval whatever the integrator"
             )
-    if name == "taylor":
+    if name == "taylor" and tolerance is None:
         check_explicit_step(stability, dt, span)
+    if name == "taylor" and tolerance is not None and stability.limit * stability.radius < 1e-3:
+        check_explicit_step(stability, math.inf, span)  # no stable step at all: the same refusal
     u, v = initial_state(op)
     nodes = op.nodes
     real = nodes.real_count * len(scene.field_names)
@@ -841,15 +871,8 @@ def integrate(
     stepper = _Implicit(op, dt, name) if name != "taylor" else None
     tick = time.perf_counter()
     step_times = []
-    for step in range(1, count + 1):
-        t = t0 + (step - 1) * dt
-        s0 = time.perf_counter()
-        if stepper is None:
-            u, v = taylor_step(op, t, dt, u, v, order)
-        else:
-            u, v = stepper.step(t, u, v)
-        step_times.append(time.perf_counter() - s0)
-        t_new = t0 + step * dt
+
+    def check(u: np.ndarray, t_new: float, step: int, of: str) -> None:
         peak = float(np.max(np.abs(u)))
         if not math.isfinite(peak) or peak > BLOW_UP_FACTOR * scale:
             advice = (
@@ -860,15 +883,70 @@ def integrate(
             )
             raise TransientError(
                 f"the solution grows without bound: its largest magnitude is {peak:.3g} at t = {t_new:.6g} (step "
-                f"{step} of {count}, {BLOW_UP_FACTOR:g} times the data's {scale:.3g}); {advice}"
+                f"{step}{of}, {BLOW_UP_FACTOR:g} times the data's {scale:.3g}); {advice}"
             )
-        if step % record_every == 0 or step == count:
-            record(step, t_new, u, v)
-        if snapshots and (step % snapshot_every == 0 or step == count):
-            if kept[-1][0] != t_new:
+
+    adaptive = None
+    if tolerance is None:
+        for step in range(1, count + 1):
+            t = t0 + (step - 1) * dt
+            s0 = time.perf_counter()
+            if stepper is None:
+                u, v = taylor_step(op, t, dt, u, v, order)
+            else:
+                u, v = stepper.step(t, u, v)
+            step_times.append(time.perf_counter() - s0)
+            t_new = t0 + step * dt
+            check(u, t_new, step, f" of {count}")
+            if step % record_every == 0 or step == count:
+                record(step, t_new, u, v)
+            if snapshots and (step % snapshot_every == 0 or step == count) and kept[-1][0] != t_new:
                 kept.append((t_new, u[:real].reshape(-1, len(scene.field_names)).copy()))
-        if on_step is not None:
-            on_step(step, count, t_new)
+            if on_step is not None:
+                on_step(step, count, t_new)
+    else:  # taylor with adaptive steps: accept a step whose last series term is within the tolerance
+        stop, limit = scene.time.stop, 0.95 * stability.limit
+        t, h, step, rejected, sizes = t0, dt, 0, 0, []
+        next_record, next_snapshot = t0 + span / HISTORY_POINTS, t0 + (span / snapshots if snapshots else math.inf)
+        while t < stop - 1e-12 * span:
+            h = min(h, stop - t, limit)
+            estimate: list = []
+            s0 = time.perf_counter()
+            trial_u, trial_v = taylor_step(op, t, h, u, v, order, estimate)
+            step_times.append(time.perf_counter() - s0)
+            error = estimate[0]
+            grow = 2.0 if error == 0 else min(2.0, max(0.2, 0.9 * (tolerance / error) ** (1 / order)))
+            if error > tolerance:
+                rejected += 1
+                if rejected > MAX_REJECTED:
+                    raise TransientError(
+                        f"adaptive steps: {rejected} rejected steps by t = {t:.6g}; loosen the tolerance"
+                    )
+                h *= grow
+                continue
+            step += 1
+            t = stop if stop - (t + h) <= 1e-12 * span else t + h
+            u, v = trial_u, trial_v
+            sizes.append(h)
+            check(u, t, step, "")
+            if t >= next_record or t == stop:
+                record(step, t, u, v)
+                next_record = t + span / HISTORY_POINTS
+            if snapshots and (t >= next_snapshot or t == stop):
+                kept.append((t, u[:real].reshape(-1, len(scene.field_names)).copy()))
+                next_snapshot = t + span / snapshots
+            if on_step is not None:
+                on_step(round(1000 * (t - t0) / span), 1000, t)
+            h *= grow
+        count = step
+        dt = span / max(1, step)
+        adaptive = {
+            "tolerance": tolerance,
+            "accepted": step,
+            "rejected": rejected,
+            "dt_min": float(min(sizes, default=0.0)),
+            "dt_max": float(max(sizes, default=0.0)),
+        }
     timings["stepping"] = time.perf_counter() - tick
     if stepper is not None:
         timings["factorisation"] = stepper.factor_seconds
@@ -896,6 +974,8 @@ def integrate(
     )
     result.extra["integrator_choice"] = reason
     result.extra["warnings"] = warnings
+    if adaptive is not None:
+        result.extra["adaptive"] = adaptive
     if stability is not None:
         result.extra["stability"] = stability.as_dict()
     if energy0 is not None:
