@@ -494,3 +494,14 @@ def test_adaptive_taylor_steps_follow_the_tolerance(heat):
     assert tight.l2_error_percent < loose.l2_error_percent / 50
     with pytest.raises(OptionError, match="adaptive steps .* are taylor's"):
         integrate(scene, OPTIONS, operator=op, tolerance=1e-6, integrator="cn")
+
+
+def test_time_series_and_steady_outputs_are_kept_apart(tmp_path, capsys):
+    argv = ["solve", "poisson2d", "--method", "dtm4", "--spacing", "0.5"]
+    assert main([*argv, "--vtk", str(tmp_path / "a.pvd")]) == 2
+    assert "a .pvd time series is for transient scenes" in capsys.readouterr().err
+    argv = ["solve", "heat2d", "--method", "dtm4", "--spacing", "0.25", "--steps", "2"]
+    assert main([*argv, "--vtk", str(tmp_path / "a.vtu")]) == 2
+    assert "give a .pvd file" in capsys.readouterr().err
+    assert main(["show", "heat2d"]) == 2
+    assert "a transient scene is stepped in time" in capsys.readouterr().err
