@@ -1,10 +1,10 @@
-"""Energy of the 1D wave over 100 periods per integrator (docs/transient.md).
+"""Energy of the 1D and 2D waves over 100 periods per integrator (docs/transient.md).
 
 wave1d (u_tt = u_xx on [0, 1], fixed ends, u = sin(pi x) cos(pi t), period 2) from t = 0 to 200 on
 dtm4 order 4, spacing 1/20 (21 nodes). The energy is the discrete one the driver records,
 E = (v_I . v_I - u_I . (K_I u)) / 2 over the interior rows (K_I the collocated u_xx); reported: the
 largest relative change of E over the run, E at the end over E at the start, and the L2 error at
-t = 200 (phase and amplitude together).
+t = 200 (phase and amplitude together). Then wave2d over 100.25 periods (dtm4 order 3, spacing 1/10).
 
     python benchmarks/wave_energy.py
 """
@@ -26,6 +26,11 @@ RUNS += (("cn", None, 0.01), ("cn", None, 0.002), ("taylor", 2, 0.01), ("taylor"
 
 
 def main() -> None:
+    wave1d()
+    wave2d()
+
+
+def wave1d() -> None:
     base = load_transient_scene("wave1d")
     scene = replace(base, time=replace(base.time, stop=2.0 * PERIODS))
     options = SolveOptions(method="dtm4", order=4, spacing=1 / 20)
@@ -36,13 +41,31 @@ def main() -> None:
         for t in np.linspace(0, 2, 201)
     ]
     floor = (max(exact) - min(exact)) / exact[0]
-    print(f"the exact solution at the nodes: E varies by {floor:.3g} of E(0) over a period (the energy's own floor)")
+    print(f"wave1d: the exact solution at the nodes: E varies by {floor:.3g} of E(0) over a period")
+    table(scene, options, op, RUNS, "200")
+
+
+def wave2d() -> None:
+    """wave2d (period sqrt(2)) over 100 periods at order 3: at order 4 the 2D operator has eigenvalues
+    mu off the real axis whose roots grow (real part 0.23 at spacing 1/10), at orders 2 and 3 none."""
+    base = load_transient_scene("wave2d")
+    period = 2**0.5
+    stop = period * (PERIODS + 0.25)  # a quarter period on: the exact solution at its largest, not zero
+    scene = replace(base, time=replace(base.time, stop=stop))
+    options = SolveOptions(method="dtm4", order=3, spacing=1 / 10)
+    op = space_operator(scene, options)
+    print(f"wave2d: dtm4 order 3, spacing 1/10, t = 0 .. {stop:.2f}")
+    runs = (("taylor", 4, 0.01), ("taylor", 4, 0.05), ("taylor", 8, 0.05), ("cn", None, 0.01), ("cn", None, 0.002))
+    table(scene, options, op, runs, f"{stop:.1f}")
+
+
+def table(scene, options, op, runs, stop: str) -> None:
     print(
-        "| integrator | order | dt | steps | largest relative energy change | E(200) / E(0) "
-        "| L2 error at t = 200 (%) | seconds |"
+        f"| integrator | order | dt | steps | largest relative energy change | E({stop}) / E(0) "
+        f"| L2 error at t = {stop} (%) | seconds |"
     )
     print("|---|---|---|---|---|---|---|---|")
-    for integrator, q, dt in RUNS:
+    for integrator, q, dt in runs:
         start = time.perf_counter()
         try:
             r = integrate(scene, options, operator=op, integrator=integrator, time_order=q, dt=dt)
