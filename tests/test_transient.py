@@ -247,6 +247,7 @@ def _variant(old: str, new: str, text: str = HEAT) -> str:
         (_variant("k*diff(u, x, 2)", "t*diff(u, x, 2)"), "equations[0]", "depends on the time coordinate"),
         (_variant('["diff(u, x) = 3*exp(-t)"]', '["diff(u, x) + diff(u, t) = 3*exp(-t)"]'), "boundary[1]", "dynamic"),
         (_variant("[initial]\n", "[initial]\nv = 1\n"), "initial", "unknown field(s) ['v']"),
+        (_variant("[time]\nstart = 0\nstop = 1\n", ""), "", "needs a [time] table"),
     ],
 )
 def test_bad_transient_scenes_are_refused_naming_the_key(text, key, words):
