@@ -612,7 +612,9 @@ class _Implicit:
             matrix = sps.vstack([top, op.A_B]).tocsr()
             order = np.concatenate([op.interior, op.boundary])  # rows back in unknown order
             permuted = matrix[np.argsort(order)]
-            self._lus[kind] = spla.splu(permuted.tocsc())  # COLAMD: 5x faster here than the steady solve's MMD
+            # minimum degree on A^T A: at 10^5 nodes (heat2d, dtm4 order 4) 28 s and 0.22 s a solve, against
+            # COLAMD's 106-164 s and 0.37-0.57 s; the steady solve's MMD on A^T + A was 5x slower at 10^4
+            self._lus[kind] = spla.splu(permuted.tocsc(), permc_spec="MMD_ATA")
             self.factor_seconds += time.perf_counter() - tick
         return self._lus[kind]
 
