@@ -36,8 +36,8 @@ def main() -> None:
         "Each table is the output of the `dtmgen verify` command above it: the L2 error (%, Eq. 5.4) against",
         "the scene's exact solution on grids whose spacing halves, the observed rate `log2(e_D / e_D/2)` between",
         "grids, and `!` where a rate is below 0.5 or the rates vary by more than 1.5. The default support grows",
-        "with the order (docs/methods.md, \"Default support\"). `nominal` is the rate of docs/methods.md,",
-        "\"Convergence rates\": `p + 2 - q` for an expansion of even order `p` and a PDE of order `q`, `p + 1 - q`",
+        'with the order (docs/methods.md, "Default support"). `nominal` is the rate of docs/methods.md,',
+        '"Convergence rates": `p + 2 - q` for an expansion of even order `p` and a PDE of order `q`, `p + 1 - q`',
         "for odd `p`. A refused run names its reason (too few neighbours on the coarsest grid, an ill-conditioned",
         "corner fit). Produced by `.venv/bin/python benchmarks/verify_scenes.py` "
         f"(Python {platform.python_version()}, {platform.machine()}).",

@@ -160,7 +160,13 @@ def _parser() -> argparse.ArgumentParser:
     _newton_arguments(sol)
     sol.add_argument("--json", type=Path, help="write the result as JSON")
     sol.add_argument("--plot", type=Path, help="PNG of the solution along the domain's mid line")
-    sol.add_argument("--vtk", type=Path, help="VTK (.vtu) file of nodes, fields, derived quantities and errors")
+    sol.add_argument(
+        "--vtk",
+        type=Path,
+        help="VTK (.vtu) file of nodes, fields, derived quantities and errors; a transient scene: a ParaView time "
+        "series (.pvd, with one .vtu per kept time beside it)",
+    )
+    _time_arguments(sol)
     sol.set_defaults(run=_solve)
 
     quiet = {"action": "store_true", "help": "no progress on stderr"}
@@ -316,11 +322,37 @@ def _jitter(text: str) -> float:
     return value
 
 
+def _time_arguments(sol) -> None:
+    """The options of a transient scene's solve (docs/transient.md)."""
+    from .drivers.integrators import INTEGRATORS
+
+    sol.add_argument("--dt", type=_positive, help="transient scenes: the time step (rounded to whole steps)")
+    sol.add_argument("--steps", type=_positive_int, help="transient scenes: the number of time steps")
+    sol.add_argument(
+        "--integrator",
+        choices=INTEGRATORS,
+        help="transient scenes: taylor (the DTM in time, explicit), cn (Crank-Nicolson), bdf2, or auto (default: "
+        "taylor where dt is within its stability limit, else cn)",
+    )
+    sol.add_argument("--time-order", type=_positive_int, help="transient scenes: the order of taylor (1-8, default 4)")
+    sol.add_argument(
+        "--tolerance",
+        type=_positive,
+        help="transient scenes: taylor with adaptive steps, each step's local error estimate (its series' last "
+        "term relative to the solution) at most this; --dt/--steps then set only the first step",
+    )
+
+
 def _solve(args) -> int:
     from . import api
     from .runtime import KernelError, LocalSystemError, NodeError, SolveError
     from .runtime.kernels import KERNELS
+    from .scene.time import is_transient_file
+    from .transient_cli import refuse_time_options, solve_transient
 
+    if is_transient_file(args.scene):  # stepped in time (docs/transient.md)
+        return solve_transient(args, _kernel_parameter(args))
+    refuse_time_options(args)
     options = _solve_options(args)
     try:
         profiler = None
@@ -401,11 +433,9 @@ def _initial(args, scene) -> dict[str, str] | None:
     return out
 
 
-def _solve_options(args):
-    """``solve``'s arguments as one :class:`~dtmgen.options.SolveOptions` (a refused value is a
-    :class:`~dtmgen.options.OptionError`, exit status 2): the kernel's parameter is ``--rho`` or
-    ``--shape-d`` as the kernel takes, and the order defaults to ``generate``'s."""
-    from .options import SolveOptions
+def _kernel_parameter(args) -> float | None:
+    """The kernel's parameter: ``--rho`` or ``--shape-d``, whichever the kernel takes (the other
+    is refused, naming it)."""
     from .runtime.kernels import KERNELS
 
     spec = KERNELS.get(args.kernel)
@@ -418,6 +448,16 @@ def _solve_options(args):
         raise SceneError(
             f"{wrong} does not apply to kernel {args.kernel!r} (it takes --{spec.parameter.replace('d', 'shape-d')})"
         )
+    return parameter
+
+
+def _solve_options(args):
+    """``solve``'s arguments as one :class:`~dtmgen.options.SolveOptions` (a refused value is a
+    :class:`~dtmgen.options.OptionError`, exit status 2): the kernel's parameter is ``--rho`` or
+    ``--shape-d`` as the kernel takes, and the order defaults to ``generate``'s."""
+    from .options import SolveOptions
+
+    parameter = _kernel_parameter(args)
     if args.jitter and args.spacing is None:
         raise SceneError("--jitter needs --spacing")
     return SolveOptions(
@@ -681,6 +721,12 @@ def _verify(args) -> int:
     from .studies.verify import NOT_CONVERGING, check_options, format_study, verify
 
     check_options(args.methods, args.orders, args.levels, args.spacing)
+    from .scene.time import is_transient_file
+
+    if is_transient_file(args.scene):
+        from .transient_cli import verify_transient_scene
+
+        return verify_transient_scene(args)
     show = Progress(not args.quiet)
     try:
         study = verify(args.scene, args.methods, args.orders, args.levels, spacing=args.spacing, progress=show)

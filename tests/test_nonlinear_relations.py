@@ -22,8 +22,11 @@ OPERATORS = {
     "bratu": lambda w: w.diff(x, 2) + w.diff(y, 2) + lam * sp.exp(w),
     "conduction": lambda w: (1 + w**2) * (w.diff(x, 2) + w.diff(y, 2)) + 2 * w * (w.diff(x) ** 2 + w.diff(y) ** 2),
     "burgers": lambda w: w * w.diff(x) - sp.Rational(1, 10) * (w.diff(x, 2) + w.diff(y, 2)),
-    "surface": lambda w: (1 + w.diff(y) ** 2) * w.diff(x, 2) - 2 * w.diff(x) * w.diff(y) * w.diff(x, y)
-    + (1 + w.diff(x) ** 2) * w.diff(y, 2),
+    "surface": lambda w: (
+        (1 + w.diff(y) ** 2) * w.diff(x, 2)
+        - 2 * w.diff(x) * w.diff(y) * w.diff(x, y)
+        + (1 + w.diff(x) ** 2) * w.diff(y, 2)
+    ),
     "root": lambda w: w.diff(x, 2) + w.diff(y, 2) - sp.sqrt(1 + w**2) + sp.sin(w) / (2 + w),
 }
 
