@@ -506,3 +506,18 @@ def test_time_series_and_steady_outputs_are_kept_apart(tmp_path, capsys):
     assert "give a .pvd file" in capsys.readouterr().err
     assert main(["show", "heat2d"]) == 2
     assert "a transient scene is stepped in time" in capsys.readouterr().err
+
+
+def test_a_nonlinear_space_part_is_refused_with_where_it_is_solved(tmp_path, capsys):
+    from importlib import resources
+
+    from dtmgen.cli import main
+
+    text = resources.files("dtmgen.scenes").joinpath("heat2d.toml").read_text()
+    text = text.replace('diff(u, y, 2)"]', 'diff(u, y, 2) + u*(1 - u)"]').replace('"heat2d"', '"fisher"')
+    assert "u*(1 - u)" in text
+    path = tmp_path / "fisher.toml"
+    path.write_text(text)
+    assert main(["solve", str(path), "--method", "dtm4", "--order", "4", "--spacing", "0.125", "--steps", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "nonlinear" in err and "Newton" in err

@@ -45,7 +45,7 @@ from ..options import OptionError, SolveOptions
 from ..runtime.assembly import assemble
 from ..runtime.negligible import drop_negligible
 from ..runtime.nodes import NodeSet
-from ..runtime.solver import discretise, equilibrate_rows
+from ..runtime.solver import discretise, equilibrate_rows, prepare
 from ..scene.errors import SceneError
 from ..scene.model import NORMALS
 from ..scene.time import TransientScene
@@ -194,7 +194,14 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
     space = scene.space
     options = _space_options(scene, options)
     try:
-        d = discretise(space, options)
+        setup = prepare(space, options)
+        if setup.nonlinear:
+            raise SceneError(
+                f"the space part of {scene.name!r} is nonlinear (its fields appear in products or inside functions): "
+                "time stepping runs linear space operators only; a steady nonlinear scene is solved by Newton's "
+                "method (docs/nonlinear.md)"
+            )
+        d = discretise(space, setup=setup)
     except SceneError as exc:
         if "do not determine the solution" not in str(exc):
             raise
