@@ -22,6 +22,8 @@ _LAZY = {
     "write_module": ".api",
     "solve": ".api",
     "ResultWarning": ".api",
+    "NewtonError": ".api",
+    "continue_branch": ".api",
     "SolveOptions": ".options",
     "OptionError": ".options",
     "NORMALS": ".scene",
@@ -37,6 +39,7 @@ _LAZY = {
 
 __all__ = [
     "NORMALS",
+    "NewtonError",
     "ResultWarning",
     "OptionError",
     "SolveOptions",
@@ -46,6 +49,7 @@ __all__ = [
     "__version__",
     "boundary_equations",
     "cached_module",
+    "continue_branch",
     "dirichlet",
     "generate",
     "load_scene",
@@ -58,7 +62,16 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
-    from .api import ResultWarning, cached_module, generate, local_expansion, solve, write_module
+    from .api import (
+        NewtonError,
+        ResultWarning,
+        cached_module,
+        continue_branch,
+        generate,
+        local_expansion,
+        solve,
+        write_module,
+    )
     from .options import OptionError, SolveOptions
     from .scene import NORMALS, Box, Scene, SceneError, boundary_equations, dirichlet, load_scene
     from .scene.time import load_transient_scene

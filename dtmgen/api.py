@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from .codegen.cache import as_scene, cached_module, generate, local_expansion, write_module
+from .drivers.continuation import continue_branch
 from .drivers.estimate import corner_jumps, estimate_error
 from .drivers.newton import NewtonError, solve_nonlinear
 from .options import SolveOptions
@@ -18,6 +19,7 @@ from .runtime.solver import SolveResult, prepare
 
 __all__ = [
     "NewtonError",
+    "continue_branch",
     "ResultWarning",
     "as_scene",
     "cached_module",
