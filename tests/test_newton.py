@@ -218,3 +218,15 @@ def test_a_nonlinear_system_converges(method):
     coarse, fine = (solve(scene, method=method, order=4, spacing=s, estimate=False) for s in (0.1, 0.05))
     assert fine.l2_error_percent < coarse.l2_error_percent / 8  # rate above 3 at order 4
     assert fine.extra["newton_iterations"] <= 5 and fine.extra["newton_residuals"][-1] < 1e-14
+
+
+def test_the_python_example_of_docs_nonlinear_runs():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "nonlinear.md").read_text()
+    (example,) = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    namespace: dict = {}
+    exec(compile(example, "docs/nonlinear.md", "exec"), namespace)  # the repository's own text
+    assert namespace["result"].extra["newton_iterations"] <= 5
+    assert namespace["branch"].folds[0]["parameter"] == pytest.approx(BRATU1D_FOLD, rel=1e-6)
