@@ -205,6 +205,20 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--kernels", type=_kernels, help="comma-separated (default rsgf)")
     tr.add_argument("--params", type=_floats, dest="parameters", help="rho or shape d values (default 4,5)")
     tr.add_argument("--h-factors", type=_floats, dest="h_factors", help="comma-separated (default 1,1.5,2)")
+    tr.add_argument(
+        "--integrators",
+        type=_integrators,
+        help="transient scenes: comma-separated among auto,taylor,cn,bdf2 (default auto)",
+    )
+    tr.add_argument(
+        "--time-orders",
+        type=_ints,
+        dest="time_orders",
+        help="transient scenes: taylor's orders, 1-8, for taylor and auto (default 4; cn and bdf2 are of order 2)",
+    )
+    tr.add_argument(
+        "--steps", type=_ints, help="transient scenes: comma-separated step counts over the interval (default 20,40,80)"
+    )
     tr.add_argument("--target", type=_positive, help="name the fastest configuration with error <= E percent")
     tr.add_argument("--out", type=Path, help="folder for runs.csv, runs.json, pareto.png, recommendation.json")
     tr.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
@@ -596,6 +610,12 @@ def _default_order(scene) -> int:
     return max(2, transform(scene).order)
 
 
+def _integrators(text: str) -> tuple[str, ...]:
+    from .drivers.integrators import INTEGRATORS
+
+    return _choices(text, INTEGRATORS, "integrator")
+
+
 def _trade(args) -> int:
     from .studies.trade import format_front, trade
 
@@ -615,6 +635,9 @@ def _trade(args) -> int:
         kernels=args.kernels,
         parameters=args.parameters,
         h_factors=args.h_factors,
+        integrators=args.integrators,
+        time_orders=args.time_orders,
+        steps=args.steps,
     )
     from .studies.trade import plotted
 

@@ -122,10 +122,22 @@ class Config:
     h_factor: float = 1.0
     jitter: float = 0.0
     extra: dict = field(default_factory=dict)
+    # a transient scene's time options (all None for a steady scene; docs/transient.md)
+    integrator: str | None = None
+    time_order: int | None = None
+    steps: int | None = None
+
+    @property
+    def transient(self) -> bool:
+        return self.steps is not None
 
     @property
     def key(self) -> str:
-        return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+        data = asdict(self)
+        for name in TIME_FIELDS:  # a steady configuration keeps the key it had before the time options
+            if data[name] is None:
+                del data[name]
+        return hashlib.sha1(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
     def solve_options(self) -> list[str]:
         """The ``dtmgen solve`` command-line options that rerun this configuration."""
@@ -143,36 +155,87 @@ class Config:
             opts += ["--h-factor", repr(self.h_factor)]
         if self.jitter:
             opts += ["--jitter", repr(self.jitter)]
+        if self.transient:
+            opts += ["--steps", str(self.steps), "--integrator", self.integrator or "auto"]
+            if self.time_order is not None:
+                opts += ["--time-order", str(self.time_order)]
         return opts
+
+
+#: The :class:`Config` fields of a transient scene's time options.
+TIME_FIELDS = ("integrator", "time_order", "steps")
+
+
+def _integrate(config: Config) -> dict:
+    """Step a transient configuration (``dtmgen solve`` of a transient scene); its record's fields."""
+    from ..drivers.transient import integrate
+    from ..options import SolveOptions
+    from ..scene.time import load_transient_scene
+
+    options = SolveOptions(
+        method=config.method,
+        order=config.order,
+        terms=config.terms,
+        spacing=config.spacing,
+        nodes=config.nodes,
+        kernel=config.kernel,
+        rho=config.parameter,
+        h_factor=config.h_factor,
+        jitter=config.jitter,
+        estimate=False,
+        **config.extra,
+    )
+    result = integrate(
+        load_transient_scene(config.scene),
+        options,
+        steps=config.steps,
+        integrator=config.integrator or "auto",
+        time_order=config.time_order,
+    )
+    data = result.as_dict()
+    data.pop("error_history", None)  # up to 200 points a run: `dtmgen solve` of the run's options has it
+    data["timings"] = dict(data["timings"])
+    # ranked without code generation, as a steady run (run_time): the first run of a module generates it
+    data["timings"]["generate"] = result.operator.timings.get("generate", 0.0)
+    data["integrator_asked"] = config.integrator or "auto"
+    return data
 
 
 def run_config(config: Config) -> dict:
     """Solve one configuration and return its record (never raises for a bad configuration)."""
     from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, jittered_grid, solve
 
+    refusals: tuple[type[Exception], ...] = (SceneError, KernelError, LocalSystemError, NodeError, SolveError)
+    if config.transient:
+        from ..drivers.transient import TransientError
+
+        refusals += (TransientError,)
     record = {"key": config.key, "config": asdict(config)}
     tracemalloc.start()
     start = time.perf_counter()
     try:
-        nodes = config.nodes
-        if config.jitter:
-            from ..codegen.cache import as_scene
+        if config.transient:
+            record.update(status="solved", reason="", **_integrate(config))
+        else:
+            nodes = config.nodes
+            if config.jitter:
+                from ..codegen.cache import as_scene
 
-            nodes = jittered_grid(as_scene(config.scene), config.spacing, config.jitter, seed=0)
-        result = solve(
-            config.scene,
-            method=config.method,
-            order=config.order,
-            terms=config.terms,
-            spacing=None if nodes is not None else config.spacing,
-            nodes=nodes,
-            kernel=config.kernel,
-            parameter=config.parameter,
-            h_factor=config.h_factor,
-            **config.extra,
-        )
-        record.update(status="solved", reason="", **result.as_dict())
-    except (SceneError, KernelError, LocalSystemError, NodeError, SolveError) as exc:
+                nodes = jittered_grid(as_scene(config.scene), config.spacing, config.jitter, seed=0)
+            result = solve(
+                config.scene,
+                method=config.method,
+                order=config.order,
+                terms=config.terms,
+                spacing=None if nodes is not None else config.spacing,
+                nodes=nodes,
+                kernel=config.kernel,
+                parameter=config.parameter,
+                h_factor=config.h_factor,
+                **config.extra,
+            )
+            record.update(status="solved", reason="", **result.as_dict())
+    except refusals as exc:
         record.update(status="refused", reason=f"{type(exc).__name__}: {exc}")
     except Exception as exc:  # noqa: BLE001 - a sweep records every failure and goes on
         record.update(status="failed", reason=f"{type(exc).__name__}: {exc}")

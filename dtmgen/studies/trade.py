@@ -1,4 +1,5 @@
-"""``dtmgen trade``: measure the speed-accuracy trade over a grid of configurations."""
+"""``dtmgen trade``: measure the speed-accuracy trade over a grid of configurations (a transient
+scene's over its time options too: integrators, taylor's orders, step counts)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,19 @@ from pathlib import Path
 
 from ..codegen import write_atomic
 from ..codegen.cache import as_scene
-from .sweep import Config, check_axes, check_positive, local_client, pareto_front, recommend, run_sweep, run_time
+from ..scene.time import TransientScene, is_transient_file, load_transient_scene
+from .sweep import (
+    Config,
+    OptionError,
+    check_axes,
+    check_choices,
+    check_positive,
+    local_client,
+    pareto_front,
+    recommend,
+    run_sweep,
+    run_time,
+)
 
 DEFAULTS = {
     "methods": ("ssph", "dtm3", "dtm4"),
@@ -18,6 +31,15 @@ DEFAULTS = {
     "parameters": (4.0, 5.0),
     "h_factors": (1.0, 1.5, 2.0),
 }
+#: The time axes of a transient scene's sweep (refused on a steady scene): the integrators, taylor's
+#: orders (the implicit integrators run once, at their own order) and the step counts over the interval.
+TIME_DEFAULTS = {
+    "integrators": ("auto",),
+    "time_orders": (4,),
+    "steps": (20, 40, 80),
+}
+#: The command line's names of the time axes.
+TIME_OPTIONS = {"integrators": "--integrators", "time_orders": "--time-orders", "steps": "--steps"}
 CSV_COLUMNS = (
     "key",
     "status",
@@ -38,24 +60,98 @@ CSV_COLUMNS = (
     "peak_memory_mb",
     "reason",
 )
+#: The further columns of a transient scene's runs.csv.
+TIME_COLUMNS = (
+    "integrator_asked",
+    "integrator",
+    "time_order",
+    "steps",
+    "dt",
+    "stop",
+    "space_operator_s",
+    "stepping_s",
+    "stability_limit_dt",
+)
 
 
-def default_spacings(scene_spec: str) -> tuple[float, ...]:
+def default_spacings(scene_spec) -> tuple[float, ...]:
     """A quarter, an eighth and a sixteenth of the domain's shortest side (1, 0.5, 0.25 on poisson2d)."""
-    scene = as_scene(scene_spec)
+    scene = scene_spec.space if isinstance(scene_spec, TransientScene) else as_scene(scene_spec)
     shortest = min(float(b - a) for a, b in scene.domain.bounds)
     return tuple(shortest / d for d in (4, 8, 16))
 
 
-def grid(scene: str, methods, orders, spacings, kernels, parameters, h_factors, terms=(None,)) -> list[Config]:
-    return [
-        Config(scene=scene, method=m, order=o, terms=t, spacing=s, kernel=k, parameter=p, h_factor=h)
-        for m, o, t, s, k, p, h in itertools.product(methods, orders, terms, spacings, kernels, parameters, h_factors)
+def grid(
+    scene: str, methods, orders, spacings, kernels, parameters, h_factors, terms=(None,), time=None
+) -> list[Config]:
+    """Every combination of the axes; ``time`` (a transient scene: ``integrators``, ``time_orders``,
+    ``steps``) adds the time options to each, an implicit integrator once at its own order."""
+    space = list(itertools.product(methods, orders, terms, spacings, kernels, parameters, h_factors))
+    if time is None:
+        return [
+            Config(scene=scene, method=m, order=o, terms=t, spacing=s, kernel=k, parameter=p, h_factor=h)
+            for m, o, t, s, k, p, h in space
+        ]
+    from ..drivers.integrators import IMPLICIT_ORDERS
+
+    stepping = [
+        (i, q, n)
+        for i in time["integrators"]
+        for q in ((IMPLICIT_ORDERS[i],) if i in IMPLICIT_ORDERS else time["time_orders"])
+        for n in time["steps"]
     ]
+    return [
+        Config(
+            scene=scene,
+            method=m,
+            order=o,
+            terms=t,
+            spacing=s,
+            kernel=k,
+            parameter=p,
+            h_factor=h,
+            integrator=i,
+            time_order=q,
+            steps=n,
+        )
+        for m, o, t, s, k, p, h in space
+        for i, q, n in stepping
+    ]
+
+
+def check_time_axes(scene: TransientScene, methods, integrators, time_orders, steps, given) -> None:
+    """Refuse a bad time axis, or a method the time stepping does not take, before anything runs
+    (``given``: the time axes named by the caller, not defaulted)."""
+    from ..drivers.integrators import IMPLICIT_ORDERS, INTEGRATORS, TAYLOR_ORDERS
+    from ..drivers.transient import REFUSED_METHODS
+
+    refused = [m for m in methods if m in REFUSED_METHODS]
+    if refused:
+        raise OptionError(f"methods: {REFUSED_METHODS[refused[0]]}; for a transient scene use dtm3, dtm4 or ssph")
+    check_choices("integrators", integrators, INTEGRATORS)
+    if "bdf2" in integrators and scene.time_order == 2:
+        raise OptionError(
+            "integrators: bdf2 is for equations of first order in time; use cn, taylor or auto for "
+            f"{scene.name!r} (second order in time)"
+        )
+    check_positive("time-orders", time_orders, integer=True)
+    bad = [q for q in time_orders if q not in TAYLOR_ORDERS]
+    if bad:
+        raise OptionError(
+            f"time-orders: {', '.join(map(repr, bad))} refused; taylor's orders are "
+            f"{TAYLOR_ORDERS[0]}-{TAYLOR_ORDERS[-1]}"
+        )
+    if "time_orders" in given and all(i in IMPLICIT_ORDERS for i in integrators):
+        raise OptionError(
+            f"time-orders: the orders of taylor (and auto); the integrators {', '.join(integrators)} have "
+            "their own order 2: add taylor or auto to --integrators, or leave --time-orders out"
+        )
+    check_positive("steps", steps, integer=True)
 
 
 def write_outputs(records: list[dict], out: Path, target: float | None) -> dict | None:
     out.mkdir(parents=True, exist_ok=True)
+    transient = any(r["config"].get("steps") is not None for r in records)
     rows = []
     for r in records:
         c = r["config"]
@@ -82,9 +178,21 @@ def write_outputs(records: list[dict], out: Path, target: float | None) -> dict 
                 "reason": r.get("reason", "")[:300],
             }
         )
+        if transient:
+            rows[-1].update(
+                integrator_asked=c["integrator"],
+                integrator=r.get("integrator", c["integrator"]),
+                time_order=r.get("time_order", c["time_order"]),
+                steps=r.get("steps", c["steps"]),
+                dt=r.get("dt"),
+                stop=r.get("stop"),
+                space_operator_s=t.get("space_operator"),
+                stepping_s=t.get("stepping"),
+                stability_limit_dt=(r.get("stability") or {}).get("limit_dt"),
+            )
     tmp = out / ".runs.csv.tmp"
     with tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
+        writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS + (TIME_COLUMNS if transient else ()))
         writer.writeheader()
         writer.writerows(rows)
     tmp.replace(out / "runs.csv")
@@ -146,13 +254,22 @@ def pareto_plot(records: list[dict], path: Path) -> Path | None:
 
 
 def format_front(records: list[dict]) -> str:
-    lines = [f"{'method':<6} {'order':>5} {'nodes':>6} {'kernel':<8} {'param':>5} {'h':>4} {'L2 %':>10} {'time s':>8}"]
+    """The Pareto set as a table, fastest first; a transient scene's with the integrator taken, its
+    order and the steps."""
+    transient = any(r["config"].get("steps") is not None for r in records)
+    head = f"{'method':<6} {'order':>5} {'nodes':>6} {'kernel':<8} {'param':>5} {'h':>4}"
+    if transient:
+        head += f" {'integrator':<10} {'q':>2} {'steps':>6}"
+    lines = [f"{head} {'L2 %':>10} {'time s':>8}"]
     for r in pareto_front(records):
         c = r["config"]
-        lines.append(
+        line = (
             f"{c['method']:<6} {c['order']:>5} {r['nodes']:>6} {c['kernel']:<8} {c['parameter'] or '-':>5} "
-            f"{c['h_factor']:>4g} {r['l2_error_percent']:>10.3g} {run_time(r):>8.3f}"
+            f"{c['h_factor']:>4g}"
         )
+        if transient:
+            line += f" {r['integrator']:<10} {r['time_order']:>2} {r['steps']:>6}"
+        lines.append(f"{line} {r['l2_error_percent']:>10.3g} {run_time(r):>8.3f}")
     return "\n".join(lines)
 
 
@@ -167,19 +284,38 @@ def trade(
     **axes,
 ) -> tuple[list[dict], dict | None]:
     """Sweep the grid of ``axes`` (each defaulting to :data:`DEFAULTS`); every axis, the target and
-    the worker count are checked before the cluster starts (:class:`~.sweep.OptionError`)."""
-    as_scene(scene)  # a bad scene is refused before anything runs
-    spacings = axes.pop("spacings", None) or default_spacings(scene)
+    the worker count are checked before the cluster starts (:class:`~.sweep.OptionError`).
+
+    A transient scene (a ``[time]`` table) is swept over the time axes too (:data:`TIME_DEFAULTS`:
+    ``integrators``, ``time_orders``, ``steps``), each run stepped to the stop time and its error
+    taken there; a steady scene refuses them."""
+    time_given = {k: axes.pop(k) for k in TIME_DEFAULTS if axes.get(k)}
+    for k in TIME_DEFAULTS:
+        axes.pop(k, None)
+    transient = isinstance(scene, str | Path) and is_transient_file(scene)
+    if transient:
+        space_scene = load_transient_scene(scene)  # a bad scene is refused before anything runs
+    else:
+        as_scene(scene)  # a bad scene is refused before anything runs
+        if time_given:
+            option = TIME_OPTIONS[next(iter(time_given))]
+            raise OptionError(f"{option} applies to transient scenes (with a [time] table); {scene!r} is steady")
+        space_scene = scene
+    spacings = axes.pop("spacings", None) or default_spacings(space_scene)
     unknown = set(axes) - set(DEFAULTS)
     if unknown:
-        raise TypeError(f"unknown sweep axes {sorted(unknown)}; the axes are {['spacings', *DEFAULTS]}")
+        raise TypeError(f"unknown sweep axes {sorted(unknown)}; the axes are {['spacings', *DEFAULTS, *TIME_DEFAULTS]}")
     options = {k: (axes.get(k) or v) for k, v in DEFAULTS.items()}
     check_axes(spacings=spacings, **options)
+    time_axes = None
+    if transient:
+        time_axes = {k: tuple(time_given.get(k) or v) for k, v in TIME_DEFAULTS.items()}
+        check_time_axes(space_scene, options["methods"], given=set(time_given), **time_axes)
     if target is not None:
         check_positive("target", [target])
     if workers is not None:
         check_positive("workers", [workers], integer=True)
-    configs = grid(scene, spacings=spacings, **options)
+    configs = grid(scene, spacings=spacings, time=time_axes, **options)
     if scheduler:
         from distributed import Client
 
