@@ -101,6 +101,13 @@ def main() -> None:
             f"({rec['l2_error_percent']:.3g} %, {rec['time_s']:.3f} s).",
             "",
         ]
+    text += [
+        "## Transient scenes",
+        "",
+        "A transient scene is swept over time options too (`--integrators`, `--time-orders`, `--steps`):",
+        'docs/transient.md, "Outputs".',
+        "",
+    ]
     Path("docs/figures").mkdir(parents=True, exist_ok=True)
     shutil.copy(out / "pareto.png", "docs/figures/trade_pareto.png")
     Path("docs/trade.md").write_text("\n".join(text))
