@@ -11,11 +11,11 @@ from dataclasses import replace
 
 from .codegen.cache import as_scene, cached_module, generate, local_expansion, write_module
 from .drivers.continuation import continue_branch
+from .drivers.dispatch import solve_scene
 from .drivers.estimate import corner_jumps, estimate_error
-from .drivers.newton import NewtonError, solve_nonlinear
+from .drivers.newton import NewtonError
 from .options import SolveOptions
-from .runtime import solve as solve_discretised
-from .runtime.solver import SolveResult, prepare
+from .runtime.solver import SolveResult
 
 __all__ = [
     "NewtonError",
@@ -49,11 +49,8 @@ def solve(scene, options: SolveOptions | None = None, *, nodes=None, parameter=N
     :class:`ResultWarning` when there is one. A nonlinear scene is solved by Newton's method
     (``initial``, ``newton_tol``, ``max_newton``; a :class:`NewtonError` when it does not
     converge)."""
-    setup = prepare(scene, options, nodes=nodes, parameter=parameter, **changes)
-    if setup.nonlinear:  # fields in products or inside functions: Newton's method (drivers/newton.py)
-        result = solve_nonlinear(setup.scene, setup=setup)
-    else:
-        result = solve_discretised(setup.scene, setup=setup)
+    # fields in products or inside functions: Newton's method (drivers/newton.py)
+    result = solve_scene(scene, options, nodes=nodes, parameter=parameter, **changes)
     options = SolveOptions(**result.extra["options"])
     warnings = result.extra["warnings"]
     if options.estimate:

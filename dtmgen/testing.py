@@ -284,9 +284,9 @@ def assert_converges(
 ) -> dict:
     """Solve on each spacing and pass when the errors fall and the last observed rate
     ``log(e_i / e_i+1) / log(d_i / d_i+1)`` is at least ``rate - tolerance`` (``rate`` defaults to
-    :func:`nominal_rate`). ``options`` go to :func:`dtmgen.runtime.solve`. Returns the study
-    (spacings, errors, rates) for further checks."""
-    from .runtime import solve
+    :func:`nominal_rate`). ``options`` go to :func:`dtmgen.runtime.solve` (a nonlinear scene is
+    solved by Newton's method). Returns the study (spacings, errors, rates) for further checks."""
+    from .drivers.dispatch import solve_scene as solve
 
     scene = as_scene(scene)
     if len(scene.exact) != len(scene.fields):

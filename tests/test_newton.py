@@ -230,3 +230,13 @@ def test_the_python_example_of_docs_nonlinear_runs():
     exec(compile(example, "docs/nonlinear.md", "exec"), namespace)  # the repository's own text
     assert namespace["result"].extra["newton_iterations"] <= 5
     assert namespace["branch"].folds[0]["parameter"] == pytest.approx(BRATU1D_FOLD, rel=1e-6)
+
+
+def test_verify_and_assert_converges_take_nonlinear_scenes(capsys):
+    from dtmgen.testing import assert_converges
+
+    study = assert_converges("bratu1d", "dtm4", 4, (0.1, 0.05, 0.025))
+    assert study["rates"][-1] > 3.3
+    assert main(["verify", "bratu1d", "--methods", "dtm4", "--orders", "4", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "refused" not in out and "dtm4       4 |" in out

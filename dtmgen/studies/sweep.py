@@ -203,7 +203,8 @@ def _integrate(config: Config) -> dict:
 
 def run_config(config: Config) -> dict:
     """Solve one configuration and return its record (never raises for a bad configuration)."""
-    from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, jittered_grid, solve
+    from ..drivers.dispatch import solve_scene as solve
+    from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, jittered_grid
 
     refusals: tuple[type[Exception], ...] = (SceneError, KernelError, LocalSystemError, NodeError, SolveError)
     if config.transient:

@@ -14,7 +14,8 @@ import math
 from collections.abc import Callable, Sequence
 
 from ..codegen.cache import as_scene
-from ..runtime import METHODS, KernelError, LocalSystemError, NodeError, SolveError, solve
+from ..drivers.dispatch import solve_scene as solve
+from ..runtime import METHODS, KernelError, LocalSystemError, NodeError, SolveError
 from ..scene.errors import SceneError
 from .sweep import OptionError, check_choices, check_positive
 

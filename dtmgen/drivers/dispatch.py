@@ -1,0 +1,31 @@
+"""One solve of any scene: Newton's method where the scene is nonlinear, the linear solve otherwise.
+
+What the studies (``verify``, ``trade``), the testing helpers and the front door call, so that every
+command takes nonlinear scenes as it takes linear ones; no error estimate here (the front door adds
+it, :func:`dtmgen.solve`).
+"""
+
+from __future__ import annotations
+
+from ..options import SolveOptions
+from ..runtime.nodes import NodeSet
+from ..runtime.solver import SolveResult, prepare
+from ..runtime.solver import solve as solve_linear_scene
+from ..scene.model import Scene
+from .newton import solve_nonlinear
+
+
+def solve_scene(
+    scene: Scene | str,
+    options: SolveOptions | None = None,
+    *,
+    nodes: int | NodeSet | None = None,
+    parameter: float | None = None,
+    **changes,
+) -> SolveResult:
+    """Solve ``scene`` (options as in :func:`dtmgen.runtime.solve`): by Newton's method
+    (:mod:`~dtmgen.drivers.newton`) when its fields appear in products or inside functions."""
+    setup = prepare(scene, options, nodes=nodes, parameter=parameter, **changes)
+    if setup.nonlinear:
+        return solve_nonlinear(setup.scene, setup=setup)
+    return solve_linear_scene(setup.scene, setup=setup)
