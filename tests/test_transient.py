@@ -514,9 +514,9 @@ def test_a_nonlinear_space_part_is_refused_with_where_it_is_solved(tmp_path, cap
     from dtmgen.cli import main
 
     text = resources.files("dtmgen.scenes").joinpath("heat2d.toml").read_text()
-    text = text.replace('diff(u, y, 2)"]', 'diff(u, y, 2) + u*(1 - u)"]').replace('"heat2d"', '"fisher"')
-    assert "u*(1 - u)" in text
-    path = tmp_path / "fisher.toml"
+    text = text.replace('diff(u, y, 2)"]', 'diff(u, y, 2) + u*diff(u, x)"]').replace('"heat2d"', '"burgers"')
+    assert "u*diff(u, x)" in text
+    path = tmp_path / "burgers.toml"
     path.write_text(text)
     assert main(["solve", str(path), "--method", "dtm4", "--order", "4", "--spacing", "0.125", "--steps", "5"]) == 2
     err = capsys.readouterr().err

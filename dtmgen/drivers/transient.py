@@ -50,6 +50,7 @@ from ..scene.errors import SceneError
 from ..scene.model import NORMALS
 from ..scene.time import TransientScene
 from .integrators import DEFAULT_TAYLOR_ORDER, IMPLICIT_ORDERS, INTEGRATORS, TAYLOR_ORDERS
+from .reaction import TimeSeries
 
 #: A solution whose largest magnitude passes this many times its data's is reported as blown up.
 BLOW_UP_FACTOR = 1e8
@@ -129,6 +130,7 @@ class SpaceOperator:
     which: np.ndarray  # (|B|,) the marker of each boundary row (its datum in scene.boundary_data)
     timings: dict = field(default_factory=dict)
     spectrum_cache: dict = field(default_factory=dict)  # spectrum(): computed once per operator
+    reaction: object = None  # ReactionOperator: the pointwise nonlinear terms, or None
 
     @property
     def unknowns(self) -> int:
@@ -249,6 +251,9 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
                 where=f"{scene.origin}: equations[{e}]",
             )
         a_values[rows] = value
+    reaction = None
+    if scene.reactions:
+        reaction = ReactionOperator(scene, interior, row_field, row_node, points, a_values, F)
     unscaled = sps.diags(1.0 / (scale[interior] * kappa * a_values)) @ matrix[interior]
     K_I = (-unscaled).tocsr()
     sources = []
@@ -312,6 +317,7 @@ def space_operator(scene: TransientScene, options: SolveOptions) -> SpaceOperato
         system.direct[boundary],
         which,
         dict(d.timings),
+        reaction=reaction,
     )
     op.timings["space_operator"] = time.perf_counter() - start
     return op
@@ -323,6 +329,40 @@ REFUSED_METHODS = {
     "dtm2": "dtm2's neighbour-derivative coupling does not carry over to the full-basis rows of a transient "
     "scene (its operator there has eigenvalues with real parts of 1e10)",
 }
+
+
+class ReactionOperator:
+    """The reaction terms' time-Taylor coefficients at the interior rows, ``-R_e(u_i) / a_e(x_i)``
+    (drivers/reaction.py), batched over the interior nodes of each equation."""
+
+    def __init__(self, scene: TransientScene, interior, row_field, row_node, points, a_values, fields: int):
+        self.F, self.count = fields, len(interior)
+        self.terms = []
+        coords = scene.coordinates
+        for e, R in enumerate(scene.reactions):
+            if R == 0:
+                continue
+            rows = np.flatnonzero(row_field[interior] == e)
+            nodes = row_node[interior[rows]]
+            at = points[nodes]
+
+            def constant_value(expr, at=at):
+                fn = _lambdify(expr, coords)
+                return np.broadcast_to(np.asarray(fn(*at.T), dtype=float), (len(at),)).copy()
+
+            series = TimeSeries(R, scene.space.fields, constant_value, f"{scene.origin}: equations[{e}]")
+            self.terms.append((rows, nodes, series, -1.0 / a_values[rows]))
+
+    def reset(self) -> None:
+        for _, _, series, _ in self.terms:
+            series.reset()
+
+    def coefficient(self, U: list[np.ndarray], k: int) -> np.ndarray:
+        """Level ``k`` at the interior rows, from the full nodal coefficients ``U[0..k]``."""
+        out = np.zeros(self.count)
+        for rows, nodes, series, scale in self.terms:
+            out[rows] += scale * series.push(k, [U[k][nodes * self.F + f] for f in range(self.F)])
+        return out
 
 
 def _space_options(scene: TransientScene, options: SolveOptions) -> SolveOptions:
@@ -573,8 +613,13 @@ def taylor_step(
     q = op.scene.time_order
     U = [u] if q == 1 else [u, v]
     top = order if q == 1 else order + 1
+    if op.reaction is not None:
+        op.reaction.reset()
     for k in range(0, top + 1 - q):
-        interior = (op.K_I @ U[k] + op.source(t, k)) * (math.factorial(k) / math.factorial(k + q))
+        rate = op.K_I @ U[k] + op.source(t, k)
+        if op.reaction is not None:  # the reaction's k-th time coefficient from U(0..k) (drivers/reaction.py)
+            rate += op.reaction.coefficient(U, k)
+        interior = rate * (math.factorial(k) / math.factorial(k + q))
         U.append(op.pin(interior, op.boundary_data(t, k + q)))
     new_u = U[order].copy()
     for k in range(order - 1, -1, -1):  # Horner
@@ -745,6 +790,11 @@ def choose_integrator(
     """The integrator and its order; for ``auto`` and ``taylor`` the stability limit and why."""
     if integrator not in INTEGRATORS:
         raise OptionError(f"unknown integrator {integrator!r}; choose one of {list(INTEGRATORS)}")
+    if op.reaction is not None and integrator in IMPLICIT_ORDERS:
+        raise OptionError(
+            f"--integrator {integrator}: the scene has a reaction term (nonlinear in the fields), which only taylor "
+            "steps (explicitly, by the DTM in time); use --integrator taylor"
+        )
     if integrator in IMPLICIT_ORDERS:
         order = IMPLICIT_ORDERS[integrator]
         if time_order is not None and time_order != order:
@@ -758,6 +808,8 @@ def choose_integrator(
     stability = stability_limit(op, order)
     if integrator == "taylor":
         return "taylor", order, stability, "taylor (asked for)"
+    if op.reaction is not None:
+        return "taylor", order, stability, f"auto took taylor of order {order}: the reaction term is stepped explicitly"
     if dt <= stability.limit:
         return (
             "taylor",
@@ -777,8 +829,9 @@ def choose_integrator(
     )
 
 
-def check_explicit_step(stability: Stability, dt: float, span: float) -> None:
-    """Refuse an explicit step beyond the stability limit, before stepping."""
+def check_explicit_step(stability: Stability, dt: float, span: float, implicit: bool = True) -> None:
+    """Refuse an explicit step beyond the stability limit, before stepping (``implicit``: whether
+    the advice may name cn, which a scene with a reaction term cannot take)."""
     if dt <= stability.limit * (1 + 1e-9):
         return
     q = stability.order
@@ -786,13 +839,13 @@ def check_explicit_step(stability: Stability, dt: float, span: float) -> None:
         raise TransientError(
             f"taylor of order {q} has no stable step here: its stability region does not hold the operator's "
             f"eigenvalues near the imaginary axis (spectral radius {stability.radius:.4g}); "
-            "use --time-order 3 or more, or --integrator cn"
+            "use --time-order 3 or more" + (", or --integrator cn" if implicit else "")
         )
     stable_steps = math.ceil(span / (0.95 * stability.limit))
     raise TransientError(
         f"dt = {dt:.4g} is beyond the explicit stability limit {stability.limit:.4g} of taylor order {q} "
         f"(spectral radius {stability.radius:.4g}, {stability.method}); a stable step: --dt {span / stable_steps:.4g} "
-        f"(--steps {stable_steps}), or --integrator cn"
+        f"(--steps {stable_steps})" + (", or --integrator cn" if implicit else "")
     )
 
 
@@ -850,9 +903,9 @@ def integrate(
                 "over the interval whatever the integrator"
             )
     if name == "taylor" and tolerance is None:
-        check_explicit_step(stability, dt, span)
+        check_explicit_step(stability, dt, span, op.reaction is None)
     if name == "taylor" and tolerance is not None and stability.limit * stability.radius < 1e-3:
-        check_explicit_step(stability, math.inf, span)  # no stable step at all: the same refusal
+        check_explicit_step(stability, math.inf, span, op.reaction is None)  # no stable step at all: the same refusal
     u, v = initial_state(op)
     nodes = op.nodes
     real = nodes.real_count * len(scene.field_names)

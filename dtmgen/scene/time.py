@@ -80,6 +80,7 @@ class TransientScene:
     initial_rate: tuple[sp.Expr, ...] | None  # du_e/dt(x, start), second order in time only
     exact: tuple[sp.Expr, ...] | None  # u_e(x, t), every field, or None
     description: str = ""
+    reactions: tuple[sp.Expr, ...] = ()  # R_e(u): the terms nonlinear in the fields without a derivative
 
     @property
     def coordinates(self) -> tuple[sp.Symbol, ...]:
@@ -196,7 +197,7 @@ def transient_from_mapping(data: dict, origin: str) -> TransientScene:
         )
 
     # -- the equations: time part, space part, source -------------------------------------
-    orders, coefficients, space_equations, sources, markers = [], [], [], [], []
+    orders, coefficients, space_equations, sources, markers, reactions = [], [], [], [], [], []
     for e, text in enumerate(eq_texts):
         key = f"{origin}: equations[{e}]"
         eq = parse_equation(text, pde_ns, where=key)
@@ -205,6 +206,12 @@ def transient_from_mapping(data: dict, origin: str) -> TransientScene:
         orders.append(order)
         space, source = _split(rest, timed_fields, key)
         space = space.xreplace(to_space)
+        space, reaction = reaction_terms(space, tuple(space_fields.values()))
+        if t in reaction.free_symbols:
+            raise SceneError(
+                "a reaction term (nonlinear in the fields) may not depend on the time coordinate", where=key
+            )
+        reactions.append(numeric(reaction))
         if t in space.free_symbols:
             raise SceneError(
                 "a coefficient of the fields depends on the time coordinate; only the terms without a field "
@@ -353,6 +360,7 @@ def transient_from_mapping(data: dict, origin: str) -> TransientScene:
         initial_rate=rate,
         exact=exact,
         description=str(description),
+        reactions=tuple(reactions) if any(r != 0 for r in reactions) else (),
     )
 
 
@@ -419,6 +427,21 @@ def _time_part(expr: sp.Expr, t: sp.Symbol, own: sp.Expr, fields: dict, key: str
     if marker in rest.free_symbols or marker in a.free_symbols or a == 0:
         raise SceneError("the equation must be linear in its time derivative", where=key)
     return q, sp.simplify(a), rest
+
+
+def reaction_terms(expr: sp.Expr, fields: tuple[sp.Expr, ...]) -> tuple[sp.Expr, sp.Expr]:
+    """``(linear, reaction)``: the terms of ``expr`` that are nonlinear in the fields and carry no
+    derivative (a pointwise reaction, stepped by drivers/reaction.py), and the rest."""
+    symbols = sp.symbols(f"_r0:{len(fields)}")
+    linear, reaction = [], []
+    for term in sp.Add.make_args(sp.expand(expr)):
+        if term.atoms(sp.Derivative) or not term.atoms(AppliedUndef):
+            linear.append(term)
+            continue
+        flat = term.xreplace(dict(zip(fields, symbols, strict=True)))
+        nonlinear = any(sp.diff(flat, s).free_symbols & set(symbols) for s in symbols)
+        (reaction if nonlinear else linear).append(term)
+    return sp.Add(*linear), sp.Add(*reaction)
 
 
 def _split(expr: sp.Expr, fields: dict, key: str) -> tuple[sp.Expr, sp.Expr]:
