@@ -23,6 +23,7 @@ SymPy's series of random compositions).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 
 import numpy as np
 
@@ -67,10 +68,21 @@ class _Convolution:
         return self.exponents[k][self.axis[k]]
 
 
+@lru_cache(maxsize=64)
+def _cached_convolution(exponents: tuple[tuple[int, ...], ...]) -> _Convolution:
+    return _Convolution(exponents)
+
+
+def _convolution(exponents) -> _Convolution:
+    """The index tables of an exponent set, built once per set (the time stepping of reaction
+    terms asks for the same short sets every step)."""
+    return _cached_convolution(tuple(tuple(int(v) for v in e) for e in exponents))
+
+
 def transform_function(name: str, U: np.ndarray, exponents, exponent: float | None = None) -> np.ndarray:
     """The transform ``W (..., n_e)`` of ``f(u)`` from ``U (..., n_e)`` (``f`` one of :data:`RULES`;
     ``exponent`` the power ``a`` of ``power``)."""
-    conv = _Convolution(exponents)
+    conv = _convolution(exponents)
     U = np.asarray(U, dtype=float)
     if name == "sqrt":
         name, exponent = "power", 0.5
@@ -166,7 +178,7 @@ def _product_at(conv: _Convolution, A, B, k: int) -> np.ndarray:
 
 def product(A: np.ndarray, B: np.ndarray, exponents) -> np.ndarray:
     """The transform of a product of two functions (Th. 5, 12): the full convolution, batched."""
-    conv = _Convolution(exponents)
+    conv = _convolution(exponents)
     out = np.zeros(np.broadcast_shapes(np.shape(A), np.shape(B)))
     out[..., 0] = A[..., 0] * B[..., 0]
     for k in range(1, len(conv.exponents)):
