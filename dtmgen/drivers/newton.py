@@ -48,13 +48,14 @@ from ..runtime.solver import (
     Discretisation,
     Setup,
     SolveResult,
+    _coefficients,
     _numeric,
     equilibrate_rows,
     prepare,
     result_of,
 )
 from ..runtime.threads import serial_blas
-from ..runtime.varying import PIVOT_LIMIT, pivot_ratio
+from ..runtime.varying import regular_nodes
 from ..scene.errors import SceneError
 from ..scene.expressions import Namespace, parse_expression
 from ..scene.model import Scene
@@ -107,20 +108,13 @@ class Linearisation:
     def coefficients(self, values: np.ndarray, change: float = 0.0) -> np.ndarray:
         """Physical local coefficients ``(N, F n_e)`` of nodal values ``(N, F)`` (and a parameter
         change, in continuation)."""
-        free = self.fits.apply(values)
-        if change and self.offset_parameter is not None:
-            free = free + change * self.offset_parameter
-        basis = self.basis
-        N, F, ne = len(free), basis.fields, len(basis.exponents)
-        if basis.per_node:
-            scaled = np.einsum("nck,nk->nc", basis.reduction.reshape(N, F * ne, -1), free)
-            if basis.node_known is not None:
-                scaled += basis.node_known.reshape(N, -1)
-            if change and self.known_parameter is not None:
-                scaled += change * self.known_parameter.reshape(N, -1)
-        else:
-            scaled = free @ basis.reduction.reshape(F * ne, -1).T
-        return scaled * basis.unscale[None, :]
+        c = _coefficients(self.basis, self.fits, values, None)
+        if change and self.offset_parameter is not None:  # the parameter's part: its offsets and known part
+            N = len(values)
+            reduction = self.basis.reduction.reshape(N, -1, self.basis.n_free)
+            scaled = np.einsum("nck,nk->nc", reduction, change * self.offset_parameter)
+            c += (scaled + change * self.known_parameter.reshape(N, -1)) * self.basis.unscale[None, :]
+        return c
 
 
 class NonlinearProblem:
@@ -233,22 +227,16 @@ class NonlinearProblem:
         s, m = self.setup, self.module
         N, F, ne = s.nodes.count, self.F, self.ne
         rows = jacobian[:, m.PIVOT_ROWS, :]
-        ratio = pivot_ratio(m, s.at, rows)
-        bad = ~(ratio >= PIVOT_LIMIT)
-        if np.any(bad & s.required):
-            k = int(np.flatnonzero(bad & s.required)[np.argmin(ratio[bad & s.required])])
-            raise LocalSystemError(
-                f"the linearised PDE relations cannot be solved for the dependent coefficients at node {k} at "
-                f"{s.nodes.points[k].tolist()} (Hadamard ratio {ratio[k]:.3g}): the equation's leading coefficient "
-                "vanishes there at the current iterate; use --method ssph, or another initial guess"
-            )
-        if bad.any():  # nodes whose fits serve derived quantities only: a regular neighbour's linearisation
-            regular = np.flatnonzero(~bad)
-            from scipy.spatial import cKDTree
-
-            near = regular[cKDTree(s.at[regular]).query(s.at[bad])[1]]
-            rows = rows.copy()
-            rows[bad] = rows[near]
+        source = regular_nodes(
+            m,
+            s.at,
+            s.required,
+            what="the linearised PDE relations",
+            why="the equation's leading coefficient vanishes there at the current iterate; use --method ssph, or "
+            "another initial guess",
+            rows=rows,
+        )
+        rows = rows[source]  # a node whose fit serves derived quantities only: its nearest regular node's
         rhs = -residual[:, m.PIVOT_ROWS, None]
         if dparam is not None:
             rhs = np.concatenate([rhs, -dparam[:, m.PIVOT_ROWS, :1]], axis=-1)

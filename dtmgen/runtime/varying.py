@@ -53,25 +53,16 @@ def node_reduction(
     exps = np.asarray(module.EXPONENTS)
     nf, ne = len(module.FIELDS), len(exps)
     required = np.ones(len(points), dtype=bool) if required is None else required
-    ratio = pivot_ratio(module, points)
-    bad = ~(ratio >= PIVOT_LIMIT)
-    if np.any(bad & required):
-        k = int(np.flatnonzero(bad & required)[np.argmin(ratio[bad & required])])
-        raise LocalSystemError(
-            f"the PDE relations cannot be solved for the dependent coefficients at node {k} at "
-            f"{points[k].tolist()} (Hadamard ratio {ratio[k]:.3g}): a leading coefficient of the PDE vanishes there, "
-            "so the equation degenerates; use --method ssph (which collocates the PDE instead of building it into "
-            "the expansion), or keep the domain away from where the leading coefficient vanishes"
-        )
-    at = points
-    if bad.any():
-        from scipy.spatial import cKDTree
-
-        regular = np.flatnonzero(~bad)
-        if not regular.size:
-            raise LocalSystemError("the PDE relations cannot be solved for the dependent coefficients at any node")
-        at = points.copy()
-        at[bad] = points[regular[cKDTree(points[regular]).query(points[bad])[1]]]
+    source = regular_nodes(
+        module,
+        points,
+        required,
+        what="the PDE relations",
+        why="a leading coefficient of the PDE vanishes there, so the equation degenerates; use --method ssph (which "
+        "collocates the PDE instead of building it into the expansion), or keep the domain away from where the "
+        "leading coefficient vanishes",
+    )
+    at = points[source]
     coords = at.T
     reduced, known = module.reduction(*coords, sources=sources) if sources is not None else module.reduction(*coords)
     scale = np.tile(float(h) ** exps.sum(axis=1), nf)  # scaled coefficient = physical * h^degree
@@ -81,6 +72,32 @@ def node_reduction(
     if sources is None or known is None:
         return reduced, None
     return reduced, (known * scale).reshape(len(points), nf, ne)
+
+
+def regular_nodes(
+    module, points: np.ndarray, required: np.ndarray, what: str, why: str, rows: np.ndarray | None = None
+) -> np.ndarray:
+    """Per node, the node whose relations it takes: itself where its pivot blocks are regular
+    (:func:`pivot_ratio` of ``rows``, default the module's), else the nearest regular node. An
+    irregular node whose fit enters the global system (``required``) is a
+    :class:`~dtmgen.runtime.local_algebra.LocalSystemError` naming it, with ``why``."""
+    ratio = pivot_ratio(module, points, rows)
+    bad = ~(ratio >= PIVOT_LIMIT)
+    if np.any(bad & required):
+        k = int(np.flatnonzero(bad & required)[np.argmin(ratio[bad & required])])
+        raise LocalSystemError(
+            f"{what} cannot be solved for the dependent coefficients at node {k} at {points[k].tolist()} "
+            f"(Hadamard ratio {ratio[k]:.3g}): {why}"
+        )
+    source = np.arange(len(points))
+    if bad.any():  # nodes whose fits serve derived quantities only
+        from scipy.spatial import cKDTree
+
+        regular = np.flatnonzero(~bad)
+        if not regular.size:
+            raise LocalSystemError(f"{what} cannot be solved for the dependent coefficients at any node")
+        source[bad] = regular[cKDTree(points[regular]).query(points[bad])[1]]
+    return source
 
 
 #: The Hadamard ratio ``|det B| / prod_i ||B_i||`` of a pivot block below which the relations
