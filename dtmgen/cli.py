@@ -130,6 +130,13 @@ def _parser() -> argparse.ArgumentParser:
         help="weighted least squares by QR (default), by SVD, or by the thesis's normal equations",
     )
     sol.add_argument(
+        "--precision",
+        choices=("auto", "double", "extended"),
+        default="auto",
+        help="the global rows' precision: extended corrects each fit row in extended precision and refines the "
+        "solve, lowering the round-off floor of high-order equations (auto: for fourth order and above)",
+    )
+    sol.add_argument(
         "--solver",
         choices=("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg"),
         default="auto",
@@ -486,6 +493,7 @@ def _solve_options(args):
         jitter=args.jitter,
         local_solve=args.local_solve,
         solver=args.solver,
+        precision=args.precision,
         share_patterns=args.share_patterns,
         estimate=args.estimate,
         strict=args.strict,

@@ -22,6 +22,10 @@ LOCAL_SOLVES = ("qr", "svd", "normal")
 SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 #: The local bases: reduced with the PDE built in (``dtm``), or the full Taylor basis (``ssph``).
 FAMILIES = ("dtm", "ssph")
+#: The precision of the global rows: ``extended`` corrects every fit row in extended precision and
+#: refines the solve (:mod:`dtmgen.runtime.refine`); ``auto`` takes it for equations of fourth order
+#: and above, whose round-off floor ``2^-53 N^4`` it lowers (docs/methods.md, "Extended precision").
+PRECISIONS = ("auto", "double", "extended")
 
 
 class OptionError(SceneError):
@@ -44,7 +48,8 @@ class SolveOptions:
     (:mod:`dtmgen.drivers.newton`): ``initial`` maps field names to expressions of the
     coordinates (the first iterate; default the scene's ``[guess]`` table, else zero),
     ``newton_tol`` bounds the scaled residual of the local relations at convergence and
-    ``max_newton`` the iterations."""
+    ``max_newton`` the iterations. ``precision`` is that of the global rows of a linear solve
+    (:data:`PRECISIONS`)."""
 
     method: str = "dtm3"
     order: int | None = None
@@ -66,11 +71,13 @@ class SolveOptions:
     newton_tol: float = 1e-10
     max_newton: int = 30
     initial: dict[str, str] | None = None
+    precision: str = "auto"
 
     def __post_init__(self) -> None:
         _choice("method", self.method, METHODS)
         _choice("local_solve", self.local_solve, LOCAL_SOLVES)
         _choice("solver", self.solver, SOLVERS)
+        _choice("precision", self.precision, PRECISIONS)
         if self.family is not None:
             _choice("family", self.family, FAMILIES)
         for name in ("order", "terms", "nodes", "max_newton"):

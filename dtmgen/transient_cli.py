@@ -55,6 +55,7 @@ def solve_transient(args, parameter) -> int:
         jitter=args.jitter,
         local_solve=args.local_solve,
         solver=args.solver,
+        precision=args.precision,
         share_patterns=args.share_patterns,
         estimate=False,
     )

@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import sympy as sp
 
-from ..options import SolveOptions
+from ..options import OptionError, SolveOptions
 from ..runtime.assembly import assemble
 from ..runtime.linear import LinearSolve, SolveError, solve_linear
 from ..runtime.local import LocalSystemError, ScaledBasis, local_fits
@@ -517,6 +517,11 @@ def solve_nonlinear(
     if not setup.nonlinear:
         raise SolveError(f"scene {setup.scene.name!r} is linear; solve it with dtmgen.runtime.solve")
     options = setup.options
+    if options.precision == "extended":
+        raise OptionError(
+            "--precision extended builds the rows of a linear solve in extended precision; Newton's method runs "
+            "in double: leave --precision at auto (or double)"
+        )
     problem = NonlinearProblem(setup)
     if start_from is not None and len(start_from.values) == setup.nodes.count:
         values, c = problem.from_result(start_from)

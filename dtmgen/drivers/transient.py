@@ -371,8 +371,13 @@ def _space_options(scene: TransientScene, options: SolveOptions) -> SolveOptions
     if options.method in REFUSED_METHODS:
         raise OptionError(f"{REFUSED_METHODS[options.method]}; for a transient scene use --method dtm3, dtm4 or ssph")
 
+    if options.precision == "extended":
+        raise OptionError(
+            "--precision extended builds the rows of a steady linear solve in extended precision; time stepping "
+            "runs in double: leave --precision at auto (or double)"
+        )
     order = options.order if options.order is not None else max(2, max(scene.space.field_orders))
-    return replace(options, order=order, family="ssph", estimate=False, strict=False)
+    return replace(options, order=order, family="ssph", estimate=False, strict=False, precision="double")
 
 
 # -- initial state ------------------------------------------------------------------------------

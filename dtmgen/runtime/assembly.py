@@ -26,6 +26,7 @@ from .fictitious import fictitious_of
 from .local import CHUNK, LocalFits, ScaledBasis
 from .neighbours import Neighbourhood
 from .nodes import NodeSet
+from .refine import EXTENDED, consistent_weights, monomials_at_neighbours
 from .threads import map_blocks
 
 #: ``entries(lo, hi) -> (columns, values)`` of a block's rows ``lo:hi``, in row order.
@@ -49,8 +50,8 @@ class _RowBlocks:
     sums duplicates once. No COO triplets (24 bytes an entry), no row sort, and no entries held
     in blocks beside the matrix: at 10^6 nodes, fresh memory is much of the assembly's cost."""
 
-    def __init__(self, shape: tuple[int, int]):
-        self.shape = shape
+    def __init__(self, shape: tuple[int, int], dtype=np.float64):
+        self.shape, self.dtype = shape, dtype
         self.blocks: list[tuple[np.ndarray, np.ndarray, Entries, int]] = []
 
     def add(
@@ -92,7 +93,7 @@ class _RowBlocks:
         np.cumsum(counts, out=indptr[1:])
         index_dtype = np.int32 if max(indptr[-1], self.shape[1]) < 2**31 else np.int64
         indices = np.empty(indptr[-1], dtype=index_dtype)
-        data = np.empty(indptr[-1])
+        data = np.empty(indptr[-1], dtype=self.dtype)
         fill = indptr[:-1].copy()
         for rows, lengths, entries, chunk, _ in self.blocks:
             _place(rows, lengths, entries, chunk, fill, indices, data)
@@ -180,19 +181,25 @@ def assemble(
     sources: np.ndarray | None,
     conditions: tuple[int, ...] | None = None,
     collocation: list[tuple[int, np.ndarray, np.ndarray]] | None = None,
+    extended_h: float | None = None,
 ) -> GlobalSystem:
     """The global system. ``conditions[f]`` is how many boundary conditions field ``f`` carries on
     each part (default one): the first is the boundary node's own row, the ``s``-th further one
     the row of its ``s``-th fictitious node (:mod:`~dtmgen.runtime.fictitious`). ``collocation``
     replaces the full basis' interior rows by given ones, ``(equation, L, data)`` with one row of
     ``L (n_interior, F n_e)`` over the physical coefficients per interior node (a Newton step's
-    linearised PDE, :mod:`dtmgen.drivers.newton`)."""
+    linearised PDE, :mod:`dtmgen.drivers.newton`). ``extended_h`` (the smoothing length) builds
+    the matrix in extended precision, each fit row corrected to reproduce its node's basis
+    exactly (:mod:`~dtmgen.runtime.refine`)."""
     N, F = nodes.count, basis.fields
     ne = len(basis.exponents)
     nfree = basis.n_free
     conditions = (1,) * F if conditions is None else tuple(conditions)
     slot_node = fictitious_of(nodes)  # [i, s]: node i's s-th fictitious node ([i, 0] = i)
-    entries = _RowBlocks((N * F, N * F))
+    extended = extended_h is not None
+    if extended and fits.extra is not None:
+        raise ValueError("extended precision needs plain fits (not DTM-II's coupled ones)")
+    entries = _RowBlocks((N * F, N * F), EXTENDED if extended else np.float64)
     coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
@@ -221,6 +228,10 @@ def assemble(
                 coeff = per_pattern[which.ravel()].reshape(len(ids), m, F)
             else:
                 coeff = fits.row_weights(ids, on_free[lo:hi])
+            if extended:  # reproduce the node's basis at the exact offsets, in extended precision
+                mono = monomials_at_neighbours(module, nodes.points, fits.index, ids, fits.pattern, extended_h)
+                red = basis.reduction[ids] if basis.per_node else basis.reduction
+                coeff = consistent_weights(coeff, on_free[lo:hi], lambda d: fits.row_weights(ids, d), mono, red)
             if diagonal:
                 coeff[np.arange(len(ids)), 0, row_ids[lo:hi] % F] += diagonal
             return fits.index[ids][:, :, None] * F + np.arange(F), coeff

@@ -18,8 +18,9 @@ a tensor grid's own band order, ``band_order``) while the band is small and dens
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sps
@@ -85,6 +86,9 @@ class LinearSolve:
     residual: float  # relative, ||A x - b|| / ||b||
     condition: float | None  # 1-norm estimate (direct solver only)
     backward_error: float = 0.0  # normwise, ||A x - b|| / (||A|| ||x|| + ||b||) in the infinity norm
+    refinement_steps: int | None = None  # iterative refinement in extended precision (runtime/refine.py)
+    #: ``resolve(r)`` solves ``A d = r`` with the same factors or preconditioner (iterative refinement)
+    resolve: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False, compare=False)
 
 
 def solve_linear(
@@ -119,13 +123,19 @@ def solve_linear(
                 "use --solver superlu (or auto)"
             )
         if banded is not None:
-            values, condition = _direct_banded(matrix, rhs, banded, condition_limit)
+            values, condition, resolve = _direct_banded(matrix, rhs, banded, condition_limit)
             name = "banded"
         else:
-            values, condition = _direct(matrix, rhs, condition_limit)
+            values, condition, resolve = _direct(matrix, rhs, condition_limit)
             name = "superlu"
         return LinearSolve(
-            values, name, None, _residual(matrix, values, rhs), condition, backward_error(matrix, values, rhs)
+            values,
+            name,
+            None,
+            _residual(matrix, values, rhs),
+            condition,
+            backward_error(matrix, values, rhs),
+            resolve=resolve,
         )
     if solver == "amg":
         import pyamg
@@ -158,7 +168,11 @@ def solve_linear(
             f"(tolerance {tol:g}); use --solver direct (if it fits in memory) or a better-conditioned "
             "configuration (a smaller h factor, a larger rho)"
         )
-    return LinearSolve(values, solver, count[0], residual, None, backward_error(matrix, values, rhs))
+
+    def resolve(r: np.ndarray) -> np.ndarray:
+        return method(matrix, r, M=preconditioner, rtol=tol, atol=0.0, maxiter=cycles, **kwargs)[0]
+
+    return LinearSolve(values, solver, count[0], residual, None, backward_error(matrix, values, rhs), resolve=resolve)
 
 
 def _residual(matrix, values, rhs) -> float:
@@ -236,7 +250,7 @@ def _banded_form(matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndar
 PLAIN_SOLVE_WORK = 300_000
 
 
-def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float]:
+def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float, Callable]:
     """Banded LU with partial pivoting (LAPACK ``gbtrf``/``gbtrs``) and its 1-norm condition
     estimate, in the order of :func:`_banded_form`: ``gbcon``'s algorithm, on plain solves with
     the factors (:mod:`~dtmgen.runtime.condition`) where one costs more than
@@ -250,13 +264,18 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
             "the global system is singular (a zero pivot in its LU factorisation); the boundary conditions "
             "do not determine the solution (a Neumann condition on every part leaves a constant free)"
         )
-    x, _ = lapack.dgbtrs(lu, kl, ku, rhs[permutation], pivots)
-    values = np.empty_like(x)
-    values[permutation] = x
+
+    def resolve(b: np.ndarray) -> np.ndarray:
+        x, _ = lapack.dgbtrs(lu, kl, ku, b[permutation], pivots)
+        out = np.empty_like(x)
+        out[permutation] = x
+        return out
+
+    values = resolve(rhs)
     # of the permuted system P A P^T, whose 1-norms (and A^-1's) are A's
     condition = _banded_condition(lu, pivots, kl, ku, _norm_1(matrix))
     _check_direct(values, condition, limit)
-    return values, condition
+    return values, condition, resolve
 
 
 def _banded_condition(lu: np.ndarray, pivots: np.ndarray, kl: int, ku: int, norm: float) -> float:
@@ -289,7 +308,7 @@ def _check_direct(values: np.ndarray, condition: float, limit: float) -> None:
         )
 
 
-def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
+def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float, Callable]:
     """Sparse LU solve with a 1-norm condition estimate (Hager/Higham, a few extra solves).
 
     The column ordering is minimum degree on ``A^T + A``: the stencils are structurally near
@@ -308,4 +327,4 @@ def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float]:
     inverse = spla.LinearOperator((n, n), matvec=lu.solve, rmatvec=lambda v: lu.solve(v, trans="T"))
     condition = _norm_1(matrix) * float(spla.onenormest(inverse))
     _check_direct(values, condition, limit)
-    return values, condition
+    return values, condition, lu.solve

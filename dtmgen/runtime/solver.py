@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
@@ -27,6 +28,8 @@ from .local import LocalFits, LocalSystemError, ScaledBasis, local_fits
 from .negligible import drop_negligible
 from .neighbours import find_neighbours
 from .nodes import INTERIOR, NodeSet, uniform_grid
+from .refine import available as refine_available
+from .refine import refine_solution
 from .support import check_support, default_support, local_unknowns
 from .threads import serial_blas
 
@@ -142,6 +145,8 @@ class Discretisation:
     options: SolveOptions | None = None
     module: object = None  # the generated module
     neighbours: object = None  # the supports (Neighbourhood)
+    #: the equilibrated rows in extended precision (``matrix`` is their rounding), or None
+    exact_matrix: sps.csr_matrix | None = None
 
     @property
     def band_order(self) -> np.ndarray | None:
@@ -263,6 +268,8 @@ def prepare(
             "use --method dtm3, dtm4 or ssph"
         )
 
+    if options.precision == "extended" and method in ("dtm1", "dtm2"):
+        raise OptionError(f"--precision extended supports ssph, dtm3 and dtm4, not {method}")
     tick = time.perf_counter()
     node_set = make_nodes(scene, options) if node_set is None else node_set
     node_set = with_fictitious(scene, node_set)  # fourth-order equations: a layer outside the boundary
@@ -345,8 +352,14 @@ def discretise(
     timings["kernel"] = local_times.get("kernel", 0.0)
     timings["local_solve"] = local_times.get("local_solve", 0.0)
     tick_assembly = time.perf_counter()
-    system = assemble(module, basis, node_set, nb, fits, sources, scene.conditions_needed)
+    extended = extended_precision(scene, options, method)
+    system = assemble(
+        module, basis, node_set, nb, fits, sources, scene.conditions_needed, extended_h=h if extended else None
+    )
     matrix, scale = equilibrate_rows(system.matrix, len(scene.fields), in_place=True)  # kept only scaled
+    exact_matrix = None
+    if extended:  # the extended rows stay for the refinement; the solver factors their rounding
+        exact_matrix, matrix = matrix, matrix.astype(np.float64)
     drop_negligible(matrix)
     timings["assembly"] = time.perf_counter() - tick_assembly
     timings["assemble"] = time.perf_counter() - tick  # kernel + local_solve + assembly
@@ -370,7 +383,27 @@ def discretise(
         options,
         module,
         nb,
+        exact_matrix,
     )
+
+
+def extended_precision(scene: Scene, options: SolveOptions, method: str) -> bool:
+    """Whether the global rows are built in extended precision (``options.precision``; ``auto``:
+    for equations of fourth order and above, whose round-off floor it lowers, where ``longdouble``
+    is wider than double). ``extended`` with dtm1 or dtm2 is refused: their rows mix data and
+    kernel derivatives, not one fit per row."""
+    if options.precision == "extended" and method in ("dtm1", "dtm2"):
+        raise OptionError(f"--precision extended supports ssph, dtm3 and dtm4, not {method}")
+    if options.precision == "double" or method in ("dtm1", "dtm2"):
+        return False
+    if not refine_available():
+        if options.precision == "extended":
+            warnings.warn(
+                "numpy's longdouble is no wider than double on this machine: --precision extended runs in double",
+                stacklevel=3,
+            )
+        return False
+    return options.precision == "extended" or max(scene.conditions_needed, default=1) > 1
 
 
 @serial_blas()
@@ -411,6 +444,8 @@ def solve(
         family=d.family,
         band_order=d.band_order,
     )
+    if d.exact_matrix is not None:  # residuals in extended precision, corrections by the same factors
+        linear = refine_solution(d.exact_matrix, d.rhs, linear)
     timings["solve"] = time.perf_counter() - tick
     if not linear.backward_error <= residual_tolerance:
         raise SolveError(
@@ -476,6 +511,8 @@ def result_of(d: Discretisation, linear, values: np.ndarray, coefficients: np.nd
     result.extra["backward_error"] = linear.backward_error
     result.extra["solver"] = linear.solver
     result.extra["iterations"] = linear.iterations
+    result.extra["precision"] = "double" if d.exact_matrix is None else "extended"
+    result.extra["refinement_steps"] = linear.refinement_steps
     result.l2_error_percent = l2_error_percent(result)
     return result
 
