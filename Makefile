@@ -36,6 +36,7 @@ bench: $(STAMP)  ## the benchmarks behind docs/benchmarks.md, stability.md, trad
 	$(BIN)/python benchmarks/jitter_convergence.py
 	$(BIN)/python benchmarks/variable_coefficients.py
 	$(BIN)/python benchmarks/support_ladder.py
+	$(BIN)/python benchmarks/extended_precision.py
 	$(BIN)/python benchmarks/verify_scenes.py
 	$(BIN)/python benchmarks/nonlinear_study.py
 	$(BIN)/python benchmarks/continuation_pacopy.py
