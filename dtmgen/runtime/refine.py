@@ -14,8 +14,8 @@ offsets, ``w^T B_i = l`` (``l`` the row's functional on the free coefficients):
 ``w <- w + (l - w^T B_i) H_i``, with ``H_i`` the node's fit (``H_i B_i = I``), so the correction
 itself may be computed in double. The corrected system is kept in extended precision and solved
 by iterative refinement: the double LU (or Krylov solve) of its rounding is reused, and only the
-residuals ``b - A x`` are formed in extended precision. The floor falls by the ratio of the two
-unit roundoffs (2^11 on x86-64).
+residuals ``b - A x`` are formed in extended precision. The floor falls towards the ratio of the
+two unit roundoffs (2^11 on x86-64; 400-1800 measured on the beam).
 """
 
 from __future__ import annotations
@@ -27,10 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
+from .varying import pattern_groups
+
 #: The extended type: the widest float numpy has here.
 EXTENDED = np.longdouble
 #: Refinement steps of the global solve at most (each gains about ``-log10(eps cond)`` digits).
 MAX_REFINEMENT = 8
+#: The largest difference between a node's scaled offsets and its pattern's for which the first
+#: order is exact to the extended roundoff (the second order is its square).
+SHIFT_LIMIT = 2.0**-30
 
 
 def available() -> bool:
@@ -53,8 +58,6 @@ class NeighbourMonomials:
 
     def moments(self, w: np.ndarray) -> np.ndarray:
         """``sum_j w[n, j, f] mono_e(x_j - x_n)`` ``(n, F, n_e)`` in extended precision."""
-        from .varying import pattern_groups
-
         n, m, F = w.shape
         planes = self.planes
         out = np.empty((n, F, planes.shape[1]), dtype=planes.dtype)
@@ -86,6 +89,8 @@ def monomials_at_neighbours(
     offsets = (points[index[ids]].astype(EXTENDED) - points[ids].astype(EXTENDED)[:, None, :]) / EXTENDED(h)
     base = offsets[first]  # (u, m, dim): one node of each pattern
     shift = (offsets - base[which.ravel()]).astype(np.float64)
+    if np.abs(shift).max(initial=0.0) > SHIFT_LIMIT:  # nodes of one pattern agree to 2^-40 (local.py)
+        raise RuntimeError(f"nodes sharing a neighbour pattern differ by {np.abs(shift).max():.3g} in their offsets")
     order = int(exps.max(initial=0))
     dim = offsets.shape[-1]
     tables = np.empty((dim, order + 1) + base.shape[:2], dtype=EXTENDED)  # offset**k, powers first
