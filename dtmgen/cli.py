@@ -405,7 +405,10 @@ def _solve(args) -> int:
         f"h = {data['h_factor']:g} x spacing)"
     )
     print("  " + _error_line(data, options))
-    print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}")
+    precision = ""
+    if data.get("precision") == "extended":
+        precision = f"; rows in extended precision, {data['refinement_steps']} refinement steps"
+    print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}{precision}")
     if "newton_iterations" in result.extra:
         residuals = ", ".join(f"{r:.1e}" for r in result.extra["newton_residuals"])
         print(f"  Newton: {result.extra['newton_iterations']} iterations, residuals [{residuals}]")
