@@ -71,6 +71,15 @@ PIVOT_ROWS = np.array((0, 1, 2, 3, 4, 5))
 DEPENDENT_COLUMNS = np.array((4, 9, 8, 13, 11, 14))  # place of each DEPENDENT coefficient in the full vector
 FREE_COLUMNS = np.array((0, 1, 2, 3, 5, 6, 7, 10, 12))  # place of each FREE coefficient
 PIVOT_BLOCKS = ((0, 1), (1, 3), (3, 6))  # (first, end) of the pivots of each degree
+# Columns of the entries of each row PIVOT_ROWS that are not zero at every node.
+PIVOT_STRUCTURE = (
+    (0, 3, 4),
+    (0, 1, 6, 9),
+    (0, 2, 7, 8),
+    (0, 1, 3, 10, 13),
+    (0, 2, 4, 11, 13),
+    (0, 1, 2, 5, 12, 14),
+)
 
 # PDE relations within the truncation: relation_residuals(node, c) = 0 for the local coefficients c.
 # Row r is the relation of equation CONSTRAINT_EQUATION[r] at multi-index CONSTRAINT_INDEX[r];
@@ -272,36 +281,95 @@ def relation_jacobian(x, y, coefficients):
 def eliminate(rows, rhs):
     """Solve the relations ``rows (..., 6, 15)`` (the rows PIVOT_ROWS) for the DEPENDENT
     coefficients: ``rows @ c = rhs`` with ``rhs (..., 6, r)`` gives ``REDUCTION (..., 15, 9)``
-    (the FREE coefficients' part of c) and the part of c that the right-hand sides give, ``(..., 15, r)``.
+    (the FREE coefficients' part of c), the part of c that the right-hand sides give, ``(..., 15, r)``,
+    and each node's least Hadamard ratio ``|det B| / prod_i ||B_i||`` of its pivot blocks ``B`` (the
+    diagonal blocks of PIVOT_BLOCKS; 1 for orthogonal rows, 0 for a singular or non-finite block)."""
+    return _eliminate(np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1)))
+
+
+def _elimination_steps():
+    """The steps of the elimination (the loops of _eliminate()) on the nonzero entries only:
+    PIVOT_STRUCTURE with the fill-in of each step. Per pivot block ``(lo, hi, substitute, forward,
+    back)``: ``(i, j, stop)`` subtracts ``a[i, j]`` times row ``j`` from row ``i`` over the
+    right-hand sides and the FREE columns up to ``stop`` (beyond it row ``j`` is zero); ``back``
+    holds ``(j, steps, stop)``: the steps into row ``j``, then its division by the pivot."""
+    column = {int(c): ("a", k) for k, c in enumerate(DEPENDENT_COLUMNS)}
+    column.update({int(c): ("b", k) for k, c in enumerate(FREE_COLUMNS)})
+    a = np.zeros((len(DEPENDENT), len(DEPENDENT)), dtype=bool)
+    b = np.zeros((len(DEPENDENT), len(FREE)), dtype=bool)
+    for i, row in enumerate(PIVOT_STRUCTURE):
+        for c in row:
+            kind, k = column[c]
+            (a if kind == "a" else b)[i, k] = True
+
+    def stop(j):
+        return int(np.flatnonzero(b[j])[-1]) + 1 if b[j].any() else 0
+
+    steps = []
+    for lo, hi in PIVOT_BLOCKS:
+        substitute, forward, back = [], [], []
+        for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
+            for j in range(lo):
+                if a[i, j]:
+                    substitute.append((i, j, stop(j)))
+                    b[i] |= b[j]
+        for j in range(lo, hi):  # forward elimination within the block
+            for i in range(j + 1, hi):
+                if a[i, j]:
+                    forward.append((i, j, stop(j)))
+                    a[i, j + 1 : hi] |= a[j, j + 1 : hi]
+                    b[i] |= b[j]
+        for j in range(hi - 1, lo - 1, -1):  # back substitution
+            into = []
+            for i in range(j + 1, hi):
+                if a[j, i]:
+                    into.append((i, stop(i)))
+                    b[j] |= b[i]
+            back.append((j, tuple(into), stop(j)))
+        steps.append((lo, hi, tuple(substitute), tuple(forward), tuple(back)))
+    return tuple(steps)
+
+
+_STEPS = _elimination_steps()
+
+
+def _eliminate(rows, rhs):
+    """eliminate() with the nodes last: ``rows (6, 15, nodes...)``, ``rhs (6, r, nodes...)``.
 
     One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
     higher degree than its own pivot, so the system is block lower triangular, and each block is
-    eliminated in the order its pivots were chosen. Nodes come last in the work arrays, so every
-    step is one operation over all nodes."""
-    shape = rows.shape[:-2]
-    a = np.moveaxis(rows[..., DEPENDENT_COLUMNS], (-2, -1), (0, 1))  # (dependent, dependent, nodes...)
-    b = np.concatenate([-rows[..., FREE_COLUMNS], rhs], axis=-1)
-    b = np.ascontiguousarray(np.moveaxis(b, (-2, -1), (0, 1)))  # (dependent, columns, nodes...)
-    for lo, hi in PIVOT_BLOCKS:
-        for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
-            for j in range(lo):
-                b[i] -= a[i, j] * b[j]
-        for j in range(lo, hi):  # forward elimination within the block
-            for i in range(j + 1, hi):
-                factor = a[i, j] / a[j, j]
-                a[i, j + 1 : hi] -= factor * a[j, j + 1 : hi]
-                b[i] -= factor * b[j]
-        for j in range(hi - 1, lo - 1, -1):  # back substitution
-            for i in range(j + 1, hi):
-                b[j] -= a[j, i] * b[i]
-            b[j] /= a[j, j]
-    solved = np.moveaxis(b, (0, 1), (-2, -1))
+    eliminated in the order its pivots were chosen, skipping the entries that are zero at every
+    node (_STEPS). Each step is one operation over all nodes; a block's Hadamard ratio comes from
+    its pivots (their product is its determinant) and its rows' norms before the elimination."""
+    shape = np.broadcast_shapes(rows.shape[2:], rhs.shape[2:])
+    r = rhs.shape[1]
+    a = np.ascontiguousarray(np.broadcast_to(rows[:, DEPENDENT_COLUMNS], (6, 6) + shape))
+    b = np.empty((6, r + 9) + shape)  # (dependent, columns, nodes...): the right-hand sides, then the FREE columns
+    b[:, :r] = rhs
+    np.negative(rows[:, FREE_COLUMNS], out=b[:, r:])
+    ratio = np.ones(shape)
+    for lo, hi, substitute, forward, back in _STEPS:
+        for i, j, stop in substitute:
+            b[i, : r + stop] -= a[i, j] * b[j, : r + stop]
+        block = a[lo:hi, lo:hi]
+        norms = np.prod(np.sqrt(np.einsum("ij...,ij...->i...", block, block)), axis=0)
+        for i, j, stop in forward:
+            factor = a[i, j] / a[j, j]
+            a[i, j + 1 : hi] -= factor * a[j, j + 1 : hi]
+            b[i, : r + stop] -= factor * b[j, : r + stop]
+        determinant = np.abs(np.prod(np.diagonal(block, axis1=0, axis2=1), axis=-1))
+        for j, into, stop in back:
+            for i, part in into:
+                b[j, : r + part] -= a[j, i] * b[i, : r + part]
+            b[j, : r + stop] /= a[j, j]
+        block_ratio = determinant / norms
+        ratio = np.minimum(ratio, np.where(np.isfinite(block_ratio), block_ratio, 0.0))
     reduced = np.zeros(shape + (15, 9))
     reduced[..., FREE_COLUMNS, np.arange(9)] = 1.0
-    reduced[..., DEPENDENT_COLUMNS, :] = solved[..., :9]
-    known = np.zeros(shape + (15, rhs.shape[-1]))
-    known[..., DEPENDENT_COLUMNS, :] = solved[..., 9:]
-    return reduced, known
+    reduced[..., DEPENDENT_COLUMNS, :] = np.moveaxis(b[:, r:], (0, 1), (-2, -1))
+    known = np.zeros(shape + (15, r))
+    known[..., DEPENDENT_COLUMNS, :] = np.moveaxis(b[:, :r], (0, 1), (-2, -1))
+    return reduced, known, ratio
 
 
 def linearised_reduction(x, y, coefficients):
@@ -310,7 +378,7 @@ def linearised_reduction(x, y, coefficients):
     KNOWN``, shapes ``(..., 15, 9)`` and ``(..., 15)``."""
     rows = relation_jacobian(x, y, coefficients)[..., PIVOT_ROWS, :]
     residual = relation_residuals(x, y, coefficients)[..., PIVOT_ROWS]
-    reduced, known = eliminate(rows, -residual[..., None])
+    reduced, known, _ = eliminate(rows, -residual[..., None])
     return reduced, known[..., 0]
 
 
@@ -321,4 +389,4 @@ BOUNDARY_DATA = {
     "bottom": None,
     "top": None,
 }
-# dtmgen-checksum: sha256:99865958a773e59ba449e5c0f038bec726544ea754fc48d4d47b5aeef6d302f0
+# dtmgen-checksum: sha256:2c810d6a92130e9298c75bfd1c540fb5084d5235bedb4ec9b86b87a73004e1d9

@@ -75,6 +75,15 @@ PIVOT_ROWS = np.array((0, 1, 2, 3, 4, 5))
 DEPENDENT_COLUMNS = np.array((4, 9, 8, 13, 11, 14))  # place of each DEPENDENT coefficient in the full vector
 FREE_COLUMNS = np.array((0, 1, 2, 3, 5, 6, 7, 10, 12))  # place of each FREE coefficient
 PIVOT_BLOCKS = ((0, 1), (1, 3), (3, 6))  # (first, end) of the pivots of each degree
+# Columns of the entries of each row PIVOT_ROWS that are not zero at every node.
+PIVOT_STRUCTURE = (
+    (1, 2, 3, 4),
+    (1, 3, 4, 5, 6, 9),
+    (2, 3, 4, 5, 7, 8),
+    (3, 4, 6, 8, 9, 10, 13),
+    (2, 3, 4, 7, 8, 9, 11, 13),
+    (5, 6, 7, 8, 9, 12, 14),
+)
 
 # PDE relations within the truncation (unreduced form): constraint_rows(node) @ c = CONSTRAINT_SOURCES @ s.
 # Row r is the relation of equation CONSTRAINT_EQUATION[r] at multi-index CONSTRAINT_INDEX[r];
@@ -228,6 +237,11 @@ def constraint_rows(x, y):
 
     Their entries are the transforms of the PDE coefficients about each node, convolved with the
     coefficients of the unknowns (Th. 6, 13)."""
+    return np.moveaxis(_constraint_rows(x, y), (0, 1), (-2, -1))
+
+
+def _constraint_rows(x, y):
+    """constraint_rows() with the nodes last, ``(6, 15) + broadcast(coordinates).shape``: each entry is written at once for all nodes."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     _t0 = 2*x
@@ -246,81 +260,140 @@ def constraint_rows(x, y):
     _t13 = -_t12
     _t14 = 2*_t3
     _t15 = 6*_t5 + 12*_t6 + 12
-    rows = np.zeros(np.broadcast_shapes(x.shape, y.shape) + (6, 15))
-    rows[..., 0, 1] = _t0
-    rows[..., 0, 2] = _t4
-    rows[..., 0, 3] = _t7
-    rows[..., 0, 4] = _t7
-    rows[..., 1, 1] = 2
-    rows[..., 1, 3] = _t8
-    rows[..., 1, 4] = _t9
-    rows[..., 1, 5] = _t4
-    rows[..., 1, 6] = _t10
-    rows[..., 1, 9] = _t7
-    rows[..., 2, 2] = _t13
-    rows[..., 2, 3] = _t3
-    rows[..., 2, 4] = _t14
-    rows[..., 2, 5] = _t0
-    rows[..., 2, 7] = _t10
-    rows[..., 2, 8] = _t7
-    rows[..., 3, 3] = 6
-    rows[..., 3, 4] = 2
-    rows[..., 3, 6] = 18*x
-    rows[..., 3, 8] = _t4
-    rows[..., 3, 9] = _t9
-    rows[..., 3, 10] = _t15
-    rows[..., 3, 13] = _t7
-    rows[..., 4, 2] = -1/4*np.pi**3*_t2
-    rows[..., 4, 3] = _t13
-    rows[..., 4, 4] = -3/2*_t11
-    rows[..., 4, 7] = (9/2)*_t3
-    rows[..., 4, 8] = _t3
-    rows[..., 4, 9] = _t0
-    rows[..., 4, 11] = _t15
-    rows[..., 4, 13] = _t7
-    rows[..., 5, 5] = 2 - _t12
-    rows[..., 5, 6] = 3*_t3
-    rows[..., 5, 7] = 12*x
-    rows[..., 5, 8] = _t8
-    rows[..., 5, 9] = _t14
-    rows[..., 5, 12] = _t10
-    rows[..., 5, 14] = _t10
+    rows = np.zeros((6, 15) + np.broadcast_shapes(x.shape, y.shape))
+    rows[0, 1] = _t0
+    rows[0, 2] = _t4
+    rows[0, 3] = _t7
+    rows[0, 4] = _t7
+    rows[1, 1] = 2
+    rows[1, 3] = _t8
+    rows[1, 4] = _t9
+    rows[1, 5] = _t4
+    rows[1, 6] = _t10
+    rows[1, 9] = _t7
+    rows[2, 2] = _t13
+    rows[2, 3] = _t3
+    rows[2, 4] = _t14
+    rows[2, 5] = _t0
+    rows[2, 7] = _t10
+    rows[2, 8] = _t7
+    rows[3, 3] = 6
+    rows[3, 4] = 2
+    rows[3, 6] = 18*x
+    rows[3, 8] = _t4
+    rows[3, 9] = _t9
+    rows[3, 10] = _t15
+    rows[3, 13] = _t7
+    rows[4, 2] = -1/4*np.pi**3*_t2
+    rows[4, 3] = _t13
+    rows[4, 4] = -3/2*_t11
+    rows[4, 7] = (9/2)*_t3
+    rows[4, 8] = _t3
+    rows[4, 9] = _t0
+    rows[4, 11] = _t15
+    rows[4, 13] = _t7
+    rows[5, 5] = 2 - _t12
+    rows[5, 6] = 3*_t3
+    rows[5, 7] = 12*x
+    rows[5, 8] = _t8
+    rows[5, 9] = _t14
+    rows[5, 12] = _t10
+    rows[5, 14] = _t10
     return rows
 
 
 def eliminate(rows, rhs):
     """Solve the relations ``rows (..., 6, 15)`` (the rows PIVOT_ROWS) for the DEPENDENT
     coefficients: ``rows @ c = rhs`` with ``rhs (..., 6, r)`` gives ``REDUCTION (..., 15, 9)``
-    (the FREE coefficients' part of c) and the part of c that the right-hand sides give, ``(..., 15, r)``.
+    (the FREE coefficients' part of c), the part of c that the right-hand sides give, ``(..., 15, r)``,
+    and each node's least Hadamard ratio ``|det B| / prod_i ||B_i||`` of its pivot blocks ``B`` (the
+    diagonal blocks of PIVOT_BLOCKS; 1 for orthogonal rows, 0 for a singular or non-finite block)."""
+    return _eliminate(np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1)))
+
+
+def _elimination_steps():
+    """The steps of the elimination (the loops of _eliminate()) on the nonzero entries only:
+    PIVOT_STRUCTURE with the fill-in of each step. Per pivot block ``(lo, hi, substitute, forward,
+    back)``: ``(i, j, stop)`` subtracts ``a[i, j]`` times row ``j`` from row ``i`` over the
+    right-hand sides and the FREE columns up to ``stop`` (beyond it row ``j`` is zero); ``back``
+    holds ``(j, steps, stop)``: the steps into row ``j``, then its division by the pivot."""
+    column = {int(c): ("a", k) for k, c in enumerate(DEPENDENT_COLUMNS)}
+    column.update({int(c): ("b", k) for k, c in enumerate(FREE_COLUMNS)})
+    a = np.zeros((len(DEPENDENT), len(DEPENDENT)), dtype=bool)
+    b = np.zeros((len(DEPENDENT), len(FREE)), dtype=bool)
+    for i, row in enumerate(PIVOT_STRUCTURE):
+        for c in row:
+            kind, k = column[c]
+            (a if kind == "a" else b)[i, k] = True
+
+    def stop(j):
+        return int(np.flatnonzero(b[j])[-1]) + 1 if b[j].any() else 0
+
+    steps = []
+    for lo, hi in PIVOT_BLOCKS:
+        substitute, forward, back = [], [], []
+        for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
+            for j in range(lo):
+                if a[i, j]:
+                    substitute.append((i, j, stop(j)))
+                    b[i] |= b[j]
+        for j in range(lo, hi):  # forward elimination within the block
+            for i in range(j + 1, hi):
+                if a[i, j]:
+                    forward.append((i, j, stop(j)))
+                    a[i, j + 1 : hi] |= a[j, j + 1 : hi]
+                    b[i] |= b[j]
+        for j in range(hi - 1, lo - 1, -1):  # back substitution
+            into = []
+            for i in range(j + 1, hi):
+                if a[j, i]:
+                    into.append((i, stop(i)))
+                    b[j] |= b[i]
+            back.append((j, tuple(into), stop(j)))
+        steps.append((lo, hi, tuple(substitute), tuple(forward), tuple(back)))
+    return tuple(steps)
+
+
+_STEPS = _elimination_steps()
+
+
+def _eliminate(rows, rhs):
+    """eliminate() with the nodes last: ``rows (6, 15, nodes...)``, ``rhs (6, r, nodes...)``.
 
     One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
     higher degree than its own pivot, so the system is block lower triangular, and each block is
-    eliminated in the order its pivots were chosen. Nodes come last in the work arrays, so every
-    step is one operation over all nodes."""
-    shape = rows.shape[:-2]
-    a = np.moveaxis(rows[..., DEPENDENT_COLUMNS], (-2, -1), (0, 1))  # (dependent, dependent, nodes...)
-    b = np.concatenate([-rows[..., FREE_COLUMNS], rhs], axis=-1)
-    b = np.ascontiguousarray(np.moveaxis(b, (-2, -1), (0, 1)))  # (dependent, columns, nodes...)
-    for lo, hi in PIVOT_BLOCKS:
-        for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
-            for j in range(lo):
-                b[i] -= a[i, j] * b[j]
-        for j in range(lo, hi):  # forward elimination within the block
-            for i in range(j + 1, hi):
-                factor = a[i, j] / a[j, j]
-                a[i, j + 1 : hi] -= factor * a[j, j + 1 : hi]
-                b[i] -= factor * b[j]
-        for j in range(hi - 1, lo - 1, -1):  # back substitution
-            for i in range(j + 1, hi):
-                b[j] -= a[j, i] * b[i]
-            b[j] /= a[j, j]
-    solved = np.moveaxis(b, (0, 1), (-2, -1))
+    eliminated in the order its pivots were chosen, skipping the entries that are zero at every
+    node (_STEPS). Each step is one operation over all nodes; a block's Hadamard ratio comes from
+    its pivots (their product is its determinant) and its rows' norms before the elimination."""
+    shape = np.broadcast_shapes(rows.shape[2:], rhs.shape[2:])
+    r = rhs.shape[1]
+    a = np.ascontiguousarray(np.broadcast_to(rows[:, DEPENDENT_COLUMNS], (6, 6) + shape))
+    b = np.empty((6, r + 9) + shape)  # (dependent, columns, nodes...): the right-hand sides, then the FREE columns
+    b[:, :r] = rhs
+    np.negative(rows[:, FREE_COLUMNS], out=b[:, r:])
+    ratio = np.ones(shape)
+    for lo, hi, substitute, forward, back in _STEPS:
+        for i, j, stop in substitute:
+            b[i, : r + stop] -= a[i, j] * b[j, : r + stop]
+        block = a[lo:hi, lo:hi]
+        norms = np.prod(np.sqrt(np.einsum("ij...,ij...->i...", block, block)), axis=0)
+        for i, j, stop in forward:
+            factor = a[i, j] / a[j, j]
+            a[i, j + 1 : hi] -= factor * a[j, j + 1 : hi]
+            b[i, : r + stop] -= factor * b[j, : r + stop]
+        determinant = np.abs(np.prod(np.diagonal(block, axis1=0, axis2=1), axis=-1))
+        for j, into, stop in back:
+            for i, part in into:
+                b[j, : r + part] -= a[j, i] * b[i, : r + part]
+            b[j, : r + stop] /= a[j, j]
+        block_ratio = determinant / norms
+        ratio = np.minimum(ratio, np.where(np.isfinite(block_ratio), block_ratio, 0.0))
     reduced = np.zeros(shape + (15, 9))
     reduced[..., FREE_COLUMNS, np.arange(9)] = 1.0
-    reduced[..., DEPENDENT_COLUMNS, :] = solved[..., :9]
-    known = np.zeros(shape + (15, rhs.shape[-1]))
-    known[..., DEPENDENT_COLUMNS, :] = solved[..., 9:]
-    return reduced, known
+    reduced[..., DEPENDENT_COLUMNS, :] = np.moveaxis(b[:, r:], (0, 1), (-2, -1))
+    known = np.zeros(shape + (15, r))
+    known[..., DEPENDENT_COLUMNS, :] = np.moveaxis(b[:, :r], (0, 1), (-2, -1))
+    return reduced, known, ratio
 
 
 def reduction(x, y, sources=None):
@@ -329,12 +402,19 @@ def reduction(x, y, sources=None):
     (source_coefficients()), the second is the known part ``KNOWN @ sources`` ``(..., 15)``.
 
     The relations PIVOT_ROWS are solved for the DEPENDENT coefficients at each node (eliminate())."""
-    rows = constraint_rows(x, y)[..., PIVOT_ROWS, :]
+    reduced, known, _ = checked_reduction(x, y, sources)
+    return reduced, known
+
+
+def checked_reduction(x, y, sources=None):
+    """reduction() and each node's least Hadamard ratio of its pivot blocks (see eliminate())."""
+    rows = _constraint_rows(x, y)[PIVOT_ROWS]  # (dependent, coefficients, nodes...)
     known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
     if sources is None:
-        return eliminate(rows, np.broadcast_to(known_rows, rows.shape[:-2] + known_rows.shape))
-    reduced, known = eliminate(rows, np.einsum("ds,...s->...d", known_rows, sources)[..., None])
-    return reduced, known[..., 0]
+        return _eliminate(rows, known_rows.reshape(known_rows.shape + (1,) * (rows.ndim - 2)))
+    rhs = np.einsum("ds,...s->d...", known_rows, sources)[:, None]
+    reduced, known, ratio = _eliminate(rows, rhs)
+    return reduced, known[..., 0], ratio
 
 
 def basis(x, y, dx, dy):
@@ -442,4 +522,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:cbcfcc56afcf0012093e690f0607f4933aab04cb194998b5bb3eb157baddb549
+# dtmgen-checksum: sha256:49f93528d8fb189b75dbea6a94240183464535c786c96ba455857a8ed2970d55

@@ -200,6 +200,11 @@ def constraint_rows(x, y):
 
     Their entries are the transforms of the PDE coefficients about each node, convolved with the
     coefficients of the unknowns (Th. 6, 13)."""
+    return np.moveaxis(_constraint_rows(x, y), (0, 1), (-2, -1))
+
+
+def _constraint_rows(x, y):
+    """constraint_rows() with the nodes last, ``(6, 15) + broadcast(coordinates).shape``: each entry is written at once for all nodes."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     _t0 = 2*x
@@ -218,45 +223,45 @@ def constraint_rows(x, y):
     _t13 = -_t12
     _t14 = 2*_t3
     _t15 = 6*_t5 + 12*_t6 + 12
-    rows = np.zeros(np.broadcast_shapes(x.shape, y.shape) + (6, 15))
-    rows[..., 0, 1] = _t0
-    rows[..., 0, 2] = _t4
-    rows[..., 0, 3] = _t7
-    rows[..., 0, 4] = _t7
-    rows[..., 1, 1] = 2
-    rows[..., 1, 3] = _t8
-    rows[..., 1, 4] = _t9
-    rows[..., 1, 5] = _t4
-    rows[..., 1, 6] = _t10
-    rows[..., 1, 9] = _t7
-    rows[..., 2, 2] = _t13
-    rows[..., 2, 3] = _t3
-    rows[..., 2, 4] = _t14
-    rows[..., 2, 5] = _t0
-    rows[..., 2, 7] = _t10
-    rows[..., 2, 8] = _t7
-    rows[..., 3, 3] = 6
-    rows[..., 3, 4] = 2
-    rows[..., 3, 6] = 18*x
-    rows[..., 3, 8] = _t4
-    rows[..., 3, 9] = _t9
-    rows[..., 3, 10] = _t15
-    rows[..., 3, 13] = _t7
-    rows[..., 4, 2] = -1/4*np.pi**3*_t2
-    rows[..., 4, 3] = _t13
-    rows[..., 4, 4] = -3/2*_t11
-    rows[..., 4, 7] = (9/2)*_t3
-    rows[..., 4, 8] = _t3
-    rows[..., 4, 9] = _t0
-    rows[..., 4, 11] = _t15
-    rows[..., 4, 13] = _t7
-    rows[..., 5, 5] = 2 - _t12
-    rows[..., 5, 6] = 3*_t3
-    rows[..., 5, 7] = 12*x
-    rows[..., 5, 8] = _t8
-    rows[..., 5, 9] = _t14
-    rows[..., 5, 12] = _t10
-    rows[..., 5, 14] = _t10
+    rows = np.zeros((6, 15) + np.broadcast_shapes(x.shape, y.shape))
+    rows[0, 1] = _t0
+    rows[0, 2] = _t4
+    rows[0, 3] = _t7
+    rows[0, 4] = _t7
+    rows[1, 1] = 2
+    rows[1, 3] = _t8
+    rows[1, 4] = _t9
+    rows[1, 5] = _t4
+    rows[1, 6] = _t10
+    rows[1, 9] = _t7
+    rows[2, 2] = _t13
+    rows[2, 3] = _t3
+    rows[2, 4] = _t14
+    rows[2, 5] = _t0
+    rows[2, 7] = _t10
+    rows[2, 8] = _t7
+    rows[3, 3] = 6
+    rows[3, 4] = 2
+    rows[3, 6] = 18*x
+    rows[3, 8] = _t4
+    rows[3, 9] = _t9
+    rows[3, 10] = _t15
+    rows[3, 13] = _t7
+    rows[4, 2] = -1/4*np.pi**3*_t2
+    rows[4, 3] = _t13
+    rows[4, 4] = -3/2*_t11
+    rows[4, 7] = (9/2)*_t3
+    rows[4, 8] = _t3
+    rows[4, 9] = _t0
+    rows[4, 11] = _t15
+    rows[4, 13] = _t7
+    rows[5, 5] = 2 - _t12
+    rows[5, 6] = 3*_t3
+    rows[5, 7] = 12*x
+    rows[5, 8] = _t8
+    rows[5, 9] = _t14
+    rows[5, 12] = _t10
+    rows[5, 14] = _t10
     return rows
 
 
@@ -345,4 +350,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:a15cacb0e7543b69dd5362e00712cfcb02b420358f9aeb498fa79ca7fb1287b2
+# dtmgen-checksum: sha256:823ac7a2ffdff5638c39eadee10a6472823f0cfe966b8efee8e13bf45bea8fb7

@@ -93,6 +93,21 @@ PIVOT_ROWS = np.array((0, 6, 1, 2, 7, 8, 3, 4, 5, 9, 10, 11))
 DEPENDENT_COLUMNS = np.array((4, 19, 9, 8, 24, 23, 13, 11, 14, 28, 26, 29))  # place of each DEPENDENT coefficient in the full vector
 FREE_COLUMNS = np.array((0, 15, 1, 16, 2, 17, 3, 18, 5, 20, 6, 21, 7, 22, 10, 25, 12, 27))  # place of each FREE coefficient
 PIVOT_BLOCKS = ((0, 2), (2, 6), (6, 12))  # (first, end) of the pivots of each degree
+# Columns of the entries of each row PIVOT_ROWS that are not zero at every node.
+PIVOT_STRUCTURE = (
+    (1, 3, 4, 17, 20),
+    (2, 5, 16, 18, 19),
+    (3, 4, 6, 9, 20, 23),
+    (5, 7, 8, 19, 24),
+    (5, 8, 18, 19, 21, 24),
+    (4, 9, 20, 22, 23),
+    (6, 9, 10, 13, 23, 27),
+    (9, 11, 13, 22, 29),
+    (7, 8, 12, 14, 24, 28),
+    (8, 12, 21, 24, 25, 28),
+    (7, 14, 24, 26, 28),
+    (9, 13, 22, 23, 27, 29),
+)
 
 # PDE relations within the truncation (unreduced form): constraint_rows(node) @ c = CONSTRAINT_SOURCES @ s.
 # Row r is the relation of equation CONSTRAINT_EQUATION[r] at multi-index CONSTRAINT_INDEX[r];
@@ -337,6 +352,11 @@ def constraint_rows(x, y):
 
     Their entries are the transforms of the PDE coefficients about each node, convolved with the
     coefficients of the unknowns (Th. 6, 13)."""
+    return np.moveaxis(_constraint_rows(x, y), (0, 1), (-2, -1))
+
+
+def _constraint_rows(x, y):
+    """constraint_rows() with the nodes last, ``(12, 30) + broadcast(coordinates).shape``: each entry is written at once for all nodes."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     _t0 = (100/91)*x + 200/91
@@ -349,109 +369,168 @@ def constraint_rows(x, y):
     _t7 = (15/14)*x + 15/7
     _t8 = (30/13)*x + 60/13
     _t9 = (10/7)*x + 20/7
-    rows = np.zeros(np.broadcast_shapes(x.shape, y.shape) + (12, 30))
-    rows[..., 0, 1] = 50/91
-    rows[..., 0, 3] = _t0
-    rows[..., 0, 4] = _t1
-    rows[..., 0, 17] = 15/91
-    rows[..., 0, 20] = _t2
-    rows[..., 1, 3] = 200/91
-    rows[..., 1, 4] = 5/13
-    rows[..., 1, 6] = _t3
-    rows[..., 1, 9] = _t1
-    rows[..., 1, 20] = 95/182
-    rows[..., 1, 23] = _t4
-    rows[..., 2, 5] = 50/91
-    rows[..., 2, 7] = _t5
-    rows[..., 2, 8] = _t0
-    rows[..., 2, 19] = 30/91
-    rows[..., 2, 24] = _t4
-    rows[..., 3, 6] = 450/91
-    rows[..., 3, 9] = 5/13
-    rows[..., 3, 10] = _t6
-    rows[..., 3, 13] = _t1
-    rows[..., 3, 23] = 80/91
-    rows[..., 3, 27] = _t7
-    rows[..., 4, 9] = 50/91
-    rows[..., 4, 11] = _t8
-    rows[..., 4, 13] = _t0
-    rows[..., 4, 22] = 45/91
-    rows[..., 4, 29] = _t7
-    rows[..., 5, 7] = 15/13
-    rows[..., 5, 8] = 200/91
-    rows[..., 5, 12] = _t3
-    rows[..., 5, 14] = _t5
-    rows[..., 5, 24] = 95/91
-    rows[..., 5, 28] = _t9
-    rows[..., 6, 2] = 5/26
-    rows[..., 6, 5] = _t2
-    rows[..., 6, 16] = 5/26
-    rows[..., 6, 18] = _t1
-    rows[..., 6, 19] = _t0
-    rows[..., 7, 5] = 50/91
-    rows[..., 7, 8] = _t4
-    rows[..., 7, 18] = 10/13
-    rows[..., 7, 19] = 100/91
-    rows[..., 7, 21] = _t5
-    rows[..., 7, 24] = _t0
-    rows[..., 8, 4] = 5/13
-    rows[..., 8, 9] = _t4
-    rows[..., 8, 20] = 5/26
-    rows[..., 8, 22] = _t3
-    rows[..., 8, 23] = _t1
-    rows[..., 9, 8] = 165/182
-    rows[..., 9, 12] = _t7
-    rows[..., 9, 21] = 45/26
-    rows[..., 9, 24] = 100/91
-    rows[..., 9, 25] = _t8
-    rows[..., 9, 28] = _t0
-    rows[..., 10, 7] = 15/26
-    rows[..., 10, 14] = _t7
-    rows[..., 10, 24] = 5/26
-    rows[..., 10, 26] = _t6
-    rows[..., 10, 28] = _t1
-    rows[..., 11, 9] = 100/91
-    rows[..., 11, 13] = _t9
-    rows[..., 11, 22] = 300/91
-    rows[..., 11, 23] = 10/13
-    rows[..., 11, 27] = _t5
-    rows[..., 11, 29] = _t3
+    rows = np.zeros((12, 30) + np.broadcast_shapes(x.shape, y.shape))
+    rows[0, 1] = 50/91
+    rows[0, 3] = _t0
+    rows[0, 4] = _t1
+    rows[0, 17] = 15/91
+    rows[0, 20] = _t2
+    rows[1, 3] = 200/91
+    rows[1, 4] = 5/13
+    rows[1, 6] = _t3
+    rows[1, 9] = _t1
+    rows[1, 20] = 95/182
+    rows[1, 23] = _t4
+    rows[2, 5] = 50/91
+    rows[2, 7] = _t5
+    rows[2, 8] = _t0
+    rows[2, 19] = 30/91
+    rows[2, 24] = _t4
+    rows[3, 6] = 450/91
+    rows[3, 9] = 5/13
+    rows[3, 10] = _t6
+    rows[3, 13] = _t1
+    rows[3, 23] = 80/91
+    rows[3, 27] = _t7
+    rows[4, 9] = 50/91
+    rows[4, 11] = _t8
+    rows[4, 13] = _t0
+    rows[4, 22] = 45/91
+    rows[4, 29] = _t7
+    rows[5, 7] = 15/13
+    rows[5, 8] = 200/91
+    rows[5, 12] = _t3
+    rows[5, 14] = _t5
+    rows[5, 24] = 95/91
+    rows[5, 28] = _t9
+    rows[6, 2] = 5/26
+    rows[6, 5] = _t2
+    rows[6, 16] = 5/26
+    rows[6, 18] = _t1
+    rows[6, 19] = _t0
+    rows[7, 5] = 50/91
+    rows[7, 8] = _t4
+    rows[7, 18] = 10/13
+    rows[7, 19] = 100/91
+    rows[7, 21] = _t5
+    rows[7, 24] = _t0
+    rows[8, 4] = 5/13
+    rows[8, 9] = _t4
+    rows[8, 20] = 5/26
+    rows[8, 22] = _t3
+    rows[8, 23] = _t1
+    rows[9, 8] = 165/182
+    rows[9, 12] = _t7
+    rows[9, 21] = 45/26
+    rows[9, 24] = 100/91
+    rows[9, 25] = _t8
+    rows[9, 28] = _t0
+    rows[10, 7] = 15/26
+    rows[10, 14] = _t7
+    rows[10, 24] = 5/26
+    rows[10, 26] = _t6
+    rows[10, 28] = _t1
+    rows[11, 9] = 100/91
+    rows[11, 13] = _t9
+    rows[11, 22] = 300/91
+    rows[11, 23] = 10/13
+    rows[11, 27] = _t5
+    rows[11, 29] = _t3
     return rows
 
 
 def eliminate(rows, rhs):
     """Solve the relations ``rows (..., 12, 30)`` (the rows PIVOT_ROWS) for the DEPENDENT
     coefficients: ``rows @ c = rhs`` with ``rhs (..., 12, r)`` gives ``REDUCTION (..., 30, 18)``
-    (the FREE coefficients' part of c) and the part of c that the right-hand sides give, ``(..., 30, r)``.
+    (the FREE coefficients' part of c), the part of c that the right-hand sides give, ``(..., 30, r)``,
+    and each node's least Hadamard ratio ``|det B| / prod_i ||B_i||`` of its pivot blocks ``B`` (the
+    diagonal blocks of PIVOT_BLOCKS; 1 for orthogonal rows, 0 for a singular or non-finite block)."""
+    return _eliminate(np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1)))
+
+
+def _elimination_steps():
+    """The steps of the elimination (the loops of _eliminate()) on the nonzero entries only:
+    PIVOT_STRUCTURE with the fill-in of each step. Per pivot block ``(lo, hi, substitute, forward,
+    back)``: ``(i, j, stop)`` subtracts ``a[i, j]`` times row ``j`` from row ``i`` over the
+    right-hand sides and the FREE columns up to ``stop`` (beyond it row ``j`` is zero); ``back``
+    holds ``(j, steps, stop)``: the steps into row ``j``, then its division by the pivot."""
+    column = {int(c): ("a", k) for k, c in enumerate(DEPENDENT_COLUMNS)}
+    column.update({int(c): ("b", k) for k, c in enumerate(FREE_COLUMNS)})
+    a = np.zeros((len(DEPENDENT), len(DEPENDENT)), dtype=bool)
+    b = np.zeros((len(DEPENDENT), len(FREE)), dtype=bool)
+    for i, row in enumerate(PIVOT_STRUCTURE):
+        for c in row:
+            kind, k = column[c]
+            (a if kind == "a" else b)[i, k] = True
+
+    def stop(j):
+        return int(np.flatnonzero(b[j])[-1]) + 1 if b[j].any() else 0
+
+    steps = []
+    for lo, hi in PIVOT_BLOCKS:
+        substitute, forward, back = [], [], []
+        for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
+            for j in range(lo):
+                if a[i, j]:
+                    substitute.append((i, j, stop(j)))
+                    b[i] |= b[j]
+        for j in range(lo, hi):  # forward elimination within the block
+            for i in range(j + 1, hi):
+                if a[i, j]:
+                    forward.append((i, j, stop(j)))
+                    a[i, j + 1 : hi] |= a[j, j + 1 : hi]
+                    b[i] |= b[j]
+        for j in range(hi - 1, lo - 1, -1):  # back substitution
+            into = []
+            for i in range(j + 1, hi):
+                if a[j, i]:
+                    into.append((i, stop(i)))
+                    b[j] |= b[i]
+            back.append((j, tuple(into), stop(j)))
+        steps.append((lo, hi, tuple(substitute), tuple(forward), tuple(back)))
+    return tuple(steps)
+
+
+_STEPS = _elimination_steps()
+
+
+def _eliminate(rows, rhs):
+    """eliminate() with the nodes last: ``rows (12, 30, nodes...)``, ``rhs (12, r, nodes...)``.
 
     One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
     higher degree than its own pivot, so the system is block lower triangular, and each block is
-    eliminated in the order its pivots were chosen. Nodes come last in the work arrays, so every
-    step is one operation over all nodes."""
-    shape = rows.shape[:-2]
-    a = np.moveaxis(rows[..., DEPENDENT_COLUMNS], (-2, -1), (0, 1))  # (dependent, dependent, nodes...)
-    b = np.concatenate([-rows[..., FREE_COLUMNS], rhs], axis=-1)
-    b = np.ascontiguousarray(np.moveaxis(b, (-2, -1), (0, 1)))  # (dependent, columns, nodes...)
-    for lo, hi in PIVOT_BLOCKS:
-        for i in range(lo, hi):  # the dependent coefficients of lower degrees are known
-            for j in range(lo):
-                b[i] -= a[i, j] * b[j]
-        for j in range(lo, hi):  # forward elimination within the block
-            for i in range(j + 1, hi):
-                factor = a[i, j] / a[j, j]
-                a[i, j + 1 : hi] -= factor * a[j, j + 1 : hi]
-                b[i] -= factor * b[j]
-        for j in range(hi - 1, lo - 1, -1):  # back substitution
-            for i in range(j + 1, hi):
-                b[j] -= a[j, i] * b[i]
-            b[j] /= a[j, j]
-    solved = np.moveaxis(b, (0, 1), (-2, -1))
+    eliminated in the order its pivots were chosen, skipping the entries that are zero at every
+    node (_STEPS). Each step is one operation over all nodes; a block's Hadamard ratio comes from
+    its pivots (their product is its determinant) and its rows' norms before the elimination."""
+    shape = np.broadcast_shapes(rows.shape[2:], rhs.shape[2:])
+    r = rhs.shape[1]
+    a = np.ascontiguousarray(np.broadcast_to(rows[:, DEPENDENT_COLUMNS], (12, 12) + shape))
+    b = np.empty((12, r + 18) + shape)  # (dependent, columns, nodes...): the right-hand sides, then the FREE columns
+    b[:, :r] = rhs
+    np.negative(rows[:, FREE_COLUMNS], out=b[:, r:])
+    ratio = np.ones(shape)
+    for lo, hi, substitute, forward, back in _STEPS:
+        for i, j, stop in substitute:
+            b[i, : r + stop] -= a[i, j] * b[j, : r + stop]
+        block = a[lo:hi, lo:hi]
+        norms = np.prod(np.sqrt(np.einsum("ij...,ij...->i...", block, block)), axis=0)
+        for i, j, stop in forward:
+            factor = a[i, j] / a[j, j]
+            a[i, j + 1 : hi] -= factor * a[j, j + 1 : hi]
+            b[i, : r + stop] -= factor * b[j, : r + stop]
+        determinant = np.abs(np.prod(np.diagonal(block, axis1=0, axis2=1), axis=-1))
+        for j, into, stop in back:
+            for i, part in into:
+                b[j, : r + part] -= a[j, i] * b[i, : r + part]
+            b[j, : r + stop] /= a[j, j]
+        block_ratio = determinant / norms
+        ratio = np.minimum(ratio, np.where(np.isfinite(block_ratio), block_ratio, 0.0))
     reduced = np.zeros(shape + (30, 18))
     reduced[..., FREE_COLUMNS, np.arange(18)] = 1.0
-    reduced[..., DEPENDENT_COLUMNS, :] = solved[..., :18]
-    known = np.zeros(shape + (30, rhs.shape[-1]))
-    known[..., DEPENDENT_COLUMNS, :] = solved[..., 18:]
-    return reduced, known
+    reduced[..., DEPENDENT_COLUMNS, :] = np.moveaxis(b[:, r:], (0, 1), (-2, -1))
+    known = np.zeros(shape + (30, r))
+    known[..., DEPENDENT_COLUMNS, :] = np.moveaxis(b[:, :r], (0, 1), (-2, -1))
+    return reduced, known, ratio
 
 
 def reduction(x, y, sources=None):
@@ -460,12 +539,19 @@ def reduction(x, y, sources=None):
     (source_coefficients()), the second is the known part ``KNOWN @ sources`` ``(..., 30)``.
 
     The relations PIVOT_ROWS are solved for the DEPENDENT coefficients at each node (eliminate())."""
-    rows = constraint_rows(x, y)[..., PIVOT_ROWS, :]
+    reduced, known, _ = checked_reduction(x, y, sources)
+    return reduced, known
+
+
+def checked_reduction(x, y, sources=None):
+    """reduction() and each node's least Hadamard ratio of its pivot blocks (see eliminate())."""
+    rows = _constraint_rows(x, y)[PIVOT_ROWS]  # (dependent, coefficients, nodes...)
     known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
     if sources is None:
-        return eliminate(rows, np.broadcast_to(known_rows, rows.shape[:-2] + known_rows.shape))
-    reduced, known = eliminate(rows, np.einsum("ds,...s->...d", known_rows, sources)[..., None])
-    return reduced, known[..., 0]
+        return _eliminate(rows, known_rows.reshape(known_rows.shape + (1,) * (rows.ndim - 2)))
+    rhs = np.einsum("ds,...s->d...", known_rows, sources)[:, None]
+    reduced, known, ratio = _eliminate(rows, rhs)
+    return reduced, known[..., 0], ratio
 
 
 def basis(x, y, dx, dy):
@@ -594,4 +680,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:4a829d08421e3bd098a8ca6de28ece269a9e148fd7f605a625077abd00bd5aea
+# dtmgen-checksum: sha256:c4fc530054e1c286bd9b440eb6c3ea249bff57fa31ec0bcb7725aa1de04fc603

@@ -153,6 +153,12 @@ def _context(le: LocalExpansion) -> dict:
         "constraint_shape": (le.constraint_matrix.rows, le.constraint_matrix.cols),
         "pivot_rows": _tuple(str(r) for r in le.pivot_rows),
         "pivot_blocks": _tuple(f"({lo}, {hi})" for lo, hi in _degree_blocks(le.dependent)),
+        "pivot_structure": [
+            _tuple(str(c) for c in range(le.constraint_matrix.cols) if le.constraint_matrix[r, c] != 0)
+            for r in le.pivot_rows
+        ]
+        if varying
+        else [],
         "dependent_columns": _tuple(str(column_of[c]) for c in le.dependent),
         "free_columns": _tuple(str(column_of[c]) for c in le.free),
         "coefficient_transforms": _coefficient_transforms(le),

@@ -227,21 +227,23 @@ class NonlinearProblem:
         s, m = self.setup, self.module
         N, F, ne = s.nodes.count, self.F, self.ne
         rows = jacobian[:, m.PIVOT_ROWS, :]
+        rhs = -residual[:, m.PIVOT_ROWS, None]
+        if dparam is not None:
+            rhs = np.concatenate([rhs, -dparam[:, m.PIVOT_ROWS, :1]], axis=-1)
+        with np.errstate(all="ignore"):
+            reduced, known, ratio = m.eliminate(rows, rhs)  # physical: dc = reduced da + known
         source = regular_nodes(
-            m,
+            ratio,
             s.at,
             s.required,
             what="the linearised PDE relations",
             why="the equation's leading coefficient vanishes there at the current iterate; use --method ssph, or "
             "another initial guess",
-            rows=rows,
         )
-        rows = rows[source]  # a node whose fit serves derived quantities only: its nearest regular node's
-        rhs = -residual[:, m.PIVOT_ROWS, None]
-        if dparam is not None:
-            rhs = np.concatenate([rhs, -dparam[:, m.PIVOT_ROWS, :1]], axis=-1)
-        with np.errstate(all="ignore"):
-            reduced, known = m.eliminate(rows, rhs)  # physical: dc = reduced da + known
+        bad = np.flatnonzero(source != np.arange(N))
+        if bad.size:  # a node whose fit serves derived quantities only: its nearest regular node's relations
+            with np.errstate(all="ignore"):
+                reduced[bad], known[bad], _ = m.eliminate(rows[source[bad]], rhs[bad])
         finite = np.all(np.isfinite(reduced), axis=(1, 2)) & np.all(np.isfinite(known), axis=(1, 2))
         if not np.all(finite[s.required]):
             node = int(np.flatnonzero(~finite & s.required)[0])

@@ -32,6 +32,7 @@ from .local_algebra import (
     _ratio,
     _weighted_pseudo_inverse,
 )
+from .threads import map_blocks
 
 #: Nodes handled at once in the per-node factorisations (bounds their temporaries).
 NODE_CHUNK = 8192
@@ -49,12 +50,40 @@ def node_reduction(
     part's leading coefficient vanishes there: the relations of each degree are singular) is a
     :class:`~dtmgen.runtime.local_algebra.LocalSystemError` naming it if its fit enters the
     global system (``required``); otherwise (a Dirichlet node, whose fit only serves derived
-    quantities) it takes the reduction of the nearest node where the relations are regular."""
+    quantities) it takes the reduction of the nearest node where the relations are regular.
+
+    The relations are evaluated and solved in blocks of :data:`REDUCTION_CHUNK` nodes (their work
+    arrays stay in cache) over the thread pool; the elimination gives each node's pivot check
+    (:data:`PIVOT_LIMIT`) with its reduction."""
     exps = np.asarray(module.EXPONENTS)
-    nf, ne = len(module.FIELDS), len(exps)
-    required = np.ones(len(points), dtype=bool) if required is None else required
+    nf, ne, n_free = len(module.FIELDS), len(exps), len(module.FREE)
+    N = len(points)
+    required = np.ones(N, dtype=bool) if required is None else required
+    scale = np.tile(float(h) ** exps.sum(axis=1), nf)  # scaled coefficient = physical * h^degree
+    free_scale = np.array([float(h) ** sum(e) for _, e in module.FREE])
+    factor = scale[:, None] / free_scale[None, :]
+    reduced = np.empty((N, nf * ne, n_free))
+    known = None if sources is None else np.empty((N, nf * ne))
+    ratio = np.empty(N)
+
+    def solve(nodes, at):
+        """The scaled reduction of ``nodes`` with the relations of the points ``at``."""
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            if sources is None:
+                red, _, worst = module.checked_reduction(*at.T)
+                return red * factor, None, worst
+            red, kno, worst = module.checked_reduction(*at.T, sources=sources[nodes])
+            return red * factor, kno * scale, worst
+
+    def block(lo: int) -> None:
+        nodes = slice(lo, min(N, lo + REDUCTION_CHUNK))
+        reduced[nodes], kno, ratio[nodes] = solve(nodes, points[nodes])
+        if known is not None:
+            known[nodes] = kno
+
+    map_blocks(block, range(0, N, REDUCTION_CHUNK))
     source = regular_nodes(
-        module,
+        ratio,
         points,
         required,
         what="the PDE relations",
@@ -62,26 +91,26 @@ def node_reduction(
         "collocates the PDE instead of building it into the expansion), or keep the domain away from where the "
         "leading coefficient vanishes",
     )
-    at = points[source]
-    coords = at.T
-    reduced, known = module.reduction(*coords, sources=sources) if sources is not None else module.reduction(*coords)
-    scale = np.tile(float(h) ** exps.sum(axis=1), nf)  # scaled coefficient = physical * h^degree
-    free_scale = np.array([float(h) ** sum(e) for _, e in module.FREE])
-    reduced = reduced * (scale[:, None] / free_scale[None, :])
-    reduced = reduced.reshape(len(points), nf, ne, -1)
-    if sources is None or known is None:
-        return reduced, None
-    return reduced, (known * scale).reshape(len(points), nf, ne)
+    bad = np.flatnonzero(source != np.arange(N))
+    if bad.size:  # the nearest regular node's relations, with the node's own sources
+        reduced[bad], kno, _ = solve(bad, points[source[bad]])
+        if known is not None:
+            known[bad] = kno
+    reduced = reduced.reshape(N, nf, ne, n_free)
+    return reduced, None if known is None else known.reshape(N, nf, ne)
 
 
-def regular_nodes(
-    module, points: np.ndarray, required: np.ndarray, what: str, why: str, rows: np.ndarray | None = None
-) -> np.ndarray:
+#: Nodes whose relations are evaluated and solved at once (their work arrays, some 40 floats per
+#: coefficient and node, stay within the second-level cache).
+REDUCTION_CHUNK = 1024
+
+
+def regular_nodes(ratio: np.ndarray, points: np.ndarray, required: np.ndarray, what: str, why: str) -> np.ndarray:
     """Per node, the node whose relations it takes: itself where its pivot blocks are regular
-    (:func:`pivot_ratio` of ``rows``, default the module's), else the nearest regular node. An
-    irregular node whose fit enters the global system (``required``) is a
+    (``ratio``, each node's least Hadamard ratio of its pivot blocks, from the generated
+    ``eliminate``, at least :data:`PIVOT_LIMIT`), else the nearest regular node. An irregular
+    node whose fit enters the global system (``required``) is a
     :class:`~dtmgen.runtime.local_algebra.LocalSystemError` naming it, with ``why``."""
-    ratio = pivot_ratio(module, points, rows)
     bad = ~(ratio >= PIVOT_LIMIT)
     if np.any(bad & required):
         k = int(np.flatnonzero(bad & required)[np.argmin(ratio[bad & required])])
@@ -104,25 +133,6 @@ def regular_nodes(
 #: count as singular at a node (it is 1 for orthogonal rows and falls as fast as the block's
 #: inverse condition number when a leading coefficient vanishes).
 PIVOT_LIMIT = 1e-12
-
-
-def pivot_ratio(module, points: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
-    """Per node, the least Hadamard ratio of the relations of one pivot degree (``PIVOT_BLOCKS``,
-    the small diagonal blocks of the block-triangular system): a determinant per block, far
-    cheaper than its singular values. ``rows`` are the pivot rows (default the module's
-    ``constraint_rows`` at the points; a Newton step gives its linearised relations)."""
-    if rows is None:
-        rows = module.constraint_rows(*points.T)[..., module.PIVOT_ROWS, :]
-    worst = np.ones(len(points))
-    for lo, hi in module.PIVOT_BLOCKS:
-        block = rows[:, lo:hi][:, :, module.DEPENDENT_COLUMNS[lo:hi]]
-        finite = np.all(np.isfinite(block), axis=(1, 2))
-        block = np.where(finite[:, None, None], block, 0.0)
-        norms = np.prod(np.sqrt(np.einsum("nij,nij->ni", block, block)), axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.abs(np.linalg.det(block)) / norms
-        worst = np.minimum(worst, np.where(finite & np.isfinite(ratio), ratio, 0.0))
-    return worst
 
 
 def pattern_groups(pattern: np.ndarray, smallest: int = GROUP):
