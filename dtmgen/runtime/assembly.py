@@ -136,6 +136,13 @@ def _node_coefficient_operator(basis: ScaledBasis, L: np.ndarray, node_ids: np.n
     """For node-dependent reductions: ``L U R~_i`` per node ``(n, n_free)`` and the rows' known
     values ``L U (K~_i s_i)`` ``(n,)`` (or None)."""
     N, F, ne, nfree = basis.reduction.shape
+    if len(L) == 1 and 2 * len(node_ids) > N:  # one row for most nodes: over all of them, no gathered copy
+        lu = L[0] * basis.unscale
+        on_free = np.einsum("c,nck->nk", lu, basis.reduction.reshape(N, F * ne, nfree))[node_ids]
+        known = (
+            None if basis.node_known is None else np.einsum("nc,c->n", basis.node_known.reshape(N, -1), lu)[node_ids]
+        )
+        return on_free, known
     lu = np.broadcast_to(L * basis.unscale[None, :], (len(node_ids), F * ne))
     on_free = np.einsum("nc,nck->nk", lu, basis.reduction[node_ids].reshape(len(node_ids), F * ne, nfree))
     known = (

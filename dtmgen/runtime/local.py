@@ -231,6 +231,10 @@ def local_fits(
     N = len(points)
     required = np.ones(N, dtype=bool) if required is None else np.asarray(required, dtype=bool)
     step = N if method == "dtm2" else CHUNK
+    if basis.per_node:  # per-node factorisations: smaller blocks keep their work arrays small and the threads busy
+        from . import varying
+
+        step = varying.NODE_BLOCK
     n_free = basis.reduction.shape[-1]
     patterns = []
     pattern = np.empty(N, dtype=np.int64)
@@ -240,6 +244,10 @@ def local_fits(
     found = 0
     starts = range(0, N, step)
     columns = np.ascontiguousarray(points.T)  # coordinates by axis, for the offsets
+    left = None  # node-dependent expansions: the per-node left factors, written by the blocks in place
+    if basis.per_node and method in ("dtm3", "dtm4"):
+        n_t = n_free if method == "dtm3" else basis.fields * min(nb.index.shape[1], len(basis.exponents))
+        left = np.empty((N, n_free, n_t))
 
     def fit(lo: int):
         """One block, with the seconds its kernel evaluations took and its own seconds."""
@@ -260,6 +268,7 @@ def local_fits(
             max_condition,
             required,
             share_patterns,
+            None if left is None else left[centers],
         )
         return block, block_timings.get("kernel", 0.0), time.perf_counter() - tick
 
@@ -271,7 +280,6 @@ def local_fits(
     # thread-seconds -> wall seconds: the kernel's share of the blocks' time, applied to their wall time
     busy = sum(r[2] for r in results)
     kernel_seconds = sum(r[1] for r in results) * (time.perf_counter() - start) / busy if busy > 0 else 0.0
-    lefts = []
     for lo, (block, _, _) in zip(starts, results, strict=True):
         centers = slice(lo, min(N, lo + step))
         patterns.append(block[0])
@@ -279,10 +287,7 @@ def local_fits(
         found += len(block[0])
         offset[centers], condition[centers] = block[2:4]
         extras = block[4:]
-        if basis.per_node:
-            lefts.append(extras[0])
     patterns = np.concatenate(patterns) if len(patterns) > 1 else patterns[0]
-    left = (np.concatenate(lefts) if len(lefts) > 1 else lefts[0]) if lefts else None
     extra = None
     if method == "dtm2":
         extra, offset = _dtm2_coupling(basis, nb, sources, offset, pattern, *extras)
@@ -292,11 +297,24 @@ def local_fits(
 
 
 def _fit_block(
-    module, basis, method, coords, nb, centers, kernel, h, sources, local_solve, max_condition, required_all, share=True
+    module,
+    basis,
+    method,
+    coords,
+    nb,
+    centers,
+    kernel,
+    h,
+    sources,
+    local_solve,
+    max_condition,
+    required_all,
+    share=True,
+    left=None,
 ):
     """Fits of the nodes ``centers`` (a slice; coordinates by axis, ``coords (dim, N)``): the
     operators of their distinct neighbour patterns, each node's pattern, offsets, conditions (and
-    DTM-II extras)."""
+    DTM-II extras; with a node-dependent basis the per-node left factors, written into ``left``)."""
     index = nb.index[centers]
     labels = range(coords.shape[1])[centers]  # global node numbers, for messages
     n = len(index)
@@ -351,6 +369,7 @@ def _fit_block(
             max_condition,
             required,
             labels,
+            left,
         )
     has_known = src is not None and basis.known is not None
     if method in ("ssph", "dtm4"):
@@ -387,7 +406,21 @@ def _fit_block(
 
 
 def _node_dependent_block(
-    module, basis, method, off_u, mask_u, kernel, centers, pattern_of, n, where, counts, max_condition, required, labels
+    module,
+    basis,
+    method,
+    off_u,
+    mask_u,
+    kernel,
+    centers,
+    pattern_of,
+    n,
+    where,
+    counts,
+    max_condition,
+    required,
+    labels,
+    out=None,
 ):
     """DTM-III / DTM-IV fits of a block of nodes with node-dependent reductions (varying.py):
     per-pattern right factors, the nodes' patterns, offsets, conditions and per-node left factors."""
@@ -401,7 +434,7 @@ def _node_dependent_block(
 
     if method == "dtm4":
         right, left, offset, condition = least_squares_factored(
-            module, values, off_u, mask_u, kernel, reduction, known, pattern_of, n
+            module, values, off_u, mask_u, kernel, reduction, known, pattern_of, n, out
         )
     elif method == "dtm3":
         zero = (0,) * off_u.shape[-1]
@@ -411,7 +444,7 @@ def _node_dependent_block(
             return kernel(off_u, derivative) * mask_u
 
         right, left, offset, condition = moments_factored(
-            module, basis, weight_of, values(off_u, zero), reduction, known, pattern_of, n
+            module, basis, weight_of, values(off_u, zero), reduction, known, pattern_of, n, out
         )
     else:
         raise LocalSystemError(f"{method} does not support coordinate-dependent coefficients; use dtm3, dtm4 or ssph")

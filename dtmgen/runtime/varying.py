@@ -36,6 +36,9 @@ from .threads import map_blocks
 
 #: Nodes handled at once in the per-node factorisations (bounds their temporaries).
 NODE_CHUNK = 8192
+#: Nodes per block of the local fits with node-dependent reductions (``local_fits`` runs the
+#: blocks over the thread pool).
+NODE_BLOCK = 4096
 #: Patterns shared by this many nodes or more get one matrix product for all of them.
 GROUP = 4
 
@@ -148,22 +151,57 @@ def pattern_groups(pattern: np.ndarray, smallest: int = GROUP):
 
 def per_pattern_product(left: np.ndarray, pattern: np.ndarray, right: np.ndarray) -> np.ndarray:
     """``left[i] @ right[pattern[i]]`` for every node: ``(n, a, b)`` from ``left (n, a, c)`` and
-    ``right (u, c, b)``, one matrix product per pattern of :data:`GROUP` or more nodes (the rest
+    ``right (u, c, b)``. A pattern shared by more than half of the nodes (a grid's interior) has its
+    product formed over all of them at once, without gathering them, and the others' are formed
+    again; otherwise one matrix product per pattern of :data:`GROUP` or more nodes (the rest
     gathered)."""
-    n, a, _ = left.shape
+    n, a, c = left.shape
+    major, others = _major_pattern(pattern)
+    if major is not None:
+        out = (left.reshape(n * a, c) @ right[major]).reshape(n, a, -1)
+        if others.size:
+            out[others] = per_pattern_product(left[others], pattern[others], right)
+        return out
     out = np.empty((n, a, right.shape[-1]))
     groups, rest = pattern_groups(pattern)
     for p, nodes in groups:
-        out[nodes] = (left[nodes].reshape(-1, left.shape[-1]) @ right[p]).reshape(len(nodes), a, -1)
+        out[nodes] = (left[nodes].reshape(-1, c) @ right[p]).reshape(len(nodes), a, -1)
     if rest.size:
         out[rest] = left[rest] @ right[pattern[rest]]
     return out
 
 
-def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reduction, known, inverse, n):
+def pattern_times(left: np.ndarray, pattern: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``left[pattern[i]] @ right[i]`` for every node: ``(n, a, b)`` from ``left (u, a, c)`` and
+    ``right (n, c, b)``, the products batched as in :func:`per_pattern_product`."""
+    major, others = _major_pattern(pattern)
+    if major is not None:
+        out = np.matmul(left[major], right)
+        if others.size:
+            out[others] = pattern_times(left, pattern[others], right[others])
+        return out
+    out = np.empty((len(right), left.shape[1], right.shape[-1]))
+    groups, rest = pattern_groups(pattern)
+    for p, nodes in groups:
+        out[nodes] = np.matmul(left[p], right[nodes])
+    if rest.size:
+        out[rest] = left[pattern[rest]] @ right[rest]
+    return out
+
+
+def _major_pattern(pattern: np.ndarray):
+    """The pattern of more than half of the nodes (None if there is none) and the other nodes."""
+    counts = np.bincount(pattern)
+    major = int(np.argmax(counts)) if counts.size else 0
+    if 2 * (counts[major] if counts.size else 0) <= len(pattern):
+        return None, None
+    return major, np.flatnonzero(pattern != major)
+
+
+def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reduction, known, inverse, n, out=None):
     """DTM-IV on node-dependent reduced bases (module docstring). Returns the per-pattern right
-    factors ``(u, F k, m, F)``, the per-node left factors ``(n, n_free, F k)``, the offsets
-    ``(n, n_free)`` and the conditions ``(n,)``."""
+    factors ``(u, F k, m, F)``, the per-node left factors ``(n, n_free, F k)`` (written into
+    ``out`` where given), the offsets ``(n, n_free)`` and the conditions ``(n,)``."""
     u, width = mask_u.shape
     fields, ne, n_free = reduction.shape[1], reduction.shape[2], reduction.shape[-1]
     mono_u = basis_values(off_u, (0,) * off_u.shape[-1])  # (u, m, n_e)
@@ -174,27 +212,25 @@ def least_squares_factored(module, basis_values, off_u, mask_u, kernel, reductio
     for f in range(fields):
         right[:, f, :, :, f] = (q * root_u[:, :, None]).transpose(0, 2, 1)
     right = right.reshape(u, fields * k, width, fields)
-    # the designs S R_i, per field: (n, F, k, n_free) by one product per pattern
-    st = np.ascontiguousarray(s.transpose(0, 2, 1))  # (u, n_e, k)
-    stacked = np.ascontiguousarray(reduction.transpose(0, 1, 3, 2)).reshape(n, fields * n_free, ne)
-    design = per_pattern_product(stacked, inverse, st).reshape(n, fields, n_free, k)
-    design = np.ascontiguousarray(design.transpose(0, 1, 3, 2)).reshape(n, fields * k, n_free)
-    left = np.empty((n, n_free, fields * k))
+    # the designs S R_i, per field: (n, F k, n_free) by one product per pattern
+    each = np.repeat(inverse, fields) if fields > 1 else inverse  # (node, field) pairs
+    design = pattern_times(s, each, reduction.reshape(n * fields, ne, n_free)).reshape(n, fields * k, n_free)
+    left = np.empty((n, n_free, fields * k)) if out is None else out
     condition = np.empty(n)
     for lo in range(0, n, NODE_CHUNK):
         at = slice(lo, min(n, lo + NODE_CHUNK))
         left[at], condition[at] = _node_pseudo_inverse(design[at])
     offset = np.zeros((n, n_free))
     if known is not None:  # o_i = -pinv(S R_i) S c_known_i
-        moments = per_pattern_product(known, inverse, st).reshape(n, fields * k)
-        offset = -np.einsum("nkt,nt->nk", left, moments)
+        moments = pattern_times(s, each, known.reshape(n * fields, ne, 1)).reshape(n, fields * k, 1)
+        offset = -(left @ moments)[:, :, 0]
     return right, left, offset, condition
 
 
-def moments_factored(module, basis, weight_of, mono0, reduction, known, inverse, n):
+def moments_factored(module, basis, weight_of, mono0, reduction, known, inverse, n, out=None):
     """DTM-III on node-dependent reduced bases (module docstring): test ``D^b W`` for each free
     coefficient ``b``. Returns right factors ``(u, n_free, m, F)``, left factors ``(n, n_free,
-    n_free)``, offsets and conditions."""
+    n_free)`` (written into ``out`` where given), offsets and conditions."""
     fields, ne, n_free = reduction.shape[1], reduction.shape[2], reduction.shape[-1]
     u, width, _ = mono0.shape
     tests = [(field, tuple(beta)) for field, beta in basis.free]
@@ -217,7 +253,7 @@ def moments_factored(module, basis, weight_of, mono0, reduction, known, inverse,
         A[:, rows, :] = per_pattern_product(own, inverse, mt[:, :, rows]).transpose(0, 2, 1)
         if known is not None:
             C[:, rows] = -per_pattern_product(known[:, f][:, None, :], inverse, mt[:, :, rows])[:, 0]
-    left = np.empty((n, n_free, n_free))
+    left = np.empty((n, n_free, n_free)) if out is None else out
     condition = np.empty(n)
     for lo in range(0, n, NODE_CHUNK):
         at = slice(lo, min(n, lo + NODE_CHUNK))
@@ -231,20 +267,31 @@ def _node_pseudo_inverse(design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     1-norm condition ``||R||_1 ||R^-1||_1`` (within a factor ``cols`` of the 2-norm one, and free
     given the inverse: the singular values of every ``R`` cost three times the QR at 10^5 nodes);
     nodes whose ``R`` is near singular or past :data:`INVERSE_CONDITION` take the SVD path."""
-    n, rows, cols = design.shape
     q, r = np.linalg.qr(design)
     diagonal = np.abs(np.diagonal(r, axis1=1, axis2=2))
     good = diagonal.min(axis=1) > 1e-14 * np.maximum(diagonal.max(axis=1), 1e-300)
-    pinv = np.empty((n, cols, rows))
-    condition = np.full(n, np.inf)
-    if good.any():
-        inverse = np.linalg.inv(r[good])
-        condition[good] = _norm1(r[good]) * _norm1(inverse)
-        pinv[good] = inverse @ q[good].transpose(0, 2, 1)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # the nodes not good take the SVD
+        inverse = _triangular_inverse(r)
+        condition = np.where(good, _norm1(r) * _norm1(inverse), np.inf)
+        pinv = inverse @ q.transpose(0, 2, 1)
     fallback = ~(condition < INVERSE_CONDITION)
     if fallback.any():
         pinv[fallback], condition[fallback] = _weighted_pseudo_inverse(design[fallback], "svd")
     return pinv, condition
+
+
+def _triangular_inverse(r: np.ndarray) -> np.ndarray:
+    """Inverses of upper triangular matrices ``(n, m, m)`` by back substitution, one row at a time
+    for all of them (the nodes last in the work arrays): a third of the time of their LU inverses."""
+    m = r.shape[-1]
+    a = np.ascontiguousarray(np.moveaxis(r, 0, -1))  # (m, m, n)
+    x = np.zeros_like(a)
+    pivot = 1.0 / np.diagonal(a, axis1=0, axis2=1).T  # (m, n)
+    for i in range(m - 1, -1, -1):
+        x[i, i] = pivot[i]
+        if i + 1 < m:
+            x[i, i + 1 :] = np.einsum("ln,ljn->jn", a[i, i + 1 :], x[i + 1 :, i + 1 :]) * -pivot[i]
+    return np.moveaxis(x, -1, 0)
 
 
 def _inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
