@@ -308,7 +308,8 @@ def eliminate(rows, rhs):
     (the FREE coefficients' part of c), the part of c that the right-hand sides give, ``(..., 15, r)``,
     and each node's least Hadamard ratio ``|det B| / prod_i ||B_i||`` of its pivot blocks ``B`` (the
     diagonal blocks of PIVOT_BLOCKS; 1 for orthogonal rows, 0 for a singular or non-finite block)."""
-    return _eliminate(np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1)))
+    rows, rhs = np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1))
+    return _eliminate(rows, rhs, np.arange(len(rows)))
 
 
 def _elimination_steps():
@@ -357,8 +358,8 @@ def _elimination_steps():
 _STEPS = _elimination_steps()
 
 
-def _eliminate(rows, rhs):
-    """eliminate() with the nodes last: ``rows (6, 15, nodes...)``, ``rhs (6, r, nodes...)``.
+def _eliminate(rows, rhs, pivots=PIVOT_ROWS):
+    """eliminate() with the nodes last: ``rows[pivots] (6, 15, nodes...)`` are the relations, ``rhs (6, r, nodes...)``.
 
     One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
     higher degree than its own pivot, so the system is block lower triangular, and each block is
@@ -367,10 +368,12 @@ def _eliminate(rows, rhs):
     its pivots (their product is its determinant) and its rows' norms before the elimination."""
     shape = np.broadcast_shapes(rows.shape[2:], rhs.shape[2:])
     r = rhs.shape[1]
-    a = np.ascontiguousarray(np.broadcast_to(rows[:, DEPENDENT_COLUMNS], (6, 6) + shape))
+    a = rows[np.ix_(pivots, DEPENDENT_COLUMNS)]  # a copy, eliminated in place
+    if a.shape[2:] != shape or not a.flags.c_contiguous:  # relations shared by the nodes of rhs
+        a = np.array(np.broadcast_to(a, (6, 6) + shape))
     b = np.empty((6, r + 9) + shape)  # (dependent, columns, nodes...): the right-hand sides, then the FREE columns
     b[:, :r] = rhs
-    np.negative(rows[:, FREE_COLUMNS], out=b[:, r:])
+    np.negative(rows[np.ix_(pivots, FREE_COLUMNS)], out=b[:, r:])
     ratio = np.ones(shape)
     for lo, hi, substitute, forward, back in _STEPS:
         for i, j, stop in substitute:
@@ -408,7 +411,7 @@ def reduction(x, y, sources=None):
 
 def checked_reduction(x, y, sources=None):
     """reduction() and each node's least Hadamard ratio of its pivot blocks (see eliminate())."""
-    rows = _constraint_rows(x, y)[PIVOT_ROWS]  # (dependent, coefficients, nodes...)
+    rows = _constraint_rows(x, y)  # (relations, coefficients, nodes...), solved for PIVOT_ROWS
     known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
     if sources is None:
         return _eliminate(rows, known_rows.reshape(known_rows.shape + (1,) * (rows.ndim - 2)))
@@ -522,4 +525,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:49f93528d8fb189b75dbea6a94240183464535c786c96ba455857a8ed2970d55
+# dtmgen-checksum: sha256:74a34c3793f8c811f4247ce91e33af45b2f14ee6c7a070b65c921c129cad6e85

@@ -445,7 +445,8 @@ def eliminate(rows, rhs):
     (the FREE coefficients' part of c), the part of c that the right-hand sides give, ``(..., 30, r)``,
     and each node's least Hadamard ratio ``|det B| / prod_i ||B_i||`` of its pivot blocks ``B`` (the
     diagonal blocks of PIVOT_BLOCKS; 1 for orthogonal rows, 0 for a singular or non-finite block)."""
-    return _eliminate(np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1)))
+    rows, rhs = np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1))
+    return _eliminate(rows, rhs, np.arange(len(rows)))
 
 
 def _elimination_steps():
@@ -494,8 +495,8 @@ def _elimination_steps():
 _STEPS = _elimination_steps()
 
 
-def _eliminate(rows, rhs):
-    """eliminate() with the nodes last: ``rows (12, 30, nodes...)``, ``rhs (12, r, nodes...)``.
+def _eliminate(rows, rhs, pivots=PIVOT_ROWS):
+    """eliminate() with the nodes last: ``rows[pivots] (12, 30, nodes...)`` are the relations, ``rhs (12, r, nodes...)``.
 
     One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
     higher degree than its own pivot, so the system is block lower triangular, and each block is
@@ -504,10 +505,12 @@ def _eliminate(rows, rhs):
     its pivots (their product is its determinant) and its rows' norms before the elimination."""
     shape = np.broadcast_shapes(rows.shape[2:], rhs.shape[2:])
     r = rhs.shape[1]
-    a = np.ascontiguousarray(np.broadcast_to(rows[:, DEPENDENT_COLUMNS], (12, 12) + shape))
+    a = rows[np.ix_(pivots, DEPENDENT_COLUMNS)]  # a copy, eliminated in place
+    if a.shape[2:] != shape or not a.flags.c_contiguous:  # relations shared by the nodes of rhs
+        a = np.array(np.broadcast_to(a, (12, 12) + shape))
     b = np.empty((12, r + 18) + shape)  # (dependent, columns, nodes...): the right-hand sides, then the FREE columns
     b[:, :r] = rhs
-    np.negative(rows[:, FREE_COLUMNS], out=b[:, r:])
+    np.negative(rows[np.ix_(pivots, FREE_COLUMNS)], out=b[:, r:])
     ratio = np.ones(shape)
     for lo, hi, substitute, forward, back in _STEPS:
         for i, j, stop in substitute:
@@ -545,7 +548,7 @@ def reduction(x, y, sources=None):
 
 def checked_reduction(x, y, sources=None):
     """reduction() and each node's least Hadamard ratio of its pivot blocks (see eliminate())."""
-    rows = _constraint_rows(x, y)[PIVOT_ROWS]  # (dependent, coefficients, nodes...)
+    rows = _constraint_rows(x, y)  # (relations, coefficients, nodes...), solved for PIVOT_ROWS
     known_rows = CONSTRAINT_SOURCES[PIVOT_ROWS]
     if sources is None:
         return _eliminate(rows, known_rows.reshape(known_rows.shape + (1,) * (rows.ndim - 2)))
@@ -680,4 +683,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:c4fc530054e1c286bd9b440eb6c3ea249bff57fa31ec0bcb7725aa1de04fc603
+# dtmgen-checksum: sha256:950c59846e5efd66c019d4e833e39927a779a6d841e85ea3675833e74a6da749

@@ -434,7 +434,8 @@ def eliminate(rows, rhs):
     (the FREE coefficients' part of c), the part of c that the right-hand sides give, ``(..., 15, r)``,
     and each node's least Hadamard ratio ``|det B| / prod_i ||B_i||`` of its pivot blocks ``B`` (the
     diagonal blocks of PIVOT_BLOCKS; 1 for orthogonal rows, 0 for a singular or non-finite block)."""
-    return _eliminate(np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1)))
+    rows, rhs = np.moveaxis(rows, (-2, -1), (0, 1)), np.moveaxis(rhs, (-2, -1), (0, 1))
+    return _eliminate(rows, rhs, np.arange(len(rows)))
 
 
 def _elimination_steps():
@@ -483,8 +484,8 @@ def _elimination_steps():
 _STEPS = _elimination_steps()
 
 
-def _eliminate(rows, rhs):
-    """eliminate() with the nodes last: ``rows (6, 15, nodes...)``, ``rhs (6, r, nodes...)``.
+def _eliminate(rows, rhs, pivots=PIVOT_ROWS):
+    """eliminate() with the nodes last: ``rows[pivots] (6, 15, nodes...)`` are the relations, ``rhs (6, r, nodes...)``.
 
     One pivot degree (PIVOT_BLOCKS) at a time: a relation involves no dependent coefficient of a
     higher degree than its own pivot, so the system is block lower triangular, and each block is
@@ -493,10 +494,12 @@ def _eliminate(rows, rhs):
     its pivots (their product is its determinant) and its rows' norms before the elimination."""
     shape = np.broadcast_shapes(rows.shape[2:], rhs.shape[2:])
     r = rhs.shape[1]
-    a = np.ascontiguousarray(np.broadcast_to(rows[:, DEPENDENT_COLUMNS], (6, 6) + shape))
+    a = rows[np.ix_(pivots, DEPENDENT_COLUMNS)]  # a copy, eliminated in place
+    if a.shape[2:] != shape or not a.flags.c_contiguous:  # relations shared by the nodes of rhs
+        a = np.array(np.broadcast_to(a, (6, 6) + shape))
     b = np.empty((6, r + 9) + shape)  # (dependent, columns, nodes...): the right-hand sides, then the FREE columns
     b[:, :r] = rhs
-    np.negative(rows[:, FREE_COLUMNS], out=b[:, r:])
+    np.negative(rows[np.ix_(pivots, FREE_COLUMNS)], out=b[:, r:])
     ratio = np.ones(shape)
     for lo, hi, substitute, forward, back in _STEPS:
         for i, j, stop in substitute:
@@ -599,4 +602,4 @@ BOUNDARY_DATA = {
     "bottom": boundary_data_bottom,
     "top": boundary_data_top,
 }
-# dtmgen-checksum: sha256:a92fad74661cf4aa0bf712829e3f7a871bccf7dc7ece496acce4556bce44f9fe
+# dtmgen-checksum: sha256:9f0346b1f7c2e6dc824439693c8cf39a2fbb4ca541fe0ce2e57a556080f620ec
