@@ -158,7 +158,14 @@ class LocalFits:
         if self.left is not None:
             from .varying import per_pattern_product
 
-            on_free = np.einsum("nk,nkt->nt", on_free, self.left[nodes])
+            lo, hi = (int(nodes[0]), int(nodes[-1]) + 1) if len(nodes) else (0, 0)
+            if hi - lo <= 2 * len(nodes) and np.all(np.diff(nodes) > 0):  # increasing and close together: over
+                # their range, a view of the left factors, not a gathered copy
+                spread = np.zeros((hi - lo, on_free.shape[1]))
+                spread[nodes - lo] = on_free
+                on_free = np.einsum("nk,nkt->nt", spread, self.left[lo:hi])[nodes - lo]
+            else:
+                on_free = np.einsum("nk,nkt->nt", on_free, self.left[nodes])
             weights = per_pattern_product(on_free[:, None, :], self.pattern[nodes], self.patterns.reshape(u, n_t, -1))
             return weights.reshape(len(nodes), m, F)
         local = self.patterns[self.pattern[nodes]].reshape(len(nodes), n_t, m * F)

@@ -69,20 +69,21 @@ def node_reduction(
     known = None if sources is None else np.empty((N, nf * ne))
     ratio = np.empty(N)
 
-    def solve(nodes, at):
-        """The scaled reduction of ``nodes`` with the relations of the points ``at``."""
+    def solve(nodes, at, into):
+        """The scaled reduction of ``nodes`` with the relations of the points ``at``, written into
+        the arrays ``into`` (views of the results, or new arrays); the nodes' Hadamard ratios."""
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             if sources is None:
                 red, _, worst = module.checked_reduction(*at.T)
-                return red * factor, None, worst
-            red, kno, worst = module.checked_reduction(*at.T, sources=sources[nodes])
-            return red * factor, kno * scale, worst
+            else:
+                red, kno, worst = module.checked_reduction(*at.T, sources=sources[nodes])
+                np.multiply(kno, scale, out=into[1])
+            np.multiply(red, factor, out=into[0])
+        return worst
 
     def block(lo: int) -> None:
         nodes = slice(lo, min(N, lo + REDUCTION_CHUNK))
-        reduced[nodes], kno, ratio[nodes] = solve(nodes, points[nodes])
-        if known is not None:
-            known[nodes] = kno
+        ratio[nodes] = solve(nodes, points[nodes], (reduced[nodes], None if known is None else known[nodes]))
 
     map_blocks(block, range(0, N, REDUCTION_CHUNK))
     source = regular_nodes(
@@ -96,16 +97,19 @@ def node_reduction(
     )
     bad = np.flatnonzero(source != np.arange(N))
     if bad.size:  # the nearest regular node's relations, with the node's own sources
-        reduced[bad], kno, _ = solve(bad, points[source[bad]])
+        into = (np.empty((bad.size, nf * ne, n_free)), None if known is None else np.empty((bad.size, nf * ne)))
+        solve(bad, points[source[bad]], into)
+        reduced[bad] = into[0]
         if known is not None:
-            known[bad] = kno
+            known[bad] = into[1]
     reduced = reduced.reshape(N, nf, ne, n_free)
     return reduced, None if known is None else known.reshape(N, nf, ne)
 
 
-#: Nodes whose relations are evaluated and solved at once (their work arrays, some 40 floats per
-#: coefficient and node, stay within the second-level cache).
-REDUCTION_CHUNK = 1024
+#: Nodes whose relations are evaluated and solved at once: their work arrays stay in cache, and
+#: the blocks' operations are long enough for two threads (diffusion2d, order 6, 10^5 nodes, two
+#: cores: 0.22 s at 2048 against 0.27 s at 1024 and 0.36 s at 8192).
+REDUCTION_CHUNK = 2048
 
 
 def regular_nodes(ratio: np.ndarray, points: np.ndarray, required: np.ndarray, what: str, why: str) -> np.ndarray:
