@@ -357,3 +357,11 @@ def test_reproduce_twice_writes_the_same_bytes(tmp_path, capsys):
     for figure in (tmp_path / "a" / "figures").iterdir():
         assert figure.read_bytes() == (tmp_path / "b" / "figures" / figure.name).read_bytes(), figure.name
     assert "solves in" in capsys.readouterr().err  # the time goes to the terminal
+
+
+def test_a_refusal_in_a_refinement_study_keeps_its_parenthesis_whole():
+    from dtmgen.studies.verify import _reason
+
+    message = "the local system has condition number 2.3e+15 (limit 1e+12; it is rank-deficient); increase rho"
+    assert _reason(message) == "the local system has condition number 2.3e+15 (limit 1e+12; it is rank-deficient)"
+    assert _reason("too few neighbours; widen the support") == "too few neighbours"

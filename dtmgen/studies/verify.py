@@ -71,7 +71,7 @@ def verify(
                     reasons.append("")
                 except (LocalSystemError, SolveError, KernelError, NodeError, SceneError) as exc:
                     errors.append(None)
-                    reasons.append(str(exc).split(";")[0])
+                    reasons.append(_reason(str(exc)))
                 done += 1
                 if progress is not None:
                     progress(f"[{done}/{total} solves] {method} order {order} spacing {d:.4g}")
@@ -105,6 +105,17 @@ def flagged(errors: Sequence[float | None], rates: Sequence[float | None]) -> bo
     falls = any(step < -MAX_RATE_SPREAD for step in steps)
     rising = all(step >= 0 for step in steps)  # a rate climbing to its asymptote is convergence
     return falls or (not rising and max(usable) - min(usable) > MAX_RATE_SPREAD)
+
+
+def _reason(message: str) -> str:
+    """A refusal's reason without its advice: the message up to its first ``;`` outside
+    parentheses (``(limit 1e+12; it is rank-deficient)`` stays whole)."""
+    depth = 0
+    for i, ch in enumerate(message):
+        depth += {"(": 1, ")": -1}.get(ch, 0)
+        if ch == ";" and depth <= 0:
+            return message[:i]
+    return message
 
 
 def format_study(study: dict) -> str:
