@@ -6,8 +6,9 @@ coefficients, side by side at 10^5 nodes.
 and order. Local work is what ``solve`` reports as ``assemble``: the node-dependent reduction
 (variable coefficients only), kernel evaluations, local fits and assembly. Each case runs twice
 in one process (the first warms the module and kernel caches) and the second is timed; the two
-scenes alternate, three rounds, and the best is kept. Run: ``.venv/bin/python
-benchmarks/variable_coefficients.py [NODES]``.
+scenes alternate, three rounds, and the best is kept. ``--jitter=J`` moves the interior nodes of
+the grid by up to J spacings, so that no two nodes share a neighbour pattern and both scenes
+factor per node. Run: ``.venv/bin/python benchmarks/variable_coefficients.py [NODES] [--jitter=J]``.
 """
 
 from __future__ import annotations
@@ -44,23 +45,32 @@ def constant_scene() -> Scene:
     )
 
 
-def local_work(scene, method: str, order: int, nodes: int) -> tuple[float, float]:
+def local_work(scene, method: str, order: int, nodes: int, jitter: float) -> tuple[float, float]:
     solve(scene, method=method, order=order, nodes=2000)  # generate and cache the module and kernels
-    result = solve(scene, method=method, order=order, nodes=nodes)
+    if jitter:
+        # SuperLU: AMG does not converge on dtm3's order-4 matrix of these nodes (a residual of 0.06
+        # after 600 iterations), and the global solve is not part of the local work
+        grid = {"spacing": 1 / (round(nodes**0.5) - 1), "jitter": jitter, "solver": "superlu"}
+    else:
+        grid = {"nodes": nodes}
+    result = solve(scene, method=method, order=order, **grid)
     return result.timings["assemble"], result.l2_error_percent
 
 
 def main() -> None:
-    nodes = int(sys.argv[1]) if len(sys.argv) > 1 else 100_000
+    args = [a for a in sys.argv[1:] if not a.startswith("--jitter")]
+    jitter = next((float(a.split("=", 1)[1]) for a in sys.argv[1:] if a.startswith("--jitter=")), 0.0)
+    nodes = int(args[0]) if args else 100_000
     variable, constant = load_scene("diffusion2d"), constant_scene()
     print(machine_speed())
-    print(f"local work at {nodes} nodes (s, best of 3 alternated rounds; error %)")
+    where = f"{nodes} nodes" + (f" jittered by up to {jitter} spacings" if jitter else "")
+    print(f"local work at {where} (s, best of 3 alternated rounds; error %)")
     print(f"{'method':<6} {'order':>5} | {'variable k':>10} {'error':>9} | {'constant k':>10} {'error':>9} | ratio")
     for method, order in CASES:
         best_v = best_c = float("inf")
         for _ in range(3):
-            tv, ev = local_work(variable, method, order, nodes)
-            tc, ec = local_work(constant, method, order, nodes)
+            tv, ev = local_work(variable, method, order, nodes, jitter)
+            tc, ec = local_work(constant, method, order, nodes, jitter)
             best_v, best_c = min(best_v, tv), min(best_c, tc)
         row = f"{method:<6} {order:>5} | {best_v:>10.3f} {ev:>9.2e} | {best_c:>10.3f} {ec:>9.2e}"
         print(f"{row} | {best_v / best_c:5.2f}")
