@@ -132,3 +132,16 @@ def test_methods_outside_their_consistency_warn_in_the_result_and_on_the_command
     assert solve("poisson2d", method="dtm4", order=2, nodes=scattered).extra["warnings"] == []
     assert main(["solve", "poisson2d", "--method", "dtm1", "--spacing", "0.5"]) == 0
     assert "warning: dtm1 (DTM-I) is not consistent" in capsys.readouterr().err
+
+
+def test_the_consistency_check_samples_scattered_fits_and_still_finds_an_inconsistent_one(monkeypatch):
+    """Scattered nodes have a fit each: the self-check takes an even sample and the
+    worst-conditioned, and still tells DTM-I's inconsistent fits from DTM-IV's."""
+    from dtmgen.runtime import consistency, jittered_grid
+
+    monkeypatch.setattr(consistency, "SAMPLE", 40)
+    monkeypatch.setattr(consistency, "WORST", 5)
+    scattered = jittered_grid(dtmgen.load_scene("poisson2d"), 1 / 16, 0.2)
+    assert scattered.count > 200
+    assert solve("poisson2d", method="dtm1", order=2, nodes=scattered, estimate=False).extra["consistency_error"] > 1e-2
+    assert solve("poisson2d", method="dtm4", order=4, nodes=scattered, estimate=False).extra["consistency_error"] < 1e-8

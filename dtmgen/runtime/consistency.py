@@ -3,9 +3,9 @@ exactly (its own basis functions, sampled at its neighbours), a fit must return 
 coefficients to rounding (``H Phi = I``, the polynomial reproduction of least-squares and moment
 methods). A fit that does not is inconsistent: its error does not vanish under refinement (DTM-I's
 reading of Eq. 4.14-4.21 moves the data's derivatives onto the kernel by parts, which the discrete
-sums do not commute with). Checked per neighbour pattern (a few hundred on a grid) or, with
-node-dependent bases, on a sample of nodes; DTM-II's fits couple neighbouring nodes and are not
-checked here.
+sums do not commute with). Checked per neighbour pattern (a few hundred on a grid) or, where there
+are more distinct fits (node-dependent bases, scattered nodes), on a sample of them and the
+worst-conditioned; DTM-II's fits couple neighbouring nodes and are not checked here.
 """
 
 from __future__ import annotations
@@ -15,8 +15,11 @@ import numpy as np
 from .local import LocalFits, ScaledBasis
 from .neighbours import Neighbourhood, support_offsets
 
-#: Nodes checked when every node has its own operator.
+#: Fits checked, evenly spread, when there are more distinct ones (every node its own operator:
+#: node-dependent bases, scattered nodes); with them the :data:`WORST` worst-conditioned, where
+#: rounding is largest.
 SAMPLE = 2000
+WORST = 100
 
 
 def reproduction_error(
@@ -31,9 +34,12 @@ def reproduction_error(
         return 0.0
     if fits.left is None:  # one operator per pattern: check a node of each pattern in use
         _, first = np.unique(fits.pattern[candidates], return_index=True)
-        nodes = candidates[first]
-    else:
-        nodes = candidates[np.linspace(0, len(candidates) - 1, min(SAMPLE, len(candidates))).astype(int)]
+        candidates = candidates[np.sort(first)]
+    nodes = candidates
+    if len(candidates) > SAMPLE:  # every node its own operator: an even sample and the worst-conditioned
+        even = candidates[np.linspace(0, len(candidates) - 1, SAMPLE).astype(int)]
+        worst = candidates[np.argsort(fits.condition[candidates], kind="stable")[-WORST:]]
+        nodes = np.union1d(even, worst)
     columns = np.ascontiguousarray(points.T)
     offsets = support_offsets(columns, nb.index[nodes], nodes) / h  # (n, m, dim)
     mono = module.monomials(*np.moveaxis(offsets, -1, 0))  # (n, m, n_e)
