@@ -141,7 +141,8 @@ def _parser() -> argparse.ArgumentParser:
         choices=("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg"),
         default="auto",
         help="global solver: auto = direct LU up to 5e4 unknowns, above GMRES + AMG (one field) or GMRES + ILU "
-        "(systems); direct = LAPACK banded LU where its band (a uniform grid's order, else RCM) is narrow, "
+        "(systems), SuperLU where those do not converge (up to 2e5 unknowns); direct = LAPACK banded LU where "
+        "its band (a uniform grid's order, else RCM) is narrow, "
         "SuperLU otherwise (banded, superlu force one)",
     )
     sol.add_argument(
@@ -409,6 +410,8 @@ def _solve(args) -> int:
     if data.get("precision") == "extended":
         precision = f"; rows in extended precision, {data['refinement_steps']} refinement steps"
     print(f"  max local condition {data['max_local_condition']:.3g}, residual {data['residual']:.2e}{precision}")
+    if data.get("solver_fallback"):
+        print(f"  global solve: {data['solver_fallback']}")
     if "newton_iterations" in result.extra:
         residuals = ", ".join(f"{r:.1e}" for r in result.extra["newton_residuals"])
         print(f"  Newton: {result.extra['newton_iterations']} iterations, residuals [{residuals}]")

@@ -553,3 +553,20 @@ def test_amg_for_ssph_on_scattered_nodes_is_smoothed_aggregation():
     as_ssph = solve_linear(d.matrix, d.rhs, "amg", family=d.family)
     as_dtm = solve_linear(d.matrix, d.rhs, "amg", family="dtm")
     assert as_ssph.residual < 1e-8 and as_ssph.iterations * 2 < as_dtm.iterations
+
+
+def test_auto_falls_back_to_superlu_where_its_krylov_solve_does_not_converge(monkeypatch):
+    import scipy.sparse as sps
+
+    from dtmgen.runtime import linear
+
+    rng = np.random.default_rng(0)
+    A = (sps.random(300, 300, density=0.02, random_state=1) + sps.eye(300)).tocsr()
+    b = rng.normal(size=300)
+    monkeypatch.setattr(linear, "DIRECT_LIMIT", 10)  # auto takes a Krylov solve here
+    result = linear.solve_linear(A, b, "auto", fields=2, maxiter=2)
+    assert result.solver == "superlu" and "did not converge" in result.fallback
+    assert np.allclose(A @ result.values, b)
+    monkeypatch.setattr(linear, "FALLBACK_LIMIT", 10)  # too large for the fallback: the error as before
+    with pytest.raises(SolveError, match="did not converge"):
+        linear.solve_linear(A, b, "auto", fields=2, maxiter=2)

@@ -33,6 +33,10 @@ from .condition import inverse_norm_1
 from .threads import all_blas_threads
 
 DIRECT_LIMIT = 50_000
+#: Up to this many unknowns ``auto`` falls back to SuperLU where its Krylov solve does not converge
+#: (DTM-III at order 4 on 10^5 scattered nodes: AMG-GMRES leaves a residual of 0.06 after 600
+#: iterations; SuperLU solves it in 14 s, in memory).
+FALLBACK_LIMIT = 200_000
 #: The direct solver factors with LAPACK's banded LU while the band (``(2 kl + ku + 1) n``
 #: doubles, in the grid's band order or RCM's) fits in this many bytes and the matrix fills at
 #: least :data:`BAND_MIN_DENSITY` of it; otherwise with SuperLU (symmetric mode). With its condition
@@ -86,6 +90,7 @@ class LinearSolve:
     residual: float  # relative, ||A x - b|| / ||b||
     condition: float | None  # 1-norm estimate (direct solver only)
     backward_error: float = 0.0  # normwise, ||A x - b|| / (||A|| ||x|| + ||b||) in the infinity norm
+    fallback: str | None = None  # why ``auto`` left its Krylov solve for a direct one
     refinement_steps: int | None = None  # iterative refinement in extended precision (runtime/refine.py)
     #: ``resolve(r)`` solves ``A d = r`` with the same factors or preconditioner (iterative refinement)
     resolve: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False, compare=False)
@@ -112,6 +117,7 @@ def solve_linear(
     if family not in FAMILIES:
         raise ValueError(f"unknown basis family {family!r}; choose one of {list(FAMILIES)}")
     n = matrix.shape[0]
+    automatic = solver == "auto"
     if solver == "auto":
         solver = "direct" if n <= DIRECT_LIMIT else ("amg" if fields == 1 else "gmres")
     if solver in ("direct", "banded", "superlu"):
@@ -163,6 +169,19 @@ def solve_linear(
     )
     residual = _residual(matrix, values, rhs)
     if info != 0 or not np.all(np.isfinite(values)) or residual > 100 * tol:
+        if automatic and n <= FALLBACK_LIMIT:  # auto's choice failed: a direct solve where it fits
+            values, condition, resolve = _direct(matrix, rhs, condition_limit)
+            why = f"{solver} did not converge (relative residual {residual:.3g} after {count[0]} iterations)"
+            return LinearSolve(
+                values,
+                "superlu",
+                None,
+                _residual(matrix, values, rhs),
+                condition,
+                backward_error(matrix, values, rhs),
+                fallback=f"{why}; solved by SuperLU instead",
+                resolve=resolve,
+            )
         raise SolveError(
             f"{solver} did not converge: relative residual {residual:.3g} after {count[0]} iterations "
             f"(tolerance {tol:g}); use --solver direct (if it fits in memory) or a better-conditioned "

@@ -511,6 +511,7 @@ def result_of(d: Discretisation, linear, values: np.ndarray, coefficients: np.nd
     result.extra["backward_error"] = linear.backward_error
     result.extra["solver"] = linear.solver
     result.extra["iterations"] = linear.iterations
+    result.extra["solver_fallback"] = linear.fallback
     result.extra["precision"] = "double" if d.exact_matrix is None else "extended"
     result.extra["refinement_steps"] = linear.refinement_steps
     result.l2_error_percent = l2_error_percent(result)
