@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from contextlib import nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sps
@@ -35,7 +35,8 @@ from .threads import all_blas_threads
 DIRECT_LIMIT = 50_000
 #: Up to this many unknowns ``auto`` falls back to SuperLU where its Krylov solve does not converge
 #: (DTM-III at order 4 on 10^5 scattered nodes: AMG-GMRES leaves a residual of 0.06 after 600
-#: iterations; SuperLU solves it in 14 s, in memory).
+#: iterations; SuperLU solves it in 14 s, in memory: ``dtmgen solve diffusion2d --method dtm3
+#: --order 4 --spacing 0.0031746 --jitter 0.2 --no-estimate``).
 FALLBACK_LIMIT = 200_000
 #: The direct solver factors with LAPACK's banded LU while the band (``(2 kl + ku + 1) n``
 #: doubles, in the grid's band order or RCM's) fits in this many bytes and the matrix fills at
@@ -128,21 +129,7 @@ def solve_linear(
                 f"the band of this matrix exceeds {FORCED_BAND_LIMIT_BYTES / 2**30:.0f} GiB; "
                 "use --solver superlu (or auto)"
             )
-        if banded is not None:
-            values, condition, resolve = _direct_banded(matrix, rhs, banded, condition_limit)
-            name = "banded"
-        else:
-            values, condition, resolve = _direct(matrix, rhs, condition_limit)
-            name = "superlu"
-        return LinearSolve(
-            values,
-            name,
-            None,
-            _residual(matrix, values, rhs),
-            condition,
-            backward_error(matrix, values, rhs),
-            resolve=resolve,
-        )
+        return _direct_solve(matrix, rhs, banded, condition_limit)
     if solver == "amg":
         import pyamg
 
@@ -170,17 +157,9 @@ def solve_linear(
     residual = _residual(matrix, values, rhs)
     if info != 0 or not np.all(np.isfinite(values)) or residual > 100 * tol:
         if automatic and n <= FALLBACK_LIMIT:  # auto's choice failed: a direct solve where it fits
-            values, condition, resolve = _direct(matrix, rhs, condition_limit)
             why = f"{solver} did not converge (relative residual {residual:.3g} after {count[0]} iterations)"
-            return LinearSolve(
-                values,
-                "superlu",
-                None,
-                _residual(matrix, values, rhs),
-                condition,
-                backward_error(matrix, values, rhs),
-                fallback=f"{why}; solved by SuperLU instead",
-                resolve=resolve,
+            return replace(
+                _direct_solve(matrix, rhs, None, condition_limit), fallback=f"{why}; solved by SuperLU instead"
             )
         raise SolveError(
             f"{solver} did not converge: relative residual {residual:.3g} after {count[0]} iterations "
@@ -192,6 +171,19 @@ def solve_linear(
         return method(matrix, r, M=preconditioner, rtol=tol, atol=0.0, maxiter=cycles, **kwargs)[0]
 
     return LinearSolve(values, solver, count[0], residual, None, backward_error(matrix, values, rhs), resolve=resolve)
+
+
+def _direct_solve(matrix, rhs, banded, limit: float) -> LinearSolve:
+    """The direct solve: LAPACK's banded LU in ``banded``'s form (:func:`_banded_form`), or SuperLU
+    where that is None."""
+    if banded is not None:
+        values, condition, resolve = _direct_banded(matrix, rhs, banded, limit)
+        name = "banded"
+    else:
+        values, condition, resolve = _direct(matrix, rhs, limit)
+        name = "superlu"
+    residual, error = _residual(matrix, values, rhs), backward_error(matrix, values, rhs)
+    return LinearSolve(values, name, None, residual, condition, error, resolve=resolve)
 
 
 def _residual(matrix, values, rhs) -> float:

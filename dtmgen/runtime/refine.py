@@ -20,9 +20,8 @@ two unit roundoffs (2^11 on x86-64; 400-1800 measured on the beam).
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sps
@@ -171,7 +170,7 @@ def refine_solution(matrix: sps.csr_matrix, rhs: np.ndarray, linear):
     r = b - matrix @ x
     norm_b = max(float(np.linalg.norm(b.astype(np.float64))), np.finfo(float).tiny)
     residual = float(np.linalg.norm(r.astype(np.float64))) / norm_b
-    return dataclasses.replace(
+    return replace(
         linear,
         values=values,
         residual=residual,

@@ -268,7 +268,7 @@ def prepare(
             "use --method dtm3, dtm4 or ssph"
         )
 
-    if options.precision == "extended" and method in ("dtm1", "dtm2"):
+    if options.precision == "extended" and method in COUPLED_ROWS:
         raise OptionError(f"--precision extended supports ssph, dtm3 and dtm4, not {method}")
     tick = time.perf_counter()
     node_set = make_nodes(scene, options) if node_set is None else node_set
@@ -387,14 +387,17 @@ def discretise(
     )
 
 
+#: Methods whose rows mix data and kernel derivatives instead of applying one fit each: their
+#: rows have no basis to reproduce, and stay in double precision.
+COUPLED_ROWS = ("dtm1", "dtm2")
+
+
 def extended_precision(scene: Scene, options: SolveOptions, method: str) -> bool:
     """Whether the global rows are built in extended precision (``options.precision``; ``auto``:
     for equations of fourth order and above, whose round-off floor it lowers, where ``longdouble``
-    is wider than double). ``extended`` with dtm1 or dtm2 is refused: their rows mix data and
-    kernel derivatives, not one fit per row."""
-    if options.precision == "extended" and method in ("dtm1", "dtm2"):
-        raise OptionError(f"--precision extended supports ssph, dtm3 and dtm4, not {method}")
-    if options.precision == "double" or method in ("dtm1", "dtm2"):
+    is wider than double). Never for :data:`COUPLED_ROWS` (``extended`` with them is refused by
+    :func:`prepare`)."""
+    if options.precision == "double" or method in COUPLED_ROWS:
         return False
     if not refine_available():
         if options.precision == "extended":
