@@ -28,6 +28,7 @@ import numpy as np
 from ..expansion.limits import MAX_ORDER
 from ..options import SolveOptions
 from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
+from ..runtime.neighbours import Neighbourhood
 from ..runtime.result import SolveResult
 from ..scene.errors import SceneError
 
@@ -53,7 +54,11 @@ class ErrorEstimate:
 
 
 def estimate_error(
-    result: SolveResult, options: SolveOptions, reuse: dict | None = None, weights: np.ndarray | None = None
+    result: SolveResult,
+    options: SolveOptions,
+    reuse: dict | None = None,
+    weights: np.ndarray | None = None,
+    lean: bool = True,
 ) -> ErrorEstimate:
     """The estimate for ``result``, solved with ``options`` (module docstring): the larger of its
     differences from the solves of orders ``p + 1`` and ``p + 2``. ``reuse``: what the solve kept
@@ -67,7 +72,7 @@ def estimate_error(
     best: tuple[float, np.ndarray, int, str] | None = None
     reasons = []
     for higher in (order + 2, order + 1):
-        reference = _reference(result, options, higher, reasons, reuse)
+        reference = _reference(result, options, higher, reasons, reuse, lean)
         if reference is None:
             continue
         fine, method = reference
@@ -90,7 +95,9 @@ def reference_options(options: SolveOptions, method: str, order: int) -> SolveOp
     return replace(options, method=method, order=order, rho=None, h_factor=None, terms=None, family=None, jitter=0.0)
 
 
-def _reference(result: SolveResult, options: SolveOptions, higher: int, reasons: list[str], reuse: dict | None):
+def _reference(
+    result: SolveResult, options: SolveOptions, higher: int, reasons: list[str], reuse: dict | None, lean: bool = True
+):
     """The nodal values ``(N, F)`` of a solve of order ``higher`` on the result's nodes, DTM-IV or
     else SSPH, and its method; or None."""
     if higher > MAX_ORDER:
@@ -105,7 +112,7 @@ def _reference(result: SolveResult, options: SolveOptions, higher: int, reasons:
                 fine = solve_nonlinear(result.scene, reference, nodes=result.nodes, start_from=result)
                 return fine.values, method
             if reuse is not None:
-                values = _corrected_reference(result, reference, reuse)
+                values = _corrected_reference(result, reference, reuse, lean)
                 if values is not None:
                     return values, method
             return solve(result.scene, reference, nodes=result.nodes).values, method
@@ -153,7 +160,9 @@ def exact_disagreement(result: SolveResult, estimated_percent: float | None) -> 
     )
 
 
-def _corrected_reference(result: SolveResult, reference: SolveOptions, reuse: dict) -> np.ndarray | None:
+def _corrected_reference(
+    result: SolveResult, reference: SolveOptions, reuse: dict, lean: bool = True
+) -> np.ndarray | None:
     """The reference's nodal values ``(N, F)`` from its discretisation (its supports the solve's
     where they are the same) and a global solve for its difference from the solve's values,
     preconditioned by the solve's own factors or AMG cycle (the two orders discretise the same
@@ -171,7 +180,9 @@ def _corrected_reference(result: SolveResult, reference: SolveOptions, reuse: di
     setup = prepare(result.scene, reference, nodes=result.nodes, neighbours=reuse.get("neighbours"))
     if setup.nonlinear:
         return None
-    d = discretise(result.scene, setup=setup)
+    if lean:
+        setup = replace(setup, neighbours=supports_rows_use(setup.neighbours, setup.required))
+    d = discretise(result.scene, setup=setup, products_only=lean)
     start = reuse["values"]
     if d.exact_matrix is not None or d.matrix.shape[0] != len(start):
         return None
@@ -180,6 +191,7 @@ def _corrected_reference(result: SolveResult, reference: SolveOptions, reuse: di
         with serial_blas():  # as in a solve: GMRES's small products on one BLAS thread
             correction = solve_correction(d.matrix, d.rhs, start, reuse["precondition"])
     if correction is None:  # the solve's preconditioner does not serve here: the reference's matrix solved whole
+        d.matrix.sum_duplicates()  # canonical rows (sorted, repeats summed) for a factorisation or AMG
         with serial_blas():
             solved = solve_linear(
                 d.matrix,
@@ -194,6 +206,23 @@ def _corrected_reference(result: SolveResult, reference: SolveOptions, reuse: di
     else:
         values = start + correction
     return values.reshape(d.nodes.count, d.basis.fields)[: d.nodes.real_count]
+
+
+def supports_rows_use(neighbours: Neighbourhood, required: np.ndarray) -> Neighbourhood:
+    """The supports with each node whose fit no global row uses (``required`` false: every field
+    set by a Dirichlet row, a fictitious node) reduced to the node itself. A reference needs its
+    nodal values only, not the fitted coefficients of such nodes (a solve keeps them for its
+    result), so their fits are left out: the reduced nodes share one pattern of one neighbour,
+    fitted once (reported in the fits' conditions, refused nowhere: no row uses it). The fits and
+    rows of the other nodes are those of the whole supports, their neighbours the same. On a
+    3D grid with Dirichlet faces this is more than half the nodes (386 of 729 at 9^3)."""
+    off = ~np.asarray(required, dtype=bool)
+    if not off.any():
+        return neighbours
+    index, mask = neighbours.index.copy(), neighbours.mask.copy()
+    index[off] = np.flatnonzero(off).astype(index.dtype)[:, None]  # padding is the node itself
+    mask[off, 1:] = False
+    return Neighbourhood(index, mask, neighbours.radius)
 
 
 def corner_jumps(result: SolveResult, tolerance: float = 1e-6) -> list[str]:

@@ -83,7 +83,9 @@ class _RowBlocks:
         lengths = np.broadcast_to(np.asarray(lengths, dtype=np.int64), rows.shape)
         self.blocks.append((rows, lengths, entries, chunk, canonical))
 
-    def build(self) -> sps.csr_matrix:
+    def build(self, canonical: bool = True) -> sps.csr_matrix:
+        """The CSR matrix; ``canonical=False`` leaves each row's entries as written (no sort, repeats
+        kept: a matrix for products only)."""
         n_rows = self.shape[0]
         counts = np.zeros(n_rows, dtype=np.int64)
         blocks_per_row = np.zeros(n_rows, dtype=np.int64)
@@ -100,6 +102,8 @@ class _RowBlocks:
             _place(rows, lengths, entries, chunk, fill, indices, data)
             fill[rows] += lengths
         matrix = sps.csr_matrix((data, indices, indptr), shape=self.shape)
+        if not canonical:
+            return matrix
         if all(block[4] for block in self.blocks) and blocks_per_row.max(initial=0) <= 1:
             matrix.has_canonical_format = True  # every row whole from one canonical block (DTM-II)
         else:
@@ -306,6 +310,7 @@ def assemble(
     collocation: list[tuple[int, np.ndarray, np.ndarray]] | None = None,
     extended_h: float | None = None,
     rows: list[FitRows | DirectRows] | None = None,
+    canonical: bool = True,
 ) -> GlobalSystem:
     """The global system. ``conditions[f]`` is how many boundary conditions field ``f`` carries on
     each part (default one): the first is the boundary node's own row, the ``s``-th further one
@@ -315,7 +320,9 @@ def assemble(
     linearised PDE, :mod:`dtmgen.drivers.newton`). ``extended_h`` (the smoothing length) builds
     the matrix in extended precision, each fit row corrected to reproduce its node's basis
     exactly (:mod:`~dtmgen.runtime.refine`). ``rows`` replaces :func:`global_rows` (the eigen
-    driver's rows with the eigenvalue's terms eliminated, :mod:`dtmgen.drivers.eigen`)."""
+    driver's rows with the eigenvalue's terms eliminated, :mod:`dtmgen.drivers.eigen`).
+    ``canonical=False``: each row's entries in its support's order, the padding's zeros kept, for
+    products only (a preconditioned GMRES: the error estimate's references), not a factorisation."""
     N, F = nodes.count, basis.fields
     nfree = basis.n_free
     extended = extended_h is not None
@@ -391,4 +398,4 @@ def assemble(
         block = fits.extra.rows(node_ids, on_free, own, on_lattice=nodes.lattice is not None)
         entries.add(row_ids, block.indices, block.data, lengths=np.diff(block.indptr), canonical=True)
 
-    return GlobalSystem(entries.build(), rhs, direct)
+    return GlobalSystem(entries.build(canonical), rhs, direct)

@@ -327,10 +327,13 @@ def discretise(
     *,
     nodes: NodeSet | None = None,
     setup: Setup | None = None,
+    products_only: bool = False,
 ) -> Discretisation:
     """Nodes, neighbours, local fits and the assembled global system of a scene (options as in
     :func:`solve`, or a prepared ``setup``); ``timings`` holds scene, generate, neighbours, kernel,
-    local_solve, assembly."""
+    local_solve, assembly. ``products_only``: a matrix for products only (its rows' entries
+    unsorted, :func:`~dtmgen.runtime.assembly.assemble`'s ``canonical=False``; ``sum_duplicates()``
+    makes it canonical)."""
     if setup is None:
         setup = prepare(scene, options, nodes=nodes)
     if setup.scene.eigenvalue is not None:
@@ -359,7 +362,15 @@ def discretise(
     tick_assembly = time.perf_counter()
     extended = extended_precision(scene, options, method)
     system = assemble(
-        module, basis, node_set, nb, fits, sources, scene.conditions_needed, extended_h=h if extended else None
+        module,
+        basis,
+        node_set,
+        nb,
+        fits,
+        sources,
+        scene.conditions_needed,
+        extended_h=h if extended else None,
+        canonical=not products_only,
     )
     matrix, scale = equilibrate_rows(system.matrix, len(scene.field_names), in_place=True)  # kept only scaled
     exact_matrix = None
