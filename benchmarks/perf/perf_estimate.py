@@ -2,11 +2,14 @@
 
 For poisson2d (DTM-IV, order 4, about 10^5 nodes: GMRES with AMG) and poisson3d (DTM-IV, order 4,
 729 nodes: the banded LU), each round solves once with ``keep_solver=True`` and then estimates
-twice: with the solve's supports and factors or AMG cycle reused (``dtmgen.solve``'s default:
-``estimate_error(result, options, reuse)``, the reuse being what ``dtmgen.runtime.solve`` keeps in
-``extra["_reuse"]``) and with each reference solved whole (``reuse=None``), alternating which goes
-first; best of ``rounds``. Prints the solve's time, both estimates' times and percents, and the
-ratios. Target: the estimate at most half the solve's cost at 10^5 nodes and in 3D.
+three ways: with the solve's supports and factors or AMG cycle reused and lean references
+(``dtmgen.solve``'s default: ``estimate_error(result, options, reuse)``, the reuse being what
+``dtmgen.runtime.solve`` keeps in ``extra["_reuse"]``; the references fit only the nodes their rows
+use and assemble their matrices for products only); the same reuse with references fitted at every
+node and assembled as a solve's (``lean=False``); and each reference solved whole (``reuse=None``),
+in an order that turns each round; best of ``rounds``. Prints the solve's time, the estimates'
+times and percents, and the ratios. Target: the estimate at most half the solve's cost at 10^5
+nodes and in 3D.
 
     .venv/bin/python benchmarks/run.py perf_estimate [--set rounds=3]
 """
@@ -40,17 +43,18 @@ def run(report: Report, *, rounds: int = 3) -> None:
         warm = solve(scene, SolveOptions(**dict(options, nodes=min(500, options["nodes"]))), keep_solver=True)
         estimate_error(warm, SolveOptions(**warm.extra["options"]), warm.extra.pop("_reuse"))  # modules cached
         del warm
-        best = {"solve": np.inf, "reused": np.inf, "whole": np.inf}
+        best = {"solve": np.inf, "reused": np.inf, "full": np.inf, "whole": np.inf}
         percents = {}
+        variants = ("reused", "full", "whole")
         for r in range(rounds):
             start = time.perf_counter()
             result = solve(scene, SolveOptions(**options), keep_solver=True)
             best["solve"] = min(best["solve"], time.perf_counter() - start)
             reuse = result.extra.pop("_reuse")
             opts = SolveOptions(**result.extra["options"])
-            for key in ("reused", "whole") if r % 2 == 0 else ("whole", "reused"):
+            for key in variants[r % 3 :] + variants[: r % 3]:
                 start = time.perf_counter()
-                estimate = estimate_error(result, opts, reuse if key == "reused" else None)
+                estimate = estimate_error(result, opts, None if key == "whole" else reuse, lean=key != "full")
                 best[key] = min(best[key], time.perf_counter() - start)
                 percents[key] = estimate.percent
             del reuse, result
@@ -58,15 +62,18 @@ def run(report: Report, *, rounds: int = 3) -> None:
         true, count = checked.l2_error_percent, checked.nodes.count
         print(
             f"\n{label}, {count} nodes, best of {rounds}:\n"
-            f"  solve {best['solve']:.2f} s; estimate reusing its solver {best['reused']:.2f} s "
-            f"({best['reused'] / best['solve']:.2f}x the solve), each reference solved whole {best['whole']:.2f} s "
-            f"({best['whole'] / best['solve']:.2f}x)\n"
-            f"  estimated {percents['reused']:.4g} % (whole references: {percents['whole']:.4g} %), true {true:.4g} %",
+            f"  solve {best['solve']:.3f} s; estimate reusing its solver {best['reused']:.3f} s "
+            f"({best['reused'] / best['solve']:.2f}x the solve); references fitted at every node and assembled "
+            f"as a solve's {best['full']:.3f} s ({best['full'] / best['solve']:.2f}x); each reference solved whole "
+            f"{best['whole']:.3f} s ({best['whole'] / best['solve']:.2f}x)\n"
+            f"  estimated {percents['reused']:.6g} % (references fitted at every node: {percents['full']:.6g} %, "
+            f"whole references: {percents['whole']:.6g} %), true {true:.4g} %",
             flush=True,
         )
         name = f"{label}, {count} nodes"
         report.figure(f"{name}: solve", best["solve"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate reusing the solver", best["reused"], "s", f"best of {rounds}")
+        report.figure(f"{name}: estimate, references fitted at every node", best["full"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate, references solved whole", best["whole"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate / solve", best["reused"] / best["solve"], "x", "side by side in one run")
         report.target(
@@ -75,7 +82,9 @@ def run(report: Report, *, rounds: int = 3) -> None:
             ESTIMATE_OVER_SOLVE,
             "the estimate at no more than half the solve's cost at 10^5 nodes and in 3D",
         )
+        report.figure(f"{name}: references fitted at every node / solve", best["full"] / best["solve"], "x")
         report.figure(f"{name}: whole references / solve", best["whole"] / best["solve"], "x")
         report.figure(f"{name}: estimated error", percents["reused"], "%")
+        report.figure(f"{name}: estimated error, references fitted at every node", percents["full"], "%")
         report.figure(f"{name}: estimated error, whole references", percents["whole"], "%")
         report.figure(f"{name}: true error", true, "%")

@@ -130,8 +130,8 @@ def run_case(scene, method, order, spacing, options):
     options = dict(options)
     jitter = options.pop("jitter", 0.0)
     nodes = jittered_grid(dtmgen.load_scene(scene), spacing, jitter, seed=0) if jitter else None
-    kwargs = {"nodes": nodes} if nodes is not None else {"spacing": spacing}
-    return dtmgen.solve(scene, SolveOptions(method=method, order=order, **kwargs, **options))
+    where = {} if nodes is not None else {"spacing": spacing}  # a node set of its own goes beside the options
+    return dtmgen.solve(scene, SolveOptions(method=method, order=order, **where, **options), nodes=nodes)
 
 
 def run(report: Report) -> None:

@@ -1,0 +1,85 @@
+"""The error estimate's lean references: fits only where a global row uses them, and matrices
+assembled for products only. The same estimate, to its printed digits and beyond, as references
+fitted at every node with canonical matrices, and as references solved whole."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtmgen.drivers import estimate as estimate_module
+from dtmgen.options import SolveOptions
+from dtmgen.runtime import solver as solver_module
+from dtmgen.runtime.solver import discretise, prepare, solve
+
+
+def _three_estimates(scene, **options):
+    result = solve(scene, SolveOptions(**options), keep_solver=True)
+    reuse = result.extra.pop("_reuse")
+    opts = SolveOptions(**result.extra["options"])
+    lean = estimate_module.estimate_error(result, opts, reuse)
+    full = estimate_module.estimate_error(result, opts, reuse, lean=False)
+    whole = estimate_module.estimate_error(result, opts)
+    return lean, full, whole
+
+
+@pytest.mark.parametrize(
+    "scene, options",
+    [
+        ("poisson2d", dict(method="dtm4", order=4, spacing=0.125)),  # 2D, a few Dirichlet nodes among many
+        ("poisson3d", dict(method="dtm4", order=4, spacing=0.25)),  # 3D: 98 of 125 nodes set by Dirichlet rows
+        ("plate", dict(method="dtm4", order=2, spacing=1 / 15)),  # a system with traction (natural) rows
+    ],
+)
+def test_the_lean_references_give_the_estimate_of_the_whole_ones_to_its_printed_digits(scene, options):
+    lean, full, whole = _three_estimates(scene, **options)
+    assert lean.order == full.order == whole.order and lean.method == whole.method
+    assert f"{lean.percent:.3g}" == f"{whole.percent:.3g}" == f"{full.percent:.3g}"  # as docs/estimates.md prints
+    assert lean.percent == pytest.approx(whole.percent, rel=1e-6)
+    np.testing.assert_allclose(lean.nodes, whole.nodes, rtol=0, atol=1e-6 * np.abs(whole.nodes).max())
+
+
+def test_a_node_no_row_fits_keeps_a_one_neighbour_support_and_the_others_theirs():
+    setup = prepare("poisson3d", SolveOptions(method="dtm4", order=6, spacing=0.25))
+    nb, required = setup.neighbours, setup.required
+    assert 0 < required.sum() < len(required)
+    lean = estimate_module.supports_rows_use(nb, required)
+    np.testing.assert_array_equal(lean.index[required], nb.index[required])
+    np.testing.assert_array_equal(lean.mask[required], nb.mask[required])
+    off = np.flatnonzero(~required)
+    assert np.all(lean.count[off] == 1) and np.all(lean.index[off, 0] == off)
+    assert nb.count[off].min() > 1 and lean.radius == nb.radius
+    every = np.ones(len(required), dtype=bool)
+    assert estimate_module.supports_rows_use(nb, every) is nb  # nothing to leave out: the same supports
+
+
+def test_the_references_fit_fewer_patterns_where_dirichlet_rows_set_most_nodes(monkeypatch):
+    """On a 3D grid with Dirichlet faces most nodes' fits are left out: the references factor one
+    pattern for all of them instead of one per boundary node (the fits that cost most in 3D)."""
+    counts = {}
+    real = solver_module.discretise
+
+    def counted(*args, **kwargs):
+        d = real(*args, **kwargs)
+        counts.setdefault(bool(kwargs.get("products_only")), []).append(len(d.fits.patterns))
+        return d
+
+    monkeypatch.setattr(solver_module, "discretise", counted)
+    lean, full, _ = _three_estimates("poisson3d", method="dtm4", order=4, spacing=0.25)
+    assert lean.percent == pytest.approx(full.percent, rel=1e-9)
+    interior = 27  # 3^3 of the 5^3 nodes
+    assert counts[True] == [interior + 1, interior + 1]  # orders 6 and 5: one pattern per interior node, one shared
+    assert all(c > 2 * interior for c in counts[False]), counts
+
+
+def test_a_matrix_for_products_has_the_products_of_the_canonical_one():
+    setup = prepare("poisson2d", SolveOptions(method="dtm4", order=6, spacing=0.125))
+    products = discretise("poisson2d", setup=setup, products_only=True)
+    canonical = discretise("poisson2d", setup=setup)
+    assert not products.matrix.has_sorted_indices and canonical.matrix.has_canonical_format
+    x = np.random.default_rng(0).standard_normal(canonical.matrix.shape[1])
+    np.testing.assert_allclose(products.matrix @ x, canonical.matrix @ x, rtol=0, atol=1e-13 * np.abs(x).max())
+    np.testing.assert_array_equal(products.rhs, canonical.rhs)
+    products.matrix.sum_duplicates()  # what the reference's own solve gets where the correction does not serve
+    assert products.matrix.has_canonical_format
+    assert abs(products.matrix - canonical.matrix).max() <= 1e-15
