@@ -66,13 +66,16 @@ def estimate_error(
     whose support is the same, and its factors or AMG cycle precondition the reference's global
     solve, which starts from the solve's values (:func:`_corrected_reference`). With ``weights``
     (each node's share of the domain, ``(N,)``) the norm is ``sqrt(sum_i w_i |e_i|^2 / sum_i w_i
-    |u_i|^2)``, the L2 integral's quadrature on a node set whose density varies (the adaptive loop's)."""
+    |u_i|^2)``, the L2 integral's quadrature on a node set whose density varies (the adaptive loop's).
+    ``lean=False`` (with ``reuse``) builds each reference as a solve would, every node fitted and its
+    matrix canonical: the same estimate, slower (:func:`_corrected_reference`)."""
     start = time.perf_counter()
     order = options.order
     best: tuple[float, np.ndarray, int, str] | None = None
     reasons = []
+    shared: dict = {}  # what one reference evaluated that the next takes (the known functions' transforms)
     for higher in (order + 2, order + 1):
-        reference = _reference(result, options, higher, reasons, reuse, lean)
+        reference = _reference(result, options, higher, reasons, reuse, lean, shared)
         if reference is None:
             continue
         fine, method = reference
@@ -96,7 +99,13 @@ def reference_options(options: SolveOptions, method: str, order: int) -> SolveOp
 
 
 def _reference(
-    result: SolveResult, options: SolveOptions, higher: int, reasons: list[str], reuse: dict | None, lean: bool = True
+    result: SolveResult,
+    options: SolveOptions,
+    higher: int,
+    reasons: list[str],
+    reuse: dict | None,
+    lean: bool = True,
+    shared: dict | None = None,
 ):
     """The nodal values ``(N, F)`` of a solve of order ``higher`` on the result's nodes, DTM-IV or
     else SSPH, and its method; or None."""
@@ -112,7 +121,7 @@ def _reference(
                 fine = solve_nonlinear(result.scene, reference, nodes=result.nodes, start_from=result)
                 return fine.values, method
             if reuse is not None:
-                values = _corrected_reference(result, reference, reuse, lean)
+                values = _corrected_reference(result, reference, reuse, lean, shared)
                 if values is not None:
                     return values, method
             return solve(result.scene, reference, nodes=result.nodes).values, method
@@ -161,7 +170,7 @@ def exact_disagreement(result: SolveResult, estimated_percent: float | None) -> 
 
 
 def _corrected_reference(
-    result: SolveResult, reference: SolveOptions, reuse: dict, lean: bool = True
+    result: SolveResult, reference: SolveOptions, reuse: dict, lean: bool = True, shared: dict | None = None
 ) -> np.ndarray | None:
     """The reference's nodal values ``(N, F)`` from its discretisation (its supports the solve's
     where they are the same) and a global solve for its difference from the solve's values,
@@ -172,15 +181,25 @@ def _corrected_reference(
     residual): the estimate is unchanged to its printed digits (docs/estimates.md). For a solve of
     the same basis family only (an SSPH solve's preconditioner serves DTM-IV's rows poorly). None where
     this does not apply (rows in extended precision, other unknowns): the caller then solves the
-    reference whole; where the preconditioner does not serve, the reference's matrix is solved."""
+    reference whole; where the preconditioner does not serve, the reference's matrix is solved.
+
+    ``lean`` (the default) leaves out what the reference's nodal values do not need: the fits of
+    nodes no row uses (:func:`supports_rows_use`), a canonical matrix (GMRES only multiplies it: its
+    rows stay unsorted, sorted only for the fallback's own solve), and a second evaluation of the
+    known functions (the lower reference takes its transforms from the higher one's, ``shared``).
+    ``lean=False`` builds the reference as a solve would (for comparison: perf_estimate)."""
     from ..runtime.linear import solve_correction, solve_linear
     from ..runtime.solver import discretise, prepare
     from ..runtime.threads import serial_blas
 
-    setup = prepare(result.scene, reference, nodes=result.nodes, neighbours=reuse.get("neighbours"))
+    shared = {} if shared is None or not lean else shared
+    known = shared.get("known")
+    setup = prepare(result.scene, reference, nodes=result.nodes, neighbours=reuse.get("neighbours"), known=known)
     if setup.nonlinear:
         return None
     if lean:
+        if setup.sources is not None and "known" not in shared:  # the higher order's: the lower's are among them
+            shared["known"] = (setup.module.SOURCES, setup.sources)
         setup = replace(setup, neighbours=supports_rows_use(setup.neighbours, setup.required))
     d = discretise(result.scene, setup=setup, products_only=lean)
     start = reuse["values"]

@@ -209,11 +209,15 @@ def prepare(
     nodes: NodeSet | None = None,
     keep: tuple[str, ...] = (),
     neighbours=None,
+    known: tuple[tuple, np.ndarray] | None = None,
 ) -> Setup:
     """Everything of a discretisation up to the local fits (:class:`Setup`); ``keep`` names
     parameters of a nonlinear scene that stay arguments of the generated functions
     (continuation). ``neighbours``: supports found before on the same nodes, taken where their
-    radius is this setup's (the error estimate's higher orders)."""
+    radius is this setup's (the error estimate's higher orders). ``known``: the known functions'
+    transforms evaluated before on the same nodes by another order's module of the same scene,
+    ``(its SOURCES, its sources (N, n_s))``: this module's columns are taken from them where all
+    are there (the error estimate's lower reference), else evaluated."""
     if opted_in():  # a process-wide setting: only where the program asked for it (allocator.py)
         keep_freed_memory()
     timings: dict[str, float] = {}
@@ -291,13 +295,28 @@ def prepare(
     at = node_set.points
     if node_set.fictitious_count:
         at = np.vstack([node_set.points[: node_set.real_count], node_set.points[node_set.parent]])
-    with np.errstate(all="ignore"):  # a non-finite datum is named by check_sources, not warned about by numpy
-        sources = module.source_coefficients(*at.T) if hasattr(module, "source_coefficients") else None
+    sources = _known_columns(module, known, len(at))
+    if sources is None and hasattr(module, "source_coefficients"):
+        with np.errstate(all="ignore"):  # a non-finite datum is named by check_sources, not warned about by numpy
+            sources = module.source_coefficients(*at.T)
     check_sources(scene, module, sources, at)  # runtime/finite.py: a non-finite datum named, not a NaN solve
     check_boundary_values(scene, module, node_set)
     required = fit_used(module, node_set)
     chosen = kernel in KERNELS and options.rho is None and options.h_factor is None
     return Setup(scene, options, module, node_set, at, ker, h, nb, sources, required, timings, started, chosen, ratio)
+
+
+def _known_columns(module, known, count: int) -> np.ndarray | None:
+    """This module's source columns taken from ``known = (SOURCES, sources)`` of another module
+    of the same scene on the same ``count`` nodes, or None (not given, not all there)."""
+    if known is None or not hasattr(module, "source_coefficients"):
+        return None
+    names, values = known
+    column = {tuple(name): j for j, name in enumerate(names)}
+    wanted = [column.get(tuple(name)) for name in module.SOURCES]
+    if values is None or len(values) != count or any(j is None for j in wanted):
+        return None
+    return values[:, wanted]
 
 
 def _same_supports(neighbours, nodes: NodeSet, radius: float) -> bool:

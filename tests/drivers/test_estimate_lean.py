@@ -83,3 +83,19 @@ def test_a_matrix_for_products_has_the_products_of_the_canonical_one():
     products.matrix.sum_duplicates()  # what the reference's own solve gets where the correction does not serve
     assert products.matrix.has_canonical_format
     assert abs(products.matrix - canonical.matrix).max() <= 1e-15
+
+
+def test_the_lower_reference_takes_its_known_transforms_from_the_higher_ones():
+    options = SolveOptions(method="dtm4", order=6, spacing=0.125)
+    higher = prepare("poisson2d", options)
+    own = prepare("poisson2d", SolveOptions(method="dtm4", order=5), nodes=higher.nodes)
+    known = (higher.module.SOURCES, higher.sources)
+    taken = prepare("poisson2d", SolveOptions(method="dtm4", order=5), nodes=higher.nodes, known=known)
+    assert 0 < own.sources.shape[1] < higher.sources.shape[1]
+    np.testing.assert_allclose(taken.sources, own.sources, rtol=1e-15, atol=0)  # the same transforms
+    marked = prepare("poisson2d", SolveOptions(method="dtm4", order=5), nodes=higher.nodes, known=(known[0], -known[1]))
+    np.testing.assert_array_equal(marked.sources, -taken.sources)  # taken, not evaluated again
+    fewer = (higher.module.SOURCES[:3], higher.sources[:, :3])  # not all there: evaluated
+    np.testing.assert_array_equal(
+        prepare("poisson2d", SolveOptions(method="dtm4", order=5), nodes=higher.nodes, known=fewer).sources, own.sources
+    )
