@@ -194,7 +194,9 @@ def solve_linear(
 CORRECTION_TOLERANCE = 1e-8
 #: Iterations :func:`solve_correction` allows before it gives up on the preconditioner it was given.
 CORRECTION_ITERATIONS = 120
-CORRECTION_RESTART = 40
+#: Iterations :func:`_right_gmres` makes before it restarts: it keeps two vectors a step (the basis
+#: and its preconditioned images), so 20 hold what SciPy's GMRES holds at a restart of 40.
+CORRECTION_KEPT = 20
 
 
 def solve_correction(
@@ -205,12 +207,14 @@ def solve_correction(
     floor: float = 1e-14,
 ) -> np.ndarray | None:
     """``x - start`` for the solution ``x`` of ``matrix @ x = rhs``, by GMRES on the correction
-    equation ``A d = rhs - A start`` preconditioned by ``precondition``, the factors or AMG cycle of
-    a nearby matrix (another order's on the same nodes): to :data:`CORRECTION_TOLERANCE` of its
-    first residual (the correction to five digits or more, however small it is beside the solution),
-    or to ``floor`` of ``||rhs||`` (the rounding of the rows), whichever is larger. None where that
-    preconditioner does not serve (no convergence within :data:`CORRECTION_ITERATIONS`, a
-    stagnating or non-finite residual): then solve the matrix itself."""
+    equation ``A d = rhs - A start`` preconditioned from the right by ``precondition``, the factors
+    or AMG cycle of a nearby matrix (another order's on the same nodes): to
+    :data:`CORRECTION_TOLERANCE` of its first residual (the correction to five digits or more,
+    however small it is beside the solution), or to ``floor`` of ``||rhs||`` (the rounding of the
+    rows), whichever is larger. None where that preconditioner does not serve (no convergence within
+    :data:`CORRECTION_ITERATIONS`, a stagnating or non-finite residual): then solve the matrix
+    itself. The matrix is only multiplied (its rows need not be sorted); each iteration applies the
+    preconditioner once (:func:`_right_gmres`)."""
     n = matrix.shape[0]
     if start.shape != (n,) or rhs.shape != (n,):
         return None
@@ -221,27 +225,76 @@ def solve_correction(
     atol = floor * float(np.linalg.norm(rhs))
     if scale <= atol:
         return np.zeros(n)
-    operator = spla.LinearOperator(matrix.shape, precondition)
+    target = max(CORRECTION_TOLERANCE * scale, atol)
     watch = StagnationWatch(CORRECTION_TOLERANCE, CORRECTION_ITERATIONS)
     try:
-        correction, info = spla.gmres(
-            matrix,
-            first,
-            M=operator,
-            rtol=CORRECTION_TOLERANCE,
-            atol=atol,
-            restart=CORRECTION_RESTART,
-            maxiter=-(-CORRECTION_ITERATIONS // CORRECTION_RESTART),  # restart cycles: each ends on the true residual
-            callback=watch,
-            callback_type="pr_norm",
-        )
+        correction = _right_gmres(matrix, first, precondition, target, watch)
     except Stagnation:
         return None
-    if info != 0 or not np.all(np.isfinite(correction)):
+    if correction is None or not np.all(np.isfinite(correction)):
         return None
-    if np.linalg.norm(matrix @ correction - first) > 100 * max(CORRECTION_TOLERANCE * scale, atol):
+    if np.linalg.norm(matrix @ correction - first) > 100 * target:
         return None
     return correction
+
+
+def _right_gmres(matrix, first: np.ndarray, precondition, target: float, watch: StagnationWatch) -> np.ndarray | None:
+    """``d`` with ``||matrix @ d - first|| <= target`` (the true residual, checked after each cycle),
+    from ``d = 0``: restarted GMRES preconditioned from the right, keeping each preconditioned
+    direction ``z_j = M v_j`` so that the update ``d += Z y`` needs no further product with the
+    preconditioner (flexible GMRES's bookkeeping, Saad's Algorithm 9.6): one preconditioner product
+    an iteration. SciPy's GMRES preconditions from the left and applies it two or three times more a
+    call (nine AMG cycles for five iterations at 10^5 nodes), the cycles being the iterations' cost.
+    Modified Gram-Schmidt, Givens rotations; ``watch`` gets the residual estimate over the first
+    residual's norm each iteration (and may end the solve). None: not converged within the watch's
+    iteration limit, or a breakdown that left the residual above ``target``."""
+    d = np.zeros(len(first))
+    residual = first
+    beta = float(np.linalg.norm(residual))
+    scale = beta
+    done = 0
+    while done < watch.maxiter:
+        steps = min(CORRECTION_KEPT, watch.maxiter - done)
+        basis, directions = [residual / beta], []
+        hessenberg = np.zeros((steps + 1, steps))
+        cosines, sines = np.zeros(steps), np.zeros(steps)
+        g = np.zeros(steps + 1)
+        g[0] = beta
+        k = 0
+        for j in range(steps):
+            z = precondition(basis[j])
+            directions.append(z)
+            w = matrix @ z
+            for i, v in enumerate(basis):  # modified Gram-Schmidt
+                hessenberg[i, j] = v @ w
+                w -= hessenberg[i, j] * v
+            size = float(np.linalg.norm(w))
+            hessenberg[j + 1, j] = size
+            for i in range(j):  # the earlier rotations on the new column
+                a, b = hessenberg[i, j], hessenberg[i + 1, j]
+                hessenberg[i, j], hessenberg[i + 1, j] = cosines[i] * a + sines[i] * b, -sines[i] * a + cosines[i] * b
+            a, b = hessenberg[j, j], hessenberg[j + 1, j]
+            radius = float(np.hypot(a, b))
+            if not np.isfinite(radius) or radius == 0.0:
+                return None
+            cosines[j], sines[j] = a / radius, b / radius
+            hessenberg[j, j], hessenberg[j + 1, j] = radius, 0.0
+            g[j + 1], g[j] = -sines[j] * g[j], cosines[j] * g[j]
+            k, done = j + 1, done + 1
+            watch(abs(g[j + 1]) / scale)
+            if abs(g[j + 1]) <= target or size == 0.0:
+                break
+            basis.append(w / size)
+        y = np.linalg.solve(np.triu(hessenberg[:k, :k]), g[:k])
+        for coefficient, z in zip(y, directions, strict=True):
+            d += coefficient * z
+        residual = first - matrix @ d
+        beta = float(np.linalg.norm(residual))
+        if not np.isfinite(beta):
+            return None
+        if beta <= target:
+            return d
+    return None
 
 
 #: Off-diagonal entries below this fraction of their row's largest off-diagonal magnitude are left

@@ -99,3 +99,42 @@ def test_the_lower_reference_takes_its_known_transforms_from_the_higher_ones():
     np.testing.assert_array_equal(
         prepare("poisson2d", SolveOptions(method="dtm4", order=5), nodes=higher.nodes, known=fewer).sources, own.sources
     )
+
+
+def test_the_correction_solve_applies_its_preconditioner_once_an_iteration(monkeypatch):
+    """Right-preconditioned GMRES keeps its preconditioned directions: one product with the
+    preconditioner (an AMG cycle at 10^5 nodes, the iterations' cost) an iteration, none more."""
+    import scipy.sparse as sps
+    import scipy.sparse.linalg as spla
+
+    from dtmgen.runtime import linear
+
+    n = 400
+    main, off = 2.0 * np.ones(n), -np.ones(n - 1)
+    A = sps.diags([off, main, off], [-1, 0, 1], format="csr")  # a 1D Laplacian
+    B = sps.diags([off, main + 2e-6, off], [-1, 0, 1], format="csc")  # a nearby one (shifted, not a multiple)
+    b = np.ones(n)
+    watches = []
+
+    class Watch(linear.StagnationWatch):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            watches.append(self)
+
+    monkeypatch.setattr(linear, "StagnationWatch", Watch)
+    calls = []
+    nearby = spla.splu(B)
+
+    def counted(r):
+        calls.append(1)
+        return nearby.solve(r)
+
+    correction = linear.solve_correction(A, b, np.zeros(n), counted)
+    exact = spla.spsolve(A.tocsc(), b)
+    assert np.linalg.norm(A @ correction - b) <= 1e-8 * np.linalg.norm(b)
+    np.testing.assert_allclose(correction, exact, rtol=1e-6)
+    assert 2 <= watches[0].iterations == len(calls)
+    calls.clear()
+    exact_inverse = spla.splu(A.tocsc())
+    once = linear.solve_correction(A, b, np.zeros(n), lambda r: (calls.append(1), exact_inverse.solve(r))[1])
+    assert len(calls) == 1 and np.allclose(once, exact, rtol=1e-12)  # an exact inverse: one iteration, one product
