@@ -44,18 +44,21 @@ def run(report: Report, *, rounds: int = 3) -> None:
         estimate_error(warm, SolveOptions(**warm.extra["options"]), warm.extra.pop("_reuse"))  # modules cached
         del warm
         best = {"solve": np.inf, "reused": np.inf, "full": np.inf, "whole": np.inf}
+        cpu = dict(best)  # CPU seconds (both cores' threads): less moved than wall time by a shared machine's load
         percents = {}
         variants = ("reused", "full", "whole")
         for r in range(rounds):
-            start = time.perf_counter()
+            start, ticks = time.perf_counter(), time.process_time()
             result = solve(scene, SolveOptions(**options), keep_solver=True)
             best["solve"] = min(best["solve"], time.perf_counter() - start)
+            cpu["solve"] = min(cpu["solve"], time.process_time() - ticks)
             reuse = result.extra.pop("_reuse")
             opts = SolveOptions(**result.extra["options"])
             for key in variants[r % 3 :] + variants[: r % 3]:
-                start = time.perf_counter()
+                start, ticks = time.perf_counter(), time.process_time()
                 estimate = estimate_error(result, opts, None if key == "whole" else reuse, lean=key != "full")
                 best[key] = min(best[key], time.perf_counter() - start)
+                cpu[key] = min(cpu[key], time.process_time() - ticks)
                 percents[key] = estimate.percent
             del reuse, result
         checked = solve(scene, SolveOptions(**options))
@@ -66,6 +69,10 @@ def run(report: Report, *, rounds: int = 3) -> None:
             f"({best['reused'] / best['solve']:.2f}x the solve); references fitted at every node and assembled "
             f"as a solve's {best['full']:.3f} s ({best['full'] / best['solve']:.2f}x); each reference solved whole "
             f"{best['whole']:.3f} s ({best['whole'] / best['solve']:.2f}x)\n"
+            f"  CPU seconds: solve {cpu['solve']:.3f}, estimate {cpu['reused']:.3f} "
+            f"({cpu['reused'] / cpu['solve']:.2f}x), "
+            f"fitted at every node {cpu['full']:.3f} ({cpu['full'] / cpu['solve']:.2f}x), whole {cpu['whole']:.3f} "
+            f"({cpu['whole'] / cpu['solve']:.2f}x)\n"
             f"  estimated {percents['reused']:.6g} % (references fitted at every node: {percents['full']:.6g} %, "
             f"whole references: {percents['whole']:.6g} %), true {true:.4g} %",
             flush=True,
@@ -82,7 +89,9 @@ def run(report: Report, *, rounds: int = 3) -> None:
             ESTIMATE_OVER_SOLVE,
             "the estimate at no more than half the solve's cost at 10^5 nodes and in 3D",
         )
+        report.figure(f"{name}: estimate / solve, CPU seconds", cpu["reused"] / cpu["solve"], "x")
         report.figure(f"{name}: references fitted at every node / solve", best["full"] / best["solve"], "x")
+        report.figure(f"{name}: references fitted at every node / solve, CPU seconds", cpu["full"] / cpu["solve"], "x")
         report.figure(f"{name}: whole references / solve", best["whole"] / best["solve"], "x")
         report.figure(f"{name}: estimated error", percents["reused"], "%")
         report.figure(f"{name}: estimated error, references fitted at every node", percents["full"], "%")
