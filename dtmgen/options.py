@@ -218,6 +218,13 @@ class SolveOptions:
         flag="--no-pattern-sharing",
         negate=True,
     )
+    share_mirrors: bool = option(
+        True,
+        "fit mirror-image neighbour patterns (signed permutations of the axes that leave the local basis unchanged) "
+        "each on its own (slower; by default one fit per class, mapped exactly to the others)",
+        flag="--no-mirror-sharing",
+        negate=True,
+    )
     max_condition: float = option(
         1e12, "largest condition number of a local system that is solved (default 1e12)", parse="positive"
     )

@@ -27,6 +27,7 @@ SOLVE_ROWS = (
     "precision",
     "solver",
     "share_patterns",
+    "share_mirrors",
     "max_condition",
     "residual_tolerance",
     "family",

@@ -43,6 +43,7 @@ from .methods import BlockFit, BlockNodes, LocalMethod, PatternBlock, method_nam
 from .methods.base import ScaledKernel, kernel_radius
 from .monomials import monomials
 from .neighbours import Neighbourhood, support_offsets
+from .symmetry import basis_symmetries, pattern_classes
 from .threads import CHUNK, map_blocks
 
 
@@ -231,12 +232,16 @@ class FitSettings:
     :class:`~dtmgen.options.SolveOptions` (:meth:`of`). ``method`` names the fit (the registry of
     :mod:`dtmgen.runtime.methods`); ``local_solve`` how the least-squares fits are solved;
     ``max_condition`` the largest condition number of a local system that is solved;
-    ``share_patterns``: nodes with the same neighbour pattern share one operator."""
+    ``share_patterns``: nodes with the same neighbour pattern share one operator;
+    ``share_mirrors``: least-squares patterns that are mirror images of each other (signed
+    permutations of the axes under which the basis is invariant) share one fit
+    (:mod:`~dtmgen.runtime.symmetry`)."""
 
     method: str = "dtm3"
     local_solve: str = "qr"
     max_condition: float = 1e12
     share_patterns: bool = True
+    share_mirrors: bool = True
 
     def __post_init__(self) -> None:
         method_named(self.method)  # a ValueError naming the choices
@@ -246,7 +251,13 @@ class FitSettings:
     @classmethod
     def of(cls, options) -> FitSettings:
         """The fit settings of a :class:`~dtmgen.options.SolveOptions` (or anything with its fields)."""
-        return cls(options.method, options.local_solve, options.max_condition, options.share_patterns)
+        return cls(
+            options.method,
+            options.local_solve,
+            options.max_condition,
+            options.share_patterns,
+            getattr(options, "share_mirrors", True),
+        )
 
     @property
     def fit(self) -> LocalMethod:
@@ -435,20 +446,25 @@ def _fit_block(
     if not by_index:
         first, pattern_of = _distinct_patterns(offsets, nb.mask[centers]) if share else (None, None)
     gather = pattern_of
-    if first is None or len(first) == n:  # nothing shared (scattered nodes): node order, views not gathers
+    shared = first is not None and len(first) < n
+    if not shared:  # nothing shared (scattered nodes): node order, views not gathers
         first = gather = slice(None)
         pattern_of = np.arange(n)
     if by_index:
         off_u, mask_u = offsets, mask  # the patterns' own
     else:
         off_u, mask_u = offsets[first], mask[first]
+    mirrors = None  # mirror-image patterns: one fit per class (runtime/symmetry.py)
+    if shared and settings.share_mirrors and fitter.least_squares and not basis.per_node and scale is None:
+        symmetries = basis_symmetries(basis, kernel)
+        mirrors = None if symmetries is None else pattern_classes(off_u, mask_u, symmetries)
     sources = None if problem.sources is None else problem.sources[centers]
     nodes = BlockNodes(pattern_of, gather, where, counts, required, labels, sources, settings.max_condition, centers)
     if basis.per_node:  # coordinate-dependent coefficients: a factor per pattern and one per node
         patterns = PatternBlock(problem.module, basis, off_u, mask_u, kernel, settings.local_solve)
         return fitter.fit_node_dependent(patterns, nodes, None if left_all is None else left_all[centers])
     columns = None if scale is None else _column_scale(basis, scale)  # (n, n_free), unshared nodes
-    patterns = PatternBlock(problem.module, basis, off_u, mask_u, kernel, settings.local_solve, columns, out)
+    patterns = PatternBlock(problem.module, basis, off_u, mask_u, kernel, settings.local_solve, columns, out, mirrors)
     return fitter.fit(patterns, nodes)
 
 

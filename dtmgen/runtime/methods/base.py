@@ -33,7 +33,9 @@ class PatternBlock:
     are solved (``local_solve``), and with a varying spacing the equilibration of each pattern's
     basis columns ``columns (u, n_free)`` (its node's ``scale^-degree``). ``out``, where given,
     is the array (at least ``u`` rows) the operators are written into: a block's rows of the
-    operators of all nodes, which then need no copy into one array."""
+    operators of all nodes, which then need no copy into one array. ``mirrors``, where given,
+    groups the patterns into mirror-image classes whose representatives alone are fitted
+    (:mod:`dtmgen.runtime.symmetry`)."""
 
     module: object
     basis: ScaledBasis
@@ -43,6 +45,7 @@ class PatternBlock:
     local_solve: str = "qr"
     columns: np.ndarray | None = None
     out: np.ndarray | None = None
+    mirrors: object | None = None
 
     @property
     def count(self) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..local_algebra import _weighted_pseudo_inverse, normal_pseudo_inverse, pattern_batches
+from ..symmetry import shared_fit
 from .base import BlockFit, BlockNodes, LocalMethod, PatternBlock, kernel_rows, known_offset
 
 
@@ -21,7 +22,7 @@ class LeastSquaresMethod(LocalMethod):
 
     def fit(self, patterns: PatternBlock, nodes: BlockNodes) -> BlockFit:
         has_known = nodes.sources is not None and patterns.basis.known is not None
-        operators, condition_u, G_u = least_squares_patterns(patterns, known=has_known)
+        operators, condition_u, G_u = shared_fit(least_squares_patterns, patterns, known=has_known)
         condition = condition_u[nodes.gather]
         nodes.check(condition, self.name)
         if not has_known:

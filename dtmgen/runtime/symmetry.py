@@ -1,0 +1,315 @@
+"""Mirror-image neighbour patterns share one least-squares fit: the signed permutations of the axes.
+
+On a uniform grid the node near the left edge sees the mirror image of what the node near the right
+edge sees, the node near the bottom edge (equal steps) the axis-swapped image of the node near the
+left edge. Such patterns are related by an element ``S`` of the group of signed permutations of the
+axes, ``(S x)_i = s_i x_{p(i)}`` (2 elements in 1D, 8 in 2D, 48 in 3D). Where the local basis and
+the kernel are invariant under ``S``, the fit of one pattern gives the other's exactly, with no
+factorisation: the distinct patterns of a block (:func:`~dtmgen.runtime.local._distinct_patterns`)
+are grouped into classes under the admissible elements, one canonical image per class is fitted and
+its operators are mapped to every member.
+
+The maths, for the weighted least-squares fits (SSPH, Eq. 3.5-3.10, and DTM-IV, §4.3.3):
+
+* Monomials. ``(S x)^e' = sigma_e' x^tau(e')``: the full monomial vector transforms as
+  ``M(S x) = M(x) Sigma_S``, a signed permutation of the exponents (``tau(e')_{p(i)} = e'_i``,
+  ``sigma_e' = prod_i s_i^e'_i``), provided the exponent set is closed under ``p``.
+* Basis. The reduced basis of a generated module is ``phi_f(x) = M(x) R_f`` per field ``f``
+  (Eq. 5.12; SSPH: ``R = I``), so ``phi(S x) = phi(x) T_S`` holds iff ``Sigma_S R_f = R_f T_S`` for
+  every field with one ``T_S``. With the free coefficients' own rows of ``R`` the identity,
+  ``T_S`` is those rows of ``Sigma_S R``; ``S`` is admissible only where that ``T_S`` is a signed
+  permutation (so the designs' condition numbers are equal) and ``Sigma_S R = R T_S`` holds to
+  the basis's rounding (:data:`TOLERANCE`). The PDE's relations decide: an advection term ``u_x`` breaks ``x -> -x``, anisotropic
+  coefficients break ``x <-> y``; the admissible elements form a subgroup.
+* Kernel. ``W(S x) = W(x)`` for every radial kernel (:class:`~dtmgen.runtime.kernels.Kernel`);
+  anything else is not shared.
+* Operators. If a member's offsets are ``X'_j = S X_{pi(j)}`` (``pi``: the neighbour permutation),
+  its weighted design is the representative's with rows permuted and columns multiplied by
+  ``T_S``, so ``H' = T_S^-1 H Pi`` and the known-part products ``G = sum_j H_j M(X_j)`` become
+  ``G' = T_S^-1 G Sigma_S``: with ``T_S e_k = s_k e_{t(k)}``, ``H'[k, j, f] = s_k H[t(k), pi(j), f]``
+  and ``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]``. Only signs and indices move: the mapped
+  operators equal a direct fit at the member's offsets to its rounding (~1e-13).
+
+Classes are found from the quantised offsets (2^-40 of ``h``, as the distinct patterns): every
+pattern's neighbour set is hashed (an order-free sum of one hash per offset) under each admissible
+element, a pattern's canonical image is its image of least hash, patterns with the same least
+hash form a class, and each member's neighbour permutation is found and checked exactly on the
+integer offsets (a pattern whose check fails is a class of its own). The canonical image (with its
+neighbours in the order of their hashes) is what is fitted, so a pattern's operator does not depend
+on the block it falls in. Node-dependent bases, a varying
+spacing and the moment methods (DTM-I-III, whose test functions ``D^b W`` would transform too) keep
+the fits of every distinct pattern.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import numpy as np
+
+from .distinct import distinct_rows
+from .kernels import Kernel
+
+#: How far (relative to the basis's largest entry) ``Sigma_S R`` and ``R T_S`` may differ: the
+#: scaled basis's entries carry the rounding of ``h^degree`` over ``h^degree``; a relation the
+#: symmetry breaks changes them by a coefficient of the PDE, many orders more.
+TOLERANCE = 64 * np.finfo(float).eps
+#: Patterns per batch of the operators' mapping (bounds its temporaries).
+MAP_BATCH = 512
+
+
+@dataclass(frozen=True)
+class Symmetries:
+    """The admissible signed permutations of a basis (identity first): ``perm (g, dim)`` and
+    ``signs (g, dim)`` with ``(S x)_i = signs_i x_{perm_i}``; their actions on the monomials
+    (``M(S x)_e = mono_sign[e] M(x)_{mono_perm[e]}``) and on the free coefficients
+    (``phi(S x)_k = free_sign[k] phi(x)_{free_perm[k]}``), and ``compose[a, b]``, the index of
+    ``S_a^-1 S_b``."""
+
+    perm: np.ndarray
+    signs: np.ndarray
+    mono_perm: np.ndarray  # (g, n_e)
+    mono_sign: np.ndarray  # (g, n_e)
+    free_perm: np.ndarray  # (g, n_free)
+    free_sign: np.ndarray  # (g, n_free)
+    compose: np.ndarray  # (g, g)
+
+    @property
+    def count(self) -> int:
+        return len(self.perm)
+
+
+def signed_permutations(dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """All ``2^dim dim!`` signed permutations of ``dim`` axes, ``perm`` and ``signs`` ``(g, dim)``,
+    the identity first."""
+    perms = list(itertools.permutations(range(dim)))
+    signs = list(itertools.product((1, -1), repeat=dim))
+    pairs = [(p, s) for p in perms for s in signs]
+    return np.array([p for p, _ in pairs], dtype=np.int64), np.array([s for _, s in pairs], dtype=np.int64)
+
+
+def _matrices(perm: np.ndarray, signs: np.ndarray) -> np.ndarray:
+    """``(g, dim, dim)`` matrices of the signed permutations: ``S[i, perm[i]] = signs[i]``."""
+    g, dim = perm.shape
+    out = np.zeros((g, dim, dim), dtype=np.int64)
+    out[np.arange(g)[:, None], np.arange(dim)[None, :], perm] = signs
+    return out
+
+
+def basis_symmetries(basis, kernel) -> Symmetries | None:
+    """The signed permutations under which ``basis`` (a
+    :class:`~dtmgen.runtime.local.ScaledBasis`) and ``kernel`` are invariant (module docstring),
+    or None where only the identity is (or the basis depends on the node, or the kernel is not a
+    radial :class:`~dtmgen.runtime.kernels.Kernel`)."""
+    if basis.per_node or not radial(kernel):
+        return None
+    red = np.ascontiguousarray(basis.reduction, dtype=float)
+    exps = np.ascontiguousarray(basis.exponents, dtype=np.int64)
+    free = tuple((int(f), tuple(int(v) for v in e)) for f, e in basis.free)
+    return _symmetries(exps.tobytes(), exps.shape, red.tobytes(), red.shape, free)
+
+
+def radial(kernel) -> bool:
+    """Whether a kernel (through its timing wrappers) is one of the radial kernels."""
+    while not isinstance(kernel, Kernel):
+        if type(kernel).__name__ == "ScaledKernel" or not hasattr(kernel, "kernel"):
+            return False  # a kernel in each node's own units (a varying spacing), or an unknown callable
+        kernel = kernel.kernel
+    return True
+
+
+@lru_cache(maxsize=64)
+def _symmetries(exps_bytes, exps_shape, red_bytes, red_shape, free) -> Symmetries | None:
+    exps = np.frombuffer(exps_bytes, dtype=np.int64).reshape(exps_shape)
+    red = np.frombuffer(red_bytes, dtype=float).reshape(red_shape)  # (F, n_e, n_free)
+    fields, n_e, n_free = red.shape
+    dim = exps.shape[1]
+    where = {tuple(e): i for i, e in enumerate(exps.tolist())}
+    try:
+        free_rows = np.array([f * n_e + where[e] for f, e in free])
+    except KeyError:
+        return None
+    flat = red.reshape(fields * n_e, n_free)
+    # the scaled basis carries the rounding of h^degree / h^degree: equal to a few units in the last place
+    tol = TOLERANCE * max(1.0, float(np.abs(red).max()))
+    if not np.allclose(flat[free_rows], np.eye(n_free), rtol=0, atol=tol):
+        return None  # a basis not parametrised by its free coefficients: no T_S from its rows
+    perm, signs = signed_permutations(dim)
+    kept = []
+    for p, s in zip(perm, signs, strict=True):
+        # M(Sx)_e' = sigma_e' M(x)_tau(e'), tau(e')[p[i]] = e'[i]
+        image = np.zeros_like(exps)
+        image[:, p] = exps
+        try:
+            tau = np.array([where[tuple(e)] for e in image.tolist()])
+        except KeyError:
+            continue  # the exponent set is not closed under this permutation
+        sigma = np.prod(np.where(s[None, :] < 0, (-1) ** (exps % 2), 1), axis=1)
+        # (Sigma R)[tau(e')] = sigma_e' R[e'], per field
+        mapped = np.empty_like(red)
+        mapped[:, tau, :] = sigma[None, :, None] * red
+        T = mapped.reshape(fields * n_e, n_free)[free_rows]  # (n_free, n_free): T[l, k]
+        signed = np.round(T)
+        nonzero = signed != 0
+        if not (
+            np.allclose(T, signed, rtol=0, atol=tol)
+            and np.all(nonzero.sum(axis=0) == 1)
+            and np.all(nonzero.sum(axis=1) == 1)
+            and np.all(np.abs(signed[nonzero]) == 1)
+        ):
+            continue  # T_S is not a signed permutation
+        t = np.argmax(nonzero, axis=0)  # phi(Sx)_k = s_k phi(x)_t(k)
+        sk = signed[t, np.arange(n_free)]
+        if not np.allclose(mapped, red[:, :, t] * sk[None, None, :], rtol=0, atol=tol):  # Sigma R = R T
+            continue
+        kept.append((p, s, tau, sigma, t, sk.astype(np.int64)))
+    if len(kept) <= 1:
+        return None
+    p, s, tau, sigma, t, sk = (np.array(column) for column in zip(*kept, strict=True))
+    mats = _matrices(p, s)
+    keys = {m.tobytes(): i for i, m in enumerate(mats)}
+    compose = np.array([[keys.get((a.T @ b).tobytes(), -1) for b in mats] for a in mats])
+    if np.any(compose < 0):  # closed by construction (module docstring); a safeguard
+        return None
+    return Symmetries(p, s, tau, sigma.astype(np.int64), t, sk, compose)
+
+
+@dataclass(frozen=True)
+class PatternClasses:
+    """The distinct patterns of a block grouped by the admissible symmetries: what is fitted, one
+    canonical image per class (``offsets (r, m, dim)`` and ``mask (r, m)``, its neighbours in an
+    order of their own), each pattern's class (``of (u,)``), the element taking its class's
+    canonical image to its offsets (``element (u,)``, into ``symmetries``) and its neighbour
+    permutation ``neighbours (u, m)`` (``X_p[j] = S C[neighbours[p, j]]``)."""
+
+    symmetries: Symmetries
+    offsets: np.ndarray
+    mask: np.ndarray
+    of: np.ndarray
+    element: np.ndarray
+    neighbours: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.of)
+
+    def operators(self, fitted: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Every pattern's operators ``(u, n_free, m, F)`` into ``out`` from the canonical images'
+        ``fitted (r, n_free, m, F)``: ``H'[k, j, f] = s_k H[t(k), pi(j), f]``."""
+        r, n_free, m, F = fitted.shape
+        rows = fitted.reshape(r * n_free, m, F)
+        sym = self.symmetries
+        for lo in range(0, self.count, MAP_BATCH):
+            b = slice(lo, min(self.count, lo + MAP_BATCH))
+            e = self.element[b]
+            taken = rows[(self.of[b] * n_free)[:, None] + sym.free_perm[e]]  # (b, n_free, m, F)
+            out[b] = np.take_along_axis(taken, self.neighbours[b][:, None, :, None], axis=2)
+            out[b] *= sym.free_sign[e][:, :, None, None]
+        return out
+
+    def known(self, fitted: np.ndarray) -> np.ndarray:
+        """Every pattern's ``G (u, n_free, F, n_e)`` from the canonical images':
+        ``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]``."""
+        r, n_free, F, n_e = fitted.shape
+        sym, e = self.symmetries, self.element
+        taken = fitted.reshape(r * n_free, F, n_e)[(self.of * n_free)[:, None] + sym.free_perm[e]]
+        out = np.take_along_axis(taken, sym.mono_perm[e][:, None, None, :], axis=3)
+        out *= sym.free_sign[e][:, :, None, None] * sym.mono_sign[e][:, None, None, :]
+        return out
+
+
+def _offset_hashes(keys: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """One 64-bit hash per integer offset ``keys (..., dim)`` (a random linear mix, then the
+    splitmix64 finaliser); wraps modulo 2^64."""
+    with np.errstate(over="ignore"):
+        z = keys.astype(np.int64).view(np.uint64) @ seed
+        z ^= z >> np.uint64(30)
+        z *= np.uint64(0xBF58476D1CE4E5B9)
+        z ^= z >> np.uint64(27)
+        z *= np.uint64(0x94D049BB133111EB)
+        z ^= z >> np.uint64(31)
+    return z
+
+
+def pattern_classes(offsets: np.ndarray, mask: np.ndarray, symmetries: Symmetries) -> PatternClasses:
+    """The classes of the distinct patterns ``offsets (u, m, dim)`` (scaled; ``mask (u, m)``
+    nonzero at a neighbour) under ``symmetries`` (module docstring).
+
+    Each class is fitted at one canonical image: the image of its first pattern under the element
+    of least set hash, its neighbours ordered by their offsets' hashes. Both depend only on the
+    pattern, not on which block holds it or which of the class's patterns came first, so the
+    operators are the same however the nodes are split into blocks (on a grid whose offsets are
+    exact, bit for bit)."""
+    u, m, dim = offsets.shape
+    valid = np.asarray(mask) != 0
+    keys = offsets * 2.0**40  # the quantisation of local._distinct_patterns
+    np.round(keys, out=keys)
+    keys = keys.astype(np.int64)
+    # the distinct offsets of the block, and each neighbour's (padding: the extra last one)
+    first, inverse = distinct_rows(keys[valid])
+    vectors = keys[valid][first]  # (n_v, dim)
+    n_v = len(vectors)
+    index = np.full((u, m), n_v, dtype=np.int64)
+    index[valid] = inverse
+    seed = np.random.default_rng(0).integers(1, 2**63, size=dim, dtype=np.uint64) | np.uint64(1)
+    sym = symmetries
+    own = _offset_hashes(vectors, seed)
+    order = np.argsort(own)
+    hashes = np.zeros((sym.count, n_v + 1), dtype=np.uint64)  # each offset's image's hash (padding 0)
+    act = np.full((sym.count, n_v + 1), -1, dtype=np.int64)  # the offset each element maps each to
+    act[:, n_v] = n_v
+    for g in range(sym.count):
+        image = vectors[:, sym.perm[g]] * sym.signs[g]
+        hashes[g, :n_v] = _offset_hashes(image, seed)
+        at = order[np.minimum(np.searchsorted(own, hashes[g, :n_v], sorter=order), n_v - 1)]
+        act[g, :n_v] = np.where(np.all(vectors[at] == image, axis=1), at, -1)
+    with np.errstate(over="ignore"):  # order-free: a set's hash is the sum of its offsets' (modulo 2^64)
+        sets = np.stack([hashes[g][index].sum(axis=1, dtype=np.uint64) for g in range(sym.count)])
+    best = np.argmin(sets, axis=0)  # the element taking each pattern to its canonical image
+    _, lead, klass = np.unique(sets[best, np.arange(u)], return_index=True, return_inverse=True)
+    rep = lead[klass.ravel()]  # each pattern's class's first pattern
+    # p's offsets as the image of its representative's: X_p[j] = S X_rep[match[p, j]], checked exactly
+    element = sym.compose[best, best[rep]]
+    mapped = np.take_along_axis(act[element], index[rep], axis=1)
+    mine, theirs = np.argsort(index, axis=1), np.argsort(mapped, axis=1)
+    ok = np.all(np.take_along_axis(index, mine, axis=1) == np.take_along_axis(mapped, theirs, axis=1), axis=1)
+    match = np.empty((u, m), dtype=np.int64)
+    np.put_along_axis(match, mine, theirs, axis=1)
+    if not np.all(ok):  # a hash collision: those patterns are classes of their own
+        rep = np.where(ok, rep, np.arange(u))
+        match[~ok] = np.arange(m)
+    leads, of = np.unique(rep, return_inverse=True)
+    of = of.ravel()
+    # the canonical images: each lead's image under its element, neighbours by their hashes (padding last)
+    g_lead = best[leads]
+    own_order = hashes[g_lead[:, None], index[leads]]
+    own_order[~valid[leads]] = np.iinfo(np.uint64).max
+    canonical = np.argsort(own_order, axis=1, kind="stable")  # (r, m): C[i] = S X_lead[canonical[i]]
+    images = np.take_along_axis(offsets[leads], canonical[:, :, None], axis=1)
+    images = _applied(images, sym.perm[g_lead], sym.signs[g_lead])
+    masks = np.take_along_axis(np.asarray(mask)[leads], canonical, axis=1)
+    position = np.empty_like(canonical)  # X_lead[k] = S^-1 C[position[k]]
+    np.put_along_axis(position, canonical, np.broadcast_to(np.arange(m), canonical.shape), axis=1)
+    neighbours = np.take_along_axis(position[of], match, axis=1)
+    return PatternClasses(sym, images, masks, of, sym.compose[best, 0], neighbours)
+
+
+def _applied(offsets: np.ndarray, perm: np.ndarray, signs: np.ndarray) -> np.ndarray:
+    """``S_r X_r`` for offsets ``(r, m, dim)`` and one signed permutation per row ``(r, dim)``."""
+    return np.take_along_axis(offsets, perm[:, None, :], axis=2) * signs[:, None, :]
+
+
+def shared_fit(fit, patterns, **kwargs):
+    """``fit(patterns, **kwargs)`` (a least-squares fit of a
+    :class:`~dtmgen.runtime.methods.PatternBlock`: operators, conditions and ``G`` or None) at the
+    canonical images of ``patterns.mirrors`` only, mapped to every pattern; ``fit`` itself where
+    the block has no classes."""
+    classes = patterns.mirrors
+    if classes is None:
+        return fit(patterns, **kwargs)
+    chosen = replace(patterns, offsets=classes.offsets, mask=classes.mask, out=None, mirrors=None)
+    operators, condition, G = fit(chosen, **kwargs)
+    out = classes.operators(operators, patterns.operators(operators.shape[1:]))
+    return out, condition[classes.of], None if G is None else classes.known(G)
