@@ -19,8 +19,9 @@ The maths, for the weighted least-squares fits (SSPH, Eq. 3.5-3.10, and DTM-IV, 
   every field with one ``T_S``. With the free coefficients' own rows of ``R`` the identity,
   ``T_S`` is those rows of ``Sigma_S R``; ``S`` is admissible only where that ``T_S`` is a signed
   permutation (so the designs' condition numbers are equal) and ``Sigma_S R = R T_S`` holds to
-  the basis's rounding (:data:`TOLERANCE`). The PDE's relations decide: an advection term ``u_x`` breaks ``x -> -x``, anisotropic
-  coefficients break ``x <-> y``; the admissible elements form a subgroup.
+  the basis's rounding (:data:`TOLERANCE`). The PDE's relations decide: an advection term
+  ``u_x`` breaks ``x -> -x``, anisotropic coefficients break ``x <-> y``; the admissible
+  elements form a subgroup.
 * Kernel. ``W(S x) = W(x)`` for every radial kernel (:class:`~dtmgen.runtime.kernels.Kernel`);
   anything else is not shared.
 * Operators. If a member's offsets are ``X'_j = S X_{pi(j)}`` (``pi``: the neighbour permutation),
