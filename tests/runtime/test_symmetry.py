@@ -1,0 +1,219 @@
+"""Mirror-image neighbour patterns share one least-squares fit (dtmgen/runtime/symmetry.py): the
+group, the admissible elements a PDE leaves, the classes of a block's patterns, and the mapped
+operators against fits made at each pattern's own offsets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtmgen import SolveOptions
+from dtmgen.runtime import discretise, solve
+from dtmgen.runtime import symmetry as sym
+from dtmgen.runtime.kernels import Kernel
+from dtmgen.runtime.methods import least_squares
+from dtmgen.scene import scene_from_toml
+
+
+def _fitted(monkeypatch) -> list[int]:
+    """Counts the patterns the least-squares fits factor (a list holding one running total)."""
+    count = [0]
+    fit = least_squares.least_squares_patterns
+
+    def counted(patterns, **kwargs):
+        count[0] += patterns.count
+        return fit(patterns, **kwargs)
+
+    monkeypatch.setattr(least_squares, "least_squares_patterns", counted)
+    return count
+
+
+def test_the_group_has_every_signed_permutation_once():
+    for dim, size in ((1, 2), (2, 8), (3, 48)):
+        perm, signs = sym.signed_permutations(dim)
+        assert len(perm) == size and np.array_equal(perm[0], np.arange(dim)) and np.all(signs[0] == 1)
+        mats = sym._matrices(perm, signs)
+        assert len({m.tobytes() for m in mats}) == size
+        assert all(np.array_equal(m.T @ m, np.eye(dim)) for m in mats)
+
+
+def _grid_scene(equation: str) -> object:
+    return scene_from_toml(
+        f"""
+name = "mirror"
+coordinates = ["x", "y"]
+fields = ["u"]
+equations = ["{equation}"]
+[domain]
+kind = "box"
+bounds = [[0, 2], [0, 2]]
+[[boundary]]
+where = "all"
+kind = "dirichlet"
+field = "u"
+value = "exp(x/2)*cos(y)"
+[exact]
+u = "exp(x/2)*cos(y)"
+"""
+    )
+
+
+def _elements(symmetries) -> set[tuple]:
+    if symmetries is None:
+        return set()
+    return {(tuple(p), tuple(s)) for p, s in zip(symmetries.perm.tolist(), symmetries.signs.tolist(), strict=True)}
+
+
+Y_FLIP = {((0, 1), (1, 1)), ((0, 1), (1, -1))}
+FLIPS = {((0, 1), (1, 1)), ((0, 1), (-1, 1)), ((0, 1), (1, -1)), ((0, 1), (-1, -1))}
+
+
+@pytest.mark.parametrize(
+    ("equation", "expected"),
+    [
+        # isotropic: all eight
+        ("diff(u, x, 2) + diff(u, y, 2) = -3/4*exp(x/2)*cos(y)", 8),
+        # anisotropic coefficients break x <-> y: the four sign flips
+        ("diff(u, x, 2) + 2*diff(u, y, 2) = -7/4*exp(x/2)*cos(y)", FLIPS),
+        # an advection term u_x breaks x -> -x (and with the anisotropy, every swap): y -> -y only
+        (
+            "diff(u, x, 2) + 2*diff(u, y, 2) - 2*diff(u, x) = -11/4*exp(x/2)*cos(y)",
+            {((0, 1), (1, 1)), ((0, 1), (1, -1))},
+        ),
+        # advection along both axes as well: nothing but the identity
+        (
+            "diff(u, x, 2) + 2*diff(u, y, 2) - 2*diff(u, x) + diff(u, y) = -11/4*exp(x/2)*cos(y) - exp(x/2)*sin(y)",
+            set(),
+        ),
+    ],
+)
+def test_the_pde_decides_which_mirrors_are_admissible(monkeypatch, equation, expected):
+    scene = _grid_scene(equation)
+    options = dict(method="dtm4", order=4, spacing=0.125)
+    d = discretise(scene, SolveOptions(**options))
+    found = _elements(sym.basis_symmetries(d.basis, d.kernel))
+    assert (len(found) == expected) if isinstance(expected, int) else (found == expected)
+    assert sym.basis_symmetries(d.basis, lambda offsets, derivative=None: 1.0) is None  # not a radial kernel
+    fitted = _fitted(monkeypatch)
+    shared = solve(scene, SolveOptions(**options))
+    with_mirrors = fitted[0]
+    fitted[0] = 0
+    alone = solve(scene, SolveOptions(share_mirrors=False, **options))
+    if not found:  # nothing admissible: today's fits, bit for bit
+        assert with_mirrors == fitted[0]
+        assert np.array_equal(shared.values, alone.values)
+    else:
+        assert with_mirrors < fitted[0]
+        assert np.abs(shared.values - alone.values).max() <= 1e-12 * np.abs(alone.values).max()
+    assert shared.l2_error_percent == pytest.approx(alone.l2_error_percent, rel=1e-9)
+
+
+CASES = [  # scene, options, whether the solutions are compared (the plate's sit at its round-off floor)
+    ("poisson2d", dict(method="dtm4", order=6, rho=5.0, spacing=0.25), True),
+    ("poisson2d", dict(method="ssph", order=4, rho=5.0, spacing=0.25), True),
+    ("poisson3d", dict(method="dtm4", order=4, spacing=1 / 8), True),
+    ("poisson3d", dict(method="ssph", order=2, spacing=1 / 8), True),
+    ("lame", dict(method="dtm4", order=4, spacing=0.1), True),  # a system: (x, y) -> (-x, -y) keeps Navier's
+    ("plate", dict(method="dtm4", order=4, spacing=0.05), False),
+    ("plate", dict(method="ssph", order=2, spacing=0.05), False),  # the full basis: all eight
+]
+
+
+@pytest.mark.parametrize(("scene", "options", "compare"), CASES, ids=[f"{c[0]}-{c[1]['method']}" for c in CASES])
+def test_mapped_operators_equal_fits_at_the_patterns_own_offsets(monkeypatch, scene, options, compare):
+    fitted = _fitted(monkeypatch)
+    shared = discretise(scene, SolveOptions(**options))
+    with_mirrors = fitted[0]
+    fitted[0] = 0
+    alone = discretise(scene, SolveOptions(share_mirrors=False, **options))
+    assert with_mirrors < fitted[0] == len(alone.fits.patterns)
+    assert len(shared.fits.patterns) == len(alone.fits.patterns)  # every distinct pattern keeps its operator
+    # equal to the fits' rounding: two backward-stable fits of one least-squares problem agree to
+    # about eps cond (1e-13 relative at the interior's condition numbers, more at a corner's)
+    condition = np.ones(len(alone.fits.patterns))
+    condition[alone.fits.pattern] = alone.fits.condition
+    tolerance = 128 * np.finfo(float).eps * np.maximum(1.0, condition)
+    H, H0 = shared.fits.patterns, alone.fits.patterns
+    scale = np.abs(H0).reshape(len(H0), -1).max(axis=1)
+    assert np.all(np.abs(H - H0).reshape(len(H0), -1).max(axis=1) <= tolerance * scale)
+    o, o0 = shared.fits.offset, alone.fits.offset
+    node_tolerance = 128 * np.finfo(float).eps * np.maximum(1.0, alone.fits.condition)
+    assert np.all(np.abs(o - o0).max(axis=1) <= node_tolerance * max(np.abs(o0).max(), 1e-300))
+    assert np.allclose(shared.fits.condition, alone.fits.condition, rtol=1e-8)
+    if compare:
+        a = solve(scene, SolveOptions(**options)).values
+        b = solve(scene, SolveOptions(share_mirrors=False, **options)).values
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+
+
+def test_a_system_keeps_only_the_point_reflection_with_the_reduced_basis():
+    # Navier's equations couple u and v through v_xy, u_xy: a mirror x -> -x would have to flip u
+    # too, which per-field maps do not; (x, y) -> (-x, -y) keeps them. The full basis keeps all.
+    d = discretise("plate", SolveOptions(method="dtm4", order=4, spacing=0.05))
+    assert _elements(sym.basis_symmetries(d.basis, d.kernel)) == {((0, 1), (1, 1)), ((0, 1), (-1, -1))}
+    d = discretise("plate", SolveOptions(method="ssph", order=2, spacing=0.05))
+    assert len(_elements(sym.basis_symmetries(d.basis, d.kernel))) == 8
+
+
+def _images(rng, m: int, dim: int):
+    """A pattern of ``m`` offsets with no symmetry of its own, and all its images, shuffled."""
+    base = rng.integers(-6, 7, size=(m, dim)) / 4.0
+    base[0] = 0.0
+    perm, signs = sym.signed_permutations(dim)
+    images = np.stack([base[:, p] * s for p, s in zip(perm, signs, strict=True)])
+    order = np.stack([np.concatenate([[0], 1 + rng.permutation(m - 1)]) for _ in images])
+    return np.take_along_axis(images, order[:, :, None], axis=1)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pattern_classes_map_each_image_onto_its_canonical_pattern(dim):
+    rng = np.random.default_rng(3)
+    one, two = _images(rng, 12, dim), _images(rng, 12, dim)
+    offsets = np.concatenate([one, two])
+    mask = np.ones(offsets.shape[:2])
+    mask[-1, -3:] = 0.0  # a padded pattern of its own
+    offsets[-1, -3:] = 0.0
+    perm, signs = sym.signed_permutations(dim)
+    group = sym.Symmetries(perm, signs, *(np.zeros((len(perm), 1), dtype=np.int64),) * 4, _compose(perm, signs))
+    classes = sym.pattern_classes(offsets, mask, group)
+    assert np.array_equal(classes.of[: len(one)], np.zeros(len(one)))
+    assert len(set(classes.of[len(one) : -1])) == 1 and classes.of[-1] not in classes.of[:-1]
+    assert len(classes.offsets) == 3
+    for p in range(len(offsets)):  # X_p[j] = S C[pi(j)], exactly, at the neighbours
+        e, c = classes.element[p], classes.of[p]
+        image = classes.offsets[c][classes.neighbours[p]][:, perm[e]] * signs[e]
+        at = mask[p] != 0
+        assert np.array_equal(image[at], offsets[p][at])
+        assert np.array_equal(classes.mask[c][classes.neighbours[p]], mask[p])
+
+
+def _compose(perm, signs):
+    mats = sym._matrices(perm, signs)
+    keys = {m.tobytes(): i for i, m in enumerate(mats)}
+    return np.array([[keys[(a.T @ b).tobytes()] for b in mats] for a in mats])
+
+
+def test_a_hash_collision_is_caught_and_fitted_alone(monkeypatch):
+    rng = np.random.default_rng(5)
+    offsets = np.concatenate([_images(rng, 10, 2)[:3], _images(rng, 10, 2)[:2]])
+    mask = np.ones(offsets.shape[:2])
+    perm, signs = sym.signed_permutations(2)
+    group = sym.Symmetries(perm, signs, *(np.zeros((8, 1), dtype=np.int64),) * 4, _compose(perm, signs))
+    honest = sym.pattern_classes(offsets, mask, group)
+    assert len(honest.offsets) == 2
+    # every offset hashing alike makes every set hash alike: one class by hash, split by the exact check
+    monkeypatch.setattr(sym, "_offset_hashes", lambda keys, seed: np.ones(keys.shape[:-1], dtype=np.uint64))
+    collided = sym.pattern_classes(offsets, mask, group)
+    for p in range(len(offsets)):
+        e, c = collided.element[p], collided.of[p]
+        image = collided.offsets[c][collided.neighbours[p]][:, perm[e]] * signs[e]
+        assert np.array_equal(image, offsets[p])
+
+
+def test_the_kernels_are_radial_and_wrappers_are_looked_through():
+    from dtmgen.runtime.local import _TimedKernel
+    from dtmgen.runtime.methods.base import ScaledKernel
+
+    kernel = Kernel.make("rsgf", 4.0)
+    assert sym.radial(kernel) and sym.radial(_TimedKernel(kernel, {}))
+    assert not sym.radial(ScaledKernel(kernel, np.ones(3)))  # each node in its own units: not shared
