@@ -43,7 +43,7 @@ from .methods import BlockFit, BlockNodes, LocalMethod, PatternBlock, method_nam
 from .methods.base import ScaledKernel, kernel_radius
 from .monomials import monomials
 from .neighbours import Neighbourhood, support_offsets
-from .symmetry import basis_symmetries, pattern_classes
+from .symmetry import SharedClasses, basis_symmetries, pattern_classes
 from .threads import CHUNK, map_blocks
 
 
@@ -332,6 +332,8 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     if basis.per_node and fitter.node_dependent:
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
     on_lattice = lattice_patterns_apply(problem.lattice, nb.radius, problem.h) and problem.lattice.count == N
+    # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
+    table = SharedClasses() if on_lattice and settings.share_mirrors and len(starts) > 1 else None
 
     def fit(lo: int, store: np.ndarray | None = None) -> tuple[BlockFit, float, float]:
         """One block, with the seconds its kernel evaluations took and its own seconds (its operators
@@ -341,7 +343,7 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
         centers = slice(lo, min(N, lo + step))  # a view of each per-node array, no copies
         kernel = _TimedKernel(problem.kernel, block_timings)
         out = None if store is None else store[centers]
-        block = _fit_block(problem, settings, fitter, centers, kernel, columns, on_lattice, left, out)
+        block = _fit_block(problem, settings, fitter, centers, kernel, columns, on_lattice, left, out, table)
         return block, block_timings.get("kernel", 0.0), time.perf_counter() - tick
 
     # The first block runs alone: it derives (SymPy, not thread-safe) and caches every kernel
@@ -385,11 +387,13 @@ def _fit_block(
     on_lattice: bool,
     left_all: np.ndarray | None,
     out: np.ndarray | None = None,
+    table: SharedClasses | None = None,
 ) -> BlockFit:
     """Fits of the nodes ``centers`` (a slice; coordinates by axis, ``coords (dim, N)``): their
     distinct neighbour patterns and the nodes that take them, fitted by the method ``fitter``
     (with a node-dependent basis its per-node left factors written into ``left_all``; the operators
-    into ``out``, where given, its rows of the operators of all nodes)."""
+    into ``out``, where given, its rows of the operators of all nodes; the classes of mirror-image
+    patterns, on a lattice, fitted once for all blocks through ``table``)."""
     nb, basis = problem.neighbours, problem.basis
     scale = None if problem.scale is None else problem.scale[centers]
     share = settings.share_patterns and problem.scale is None
@@ -457,7 +461,10 @@ def _fit_block(
     mirrors = None  # mirror-image patterns: one fit per class (runtime/symmetry.py)
     if shared and settings.share_mirrors and fitter.least_squares and not basis.per_node and scale is None:
         symmetries = basis_symmetries(basis, kernel)
-        mirrors = None if symmetries is None else pattern_classes(off_u, mask_u, symmetries)
+        steps = np.asarray(problem.lattice.steps) / problem.h if on_lattice else None
+        mirrors = None if symmetries is None else pattern_classes(off_u, mask_u, symmetries, steps)
+        if mirrors is not None and table is not None:
+            mirrors = replace(mirrors, table=table)
     sources = None if problem.sources is None else problem.sources[centers]
     nodes = BlockNodes(pattern_of, gather, where, counts, required, labels, sources, settings.max_condition, centers)
     if basis.per_node:  # coordinate-dependent coefficients: a factor per pattern and one per node

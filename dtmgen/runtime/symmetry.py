@@ -45,6 +45,8 @@ the fits of every distinct pattern.
 from __future__ import annotations
 
 import itertools
+import threading
+from concurrent.futures import Future
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
@@ -191,6 +193,9 @@ class PatternClasses:
     of: np.ndarray
     element: np.ndarray
     neighbours: np.ndarray
+    hashes: np.ndarray  # (r,) uint64: each class's set hash
+    keys: np.ndarray  # (r, m, dim) int64: each canonical image's quantised offsets (padding zero)
+    table: SharedClasses | None = None  # the classes' fits across the blocks
 
     @property
     def count(self) -> int:
@@ -221,6 +226,12 @@ class PatternClasses:
         return out
 
 
+@lru_cache(maxsize=4)
+def _seed(dim: int) -> np.ndarray:
+    """The odd multipliers of :func:`_offset_hashes`'s linear mix, fixed (a deterministic hash)."""
+    return np.random.default_rng(0).integers(1, 2**63, size=dim, dtype=np.uint64) | np.uint64(1)
+
+
 def _offset_hashes(keys: np.ndarray, seed: np.ndarray) -> np.ndarray:
     """One 64-bit hash per integer offset ``keys (..., dim)`` (a random linear mix, then the
     splitmix64 finaliser); wraps modulo 2^64."""
@@ -234,27 +245,34 @@ def _offset_hashes(keys: np.ndarray, seed: np.ndarray) -> np.ndarray:
     return z
 
 
-def pattern_classes(offsets: np.ndarray, mask: np.ndarray, symmetries: Symmetries) -> PatternClasses:
+def pattern_classes(
+    offsets: np.ndarray, mask: np.ndarray, symmetries: Symmetries, steps: np.ndarray | None = None
+) -> PatternClasses:
     """The classes of the distinct patterns ``offsets (u, m, dim)`` (scaled; ``mask (u, m)``
     nonzero at a neighbour) under ``symmetries`` (module docstring).
 
     Each class is fitted at one canonical image: the image of its first pattern under the element
     of least set hash, its neighbours ordered by their offsets' hashes. Both depend only on the
     pattern, not on which block holds it or which of the class's patterns came first, so the
-    operators are the same however the nodes are split into blocks (on a grid whose offsets are
-    exact, bit for bit)."""
+    operators are the same however the nodes are split into blocks to the offsets' rounding; on a
+    tensor grid (its ``steps`` over ``h`` given) the images are snapped to the lattice, each
+    offset ``k step / h`` with its integer ``k``, so they are the same bit for bit."""
     u, m, dim = offsets.shape
     valid = np.asarray(mask) != 0
     keys = offsets * 2.0**40  # the quantisation of local._distinct_patterns
     np.round(keys, out=keys)
     keys = keys.astype(np.int64)
-    # the distinct offsets of the block, and each neighbour's (padding: the extra last one)
-    first, inverse = distinct_rows(keys[valid])
-    vectors = keys[valid][first]  # (n_v, dim)
+    # the distinct offsets of the block (by their hashes, checked), and each neighbour's (padding: the extra last)
+    seed = _seed(dim)
+    flat = keys[valid]
+    _, first, inverse = np.unique(_offset_hashes(flat, seed), return_index=True, return_inverse=True)
+    vectors = flat[first]  # (n_v, dim)
+    if not np.array_equal(vectors[inverse], flat):  # two offsets with one hash: compared whole
+        first, inverse = distinct_rows(flat)
+        vectors = flat[first]
     n_v = len(vectors)
     index = np.full((u, m), n_v, dtype=np.int64)
-    index[valid] = inverse
-    seed = np.random.default_rng(0).integers(1, 2**63, size=dim, dtype=np.uint64) | np.uint64(1)
+    index[valid] = inverse.ravel()
     sym = symmetries
     own = _offset_hashes(vectors, seed)
     order = np.argsort(own)
@@ -273,11 +291,7 @@ def pattern_classes(offsets: np.ndarray, mask: np.ndarray, symmetries: Symmetrie
     rep = lead[klass.ravel()]  # each pattern's class's first pattern
     # p's offsets as the image of its representative's: X_p[j] = S X_rep[match[p, j]], checked exactly
     element = sym.compose[best, best[rep]]
-    mapped = np.take_along_axis(act[element], index[rep], axis=1)
-    mine, theirs = np.argsort(index, axis=1), np.argsort(mapped, axis=1)
-    ok = np.all(np.take_along_axis(index, mine, axis=1) == np.take_along_axis(mapped, theirs, axis=1), axis=1)
-    match = np.empty((u, m), dtype=np.int64)
-    np.put_along_axis(match, mine, theirs, axis=1)
+    match, ok = _matches(index, valid, rep, act, element, sym.compose[element, 0], n_v)
     if not np.all(ok):  # a hash collision: those patterns are classes of their own
         rep = np.where(ok, rep, np.arange(u))
         match[~ok] = np.arange(m)
@@ -289,17 +303,118 @@ def pattern_classes(offsets: np.ndarray, mask: np.ndarray, symmetries: Symmetrie
     own_order[~valid[leads]] = np.iinfo(np.uint64).max
     canonical = np.argsort(own_order, axis=1, kind="stable")  # (r, m): C[i] = S X_lead[canonical[i]]
     images = np.take_along_axis(offsets[leads], canonical[:, :, None], axis=1)
+    if steps is not None:  # on the lattice: k step / h, whichever node the image came from
+        steps = np.asarray(steps, dtype=float)
+        images = np.round(images / steps) * steps
     images = _applied(images, sym.perm[g_lead], sym.signs[g_lead])
     masks = np.take_along_axis(np.asarray(mask)[leads], canonical, axis=1)
     position = np.empty_like(canonical)  # X_lead[k] = S^-1 C[position[k]]
     np.put_along_axis(position, canonical, np.broadcast_to(np.arange(m), canonical.shape), axis=1)
     neighbours = np.take_along_axis(position[of], match, axis=1)
-    return PatternClasses(sym, images, masks, of, sym.compose[best, 0], neighbours)
+    image_keys = _applied(
+        np.take_along_axis(keys[leads], canonical[:, :, None], axis=1), sym.perm[g_lead], sym.signs[g_lead]
+    )
+    image_keys[masks == 0] = 0
+    class_hashes = sets[g_lead, leads]
+    return PatternClasses(sym, images, masks, of, sym.compose[best, 0], neighbours, class_hashes, image_keys)
+
+
+#: The largest table of each pattern's position of each offset (patterns times distinct offsets)
+#: that :func:`_matches` builds; beyond, it sorts.
+POSITIONS = 2**22
+
+
+def _matches(index, valid, rep, act, element, inverse, n_v):
+    """``match (u, m)`` with ``X_p[j] = S_p X_rep[match[p, j]]`` for every pattern and whether it
+    holds exactly (``ok (u,)``), from the distinct offsets' numbers ``index (u, m)`` (``n_v`` at
+    padding), each pattern's representative, what each element does to them (``act``), each
+    pattern's element ``S_p`` and its inverse."""
+    u, m = index.shape
+    counts = valid.sum(axis=1)
+    if u * (n_v + 1) <= POSITIONS:  # a table of each pattern's position of each offset: gathers, no sorts
+        pulled = act[inverse[:, None], index]  # the offset S_p^-1 X_p[j], -1 where not one of the block's
+        where = np.full((u, n_v + 1), -1, dtype=np.int64)
+        where[np.repeat(np.arange(u), m), index.ravel()] = np.tile(np.arange(m), u)  # padding: a padded position
+        match = np.where(pulled >= 0, where[rep[:, None], np.maximum(pulled, 0)], -1)
+        ok = np.all(match >= 0, axis=1) & (counts == counts[rep])
+        return np.maximum(match, 0), ok
+    mapped = np.take_along_axis(act[element], index[rep], axis=1)  # the representative's offsets, mapped
+    mine, theirs = np.argsort(index, axis=1), np.argsort(mapped, axis=1)
+    ok = np.all(np.take_along_axis(index, mine, axis=1) == np.take_along_axis(mapped, theirs, axis=1), axis=1)
+    match = np.empty((u, m), dtype=np.int64)
+    np.put_along_axis(match, mine, theirs, axis=1)
+    return match, ok
 
 
 def _applied(offsets: np.ndarray, perm: np.ndarray, signs: np.ndarray) -> np.ndarray:
     """``S_r X_r`` for offsets ``(r, m, dim)`` and one signed permutation per row ``(r, dim)``."""
     return np.take_along_axis(offsets, perm[:, None, :], axis=2) * signs[:, None, :]
+
+
+class SharedClasses:
+    """The classes' fits across the blocks of one call of
+    :func:`~dtmgen.runtime.local.local_fits` on a tensor grid (whose distinct patterns are few and
+    whose canonical images are snapped to the lattice, so they do not depend on the block): the
+    first block to name a class fits it, the others take its operators (waiting for them where
+    that block is still at work; a future, which carries its error where it failed). Every
+    block fits its own classes before it waits, so none waits on a block that waits on it. A
+    class is taken only where its canonical image's quantised offsets are the same, not on the
+    hash alone."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._fits: dict[int, tuple[np.ndarray, Future]] = {}
+
+    def claim(self, classes: PatternClasses) -> tuple[list[tuple[int, Future | None]], list[tuple[int, Future]]]:
+        """The classes this block fits (with the future it fills, None where not shared) and
+        those it takes from other blocks."""
+        mine, theirs = [], []
+        with self._lock:
+            for c, (key, image) in enumerate(zip(classes.hashes.tolist(), classes.keys, strict=True)):
+                entry = self._fits.get(key)
+                if entry is None:
+                    future: Future = Future()
+                    self._fits[key] = (image, future)
+                    mine.append((c, future))
+                elif np.array_equal(entry[0], image):
+                    theirs.append((c, entry[1]))
+                else:  # a hash shared by different images: fitted here, not shared
+                    mine.append((c, None))
+        return mine, theirs
+
+
+def _fit_classes(fit, patterns, classes: PatternClasses, **kwargs):
+    """The fits of the classes' canonical images (operators, conditions, ``G`` or None), those
+    of classes an earlier block fitted taken from it (:class:`SharedClasses`)."""
+    chosen = replace(patterns, offsets=classes.offsets, mask=classes.mask, out=None, mirrors=None)
+    if classes.table is None:
+        return fit(chosen, **kwargs)
+    mine, theirs = classes.table.claim(classes)
+    rows = np.array([c for c, _ in mine], dtype=np.int64)
+    try:
+        own = (
+            fit(replace(chosen, offsets=chosen.offsets[rows], mask=chosen.mask[rows]), **kwargs) if len(rows) else None
+        )
+    except BaseException as error:  # the blocks waiting on these classes raise it too
+        for _, future in mine:
+            if future is not None:
+                future.set_exception(error)
+        raise
+    for i, (_, future) in enumerate(mine):
+        if future is not None:
+            future.set_result(tuple(None if part is None else part[i] for part in own))
+    taken = [(c, future.result()) for c, future in theirs]
+    example = own if own is not None else tuple(None if part is None else part[None] for part in taken[0][1])
+    r = len(classes.offsets)
+    parts = tuple(None if part is None else np.empty((r, *part.shape[1:])) for part in example)
+    for k, part in enumerate(parts):
+        if part is None:
+            continue
+        if len(rows):
+            part[rows] = own[k]
+        for c, values in taken:
+            part[c] = values[k]
+    return parts
 
 
 def shared_fit(fit, patterns, **kwargs):
@@ -310,7 +425,6 @@ def shared_fit(fit, patterns, **kwargs):
     classes = patterns.mirrors
     if classes is None:
         return fit(patterns, **kwargs)
-    chosen = replace(patterns, offsets=classes.offsets, mask=classes.mask, out=None, mirrors=None)
-    operators, condition, G = fit(chosen, **kwargs)
+    operators, condition, G = _fit_classes(fit, patterns, classes, **kwargs)
     out = classes.operators(operators, patterns.operators(operators.shape[1:]))
     return out, condition[classes.of], None if G is None else classes.known(G)

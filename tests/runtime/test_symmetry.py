@@ -217,3 +217,21 @@ def test_the_kernels_are_radial_and_wrappers_are_looked_through():
     kernel = Kernel.make("rsgf", 4.0)
     assert sym.radial(kernel) and sym.radial(_TimedKernel(kernel, {}))
     assert not sym.radial(ScaledKernel(kernel, np.ones(3)))  # each node in its own units: not shared
+
+
+@pytest.mark.parametrize("spacing", [0.25, 0.3])
+def test_a_grid_fits_each_class_once_however_its_nodes_are_split_into_blocks(monkeypatch, spacing):
+    from dtmgen.runtime import local
+
+    options = SolveOptions(method="dtm4", order=4, spacing=spacing)
+    fitted = _fitted(monkeypatch)
+    whole = discretise("poisson2d", options)
+    once = fitted[0]
+    fitted[0] = 0
+    monkeypatch.setattr(local, "CHUNK", 50)  # blocks of 50 nodes, over the thread pool
+    blocked = discretise("poisson2d", options)
+    assert fitted[0] == once < len(whole.fits.patterns)  # a class is fitted by one block only
+    # the canonical images are snapped to the lattice: the same operators bit for bit, even where
+    # the spacing (0.3) leaves the nodes' offsets with rounding that differs from node to node
+    assert np.array_equal(whole.fits.local, blocked.fits.local)
+    assert np.array_equal(whole.fits.offset, blocked.fits.offset)
