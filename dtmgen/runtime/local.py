@@ -333,7 +333,8 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
     on_lattice = lattice_patterns_apply(problem.lattice, nb.radius, problem.h) and problem.lattice.count == N
     # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
-    table = SharedClasses() if on_lattice and settings.share_mirrors and len(starts) > 1 else None
+    grid = problem.lattice is not None and problem.lattice.count == N
+    table = SharedClasses() if grid and settings.share_mirrors and len(starts) > 1 else None
 
     def fit(lo: int, store: np.ndarray | None = None) -> tuple[BlockFit, float, float]:
         """One block, with the seconds its kernel evaluations took and its own seconds (its operators
@@ -458,10 +459,18 @@ def _fit_block(
         off_u, mask_u = offsets, mask  # the patterns' own
     else:
         off_u, mask_u = offsets[first], mask[first]
-    mirrors = None  # mirror-image patterns: one fit per class (runtime/symmetry.py)
-    if shared and settings.share_mirrors and fitter.least_squares and not basis.per_node and scale is None:
+    mirrors = None  # mirror-image patterns: one fit per class (runtime/symmetry.py); not on scattered nodes
+    grid = problem.lattice is not None and problem.lattice.count == len(coords[0])
+    if (
+        (shared or grid)
+        and settings.share_patterns
+        and settings.share_mirrors
+        and fitter.least_squares
+        and not basis.per_node
+        and scale is None
+    ):
         symmetries = basis_symmetries(basis, kernel)
-        steps = np.asarray(problem.lattice.steps) / problem.h if on_lattice else None
+        steps = np.asarray(problem.lattice.steps) / problem.h if grid else None
         mirrors = None if symmetries is None else pattern_classes(off_u, mask_u, symmetries, steps)
         if mirrors is not None and table is not None:
             mirrors = replace(mirrors, table=table)

@@ -59,8 +59,8 @@ from .kernels import Kernel
 #: scaled basis's entries carry the rounding of ``h^degree`` over ``h^degree``; a relation the
 #: symmetry breaks changes them by a coefficient of the PDE, many orders more.
 TOLERANCE = 64 * np.finfo(float).eps
-#: Patterns per batch of the operators' mapping (bounds its temporaries).
-MAP_BATCH = 512
+#: Entries per batch of the operators' mapping (bounds its index temporaries: 8 MB).
+MAP_ENTRIES = 2**20
 
 
 @dataclass(frozen=True)
@@ -203,15 +203,19 @@ class PatternClasses:
 
     def operators(self, fitted: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Every pattern's operators ``(u, n_free, m, F)`` into ``out`` from the canonical images'
-        ``fitted (r, n_free, m, F)``: ``H'[k, j, f] = s_k H[t(k), pi(j), f]``."""
+        ``fitted (r, n_free, m, F)``: ``H'[k, j, f] = s_k H[t(k), pi(j), f]``, by one gather of
+        flat indices per batch of patterns (a copy of each operator at about memory speed)."""
         r, n_free, m, F = fitted.shape
-        rows = fitted.reshape(r * n_free, m, F)
+        flat = np.ascontiguousarray(fitted).reshape(-1)
         sym = self.symmetries
-        for lo in range(0, self.count, MAP_BATCH):
-            b = slice(lo, min(self.count, lo + MAP_BATCH))
+        step = max(1, MAP_ENTRIES // (n_free * m * F))
+        field = np.arange(F)
+        for lo in range(0, self.count, step):
+            b = slice(lo, min(self.count, lo + step))
             e = self.element[b]
-            taken = rows[(self.of[b] * n_free)[:, None] + sym.free_perm[e]]  # (b, n_free, m, F)
-            out[b] = np.take_along_axis(taken, self.neighbours[b][:, None, :, None], axis=2)
+            row = (self.of[b] * n_free)[:, None] + sym.free_perm[e]  # (b, n_free): the rows H[t(k)]
+            at = (row[:, :, None] * m + self.neighbours[b][:, None, :])[..., None] * F + field  # (b, n_free, m, F)
+            np.take(flat, at, out=out[b], mode="clip")  # the indices are in range by construction
             out[b] *= sym.free_sign[e][:, :, None, None]
         return out
 
@@ -232,11 +236,14 @@ def _seed(dim: int) -> np.ndarray:
     return np.random.default_rng(0).integers(1, 2**63, size=dim, dtype=np.uint64) | np.uint64(1)
 
 
-def _offset_hashes(keys: np.ndarray, seed: np.ndarray) -> np.ndarray:
-    """One 64-bit hash per integer offset ``keys (..., dim)`` (a random linear mix, then the
-    splitmix64 finaliser); wraps modulo 2^64."""
+def _offset_hashes(keys: np.ndarray | tuple[np.ndarray, ...], seed: np.ndarray) -> np.ndarray:
+    """One 64-bit hash per integer offset ``keys (..., dim)`` (int64, or a tuple of its columns):
+    a random linear mix, then the splitmix64 finaliser; wraps modulo 2^64."""
+    columns = keys if isinstance(keys, tuple) else tuple(keys[..., i] for i in range(keys.shape[-1]))
     with np.errstate(over="ignore"):
-        z = keys.astype(np.int64).view(np.uint64) @ seed
+        z = columns[0].view(np.uint64) * seed[0]
+        for column, factor in zip(columns[1:], seed[1:], strict=True):
+            z += column.view(np.uint64) * factor
         z ^= z >> np.uint64(30)
         z *= np.uint64(0xBF58476D1CE4E5B9)
         z ^= z >> np.uint64(27)
@@ -247,9 +254,13 @@ def _offset_hashes(keys: np.ndarray, seed: np.ndarray) -> np.ndarray:
 
 def pattern_classes(
     offsets: np.ndarray, mask: np.ndarray, symmetries: Symmetries, steps: np.ndarray | None = None
-) -> PatternClasses:
+) -> PatternClasses | None:
     """The classes of the distinct patterns ``offsets (u, m, dim)`` (scaled; ``mask (u, m)``
-    nonzero at a neighbour) under ``symmetries`` (module docstring).
+    nonzero at a neighbour) under ``symmetries`` (module docstring), or None where no pattern is
+    another's image. Off a lattice only the patterns whose invariants (each neighbour's sorted
+    absolute offsets, summed as hashes) another pattern shares are classified; the others are
+    classes of their own, fitted at their own offsets, so unrelated patterns (a generated domain's
+    boundary) cost one pass of hashes.
 
     Each class is fitted at one canonical image: the image of its first pattern under the element
     of least set hash, its neighbours ordered by their offsets' hashes. Both depend only on the
@@ -262,6 +273,60 @@ def pattern_classes(
     keys = offsets * 2.0**40  # the quantisation of local._distinct_patterns
     np.round(keys, out=keys)
     keys = keys.astype(np.int64)
+    keys *= valid[..., None]  # padding: zero
+    if steps is None:  # only patterns that another's invariants match can be its image
+        with np.errstate(over="ignore"):  # each neighbour's sorted |offsets|: the same in every image
+            invariant = _offset_hashes(_sorted_magnitudes(keys), _seed(dim))
+            invariant[~valid] = 0
+            invariant = invariant.sum(axis=1, dtype=np.uint64)
+        _, which, counts = np.unique(invariant, return_inverse=True, return_counts=True)
+        candidates = np.flatnonzero(counts[which.ravel()] > 1)
+        if candidates.size == 0:
+            return None
+    else:  # on a lattice every pattern takes its canonical image (the same in every block)
+        candidates = np.arange(u)
+    found = _classes(offsets[candidates], mask[candidates], keys[candidates], valid[candidates], symmetries, steps)
+    if steps is None and len(found[0]) == len(candidates):
+        return None  # no pattern is another's image: the fits as they are
+    if len(candidates) == u:
+        return PatternClasses(symmetries, *found)
+    rest = np.setdiff1d(np.arange(u), candidates)  # classes of their own, at their own offsets
+    images, masks, of_c, element_c, neighbours_c, hashes_c, keys_c = found
+    of = np.empty(u, dtype=np.int64)
+    of[candidates], of[rest] = of_c, len(images) + np.arange(len(rest))
+    element = np.zeros(u, dtype=np.int64)
+    element[candidates] = element_c
+    neighbours = np.broadcast_to(np.arange(m), (u, m)).copy()
+    neighbours[candidates] = neighbours_c
+    return PatternClasses(
+        symmetries,
+        np.concatenate([images, offsets[rest]]),
+        np.concatenate([masks, np.asarray(mask)[rest]]),
+        of,
+        element,
+        neighbours,
+        np.concatenate([hashes_c, np.zeros(len(rest), dtype=np.uint64)]),
+        np.concatenate([keys_c, keys[rest]]),
+    )
+
+
+def _sorted_magnitudes(keys: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Each offset's absolute coordinates in increasing order, as columns (the same for all its
+    images under the signed permutations), by elementwise minima and maxima (a sort, or a
+    reduction over an axis of two or three, is many times slower)."""
+    columns = [np.abs(keys[..., i]) for i in range(keys.shape[-1])]
+    if len(columns) == 1:
+        return (columns[0],)
+    lo, hi = np.minimum(columns[0], columns[1]), np.maximum(columns[0], columns[1])
+    if len(columns) == 2:
+        return lo, hi
+    return np.minimum(lo, columns[2]), np.maximum(lo, np.minimum(hi, columns[2])), np.maximum(hi, columns[2])
+
+
+def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
+    """:func:`pattern_classes` of patterns that may be each other's images, as the fields of
+    :class:`PatternClasses` after ``symmetries``."""
+    u, m, dim = offsets.shape
     # the distinct offsets of the block (by their hashes, checked), and each neighbour's (padding: the extra last)
     seed = _seed(dim)
     flat = keys[valid]
@@ -273,9 +338,8 @@ def pattern_classes(
     n_v = len(vectors)
     index = np.full((u, m), n_v, dtype=np.int64)
     index[valid] = inverse.ravel()
-    sym = symmetries
     own = _offset_hashes(vectors, seed)
-    order = np.argsort(own)
+    order = np.argsort(own)  # sorted already unless compared whole
     hashes = np.zeros((sym.count, n_v + 1), dtype=np.uint64)  # each offset's image's hash (padding 0)
     act = np.full((sym.count, n_v + 1), -1, dtype=np.int64)  # the offset each element maps each to
     act[:, n_v] = n_v
@@ -316,7 +380,7 @@ def pattern_classes(
     )
     image_keys[masks == 0] = 0
     class_hashes = sets[g_lead, leads]
-    return PatternClasses(sym, images, masks, of, sym.compose[best, 0], neighbours, class_hashes, image_keys)
+    return images, masks, of, sym.compose[best, 0], neighbours, class_hashes, image_keys
 
 
 #: The largest table of each pattern's position of each offset (patterns times distinct offsets)
@@ -338,7 +402,7 @@ def _matches(index, valid, rep, act, element, inverse, n_v):
         match = np.where(pulled >= 0, where[rep[:, None], np.maximum(pulled, 0)], -1)
         ok = np.all(match >= 0, axis=1) & (counts == counts[rep])
         return np.maximum(match, 0), ok
-    mapped = np.take_along_axis(act[element], index[rep], axis=1)  # the representative's offsets, mapped
+    mapped = act[element[:, None], index[rep]]  # the representative's offsets, mapped
     mine, theirs = np.argsort(index, axis=1), np.argsort(mapped, axis=1)
     ok = np.all(np.take_along_axis(index, mine, axis=1) == np.take_along_axis(mapped, theirs, axis=1), axis=1)
     match = np.empty((u, m), dtype=np.int64)

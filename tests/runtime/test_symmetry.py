@@ -201,13 +201,21 @@ def test_a_hash_collision_is_caught_and_fitted_alone(monkeypatch):
     group = sym.Symmetries(perm, signs, *(np.zeros((8, 1), dtype=np.int64),) * 4, _compose(perm, signs))
     honest = sym.pattern_classes(offsets, mask, group)
     assert len(honest.offsets) == 2
+
     # every offset hashing alike makes every set hash alike: one class by hash, split by the exact check
-    monkeypatch.setattr(sym, "_offset_hashes", lambda keys, seed: np.ones(keys.shape[:-1], dtype=np.uint64))
+    def alike(keys, seed):
+        return np.ones(np.shape(keys[0]) if isinstance(keys, tuple) else keys.shape[:-1], dtype=np.uint64)
+
+    monkeypatch.setattr(sym, "_offset_hashes", alike)
     collided = sym.pattern_classes(offsets, mask, group)
+    # with every hash alike the canonical element is arbitrary (the identity): no pattern's offsets
+    # are the identity's image of another's, so the exact check refuses every mapping and each
+    # pattern is fitted at its own offsets
+    assert collided is None
+    lattice = sym.pattern_classes(offsets, mask, group, steps=np.array([0.25, 0.25]))  # no prefilter
+    assert len(lattice.offsets) == len(offsets) and np.array_equal(lattice.of, np.arange(len(offsets)))
     for p in range(len(offsets)):
-        e, c = collided.element[p], collided.of[p]
-        image = collided.offsets[c][collided.neighbours[p]][:, perm[e]] * signs[e]
-        assert np.array_equal(image, offsets[p])
+        assert np.array_equal(lattice.offsets[lattice.of[p]][lattice.neighbours[p]], offsets[p])
 
 
 def test_the_kernels_are_radial_and_wrappers_are_looked_through():
