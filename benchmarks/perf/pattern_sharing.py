@@ -11,7 +11,7 @@ the axes that leaves the basis unchanged share one least-squares fit (``runtime/
 ``share_mirrors=False`` fits each distinct pattern). For DTM-IV on poisson2d and poisson3d grids,
 side by side in one process (alternated rounds, best of ``rounds``): the distinct patterns, the
 patterns factored with and without the sharing, the local work (kernel and local solves) and the
-L2 errors.
+L2 errors; and the whole solves of fem_compare's fastest configurations to 1e-4 % and 1e-6 %.
 
     .venv/bin/python benchmarks/run.py pattern_sharing [--set rounds=5]
 """
@@ -47,6 +47,13 @@ MIRROR_CASES = (
     ("poisson2d", {"method": "dtm4", "order": 4, "nodes": 100_000}),
     ("poisson3d", {"method": "dtm4", "order": 2, "nodes": 27_000}),
     ("poisson3d", {"method": "dtm4", "order": 4, "nodes": 27_000}),
+)
+
+
+#: fem_compare's fastest configurations to 1e-4 % and 1e-6 % (poisson2d, 629 nodes): whole solves.
+MIRROR_SOLVES = (
+    {"method": "dtm4", "order": 6, "spacing": 0.25, "kernel": "rsgf", "rho": 5.0},
+    {"method": "dtm4", "order": 8, "spacing": 0.25, "kernel": "rsgf", "rho": 5.0},
 )
 
 
@@ -108,9 +115,35 @@ def mirrors(report: Report, rounds: int) -> None:
         report.figure(f"mirrors, {label}: L2 error, alone", errors[False], "%")
 
 
+def mirror_solves(report: Report, rounds: int) -> None:
+    """fem_compare's fastest configurations, whole solves (less scene loading and code generation,
+    as fem_compare times them) with and without the mirror sharing, alternated, best of ``rounds``."""
+    print(f"\n{'poisson2d whole solve':<48}{'shared ms':>10}{'alone ms':>10}{'ratio':>7}{'L2 %':>11}{'alone L2 %':>11}")
+    for options in MIRROR_SOLVES:
+        best, errors = {True: np.inf, False: np.inf}, {}
+        for r in range(rounds + 1):
+            for shared in (True, False) if r % 2 else (False, True):
+                result = solve("poisson2d", SolveOptions(share_mirrors=shared, **options))
+                errors[shared] = result.l2_error_percent
+                if r:
+                    t = result.timings
+                    best[shared] = min(best[shared], t["total"] - t["generate"] - t["scene"])
+        label = " ".join(f"{k}={v}" for k, v in options.items())
+        ratio = best[False] / best[True]
+        print(
+            f"{label:<48}{1e3 * best[True]:>10.2f}{1e3 * best[False]:>10.2f}{ratio:>7.2f}"
+            f"{errors[True]:>11.4g}{errors[False]:>11.4g}",
+            flush=True,
+        )
+        report.figure(f"mirrors, poisson2d {label}: whole solve, shared", 1e3 * best[True], "ms", f"best of {rounds}")
+        report.figure(f"mirrors, poisson2d {label}: whole solve, alone", 1e3 * best[False], "ms", f"best of {rounds}")
+        report.figure(f"mirrors, poisson2d {label}: alone / shared whole solve", ratio, "x")
+
+
 def run(report: Report, *, rounds: int = 5) -> None:
-    """``rounds``: the mirror table's alternated rounds, best of them."""
+    """``rounds``: the mirror tables' alternated rounds, best of them."""
     mirrors(report, 1 if report.quick else rounds)
+    mirror_solves(report, 1 if report.quick else rounds)
     print()
     quick = report.quick
     print(f"{'case':<62} {'shared L2 %':>12} {'per node L2 %':>14} {'shared s':>9} {'per node s':>11}")

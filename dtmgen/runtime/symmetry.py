@@ -59,6 +59,8 @@ from .kernels import Kernel
 #: scaled basis's entries carry the rounding of ``h^degree`` over ``h^degree``; a relation the
 #: symmetry breaks changes them by a coefficient of the PDE, many orders more.
 TOLERANCE = 64 * np.finfo(float).eps
+#: Entries (per element) of the classification's temporaries at once: elements are taken a few at a time.
+CLASS_ENTRIES = 2**21
 #: Entries per batch of the operators' mapping (bounds its index temporaries: 8 MB).
 MAP_ENTRIES = 2**20
 
@@ -340,16 +342,20 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     index[valid] = inverse.ravel()
     own = _offset_hashes(vectors, seed)
     order = np.argsort(own)  # sorted already unless compared whole
+    # the elements' images of every offset, a few elements at a time (temporaries near CLASS_ENTRIES):
+    # their hashes, which of the block's offsets each is, and each pattern's set hash under each element
     hashes = np.zeros((sym.count, n_v + 1), dtype=np.uint64)  # each offset's image's hash (padding 0)
-    act = np.full((sym.count, n_v + 1), -1, dtype=np.int64)  # the offset each element maps each to
-    act[:, n_v] = n_v
-    for g in range(sym.count):
-        image = vectors[:, sym.perm[g]] * sym.signs[g]
-        hashes[g, :n_v] = _offset_hashes(image, seed)
-        at = order[np.minimum(np.searchsorted(own, hashes[g, :n_v], sorter=order), n_v - 1)]
-        act[g, :n_v] = np.where(np.all(vectors[at] == image, axis=1), at, -1)
-    with np.errstate(over="ignore"):  # order-free: a set's hash is the sum of its offsets' (modulo 2^64)
-        sets = np.stack([hashes[g][index].sum(axis=1, dtype=np.uint64) for g in range(sym.count)])
+    act = np.full((sym.count, n_v + 1), n_v, dtype=np.int64)  # the offset each element maps each to (-1: none)
+    sets = np.empty((sym.count, u), dtype=np.uint64)
+    step = max(1, CLASS_ENTRIES // max(1, n_v * dim, u * m))
+    for lo in range(0, sym.count, step):
+        g = slice(lo, min(sym.count, lo + step))
+        images = vectors[:, sym.perm[g]] * sym.signs[None, g, :]  # (n_v, g, dim)
+        hashes[g, :n_v] = _offset_hashes(images, seed).T
+        at = order[np.minimum(np.searchsorted(own, hashes[g, :n_v], sorter=order), n_v - 1)]  # (g, n_v)
+        act[g, :n_v] = np.where(np.all(vectors[at] == images.transpose(1, 0, 2), axis=2), at, -1)
+        with np.errstate(over="ignore"):  # order-free: a set's hash is the sum of its offsets' (modulo 2^64)
+            sets[g] = hashes[g][:, index].sum(axis=2, dtype=np.uint64)
     best = np.argmin(sets, axis=0)  # the element taking each pattern to its canonical image
     _, lead, klass = np.unique(sets[best, np.arange(u)], return_index=True, return_inverse=True)
     rep = lead[klass.ravel()]  # each pattern's class's first pattern
