@@ -459,10 +459,12 @@ def _fit_block(
         off_u, mask_u = offsets, mask  # the patterns' own
     else:
         off_u, mask_u = offsets[first], mask[first]
-    mirrors = None  # mirror-image patterns: one fit per class (runtime/symmetry.py); not on scattered nodes
+    # mirror-image patterns: one fit per class (runtime/symmetry.py), on a grid, or where at least
+    # two nodes share each pattern on average (not on scattered nodes, nor nearly so)
+    mirrors = None
     grid = problem.lattice is not None and problem.lattice.count == len(coords[0])
     if (
-        (shared or grid)
+        (grid or (shared and 2 * len(off_u) <= n))
         and settings.share_patterns
         and settings.share_mirrors
         and fitter.least_squares

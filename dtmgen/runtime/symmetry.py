@@ -59,6 +59,8 @@ from .kernels import Kernel
 #: scaled basis's entries carry the rounding of ``h^degree`` over ``h^degree``; a relation the
 #: symmetry breaks changes them by a coefficient of the PDE, many orders more.
 TOLERANCE = 64 * np.finfo(float).eps
+#: Off a lattice, the classes are used only where they spare at least one fit in this many.
+SAVING = 8
 #: Entries (per element) of the classification's temporaries at once: elements are taken a few at a time.
 CLASS_ENTRIES = 2**21
 #: Entries per batch of the operators' mapping (bounds its index temporaries: 8 MB).
@@ -262,7 +264,8 @@ def pattern_classes(
     another's image. Off a lattice only the patterns whose invariants (each neighbour's sorted
     absolute offsets, summed as hashes) another pattern shares are classified; the others are
     classes of their own, fitted at their own offsets, so unrelated patterns (a generated domain's
-    boundary) cost one pass of hashes.
+    boundary) cost one pass of hashes; where fewer than one fit in :data:`SAVING` would be spared
+    the fits stay as they are (None).
 
     Each class is fitted at one canonical image: the image of its first pattern under the element
     of least set hash, its neighbours ordered by their offsets' hashes. Both depend only on the
@@ -288,8 +291,8 @@ def pattern_classes(
     else:  # on a lattice every pattern takes its canonical image (the same in every block)
         candidates = np.arange(u)
     found = _classes(offsets[candidates], mask[candidates], keys[candidates], valid[candidates], symmetries, steps)
-    if steps is None and len(found[0]) == len(candidates):
-        return None  # no pattern is another's image: the fits as they are
+    if steps is None and (len(candidates) - len(found[0])) * SAVING < u:
+        return None  # too few patterns are others' images to pay for the mapping: the fits as they are
     if len(candidates) == u:
         return PatternClasses(symmetries, *found)
     rest = np.setdiff1d(np.arange(u), candidates)  # classes of their own, at their own offsets

@@ -113,7 +113,11 @@ CASES = [  # scene, options, whether the solutions are compared (the plate's sit
     ("poisson2d", dict(method="ssph", order=4, rho=5.0, spacing=0.25), True),
     ("poisson3d", dict(method="dtm4", order=4, spacing=1 / 8), True),
     ("poisson3d", dict(method="ssph", order=2, spacing=1 / 8), True),
-    ("lame", dict(method="dtm4", order=4, spacing=0.1), True),  # a system: (x, y) -> (-x, -y) keeps Navier's
+    (
+        "kirsch",
+        dict(method="dtm4", order=4, spacing=0.25),
+        True,
+    ),  # a system on a lattice-filled domain: (x, y) -> (-x, -y) keeps Navier's
     ("plate", dict(method="dtm4", order=4, spacing=0.05), False),
     ("plate", dict(method="ssph", order=2, spacing=0.05), False),  # the full basis: all eight
 ]
