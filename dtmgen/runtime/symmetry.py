@@ -29,17 +29,19 @@ The maths, for the weighted least-squares fits (SSPH, Eq. 3.5-3.10, and DTM-IV, 
   ``T_S``, so ``H' = T_S^-1 H Pi`` and the known-part products ``G = sum_j H_j M(X_j)`` become
   ``G' = T_S^-1 G Sigma_S``: with ``T_S e_k = s_k e_{t(k)}``, ``H'[k, j, f] = s_k H[t(k), pi(j), f]``
   and ``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]``. Only signs and indices move: the mapped
-  operators equal a direct fit at the member's offsets to its rounding (~1e-13).
+  operators equal a direct fit at the member's offsets to its rounding (about ``eps cond``).
 
 Classes are found from the quantised offsets (2^-40 of ``h``, as the distinct patterns): every
 pattern's neighbour set is hashed (an order-free sum of one hash per offset) under each admissible
 element, a pattern's canonical image is its image of least hash, patterns with the same least
 hash form a class, and each member's neighbour permutation is found and checked exactly on the
 integer offsets (a pattern whose check fails is a class of its own). The canonical image (with its
-neighbours in the order of their hashes) is what is fitted, so a pattern's operator does not depend
-on the block it falls in. Node-dependent bases, a varying
-spacing and the moment methods (DTM-I-III, whose test functions ``D^b W`` would transform too) keep
-the fits of every distinct pattern.
+neighbours in the order of their hashes) is what is fitted. On a tensor grid it is snapped to the
+lattice and a class is fitted once for all blocks (:class:`SharedClasses`), so a pattern's operator
+does not depend on the block it falls in; off a grid only patterns whose invariants another
+pattern shares are classified (:func:`pattern_classes`). Node-dependent bases, a varying spacing,
+scattered nodes and the moment methods (DTM-I-III, whose test functions ``D^b W`` would transform
+too) keep the fits of every distinct pattern (docs/methods.md, "Mirror-image patterns").
 """
 
 from __future__ import annotations
@@ -376,9 +378,12 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     own_order[~valid[leads]] = np.iinfo(np.uint64).max
     canonical = np.argsort(own_order, axis=1, kind="stable")  # (r, m): C[i] = S X_lead[canonical[i]]
     images = np.take_along_axis(offsets[leads], canonical[:, :, None], axis=1)
-    if steps is not None:  # on the lattice: k step / h, whichever node the image came from
+    if steps is not None:  # on the lattice: k step / h, whichever node the image came from, where the
+        # offsets are the lattice's to the quantisation (nodes within 1e-9 of a step of it keep theirs)
         steps = np.asarray(steps, dtype=float)
-        images = np.round(images / steps) * steps
+        snapped = np.round(images / steps) * steps
+        close = np.all(np.abs(snapped - images) <= 2.0**-41, axis=(1, 2))
+        images = np.where(close[:, None, None], snapped, images)
     images = _applied(images, sym.perm[g_lead], sym.signs[g_lead])
     masks = np.take_along_axis(np.asarray(mask)[leads], canonical, axis=1)
     position = np.empty_like(canonical)  # X_lead[k] = S^-1 C[position[k]]

@@ -247,3 +247,19 @@ def test_a_grid_fits_each_class_once_however_its_nodes_are_split_into_blocks(mon
     # the spacing (0.3) leaves the nodes' offsets with rounding that differs from node to node
     assert np.array_equal(whole.fits.local, blocked.fits.local)
     assert np.array_equal(whole.fits.offset, blocked.fits.offset)
+
+
+def test_the_option_reaches_the_fits_and_the_command_line():
+    from dtmgen.runtime.local import FitSettings
+
+    assert FitSettings.of(SolveOptions(method="dtm4")).share_mirrors
+    assert not FitSettings.of(SolveOptions(method="dtm4", share_mirrors=False)).share_mirrors
+    import argparse
+
+    from dtmgen.cli.arguments import add_options
+    from dtmgen.cli.solve import SOLVE_ROWS
+
+    parser = argparse.ArgumentParser()
+    add_options(parser, SolveOptions, only=SOLVE_ROWS)
+    assert parser.parse_args(["--no-mirror-sharing"]).share_mirrors is False
+    assert parser.parse_args([]).share_mirrors is True
