@@ -43,6 +43,7 @@ from .methods import BlockFit, BlockNodes, LocalMethod, PatternBlock, method_nam
 from .methods.base import ScaledKernel, kernel_radius
 from .monomials import monomials
 from .neighbours import Neighbourhood, support_offsets
+from .symmetry import SharedClasses, basis_symmetries, pattern_classes
 from .threads import CHUNK, map_blocks
 
 
@@ -231,12 +232,16 @@ class FitSettings:
     :class:`~dtmgen.options.SolveOptions` (:meth:`of`). ``method`` names the fit (the registry of
     :mod:`dtmgen.runtime.methods`); ``local_solve`` how the least-squares fits are solved;
     ``max_condition`` the largest condition number of a local system that is solved;
-    ``share_patterns``: nodes with the same neighbour pattern share one operator."""
+    ``share_patterns``: nodes with the same neighbour pattern share one operator;
+    ``share_mirrors``: least-squares patterns that are mirror images of each other (signed
+    permutations of the axes under which the basis is invariant) share one fit
+    (:mod:`~dtmgen.runtime.symmetry`)."""
 
     method: str = "dtm3"
     local_solve: str = "qr"
     max_condition: float = 1e12
     share_patterns: bool = True
+    share_mirrors: bool = True
 
     def __post_init__(self) -> None:
         method_named(self.method)  # a ValueError naming the choices
@@ -246,7 +251,13 @@ class FitSettings:
     @classmethod
     def of(cls, options) -> FitSettings:
         """The fit settings of a :class:`~dtmgen.options.SolveOptions` (or anything with its fields)."""
-        return cls(options.method, options.local_solve, options.max_condition, options.share_patterns)
+        return cls(
+            options.method,
+            options.local_solve,
+            options.max_condition,
+            options.share_patterns,
+            getattr(options, "share_mirrors", True),
+        )
 
     @property
     def fit(self) -> LocalMethod:
@@ -321,6 +332,9 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     if basis.per_node and fitter.node_dependent:
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
     on_lattice = lattice_patterns_apply(problem.lattice, nb.radius, problem.h) and problem.lattice.count == N
+    # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
+    grid = problem.lattice is not None and problem.lattice.count == N
+    table = SharedClasses() if grid and settings.share_mirrors and len(starts) > 1 else None
 
     def fit(lo: int, store: np.ndarray | None = None) -> tuple[BlockFit, float, float]:
         """One block, with the seconds its kernel evaluations took and its own seconds (its operators
@@ -330,7 +344,7 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
         centers = slice(lo, min(N, lo + step))  # a view of each per-node array, no copies
         kernel = _TimedKernel(problem.kernel, block_timings)
         out = None if store is None else store[centers]
-        block = _fit_block(problem, settings, fitter, centers, kernel, columns, on_lattice, left, out)
+        block = _fit_block(problem, settings, fitter, centers, kernel, columns, on_lattice, left, out, table)
         return block, block_timings.get("kernel", 0.0), time.perf_counter() - tick
 
     # The first block runs alone: it derives (SymPy, not thread-safe) and caches every kernel
@@ -374,11 +388,13 @@ def _fit_block(
     on_lattice: bool,
     left_all: np.ndarray | None,
     out: np.ndarray | None = None,
+    table: SharedClasses | None = None,
 ) -> BlockFit:
     """Fits of the nodes ``centers`` (a slice; coordinates by axis, ``coords (dim, N)``): their
     distinct neighbour patterns and the nodes that take them, fitted by the method ``fitter``
     (with a node-dependent basis its per-node left factors written into ``left_all``; the operators
-    into ``out``, where given, its rows of the operators of all nodes)."""
+    into ``out``, where given, its rows of the operators of all nodes; the classes of mirror-image
+    patterns, on a lattice, fitted once for all blocks through ``table``)."""
     nb, basis = problem.neighbours, problem.basis
     scale = None if problem.scale is None else problem.scale[centers]
     share = settings.share_patterns and problem.scale is None
@@ -435,20 +451,38 @@ def _fit_block(
     if not by_index:
         first, pattern_of = _distinct_patterns(offsets, nb.mask[centers]) if share else (None, None)
     gather = pattern_of
-    if first is None or len(first) == n:  # nothing shared (scattered nodes): node order, views not gathers
+    shared = first is not None and len(first) < n
+    if not shared:  # nothing shared (scattered nodes): node order, views not gathers
         first = gather = slice(None)
         pattern_of = np.arange(n)
     if by_index:
         off_u, mask_u = offsets, mask  # the patterns' own
     else:
         off_u, mask_u = offsets[first], mask[first]
+    # mirror-image patterns: one fit per class (runtime/symmetry.py), on a grid, or where at least
+    # two nodes share each pattern on average (not on scattered nodes, nor nearly so)
+    mirrors = None
+    grid = problem.lattice is not None and problem.lattice.count == len(coords[0])
+    if (
+        (grid or (shared and 2 * len(off_u) <= n))
+        and settings.share_patterns
+        and settings.share_mirrors
+        and fitter.least_squares
+        and not basis.per_node
+        and scale is None
+    ):
+        symmetries = basis_symmetries(basis, kernel)
+        steps = np.asarray(problem.lattice.steps) / problem.h if grid else None
+        mirrors = None if symmetries is None else pattern_classes(off_u, mask_u, symmetries, steps)
+        if mirrors is not None and table is not None:
+            mirrors = replace(mirrors, table=table)
     sources = None if problem.sources is None else problem.sources[centers]
     nodes = BlockNodes(pattern_of, gather, where, counts, required, labels, sources, settings.max_condition, centers)
     if basis.per_node:  # coordinate-dependent coefficients: a factor per pattern and one per node
         patterns = PatternBlock(problem.module, basis, off_u, mask_u, kernel, settings.local_solve)
         return fitter.fit_node_dependent(patterns, nodes, None if left_all is None else left_all[centers])
     columns = None if scale is None else _column_scale(basis, scale)  # (n, n_free), unshared nodes
-    patterns = PatternBlock(problem.module, basis, off_u, mask_u, kernel, settings.local_solve, columns, out)
+    patterns = PatternBlock(problem.module, basis, off_u, mask_u, kernel, settings.local_solve, columns, out, mirrors)
     return fitter.fit(patterns, nodes)
 
 
