@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .codegen.cache import as_scene, cached_module, generate, local_expansion, write_module
-from .codegen.compiled_scene import CompiledScene
+from .codegen.compiled_scene import CompiledScene, load_compiled
 from .drivers.dispatch import solve_scene
 from .drivers.estimate import LARGE_ERROR_PERCENT, corner_jumps, estimate_error, exact_disagreement
 from .options import AdaptOptions, OptionError, SolveOptions
@@ -80,8 +80,10 @@ def solve(
     A transient scene (a ``[time]`` table) is stepped from its start to its stop time by
     ``options.time`` (:class:`~dtmgen.options.TimeOptions`; ``on_step(step, total, t)`` is told of
     each step) and gives a :class:`~dtmgen.drivers.transient.TransientResult`; time options on a
-    steady scene are refused."""
-    scene = _load_scene(scene) if isinstance(scene, str | Path) else scene
+    steady scene are refused. A file or name whose scene the cache holds compiled is read from
+    there, without SymPy (dtmgen/codegen/compiled_scene.py: ``result.scene`` is then a compiled
+    scene, which answers as the scene does)."""
+    scene = load_compiled(scene) if isinstance(scene, str | Path) else scene  # no SymPy where the cache holds it
     options = SolveOptions() if options is None else options
     if not isinstance(options, SolveOptions):
         raise OptionError(
@@ -121,8 +123,8 @@ def solve(
 
 
 def _load_scene(spec: str | Path):
-    """A scene file or shipped name, loaded (the reader imports SymPy: a cached solve from the command
-    line comes with its compiled scene instead, dtmgen/codegen/compiled_scene.py)."""
+    """A scene file or shipped name, loaded (the reader imports SymPy; :func:`solve` reads a cached
+    scene's compiled module instead, dtmgen/codegen/compiled_scene.py)."""
     from .scene.loader import load_scene
 
     return load_scene(spec)

@@ -1,22 +1,28 @@
-"""The global solve at 10^6 nodes against the 5-point AMG limit, side by side.
+"""The global solve at 10^6 nodes against the 5-point AMG limit, and its memory, side by side.
 
 Three measurements, each case in a fresh process of its own (its peak resident memory its own),
-the first two alternated over ``rounds`` rounds:
+the first alternated over ``rounds`` rounds:
 
 * ``5-point``: the cheapest AMG solve of a Poisson system of the same size, pyamg's classical
   (Ruge-Stueben, pyamg's defaults) AMG as CG's preconditioner to a relative residual of 1e-10 on
   pyamg's 5-point Laplacian (``pyamg.gallery.poisson``), setup and solve (the matrix is made
   beforehand and not timed);
-* ``dtmgen``: the whole ``dtmgen.solve`` of poisson2d, dtm3 at order 2, on the uniform grid of
-  that many nodes, nodes to solution (no error estimate), default options: its stages, its wall
-  time and its peak memory;
+* ``library``: the whole ``dtmgen.solve("poisson2d", ...)``, dtm3 at order 2, on the uniform grid
+  of that many nodes, nodes to solution (no error estimate), default options: its stages, its wall
+  time and its peak memory; ``command``: the same solve by ``dtmgen solve poisson2d --method dtm3
+  --order 2 --nodes N --no-estimate`` (its own process, whose peak memory is the command's); and
+  both as a solve that keeps its supports through the global solve and, in the library, reads
+  the scene with SymPy (``library, kept``, ``command, kept``: what they did before
+  ``runtime/memory.RELEASE_SUPPORTS_FROM`` and the library's compiled scenes), the module and the
+  compiled scene cached by a warm-up in each;
 * ``variants``: on that discretisation's matrix, GMRES preconditioned by classical AMG built on
   the whole matrix against AMG built on its strong part (``linear.strong_part``, what ``auto``
   does), alternately; and the time a non-converging AMG-GMRES takes to give up (DTM-III at order
   4 on jittered nodes) with the stagnation stop and without it.
 
 Prints the best of the rounds and the ratios. Targets: the whole dtmgen solve within 3x of the
-5-point AMG solve at 10^6 nodes, and its peak memory below 1.5 GB per 10^6 nodes in 2D.
+5-point AMG solve at 10^6 nodes, and its peak memory below 1.5 GB per 10^6 nodes in 2D, through
+the library and through the command line.
 
     .venv/bin/python benchmarks/run.py perf_amg [--set nodes=1000000] [--set rounds=2]
 """
@@ -25,8 +31,10 @@ from __future__ import annotations
 
 import multiprocessing
 import resource
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 from benchmarks.suite import Report
 
@@ -74,14 +82,21 @@ def five_point(nodes: int) -> dict:
             "residual": residual}  # fmt: skip
 
 
-def whole_solve(nodes: int, solver: str) -> dict:
-    """dtmgen's whole solve, nodes to solution (the module and kernel cached by a warm-up)."""
+def whole_solve(nodes: int, solver: str, kept: bool) -> dict:
+    """dtmgen's whole solve through the library, nodes to solution (the module and the compiled
+    scene cached by a warm-up); ``kept``: the supports kept through the global solve and the
+    scene parsed with SymPy."""
     import dtmgen
+    from dtmgen.runtime import memory
 
+    if kept:
+        from dtmgen.scene import load_scene
+
+        memory.RELEASE_SUPPORTS_FROM = 2**62
     dtmgen.solve("poisson2d", dtmgen.SolveOptions(method="dtm3", order=2, nodes=1000, estimate=False))  # the cache
     options = dtmgen.SolveOptions(method="dtm3", order=2, nodes=nodes, estimate=False, solver=solver)
     start = time.perf_counter()
-    result = dtmgen.solve("poisson2d", options)
+    result = dtmgen.solve(load_scene("poisson2d") if kept else "poisson2d", options)
     seconds = time.perf_counter() - start
     t = result.timings
     return {
@@ -93,6 +108,55 @@ def whole_solve(nodes: int, solver: str) -> dict:
         "iterations": result.extra["iterations"],
         "solver": result.extra["solver"],
         "l2_percent": result.l2_error_percent,
+        "sympy": "sympy" in sys.modules,
+    }
+
+
+#: The command line in a process of its own (``kept``: with the supports kept through the global solve).
+COMMAND = (
+    "import sys; from dtmgen.runtime import memory; kept = sys.argv.pop(1) == 'kept'\n"
+    "if kept: memory.RELEASE_SUPPORTS_FROM = 2**62\n"
+    "from dtmgen.cli import main; code = main(sys.argv[1:]); "
+    "print('SYMPY', 'sympy' in sys.modules); sys.exit(code)"
+)
+
+
+def command_solve(nodes: int, solver: str, kept: bool) -> dict:
+    """``dtmgen solve`` in a process of its own (after a warm-up command at 1000 nodes): its wall
+    time, its stages (from ``--json``) and that process's peak memory (``peak MiB`` is set here)."""
+    import json
+    import subprocess
+    import tempfile
+
+    def command(count: int, out: Path) -> subprocess.CompletedProcess:
+        argv = ["solve", "poisson2d", "--method", "dtm3", "--order", "2", "--nodes", str(count), "--no-estimate"]
+        argv += ["--solver", solver, "--json", str(out)]
+        code = [sys.executable, "-c", COMMAND, "kept" if kept else "released", *argv]
+        return subprocess.run(code, capture_output=True, text=True, check=True)
+
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "result.json"
+        command(1000, out)  # the cache
+        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        start = time.perf_counter()
+        run = command(nodes, out)
+        seconds = time.perf_counter() - start
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        data = json.loads(out.read_text())
+    if peak <= before:  # the warm-up's peak is the larger: the solve's own is not known
+        raise RuntimeError("the command's peak memory is hidden by its warm-up's")
+    t = data["timings"]
+    return {
+        "unknowns": int(data["unknowns"]),
+        "seconds": seconds,  # the process: start-up, the solve and its summary
+        "solve total": t["total"],
+        "local": t["kernel"] + t["local_solve"] + t["assembly"],
+        "solve": t["solve"],
+        "iterations": data["iterations"],
+        "solver": data["solver"],
+        "l2_percent": data["l2_error_percent"],
+        "sympy": "SYMPY True" in run.stdout,
+        "peak MiB": peak / 1024,
     }
 
 
@@ -158,12 +222,20 @@ def variants(nodes: int, rounds: int, quick: bool) -> dict:
     return out
 
 
+#: The cases of a round, in the order they run.
+CASES = ("5-point", "library", "command", "library, kept", "command, kept")
+
+
 def child(case: str, nodes: int, rounds: int, quick: bool) -> dict:
-    """One case, run in a fresh process: its figures and that process's peak memory."""
+    """One case, run in a fresh process: its figures and that process's peak memory (a command's:
+    the peak of the command's own process)."""
+    solver = "amg" if quick else "auto"
     if case == "5-point":
         result = five_point(nodes)
-    elif case == "dtmgen":
-        result = whole_solve(nodes, "amg" if quick else "auto")
+    elif case.startswith("library"):
+        result = whole_solve(nodes, solver, kept=case.endswith("kept"))
+    elif case.startswith("command"):
+        return command_solve(nodes, solver, kept=case.endswith("kept"))
     else:
         result = variants(nodes, rounds, quick)
     result["peak MiB"] = peak_mib()
@@ -187,24 +259,31 @@ def run(report: Report, *, nodes: int = 1_000_000, rounds: int = 2) -> None:
     rounds = 1 if quick else rounds
     best: dict[str, dict] = {}
     for r in range(rounds):
-        for case in ("5-point", "dtmgen"):
+        for case in CASES:
             got = spawn(case, nodes, rounds, quick)
-            print(f"round {r + 1} {case:8s}: " + ", ".join(f"{k} {shown(v)}" for k, v in got.items()), flush=True)
+            print(f"round {r + 1} {case:13s}: " + ", ".join(f"{k} {shown(v)}" for k, v in got.items()), flush=True)
             if case not in best or got["seconds"] < best[case]["seconds"]:
                 best[case] = got
-    ref, ours = best["5-point"], best["dtmgen"]
+    ref, ours = best["5-point"], best["library"]
     ratio = ours["seconds"] / ref["seconds"]
-    gb_per_million = ours["peak MiB"] * 2**20 / 1e9 / (ours["unknowns"] / 1e6)
+
+    def gb_per_million(case: dict) -> float:
+        return case["peak MiB"] * 2**20 / 1e9 / (case["unknowns"] / 1e6)
+
     print(
         f"\n{nodes:.0e} nodes: 5-point AMG + CG {ref['seconds']:.2f} s ({ref['iterations']} it, "
         f"{ref['peak MiB']:.0f} MiB); dtmgen whole solve {ours['seconds']:.2f} s (local work {ours['local']:.2f} s, "
-        f"global solve {ours['solve']:.2f} s, {ours['iterations']} it, {ours['peak MiB']:.0f} MiB, "
-        f"L2 {ours['l2_percent']:.3g} %)"
+        f"global solve {ours['solve']:.2f} s, {ours['iterations']} it, L2 {ours['l2_percent']:.3g} %)"
     )
-    print(
-        f"dtmgen / 5-point: {ratio:.2f} (target 3); peak memory {ours['peak MiB']:.0f} MiB, "
-        f"{gb_per_million:.2f} GB per 10^6 nodes (target 1.5 GB per 10^6 nodes)"
-    )
+    print(f"dtmgen / 5-point: {ratio:.2f} (target 3)")
+    print("peak memory (target below 1.5 GB per 10^6 nodes):")
+    for case in CASES[1:]:
+        got = best[case]
+        print(
+            f"  {case:13s} {got['peak MiB']:6.0f} MiB, {gb_per_million(got):.2f} GB per 10^6 nodes "
+            f"(best of {rounds}: {got['seconds']:.2f} s, L2 {got['l2_percent']:.6g} %, SymPy "
+            f"{'imported' if got['sympy'] else 'not imported'})"
+        )
     report.figure("5-point AMG + CG", ref["seconds"], "s", f"{ref['unknowns']} unknowns, {ref['iterations']} it")
     report.figure("5-point AMG + CG: peak memory", ref["peak MiB"], "MiB")
     where = f"{ours['unknowns']} nodes, {ours['solver']}, {ours['iterations']} iterations"
@@ -215,8 +294,20 @@ def run(report: Report, *, nodes: int = 1_000_000, rounds: int = 2) -> None:
     report.figure("dtmgen whole solve: peak memory", ours["peak MiB"], "MiB")
     report.figure("dtmgen / 5-point AMG", ratio, "x", f"best of {rounds} alternated rounds, each in its own process")
     report.target("dtmgen / 5-point AMG", "<=", OVER_FIVE_POINT, "the whole solve within 3x of the 5-point AMG limit")
-    report.figure("dtmgen peak memory per 10^6 nodes", gb_per_million, "GB", "2D")
+    report.figure("dtmgen peak memory per 10^6 nodes", gb_per_million(ours), "GB", "2D, dtmgen.solve")
     report.target("dtmgen peak memory per 10^6 nodes", "<", GB_PER_MILLION, "below 1.5 GB per 10^6 nodes in 2D")
+    command = best["command"]
+    report.figure("dtmgen solve command: peak memory per 10^6 nodes", gb_per_million(command), "GB", "2D")
+    report.target(
+        "dtmgen solve command: peak memory per 10^6 nodes", "<", GB_PER_MILLION, "below 1.5 GB per 10^6 nodes in 2D"
+    )
+    report.figure("dtmgen solve command: L2 error", command["l2_percent"], "%")
+    for case in ("library, kept", "command, kept"):
+        report.figure(f"{case}: peak memory per 10^6 nodes", gb_per_million(best[case]), "GB", "supports kept")
+    for case in ("library", "command"):
+        kept = best[f"{case}, kept"]
+        report.figure(f"{case}: peak memory, kept / released", kept["peak MiB"] / best[case]["peak MiB"], "x")
+        report.figure(f"{case}: time, released / kept", best[case]["seconds"] / kept["seconds"], "x")
     v = spawn("variants", nodes, 1 if quick else 3, quick)
     whole, strong = v["whole matrix"], v["strong part"]
     print(

@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import math
 import os
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -280,3 +282,54 @@ def check_solve_memory(scene, options, module, available: float | None = None) -
             f"{largest.order} the rest: --no-estimate skips the estimate, or {advice}"
         )
     check_memory(largest, advice, available, reference=largest is not needs[0])
+
+
+# -- what a large solve lets go of during its global solve ---------------------------------------
+#: From this many nodes a solve on a tensor grid lets go of its supports (the ``(N, m)`` neighbour
+#: index and mask: 224 MiB of the 1.07 GiB a 10^6-node poisson2d solve at dtm3 order 2 holds
+#: before its global solve) while it solves the global system, whose AMG setup is the peak of the
+#: solve's memory, and finds them again from the grid's stencil after it (0.2-0.5 s at 10^6 nodes,
+#: about 5 % of the solve): the fitted coefficients, ``result.at`` and the error estimate's reuse
+#: read them afterwards. Scattered nodes keep theirs (a KD-tree search again would cost 6 s at 10^6
+#: nodes); so do smaller solves, where the search again would cost more than the memory is worth.
+#: benchmarks/perf/perf_amg.py.
+RELEASE_SUPPORTS_FROM = 200_000
+
+
+def releases_supports(nodes, neighbours, ratio) -> bool:
+    """Whether a solve on ``nodes`` lets go of its ``neighbours`` during its global solve
+    (:data:`RELEASE_SUPPORTS_FROM`): a tensor grid (its stencil gives the supports again), one
+    spacing (no per-node radius), at or above the node count."""
+    return (
+        neighbours is not None
+        and ratio is None
+        and nodes.lattice is not None
+        and nodes.count >= RELEASE_SUPPORTS_FROM
+    )
+
+
+@contextmanager
+def supports_released(setup, discretisation):
+    """Within the block, neither ``setup`` nor ``discretisation`` holds the supports (nor the fits
+    their index) where :func:`releases_supports` says so; after it, both hold them again, found
+    anew from the grid's stencil (the same arrays' values: the search is deterministic), their
+    seconds added to the ``neighbours`` timing. Otherwise nothing changes."""
+    from dataclasses import replace
+
+    from .neighbours import find_neighbours
+
+    d = discretisation
+    if setup.neighbours is not d.neighbours or not releases_supports(d.nodes, d.neighbours, setup.ratio):
+        yield
+        return
+    radius = d.neighbours.radius
+    setup.neighbours = d.neighbours = None
+    d.fits = replace(d.fits, index=None)
+    try:
+        yield
+    finally:
+        tick = time.perf_counter()
+        found = find_neighbours(d.nodes.points, radius, d.nodes.lattice)
+        setup.neighbours = d.neighbours = found
+        d.fits = replace(d.fits, index=found.index)
+        d.timings["neighbours"] = d.timings.get("neighbours", 0.0) + time.perf_counter() - tick

@@ -22,7 +22,7 @@ from .finite import check_boundary_values, check_sources
 from .kernels import KERNELS, Kernel
 from .linear import SolveError, solve_linear
 from .local import FitProblem, FitSettings, LocalFits, LocalSystemError, ScaledBasis, local_fits
-from .memory import check_solve_memory
+from .memory import check_solve_memory, supports_released
 from .negligible import drop_negligible
 from .neighbours import find_neighbours
 from .nodes import INTERIOR, NodeSet, uniform_grid
@@ -507,19 +507,23 @@ def solve(
     options = d.options
     solver, residual_tolerance = options.solver, options.residual_tolerance
     timings = d.timings
-    tick = time.perf_counter()
-    linear = solve_linear(
-        d.matrix,
-        d.rhs,
-        solver,
-        tol=min(1e-10, residual_tolerance / 100),
-        fields=d.basis.fields,
-        family=d.family,
-        band_order=d.band_order,
-    )
-    if d.exact_matrix is not None:  # residuals in extended precision, corrections by the same factors
-        linear = refine_solution(d.exact_matrix, d.rhs, linear)
-    timings["solve"] = time.perf_counter() - tick
+    consistency = fit_consistency(d)  # before the global solve, which a large solve makes without the supports
+    with supports_released(setup, d):  # the peak of a large solve's memory: runtime/memory.py
+        tick = time.perf_counter()
+        linear = solve_linear(
+            d.matrix,
+            d.rhs,
+            solver,
+            tol=min(1e-10, residual_tolerance / 100),
+            fields=d.basis.fields,
+            family=d.family,
+            band_order=d.band_order,
+        )
+        if d.exact_matrix is not None:  # residuals in extended precision, corrections by the same factors
+            linear = refine_solution(d.exact_matrix, d.rhs, linear)
+        timings["solve"] = time.perf_counter() - tick
+        if not keep_solver:  # the preconditioner (an AMG hierarchy, LU factors) goes before the supports return
+            linear = replace(linear, resolve=None, precondition=None)
     if not linear.backward_error <= residual_tolerance:
         raise SolveError(
             f"the global solve's backward error {linear.backward_error:.3g} (relative residual "
@@ -528,7 +532,7 @@ def solve(
     values = linear.values.reshape(d.nodes.count, d.basis.fields)
     coefficients = _coefficients(d.basis, d.fits, values, d.sources)
     timings["total"] = time.perf_counter() - start
-    result = result_of(d, linear, values, coefficients)
+    result = result_of(d, linear, values, coefficients, consistency=consistency)
     if keep_solver:
         result.extra["_reuse"] = {
             "precondition": linear.precondition,
@@ -539,10 +543,18 @@ def solve(
     return result
 
 
-def result_of(d: Discretisation, linear, values: np.ndarray, coefficients: np.ndarray) -> SolveResult:
+def fit_consistency(d: Discretisation) -> float | None:
+    """The local fits' polynomial reproduction error (:func:`~dtmgen.runtime.consistency.reproduction_error`)."""
+    return reproduction_error(d.module, d.basis, d.fits, d.nodes.points, d.neighbours, d.h, d.required)
+
+
+def result_of(
+    d: Discretisation, linear, values: np.ndarray, coefficients: np.ndarray, *, consistency=None
+) -> SolveResult:
     """The result of a solved discretisation (nodal ``values (N, F)``, physical local
     ``coefficients``), with the checks every result carries: the method's range, the fits'
-    polynomial reproduction, the global solve's accuracy bound and an all-Dirichlet node set."""
+    polynomial reproduction (``consistency``, checked here where not given: :func:`fit_consistency`),
+    the global solve's accuracy bound and an all-Dirichlet node set."""
     options, method, order, terms, timings = d.options, d.method, d.order, d.terms, d.timings
     real = d.nodes.real_count  # fictitious nodes (fourth-order equations) are not part of the result
     result = SolveResult(
@@ -568,7 +580,8 @@ def result_of(d: Discretisation, linear, values: np.ndarray, coefficients: np.nd
     if d.nodes.fictitious_count:
         result.extra["fictitious_nodes"] = int(d.nodes.fictitious_count)
     result.extra["warnings"] = method_warnings(method, order, d.nodes)
-    consistency = reproduction_error(d.module, d.basis, d.fits, d.nodes.points, d.neighbours, d.h, d.required)
+    if consistency is None:
+        consistency = fit_consistency(d)
     result.extra["consistency_error"] = consistency
     # a consistent fit reproduces to about its condition times the rounding: an ill-conditioned one
     # is reported as such by its condition number, not as inconsistent
