@@ -301,10 +301,7 @@ def releases_supports(nodes, neighbours, ratio) -> bool:
     (:data:`RELEASE_SUPPORTS_FROM`): a tensor grid (its stencil gives the supports again), one
     spacing (no per-node radius), at or above the node count."""
     return (
-        neighbours is not None
-        and ratio is None
-        and nodes.lattice is not None
-        and nodes.count >= RELEASE_SUPPORTS_FROM
+        neighbours is not None and ratio is None and nodes.lattice is not None and nodes.count >= RELEASE_SUPPORTS_FROM
     )
 
 
