@@ -16,12 +16,14 @@ radius, at most ``N``), ``F`` fields and ``k`` local unknowns holds, stage after
 * in the global system: the operators, ``N F`` rows of ``m F`` entries with a value and a column
   each (12 bytes, 16 from 2^31 entries), twice (the matrix and at least as much again for its
   solver: an LU's fill, an AMG hierarchy, Krylov vectors), and the fitted coefficients
-  (``16 N F n_e``).
+  (``16 N F n_e``); the supports too, but in a solve (not its error estimate's reference solves)
+  on a tensor grid of :data:`RELEASE_SUPPORTS_FROM` nodes or more, which lets go of them for its
+  global solve (:func:`supports_released`).
 
 The largest stage is the need. Each term is a lower bound of what the stage allocates (measured:
 the traced peaks of 22 solves from 729 to 2 x 10^5 nodes in 1D to 3D are 1.01 to 3.4 times the
 estimate, tests/test_memory_estimate.py), so it refuses only runs that cannot fit: ``--nodes
-100000000`` (206 GiB), poisson3d at spacing 0.005 (69 GiB), a kernel whose shape parameter makes
+100000000`` (206 GiB), poisson3d at spacing 0.005 (49.5 GiB), a kernel whose shape parameter makes
 every node every other's neighbour (``--shape-d 1000000``: ``m = N``), before any array is made,
 not after minutes of work or in the allocator. The need is the largest of the solve's and, where
 the result carries an error estimate, of its two reference solves (orders ``p + 1`` and ``p + 2``,
@@ -153,13 +155,16 @@ def solve_need(
     exponents: int,
     order: int,
     shared: bool,
+    releases: bool = False,
 ) -> MemoryNeed:
     """The lower bound of the module docstring for one solve: a grid of ``counts`` per axis over a
     box of ``lengths`` of which ``fraction`` lies in the domain, a support of ``radius`` (units of
     the coordinates), ``fields``, local ``unknowns`` and ``exponents`` (``n_e``); ``shared``: the
     nodes form a tensor grid, which shares neighbour patterns and takes its supports from a stencil
-    (no jitter, no curved part). The stages hold their arrays one after the other: the largest
-    stage is the need."""
+    (no jitter, no curved part); ``releases``: the solve lets go of its supports for its global
+    solve on such a grid of :data:`RELEASE_SUPPORTS_FROM` nodes or more (a solve's own, not its
+    error estimate's reference solves). The stages hold their arrays one after the other: the
+    largest stage is the need."""
     from .local import CHUNK
     from .threads import HELPERS
 
@@ -177,6 +182,7 @@ def solve_need(
     nodes = N * (16 * d + 8)
     supports = 9 * N * m
     operators = 8 * patterns * unknowns * m * fields
+    held = 0.0 if releases and shared and N >= RELEASE_SUPPORTS_FROM else supports  # through the global solve
     stages = {
         # the supports, and the pairs of a KD-tree search (a grid's stencil builds them in place)
         "neighbour search": nodes + supports + (9 if shared else 16) * N * m,
@@ -184,7 +190,7 @@ def solve_need(
         "local fits": nodes + supports + operators + parallel * block * m * (32 * d + 16),
         # the matrix and at least as much again for its solver (an LU's fill, AMG, Krylov vectors)
         "global system": nodes
-        + supports
+        + held
         + operators
         + 2 * (entries * per_entry + 8 * N * fields)
         + 16 * N * fields * exponents,
@@ -194,7 +200,8 @@ def solve_need(
     if stage == "local fits":
         parts["fit blocks' temporaries"] = stages[stage] - nodes - supports - operators
     elif stage == "global system":
-        parts["global system and its solver"] = stages[stage] - nodes - supports - operators
+        parts["supports"] = held
+        parts["global system and its solver"] = stages[stage] - nodes - held - operators
     else:
         parts["search pairs"] = stages[stage] - nodes - supports
     return MemoryNeed(stages[stage], parts, int(N), int(m), order, unknowns)
@@ -241,16 +248,16 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
     fields, dim = len(scene.field_names), scene.dimension
     shared = not options.jitter and not curved
 
-    def need(order: int, unknowns: int, exponents: int, rho, h_factor) -> MemoryNeed:
+    def need(order: int, unknowns: int, exponents: int, rho, h_factor, releases: bool = False) -> MemoryNeed:
         if options.kernel in KERNELS:
             rho, h_factor = default_support(options.kernel, dim, unknowns, fields, rho, h_factor)
             radius = KERNELS[options.kernel].radius(rho) * h_factor * spacing
         else:  # a kernel whose radius dtmgen does not know: nothing estimated
             return MemoryNeed(0.0, {}, 0, 0, order, unknowns)
-        return solve_need(counts, lengths, fraction, radius, fields, unknowns, exponents, order, shared)
+        return solve_need(counts, lengths, fraction, radius, fields, unknowns, exponents, order, shared, releases)
 
     unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
-    needs = [need(options.order, unknowns, len(module.EXPONENTS), options.rho, options.h_factor)]
+    needs = [need(options.order, unknowns, len(module.EXPONENTS), options.rho, options.h_factor, releases=True)]
     if options.estimate:
         for higher in (options.order + 1, options.order + 2):
             if higher <= MAX_ORDER:
