@@ -199,8 +199,9 @@ class SolveOptions:
         0.0, "move interior nodes by up to this fraction of the spacing (0 <= J < 0.5)", parse="jitter"
     )
     local_solve: str = option(
-        "qr",
-        "weighted least squares by QR (default), by SVD, or by the thesis's normal equations",
+        "normal",
+        "weighted least squares by the thesis's normal equations (default; QR where a node's fit is too "
+        "ill-conditioned for them), by QR, or by SVD",
         parse="choice",
         choices=LOCAL_SOLVES,
     )

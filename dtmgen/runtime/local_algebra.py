@@ -20,60 +20,83 @@ class LocalSystemError(RuntimeError):
         self.support_limited = support_limited
 
 
-def _weighted_pseudo_inverse(design: np.ndarray, how: str) -> tuple[np.ndarray, np.ndarray]:
-    """Batched least-squares pseudo-inverses of ``sqrt(W) P`` and their condition numbers.
+#: The normal equations ``C = D^T D`` are solved by Cholesky only where the design's condition (the
+#: 1-norm condition of its triangular factor, :func:`least_squares_pseudo_inverse`) is below this;
+#: their operators carry a relative error of about ``u kappa^2`` against QR's ``u kappa``, and the
+#: others are solved by QR. Measured (docs/methods.md, "Local solves"): at 1e3 the verification
+#: scenes' errors agree with QR's at their printed digits; at 1e4 ssph order 8 on diffusion2d does not.
+NORMAL_CONDITION = 1e3
 
-    ``qr``: Householder QR, ``pinv = R^-1 Q^T``, the condition number from the singular values of
-    the small factor R; nodes whose R is rank-deficient or past :data:`INVERSE_CONDITION` fall back
-    to the SVD.
-    ``svd``: the SVD throughout (zero singular values are dropped).
+
+def least_squares_pseudo_inverse(design: np.ndarray, how: str = "normal") -> tuple[np.ndarray, np.ndarray]:
+    """Batched least-squares pseudo-inverses of tall weighted designs ``D = sqrt(W) P`` ``(n, rows,
+    k)`` and their condition numbers (the thesis's ``C Q = D F``, Eq. 3.9).
+
+    The condition is the 1-norm condition ``||R||_1 ||R^-1||_1`` of the design's triangular factor
+    ``R`` (``D = Q R``; ``R^T R = C``), from the inverse of ``R`` the pseudo-inverse needs anyway:
+    within a factor ``k`` of the 2-norm condition ``kappa_2(D) = kappa_2(R)`` either way
+    (``kappa_2 / k <= kappa_1 <= k kappa_2``). Where it reaches :data:`INVERSE_CONDITION` (or ``R``
+    is rank-deficient) the SVD solves the node and the condition is its singular values' ratio.
+
+    ``normal`` (default): ``R`` from the Cholesky factor of ``C``, ``pinv = R^-1 R^-T D^T``; the
+    nodes whose condition reaches :data:`NORMAL_CONDITION`, or whose ``C`` Cholesky does not take,
+    by ``qr``. ``qr``: Householder QR, ``pinv = R^-1 Q^T``. ``svd``: the SVD throughout (zero
+    singular values dropped).
     """
     n, rows, k = design.shape
-    pinv = np.empty((n, k, rows))
-    condition = np.empty(n)
-    todo = np.ones(n, dtype=bool)
-    if how == "qr" and rows >= k:
-        q, r = np.linalg.qr(design)
-        cond = _ratio(np.linalg.svd(r, compute_uv=False))
-        good = np.isfinite(cond) & (cond < INVERSE_CONDITION)
-        if good.all():  # every node (the usual case): no gathered copies of the factors (a third of the time)
-            return np.linalg.inv(r) @ q.transpose(0, 2, 1), cond
-        if good.any():
-            # R is small (n_free x n_free) and well conditioned here: inverting it and one batched
-            # matmul is far cheaper than a batched solve against the n_rows columns of Q^T. Every
-            # pattern is inverted in place (the few others with R replaced by I, then overwritten
-            # below by the SVD's): gathering the good ones' factors cost more than their algebra
-            if not good.all():
-                r[~good] = np.eye(k)
-            np.matmul(np.linalg.inv(r), q.transpose(0, 2, 1), out=pinv)
-            condition[:] = cond
-        todo = ~good
-    if todo.any():
-        u, s, vt = np.linalg.svd(design[todo], full_matrices=False)
-        condition[todo] = _ratio(s)
-        pinv[todo] = (vt.transpose(0, 2, 1) * _inverse_singular(s, 1e-300)[:, None, :]) @ u.transpose(0, 2, 1)
+    if how == "svd" or rows < k or n == 0:
+        return _svd_pseudo_inverse(design)
+    if how == "qr":
+        return _qr_pseudo_inverse(design)
+    transposed = design.transpose(0, 2, 1)
+    lower, factored = batched_cholesky(transposed @ design)
+    upper = np.ascontiguousarray(lower.transpose(0, 2, 1))
+    upper[~factored] = np.eye(k)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # the nodes not factored take QR
+        upper_inverse = triangular_inverse(upper)  # R^-1
+        condition = np.where(factored, norm1(upper) * norm1(upper_inverse), np.inf)
+        pinv = (upper_inverse @ upper_inverse.transpose(0, 2, 1)) @ transposed  # C^-1 D^T
+    fallback = ~(condition < NORMAL_CONDITION)
+    if fallback.any():
+        pinv[fallback], condition[fallback] = _qr_pseudo_inverse(design[fallback])
     return pinv, condition
 
 
-def normal_pseudo_inverse(design: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """``C^-1 D^T`` from the normal equations ``C = D^T D`` of tall designs ``D (n, rows, k)`` (the
-    thesis's ``C Q = D F``, Eq. 3.9) by Cholesky, with the 1-norm condition ``||C||_1 ||C^-1||_1`` of
-    ``C`` (the square of the design's, within a factor ``k``): a batched Cholesky and a triangular
-    inverse instead of an LU solve against every row and the singular values of every ``C``. None
-    where a ``C`` of the batch is not numerically positive definite (the caller then solves it as
-    before)."""
-    normal = design.transpose(0, 2, 1) @ design
+def batched_cholesky(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower Cholesky factors of a stack of symmetric matrices and which of them were factored
+    (numerically positive definite): numpy's batched Cholesky refuses the whole stack for one
+    matrix, so a refused stack is halved until the refused matrices stand alone (zero factors)."""
     try:
-        lower = np.linalg.cholesky(normal)
+        return np.linalg.cholesky(normal), np.ones(len(normal), dtype=bool)
     except np.linalg.LinAlgError:
-        return None
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        upper_inverse = triangular_inverse(np.ascontiguousarray(lower.transpose(0, 2, 1)))  # (L^T)^-1
-        inverse = upper_inverse @ upper_inverse.transpose(0, 2, 1)  # C^-1 = (L^T)^-1 L^-1
-        condition = norm1(normal) * norm1(inverse)
-    if not np.all(np.isfinite(condition)):
-        return None
-    return inverse @ design.transpose(0, 2, 1), condition
+        if len(normal) == 1:
+            return np.zeros_like(normal), np.zeros(1, dtype=bool)
+    half = len(normal) // 2
+    (first, ok_first), (second, ok_second) = batched_cholesky(normal[:half]), batched_cholesky(normal[half:])
+    return np.concatenate([first, second]), np.concatenate([ok_first, ok_second])
+
+
+def _qr_pseudo_inverse(design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``R^-1 Q^T`` by Householder QR with the 1-norm condition of ``R``; rank-deficient ``R`` or
+    conditions past :data:`INVERSE_CONDITION` by the SVD (:func:`least_squares_pseudo_inverse`)."""
+    q, r = np.linalg.qr(design)
+    diagonal = np.abs(np.diagonal(r, axis1=1, axis2=2))
+    good = diagonal.min(axis=1) > 1e-14 * np.maximum(diagonal.max(axis=1), 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # the nodes not good take the SVD
+        inverse = triangular_inverse(r)
+        condition = np.where(good, norm1(r) * norm1(inverse), np.inf)
+        pinv = inverse @ q.transpose(0, 2, 1)
+    fallback = ~(condition < INVERSE_CONDITION)
+    if fallback.any():
+        pinv[fallback], condition[fallback] = _svd_pseudo_inverse(design[fallback])
+    return pinv, condition
+
+
+def _svd_pseudo_inverse(design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The SVD pseudo-inverses (zero singular values dropped) and the singular values' ratios."""
+    u, s, vt = np.linalg.svd(design, full_matrices=False)
+    pinv = (vt.transpose(0, 2, 1) * _inverse_singular(s, 1e-300)[:, None, :]) @ u.transpose(0, 2, 1)
+    return pinv, _ratio(s)
 
 
 def _inverse_singular(s: np.ndarray, rcond: float = 1e-15) -> np.ndarray:
@@ -126,24 +149,6 @@ def pattern_batches(count: int, per_pattern: int) -> list[slice]:
     stay within :data:`PATTERN_BATCH_ELEMENTS` (at least one pattern a batch)."""
     size = max(1, PATTERN_BATCH_ELEMENTS // max(1, per_pattern))
     return [slice(lo, min(count, lo + size)) for lo in range(0, count, size)]
-
-
-def node_pseudo_inverse(design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pseudo-inverses of tall per-node designs ``(n, rows, cols)`` by QR, ``R^-1 Q^T``, with the
-    1-norm condition ``||R||_1 ||R^-1||_1`` (within a factor ``cols`` of the 2-norm one, and free
-    given the inverse: the singular values of every ``R`` cost three times the QR at 10^5 nodes);
-    nodes whose ``R`` is near singular or past :data:`INVERSE_CONDITION` take the SVD path."""
-    q, r = np.linalg.qr(design)
-    diagonal = np.abs(np.diagonal(r, axis1=1, axis2=2))
-    good = diagonal.min(axis=1) > 1e-14 * np.maximum(diagonal.max(axis=1), 1e-300)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # the nodes not good take the SVD
-        inverse = triangular_inverse(r)
-        condition = np.where(good, norm1(r) * norm1(inverse), np.inf)
-        pinv = inverse @ q.transpose(0, 2, 1)
-    fallback = ~(condition < INVERSE_CONDITION)
-    if fallback.any():
-        pinv[fallback], condition[fallback] = _weighted_pseudo_inverse(design[fallback], "svd")
-    return pinv, condition
 
 
 def triangular_inverse(r: np.ndarray) -> np.ndarray:

@@ -324,8 +324,9 @@ def test_known_offsets_per_pattern_equal_the_per_node_products():
 
 def test_moment_systems_invert_directly_where_well_conditioned_and_by_the_svd_elsewhere():
     """``solve_moments``: the LU inverse for well-conditioned patterns, the SVD pseudo-inverse
-    (zero singular values dropped) for the rest, in one batch; the condition is the singular
-    values' ratio either way."""
+    (zero singular values dropped) for the rest, in one batch; the condition is the 1-norm one
+    from the LU inverse (within a factor n of the 2-norm one) and the singular values' ratio where
+    the SVD solves."""
     from dtmgen.runtime.local_algebra import INVERSE_CONDITION
     from dtmgen.runtime.methods.moments import solve_moments
 
@@ -341,7 +342,10 @@ def test_moment_systems_invert_directly_where_well_conditioned_and_by_the_svd_el
         assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max()  # each pattern to its own scale
         assert np.abs(got_local - want_local).max() <= 1e-9 * np.abs(want_local).max()
     assert system.condition[2] > 1e14 and system.condition[4] == pytest.approx(1e12)
-    assert np.allclose(system.condition[[0, 1, 3, 5]], np.linalg.cond(A[[0, 1, 3, 5]]), rtol=1e-10)
+    good = [0, 1, 3, 5]
+    assert np.allclose(system.condition[good], np.linalg.cond(A[good], 1), rtol=1e-10)
+    two_norm = np.linalg.cond(A[good])
+    assert (system.condition[good] <= 5 * two_norm).all() and (system.condition[good] >= two_norm / 5).all()
     assert (system.condition[[0, 1, 3, 5]] < INVERSE_CONDITION).all()
 
 

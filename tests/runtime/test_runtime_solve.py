@@ -102,13 +102,13 @@ def test_order_8_beats_the_thesis_best_on_poisson2d_by_far():
 def test_qr_svd_and_normal_equations_agree_where_all_are_well_conditioned():
     qr = solve("poisson2d", SolveOptions(method="ssph", order=2, spacing=0.5, local_solve="qr"))
     svd = solve("poisson2d", SolveOptions(method="ssph", order=2, spacing=0.5, local_solve="svd"))
+    normal = solve("poisson2d", SolveOptions(method="ssph", order=2, spacing=0.5))  # the default
     assert np.allclose(qr.values, svd.values, rtol=1e-12, atol=1e-14)
-    assert qr.max_local_condition == pytest.approx(svd.max_local_condition, rel=1e-9)
-    normal = solve("poisson2d", SolveOptions(method="ssph", order=2, spacing=0.5, local_solve="normal"))
-    assert normal.l2_error_percent == pytest.approx(svd.l2_error_percent, rel=1e-6)
-    # the normal matrix's 1-norm condition (from its Cholesky inverse), within a factor of the unknowns (6)
-    # of its 2-norm one, the square of the design's
-    assert svd.max_local_condition**2 / 6 <= normal.max_local_condition <= 6 * svd.max_local_condition**2
+    assert np.allclose(normal.values, svd.values, rtol=1e-12, atol=1e-14)
+    # qr and normal report the 1-norm condition of the same triangular factor R (QR's, or the Cholesky
+    # factor of R^T R), within a factor of the unknowns (6) of the SVD's 2-norm one
+    assert normal.max_local_condition == pytest.approx(qr.max_local_condition, rel=1e-9)
+    assert svd.max_local_condition / 6 <= qr.max_local_condition <= 6 * svd.max_local_condition
 
 
 def test_too_few_neighbours_names_the_node_and_the_remedy():

@@ -40,7 +40,7 @@ class PatternBlock:
     offsets: np.ndarray
     mask: np.ndarray
     kernel: object
-    local_solve: str = "qr"
+    local_solve: str = "normal"
     columns: np.ndarray | None = None
     out: np.ndarray | None = None
 

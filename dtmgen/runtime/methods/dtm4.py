@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..local_algebra import node_pseudo_inverse, pattern_batches
+from ..local_algebra import least_squares_pseudo_inverse, pattern_batches
 from ..varying import NODE_CHUNK, pattern_times
 from .base import BlockFit, BlockNodes, PatternBlock
 from .least_squares import LeastSquaresMethod
@@ -71,7 +71,7 @@ def least_squares_factored(patterns: PatternBlock, reduction, known, inverse, n,
     condition = np.empty(n)
     for lo in range(0, n, NODE_CHUNK):
         at = slice(lo, min(n, lo + NODE_CHUNK))
-        left[at], condition[at] = node_pseudo_inverse(design[at])
+        left[at], condition[at] = least_squares_pseudo_inverse(design[at], patterns.local_solve)
     offset = np.zeros((n, n_free))
     if known is not None:  # o_i = -pinv(S R_i) S c_known_i
         moments = pattern_times(s, each, known.reshape(n * fields, ne, 1)).reshape(n, fields * k, 1)

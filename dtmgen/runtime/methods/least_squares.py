@@ -2,15 +2,16 @@
 
 ``min sum_j W_j |T_j - P_j a|^2`` over the free coefficients ``a`` of the basis ``P`` (the full
 Taylor basis for SSPH, the reduced one for DTM-IV), solved from the weighted basis ``sqrt(W) P``
-itself: by QR (default; rank-deficient or past :data:`~dtmgen.runtime.local_algebra.INVERSE_CONDITION`
-through the SVD), by the SVD throughout, or by the normal equations ``C a = D T`` (Eq. 3.9), whose
-condition number is the square of the former (``local_solve``)."""
+itself (``local_solve``, :func:`~dtmgen.runtime.local_algebra.least_squares_pseudo_inverse`): by
+the normal equations ``C a = D T`` (Eq. 3.9) through the Cholesky factor of ``C`` (default), QR
+where the design is too ill-conditioned for them; by QR throughout; or by the SVD throughout. The
+condition number is the 1-norm condition of the design's triangular factor either way."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..local_algebra import _weighted_pseudo_inverse, normal_pseudo_inverse, pattern_batches
+from ..local_algebra import least_squares_pseudo_inverse, pattern_batches
 from .base import BlockFit, BlockNodes, LocalMethod, PatternBlock, kernel_rows, known_offset
 
 
@@ -58,17 +59,9 @@ def least_squares_patterns(patterns: PatternBlock, known: bool = False):
         design = (root[:, :, None, None] * phi).reshape(b, -1, n_free)  # rows (j, f)
         del phi
         rhs_scale = np.repeat(root, fields, axis=1).reshape(b, width, fields)
-        if patterns.local_solve in ("svd", "qr"):
-            pinv, condition[batch] = _weighted_pseudo_inverse(design, patterns.local_solve)  # (b, n_free, m*F)
-            np.multiply(pinv.reshape(b, n_free, width, fields), rhs_scale[:, None, :, :], out=operators[batch])
-        elif (solved := normal_pseudo_inverse(design)) is not None:  # the normal equations C a = D T (Eq. 3.9)
-            pinv, condition[batch] = solved
-            np.multiply(pinv.reshape(b, n_free, width, fields), rhs_scale[:, None, :, :], out=operators[batch])
-        else:  # a normal matrix that Cholesky does not take: an LU solve, the condition from its singular values
-            normal = np.einsum("njk,njl->nkl", design, design)
-            moment = np.einsum("njk,nj->nkj", design, np.repeat(root, fields, axis=1).reshape(b, -1))
-            operators[batch] = np.linalg.solve(normal, moment).reshape(b, n_free, width, fields)
-            condition[batch] = np.linalg.cond(normal)
+        pinv, condition[batch] = least_squares_pseudo_inverse(design, patterns.local_solve)  # (b, n_free, m*F)
+        np.multiply(pinv.reshape(b, n_free, width, fields), rhs_scale[:, None, :, :], out=operators[batch])
+        del pinv
         if columns is not None:
             operators[batch] *= columns[batch][:, :, None, None]
         if known:  # G[u, k, f, e] = sum_j operators[u, k, j, f] mono[u, j, e]: one batched product per field

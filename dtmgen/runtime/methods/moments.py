@@ -15,7 +15,7 @@ from functools import cache
 
 import numpy as np
 
-from ..local_algebra import INVERSE_CONDITION, _inverse_singular, _ratio, pattern_batches
+from ..local_algebra import inverse_with_condition, pattern_batches
 from .base import BlockFit, BlockNodes, LocalMethod, PatternBlock, known_offset
 
 
@@ -151,22 +151,14 @@ class MomentMethod(LocalMethod):
 
 
 def solve_moments(A: np.ndarray, B: np.ndarray, known: np.ndarray, terms=()) -> MomentSystem:
-    """``A^-1``, ``A^-1 B`` and the condition of ``A`` (its singular values' ratio).
+    """``A^-1``, ``A^-1 B`` and the condition of ``A``.
 
-    ``A^-1`` is the LU inverse where ``A`` is conditioned below :data:`INVERSE_CONDITION`, and the
-    SVD pseudo-inverse (zero singular values dropped) elsewhere: singular values alone and an
-    inverse cost two thirds of a full SVD and its product (the plate's DTM-II at 793 nodes, its
-    two sets of 81 systems: 2.0 -> 1.4 ms)."""
-    singular = np.linalg.svd(A, compute_uv=False)
-    condition = _ratio(singular)
-    good = condition < INVERSE_CONDITION
-    if good.all():
-        Ainv = np.linalg.inv(A)
-    else:
-        Ainv = np.empty_like(A)
-        if good.any():
-            Ainv[good] = np.linalg.inv(A[good])
-        svd_u, svd_s, svd_vt = np.linalg.svd(A[~good])
-        Ainv[~good] = (svd_vt.transpose(0, 2, 1) * _inverse_singular(svd_s)[:, None, :]) @ svd_u.transpose(0, 2, 1)
+    ``A^-1`` is the LU inverse, with the 1-norm condition ``||A||_1 ||A^-1||_1`` (within a factor
+    ``n_free`` of the 2-norm one, and free given the inverse: the singular values alone cost 3.5
+    times the LU inverse on 10^5 scattered dtm3 patterns), where that is below
+    :data:`~dtmgen.runtime.local_algebra.INVERSE_CONDITION`; elsewhere the SVD pseudo-inverse (zero
+    singular values dropped) and the singular values' ratio
+    (:func:`~dtmgen.runtime.local_algebra.inverse_with_condition`)."""
+    Ainv, condition = inverse_with_condition(A)
     local = (Ainv @ B.reshape(B.shape[0], B.shape[1], -1)).reshape(B.shape)
     return MomentSystem(local, Ainv, condition, known, list(terms))
