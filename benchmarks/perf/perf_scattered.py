@@ -3,9 +3,12 @@
 poisson2d's uniform grid of about 10^5 nodes and the same grid with its interior nodes moved by up
 to 0.2 spacings (no two nodes then share a neighbour pattern), for DTM-III and DTM-IV at order 4:
 the local work (kernel, local solves, assembly: ``discretise``'s timings), the variants alternated
-over ``rounds`` rounds, best of them. Also on the scattered nodes, side by side: the runtime's
-``monomials`` (one plane per monomial) against the whole-plane ``np.take`` formulation it
-replaced, on the same offsets (the same values, checked). Target: scattered nodes' fits cost at
+over ``rounds`` rounds, best of them; DTM-IV's scattered fits also by QR throughout
+(``local_solve="qr"``) beside the default normal equations. The arithmetic floor of a per-node fit
+beside them: forming one normal matrix ``D^T D`` per node at the machine's batched matmul rate.
+Also on the scattered nodes, side by side: the runtime's ``monomials`` (one plane per monomial)
+against the whole-plane ``np.take`` formulation it replaced, on the same offsets (the same values,
+checked). Target: scattered nodes' fits cost at
 most twice a grid's per node at the same count.
 
     .venv/bin/python benchmarks/run.py perf_scattered [--set nodes=100000] [--set rounds=2]
@@ -22,6 +25,8 @@ from benchmarks.suite import Report
 from dtmgen import SolveOptions
 from dtmgen.codegen.cache import cached_module
 from dtmgen.runtime import jittered_grid
+from dtmgen.runtime.local import ScaledBasis
+from dtmgen.runtime.local_algebra import pattern_batches
 from dtmgen.runtime.monomials import monomials
 from dtmgen.runtime.neighbours import support_offsets
 from dtmgen.runtime.solver import discretise, prepare
@@ -56,6 +61,27 @@ def local_work(setup) -> float:
     return t["kernel"] + t["local_solve"] + t["assembly"]
 
 
+def normal_matrix_floor(count: int, rows: int, unknowns: int, repeats: int = 3) -> tuple[float, float]:
+    """The arithmetic floor of a per-node fit: forming one normal matrix ``D^T D`` per node (``count``
+    designs ``rows x unknowns``, ``2 rows unknowns^2`` flops each) by numpy's batched matmul, in the
+    fits' batches (local_algebra.pattern_batches). Returns (seconds, GFlop/s), best of ``repeats``."""
+    design = np.random.default_rng(0).standard_normal((count, rows, unknowns))
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for batch in pattern_batches(count, rows * unknowns):
+            d = design[batch]
+            d.transpose(0, 2, 1) @ d
+        best = min(best, time.perf_counter() - start)
+    return best, 2.0 * rows * unknowns**2 * count / best / 1e9
+
+
+#: The variants timed per method: the grid and the scattered nodes by the default local solve (the
+#: normal equations, QR for ill-conditioned nodes); for DTM-IV also the scattered nodes by QR
+#: throughout (``local_solve="qr"``). DTM-III's moment systems take no local_solve.
+VARIANTS = {"dtm3": ("grid", "scattered"), "dtm4": ("grid", "scattered", "scattered qr")}
+
+
 def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
     """``nodes``: about how many grid nodes; ``rounds``: alternated rounds, best of them."""
     rounds = 1 if report.quick else rounds
@@ -63,37 +89,63 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
     scene = load_scene("poisson2d")
     spacing = 0.0127 * (224_360 / nodes) ** 0.5  # poisson2d's box holds 224 360 grid nodes at 0.0127
     scattered_nodes = jittered_grid(scene, spacing, 0.2)
-    print(f"\nlocal work (kernel + local solves + assembly), poisson2d, best of {rounds}")
-    print(f"{'method':<10}{'nodes':>8}{'grid s':>9}{'scattered s':>13}{'ratio':>8}")
+    print(f"\nlocal work (kernel + local solves + assembly), poisson2d order 4, seconds, best of {rounds}")
+    print(
+        f"{'method':<8}{'nodes':>8}{'grid':>8}{'scattered':>11}{'by QR':>8}{'ratio':>7}"
+        f"{'floor':>8}{'GFlop/s':>9}{'scattered/floor':>17}"
+    )
     setups = {}
-    for method in ("dtm3", "dtm4"):
-        grid = prepare(scene, SolveOptions(method=method, order=4, spacing=spacing))
-        scattered = prepare(scene, SolveOptions(method=method, order=4), nodes=scattered_nodes)
-        setups[method] = scattered
-        best = {"grid": np.inf, "scattered": np.inf}
-        local_work(grid)  # the kernel's derivatives and the module cached, not timed
+    for method, variants in VARIANTS.items():
+        runs = {
+            "grid": prepare(scene, SolveOptions(method=method, order=4, spacing=spacing)),
+            "scattered": prepare(scene, SolveOptions(method=method, order=4), nodes=scattered_nodes),
+        }
+        if "scattered qr" in variants:
+            runs["scattered qr"] = prepare(
+                scene, SolveOptions(method=method, order=4, local_solve="qr"), nodes=scattered_nodes
+            )
+        setups[method] = runs["scattered"]
+        best = dict.fromkeys(runs, np.inf)
+        local_work(runs["grid"])  # the kernel's derivatives and the module cached, not timed
         for _ in range(rounds):
-            best["grid"] = min(best["grid"], local_work(grid))
-            best["scattered"] = min(best["scattered"], local_work(scattered))
-        ratio = best["scattered"] / best["grid"]
+            for key, setup in runs.items():
+                best[key] = min(best[key], local_work(setup))
+        scattered = runs["scattered"]
+        count, width = scattered.neighbours.index.shape
+        unknowns = ScaledBasis.from_module(scattered.module, scattered.h).n_free
+        floor, rate = normal_matrix_floor(count, width, unknowns, 1 if report.quick else 3)
+        ratio = best["scattered"] / best["grid"] * runs["grid"].nodes.count / count  # per node
+        by_qr = f"{best['scattered qr']:>8.3f}" if "scattered qr" in best else f"{'-':>8}"
         print(
-            f"{method:<10}{grid.nodes.count:>8}{best['grid']:>9.3f}{best['scattered']:>13.3f}{ratio:>8.1f}", flush=True
+            f"{method:<8}{runs['grid'].nodes.count:>8}{best['grid']:>8.3f}{best['scattered']:>11.3f}{by_qr}"
+            f"{ratio:>7.1f}{floor:>8.3f}{rate:>9.1f}{best['scattered'] / floor:>17.1f}",
+            flush=True,
         )
         name = f"poisson2d {method} order 4"
-        report.figure(f"{name}: nodes", grid.nodes.count, "", f"scattered: {scattered.nodes.count}")
+        report.figure(f"{name}: nodes", runs["grid"].nodes.count, "", f"scattered: {count}")
         report.figure(
             f"{name}: grid local work", best["grid"], "s", f"kernel, local solves, assembly; best of {rounds}"
         )
         report.figure(f"{name}: scattered local work", best["scattered"], "s", f"best of {rounds}")
-        per_node = ratio * grid.nodes.count / scattered.nodes.count
-        report.figure(f"{name}: local work per node, scattered / grid", per_node, "x", "side by side in one run")
+        if "scattered qr" in best:
+            report.figure(f"{name}: scattered local work by QR", best["scattered qr"], "s", "local_solve='qr'")
+            report.figure(f"{name}: scattered local work, QR / default", best["scattered qr"] / best["scattered"], "x")
+        report.figure(f"{name}: local work per node, scattered / grid", ratio, "x", "side by side in one run")
+        report.figure(
+            f"{name}: floor, one normal matrix per node",
+            floor,
+            "s",
+            f"{count} designs {width} x {unknowns}, batched matmul at {rate:.1f} GFlop/s",
+        )
+        report.figure(f"{name}: scattered local work / floor", best["scattered"] / floor, "x")
+        report.figure(f"{name}: floor / grid local work", floor / best["grid"], "x", "the floor alone against the grid")
         report.target(
             f"{name}: local work per node, scattered / grid",
             "<=",
             SCATTERED_OVER_GRID,
             "scattered fits at most twice a lattice's per node",
         )
-    print("(target: scattered within 2x of the grid)")
+    print("(target: scattered within 2x of the grid per node; floor: forming D^T D per node alone)")
 
     module = cached_module("poisson2d", 4)
     s = setups["dtm4"]

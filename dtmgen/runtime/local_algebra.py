@@ -22,10 +22,11 @@ class LocalSystemError(RuntimeError):
 
 #: The normal equations ``C = D^T D`` are solved by Cholesky only where the design's condition (the
 #: 1-norm condition of its triangular factor, :func:`least_squares_pseudo_inverse`) is below this;
-#: their operators carry a relative error of about ``u kappa^2`` against QR's ``u kappa``, and the
-#: others are solved by QR. Measured (docs/methods.md, "Local solves"): at 1e3 the verification
-#: scenes' errors agree with QR's at their printed digits; at 1e4 ssph order 8 on diffusion2d does not.
-NORMAL_CONDITION = 1e3
+#: their operators carry a relative error of about ``u kappa^2`` (here at most 2e-12) against QR's
+#: ``u kappa``, and the other nodes are solved by QR. Measured on the verification scenes
+#: (docs/methods.md, "Local solves"): at 1e3 ssph order 6 on lshape moves in its third digit, at 1e2
+#: every error checked is QR's at its printed digits, or moves no more than the SVD moves it.
+NORMAL_CONDITION = 1e2
 
 
 def least_squares_pseudo_inverse(design: np.ndarray, how: str = "normal") -> tuple[np.ndarray, np.ndarray]:

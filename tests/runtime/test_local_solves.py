@@ -104,19 +104,30 @@ def test_batched_cholesky_isolates_the_matrices_it_cannot_factor():
 
 
 def test_a_least_squares_fit_past_the_cholesky_limit_has_qr_s_operators():
-    """An SSPH fit with its edge pattern's basis stretched until that pattern's design passes
-    NORMAL_CONDITION: that pattern's operators are QR's to 1e-10, the interior one's Cholesky's."""
-    patterns, _, _ = _patterns("ssph", "ssph", "normal")
-    qr_patterns, _, _ = _patterns("ssph", "ssph", "qr")
-    fit = REGISTRY["ssph"].fit(patterns, _nodes())
-    assert (fit.condition < NORMAL_CONDITION).all()
-    squeeze = np.array([1.0, 1e-2])  # the neighbours nearly on a line: the y monomials nearly vanish
-    stretched = [dataclasses.replace(p, offsets=p.offsets * squeeze) for p in (patterns, qr_patterns)]
-    normal_fit = REGISTRY["ssph"].fit(stretched[0], _nodes())
-    qr_fit = REGISTRY["ssph"].fit(stretched[1], _nodes())
-    assert (normal_fit.condition > NORMAL_CONDITION).all()
-    assert np.allclose(normal_fit.condition, qr_fit.condition, rtol=1e-10)
-    assert (_relative(normal_fit.operators[..., 0], qr_fit.operators[..., 0]) <= 1e-10).all()
+    """SSPH order 3 on an interior pattern (condition 5.6) and a one-sided edge pattern (283, past
+    NORMAL_CONDITION): the edge's operators are QR's to 1e-10, the interior's Cholesky's. With the
+    neighbours squeezed towards a diagonal line both are QR's, where Cholesky's would
+    differ from them by more than 1e-10."""
+    normal, _, _ = _patterns("ssph", "ssph", "normal")
+    qr, _, _ = _patterns("ssph", "ssph", "qr")
+    squeeze = np.array([[1.0, 1.0], [0.0, 1e-2]])  # y' = x + y / 100: the x and y' monomials nearly collinear
+    for patterns, qr_patterns, past in ((normal, qr, [False, True]), *[(
+        dataclasses.replace(normal, offsets=normal.offsets @ squeeze),
+        dataclasses.replace(qr, offsets=qr.offsets @ squeeze),
+        [True, True],
+    )]):  # fmt: skip
+        fit = REGISTRY["ssph"].fit(patterns, _nodes())
+        qr_fit = REGISTRY["ssph"].fit(qr_patterns, _nodes())
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(algebra, "NORMAL_CONDITION", np.inf)
+            cholesky = REGISTRY["ssph"].fit(patterns, _nodes())
+        assert ((fit.condition >= NORMAL_CONDITION) == past).all()
+        assert np.allclose(fit.condition, qr_fit.condition, rtol=1e-8)
+        to_qr = _relative(fit.operators[..., 0], qr_fit.operators[..., 0])
+        assert (to_qr[past] <= 1e-10).all() and (to_qr <= 1e-9).all()
+        unchanged = ~np.array(past)
+        assert np.array_equal(fit.operators[unchanged], cholesky.operators[unchanged])
+    assert (_relative(cholesky.operators[..., 0], qr_fit.operators[..., 0]) > 1e-10).all()
 
 
 @pytest.mark.parametrize("how", ["normal", "qr"])

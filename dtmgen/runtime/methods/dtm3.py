@@ -17,7 +17,7 @@ import numpy as np
 from ..local_algebra import inverse_with_condition, pattern_batches
 from ..varying import NODE_CHUNK, per_pattern_product
 from .base import BlockFit, BlockNodes, PatternBlock
-from .moments import MomentMethod, TestFunctions, TestRow
+from .moments import MomentMethod, TestFunctions, TestRow, kernel_derivative_tests
 
 
 class DTM3(MomentMethod):
@@ -31,6 +31,10 @@ class DTM3(MomentMethod):
         phi0, mono0 = tests.values(tests.zero)
         wb = tests.weight(beta)  # D^b W at the neighbours
         return TestRow((wb[:, None, :] @ phi0[:, :, field, :])[:, 0], (wb[:, None, :] @ mono0)[:, 0], wb)
+
+    def stacked_tests(self, tests: TestFunctions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`test` for every free coefficient at once (:func:`.moments.kernel_derivative_tests`)."""
+        return kernel_derivative_tests(tests)
 
     def fit_node_dependent(self, patterns: PatternBlock, nodes: BlockNodes, left: np.ndarray | None) -> BlockFit:
         basis, centers = patterns.basis, nodes.centers

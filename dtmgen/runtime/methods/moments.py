@@ -68,12 +68,34 @@ class TestFunctions:
         self.weight, self.values = weight_of, values_of
 
 
+def kernel_derivative_tests(tests: TestFunctions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """DTM-III's tests ``D^b W`` (Eq. 4.44) for every free coefficient ``b`` at once: the rows of
+    ``A`` ``(u, n_free, n_free)``, their moments of the monomials ``(u, n_free, n_e)`` and the
+    weights ``(u, n_free, m)``, by one product per field with the basis and one with the monomials
+    (one-row products per coefficient cost twice as much on 10^5 scattered nodes)."""
+    phi0, mono0 = tests.values(tests.zero)
+    free = tests.patterns.basis.free
+    weights = np.stack([tests.weight(tuple(beta)) for _, beta in free], axis=1)
+    fields = np.array([field for field, _ in free])
+    rows = np.empty((len(weights), len(free), phi0.shape[-1]))
+    for field in np.unique(fields):
+        at = np.flatnonzero(fields == field)
+        rows[:, at] = weights[:, at] @ phi0[:, :, field, :]
+    return rows, weights @ mono0, weights
+
+
 class MomentMethod(LocalMethod):
     """A method whose local fit is a square moment system (module docstring)."""
 
     def test(self, tests: TestFunctions, field: int, beta: tuple[int, ...]) -> TestRow:
         """The test function paired with free coefficient ``beta`` of ``field``."""
         raise NotImplementedError
+
+    def stacked_tests(self, tests: TestFunctions) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Every test row at once, where the method forms them so: the rows of ``A`` ``(u, n_free,
+        n_free)``, their moments of the monomials ``(u, n_free, n_e)`` and their weights on their
+        fields' values ``(u, n_free, m)``; None (the default): one :meth:`test` per free coefficient."""
+        return None
 
     def fit(self, patterns: PatternBlock, nodes: BlockNodes) -> BlockFit:
         system, _ = self.systems(patterns)
@@ -100,57 +122,63 @@ class MomentMethod(LocalMethod):
         u, width = patterns.mask.shape
         n_free, fields, n_e = basis.n_free, basis.fields, len(basis.exponents)
         batches = pattern_batches(u, width * max(fields * n_free, n_e))
-        if self.couples_neighbours or len(batches) == 1:
+        if self.couples_neighbours:
             return self.batch(patterns)
+        if len(batches) == 1:
+            return self.batch(patterns, patterns.operators((n_free, width, fields)))
         local = patterns.operators((n_free, width, fields))
         inverse = np.empty((u, n_free, n_free))
         condition = np.empty(u)
         known = np.empty((u, n_free, n_e))
         for batch in batches:
-            part, _ = self.batch(patterns.rows(batch))
-            local[batch], inverse[batch], condition[batch], known[batch] = (
-                part.local,
-                part.inverse,
-                part.condition,
-                part.known,
-            )
+            part, _ = self.batch(patterns.rows(batch), local[batch])
+            if not np.may_share_memory(part.local, local):
+                local[batch] = part.local
+            inverse[batch], condition[batch], known[batch] = part.inverse, part.condition, part.known
             del part
         return MomentSystem(local, inverse, condition, known, []), None
 
-    def batch(self, patterns: PatternBlock) -> tuple[MomentSystem, MomentSystem | None]:
-        """:meth:`systems` on one batch of patterns."""
+    def batch(self, patterns: PatternBlock, out: np.ndarray | None = None) -> tuple[MomentSystem, MomentSystem | None]:
+        """:meth:`systems` on one batch of patterns (``A^-1 B`` written into ``out`` where given)."""
         basis, columns = patterns.basis, patterns.columns
         u, width = patterns.mask.shape
         tests = TestFunctions(patterns)
+        if (stacked := self.stacked_tests(tests)) is not None:
+            A, moments, weights = stacked
+            B = np.zeros((u, len(basis.free), width, basis.fields))
+            for row, (field, _) in enumerate(basis.free):
+                B[:, row, :, field] = weights[:, row]
+            return self.rescaled(solve_moments(A, B, moments, out=out), columns), None
         rows = []  # (u, n_free) per free coefficient: the test row of the basis
         B = np.zeros((u, len(basis.free), width, basis.fields))  # (u, n_free, m, F): each test's weights on the values
         known = []  # (u, n_e): its moments of the monomials, against the known part (sources)
-        plain_rows, plain_known = [], []  # dtm2: the DTM-III rows and moments of the same test functions
+        plain = False  # dtm2: whether its tests carry DTM-III's rows (their estimates' fits)
         terms = []  # dtm2: (row, field, gamma, weights over neighbours)
         for field, beta in basis.free:
             test = self.test(tests, field, tuple(beta))
             terms.extend((len(rows), field, gamma, weight) for gamma, weight in test.terms)
-            if test.plain is not None:
-                plain_rows.append(test.plain[0])
-                plain_known.append(test.plain[1])
+            plain = plain or test.plain is not None
             B[:, len(rows), :, field] = test.data_weight  # the same for DTM-III's tests
             rows.append(test.row)
             known.append(test.moment)
-        system = solve_moments(np.stack(rows, axis=1), B, np.stack(known, axis=1), terms)
-        if columns is not None:  # the equilibrated coefficients back in the common scaling
-            system = MomentSystem(
-                system.local * columns[:, :, None, None],
-                system.inverse * columns[:, :, None],
-                system.condition,
-                system.known,
-                system.terms,
-            )
-        if not plain_rows:
+        system = solve_moments(np.stack(rows, axis=1), B, np.stack(known, axis=1), terms, out)
+        system = self.rescaled(system, columns)
+        if not plain:
             return system, None
-        return system, solve_moments(np.stack(plain_rows, axis=1), B, np.stack(plain_known, axis=1))
+        rows, moments, _ = kernel_derivative_tests(tests)  # DTM-III's rows, formed as DTM-III forms them
+        return system, solve_moments(rows, B, moments)
+
+    @staticmethod
+    def rescaled(system: MomentSystem, columns: np.ndarray | None) -> MomentSystem:
+        """The equilibrated coefficients back in the common scaling (a varying spacing's columns),
+        in place."""
+        if columns is not None:
+            np.multiply(system.local, columns[:, :, None, None], out=system.local)
+            np.multiply(system.inverse, columns[:, :, None], out=system.inverse)
+        return system
 
 
-def solve_moments(A: np.ndarray, B: np.ndarray, known: np.ndarray, terms=()) -> MomentSystem:
+def solve_moments(A: np.ndarray, B: np.ndarray, known: np.ndarray, terms=(), out=None) -> MomentSystem:
     """``A^-1``, ``A^-1 B`` and the condition of ``A``.
 
     ``A^-1`` is the LU inverse, with the 1-norm condition ``||A||_1 ||A^-1||_1`` (within a factor
@@ -158,7 +186,10 @@ def solve_moments(A: np.ndarray, B: np.ndarray, known: np.ndarray, terms=()) -> 
     times the LU inverse on 10^5 scattered dtm3 patterns), where that is below
     :data:`~dtmgen.runtime.local_algebra.INVERSE_CONDITION`; elsewhere the SVD pseudo-inverse (zero
     singular values dropped) and the singular values' ratio
-    (:func:`~dtmgen.runtime.local_algebra.inverse_with_condition`)."""
+    (:func:`~dtmgen.runtime.local_algebra.inverse_with_condition`). ``A^-1 B`` is written into
+    ``out`` where that is a C-contiguous array of ``B``'s shape (the operators' own rows)."""
     Ainv, condition = inverse_with_condition(A)
-    local = (Ainv @ B.reshape(B.shape[0], B.shape[1], -1)).reshape(B.shape)
+    u, k = B.shape[:2]
+    target = out.reshape(u, k, -1) if out is not None and out.flags.c_contiguous and out.shape == B.shape else None
+    local = np.matmul(Ainv, B.reshape(u, k, -1), out=target).reshape(B.shape)
     return MomentSystem(local, Ainv, condition, known, list(terms))
