@@ -49,22 +49,30 @@ def least_squares_patterns(patterns: PatternBlock, known: bool = False):
     operators = patterns.operators((n_free, width, fields))
     condition = np.empty(u)
     G = np.empty((u, n_free, fields, n_e)) if known else None
+    reduction = basis.reduction  # (F, n_e, n_free); SSPH's is the identity, which needs no product
+    identity = fields == 1 and n_e == n_free and np.array_equal(reduction[0], np.eye(n_e))
     for batch in pattern_batches(u, width * max(fields * n_free, n_e)):
         off, mask = off_u[batch], mask_u[batch]
         b = len(mask)
-        phi, mono = basis.values(module, off, zero)
-        if columns is not None:
-            phi = phi * columns[batch][:, None, None, :]
         root = np.sqrt(np.maximum(kernel_rows(kernel, batch)(off) * mask, 0.0))  # (b, m)
-        design = (root[:, :, None, None] * phi).reshape(b, -1, n_free)  # rows (j, f)
-        del phi
-        rhs_scale = np.repeat(root, fields, axis=1).reshape(b, width, fields)
-        pinv, condition[batch] = least_squares_pseudo_inverse(design, patterns.local_solve)  # (b, n_free, m*F)
-        np.multiply(pinv.reshape(b, n_free, width, fields), rhs_scale[:, None, :, :], out=operators[batch])
-        del pinv
+        # sqrt(W) M, C-contiguous (the monomials come as planes): both products below run on it
+        weighted = np.multiply(basis.monomials(module, off, zero), root[:, :, None], out=np.empty((b, width, n_e)))
+        if identity:
+            design = weighted
+        elif fields == 1:
+            design = weighted @ reduction[0]
+        else:  # rows (j, f)
+            design = np.stack([weighted @ r for r in reduction], axis=-2).reshape(b, -1, n_free)
         if columns is not None:
-            operators[batch] *= columns[batch][:, :, None, None]
-        if known:  # G[u, k, f, e] = sum_j operators[u, k, j, f] mono[u, j, e]: one batched product per field
+            design = design * columns[batch][:, None, :]
+        pinv, condition[batch] = least_squares_pseudo_inverse(design, patterns.local_solve)  # (b, n_free, m*F)
+        del design
+        pinv = pinv.reshape(b, n_free, width, fields)
+        if columns is not None:
+            pinv *= columns[batch][:, :, None, None]
+        np.multiply(pinv, root[:, None, :, None], out=operators[batch])
+        if known:  # G[u, k, f, e] = sum_j operators[u, k, j, f] mono[u, j, e] = (pinv_f @ sqrt(W) M)[u, k, e]
             for f in range(fields):
-                G[batch, :, f, :] = operators[batch, :, :, f] @ mono
+                G[batch, :, f, :] = pinv[:, :, :, f] @ weighted
+        del pinv
     return operators, condition, G
