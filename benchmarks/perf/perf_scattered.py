@@ -5,7 +5,8 @@ to 0.2 spacings (no two nodes then share a neighbour pattern), for DTM-III and D
 the local work (kernel, local solves, assembly: ``discretise``'s timings), the variants alternated
 over ``rounds`` rounds, best of them; DTM-IV's scattered fits also by QR throughout
 (``local_solve="qr"``) beside the default normal equations. The arithmetic floor of a per-node fit
-beside them: forming one normal matrix ``D^T D`` per node at the machine's batched matmul rate.
+beside them: forming one normal matrix ``D^T D`` per node at the machine's batched matmul rate, and
+writing one operator per node into fresh memory.
 Also on the scattered nodes, side by side: the runtime's ``monomials`` (one plane per monomial)
 against the whole-plane ``np.take`` formulation it replaced, on the same offsets (the same values,
 checked). Target: scattered nodes' fits cost at
@@ -76,6 +77,20 @@ def normal_matrix_floor(count: int, rows: int, unknowns: int, repeats: int = 3) 
     return best, 2.0 * rows * unknowns**2 * count / best / 1e9
 
 
+def operator_write_floor(count: int, rows: int, unknowns: int, repeats: int = 3) -> float:
+    """The memory floor of per-node fits: writing one ``unknowns x rows`` operator per node into a
+    fresh array (its pages touched the first time, as every ``discretise`` does), best of ``repeats``."""
+    row = np.ones((1, unknowns, rows))
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = np.empty((count, unknowns, rows))
+        np.multiply(row, 2.0, out=out)
+        best = min(best, time.perf_counter() - start)
+        del out
+    return best
+
+
 #: The variants timed per method: the grid and the scattered nodes by the default local solve (the
 #: normal equations, QR for ill-conditioned nodes); for DTM-IV also the scattered nodes by QR
 #: throughout (``local_solve="qr"``). DTM-III's moment systems take no local_solve.
@@ -92,7 +107,7 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
     print(f"\nlocal work (kernel + local solves + assembly), poisson2d order 4, seconds, best of {rounds}")
     print(
         f"{'method':<8}{'nodes':>8}{'grid':>8}{'scattered':>11}{'by QR':>8}{'ratio':>7}"
-        f"{'floor':>8}{'GFlop/s':>9}{'scattered/floor':>17}"
+        f"{'D^T D':>8}{'GFlop/s':>9}{'written':>9}{'scattered/floors':>18}"
     )
     setups = {}
     for method, variants in VARIANTS.items():
@@ -114,11 +129,12 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
         count, width = scattered.neighbours.index.shape
         unknowns = ScaledBasis.from_module(scattered.module, scattered.h).n_free
         floor, rate = normal_matrix_floor(count, width, unknowns, 1 if report.quick else 3)
+        written = operator_write_floor(count, width, unknowns, 1 if report.quick else 3)
         ratio = best["scattered"] / best["grid"] * runs["grid"].nodes.count / count  # per node
         by_qr = f"{best['scattered qr']:>8.3f}" if "scattered qr" in best else f"{'-':>8}"
         print(
             f"{method:<8}{runs['grid'].nodes.count:>8}{best['grid']:>8.3f}{best['scattered']:>11.3f}{by_qr}"
-            f"{ratio:>7.1f}{floor:>8.3f}{rate:>9.1f}{best['scattered'] / floor:>17.1f}",
+            f"{ratio:>7.1f}{floor:>8.3f}{rate:>9.1f}{written:>9.3f}{best['scattered'] / (floor + written):>18.1f}",
             flush=True,
         )
         name = f"poisson2d {method} order 4"
@@ -137,15 +153,24 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
             "s",
             f"{count} designs {width} x {unknowns}, batched matmul at {rate:.1f} GFlop/s",
         )
-        report.figure(f"{name}: scattered local work / floor", best["scattered"] / floor, "x")
-        report.figure(f"{name}: floor / grid local work", floor / best["grid"], "x", "the floor alone against the grid")
+        report.figure(
+            f"{name}: floor, one operator per node written", written, "s", f"{count} x {unknowns} x {width} doubles"
+        )
+        floors = floor + written
+        report.figure(f"{name}: scattered local work / floors", best["scattered"] / floors, "x", "both floors")
+        report.figure(
+            f"{name}: floors / grid local work", floors / best["grid"], "x", "the floors alone against the grid"
+        )
         report.target(
             f"{name}: local work per node, scattered / grid",
             "<=",
             SCATTERED_OVER_GRID,
             "scattered fits at most twice a lattice's per node",
         )
-    print("(target: scattered within 2x of the grid per node; floor: forming D^T D per node alone)")
+    print(
+        "(target: scattered within 2x of the grid per node; floors: forming D^T D per node alone, writing one "
+        "operator per node alone)"
+    )
 
     module = cached_module("poisson2d", 4)
     s = setups["dtm4"]

@@ -25,7 +25,7 @@ class LocalSystemError(RuntimeError):
 #: their operators carry a relative error of about ``u kappa^2`` (here at most 2e-12) against QR's
 #: ``u kappa``, and the other nodes are solved by QR. Measured on the verification scenes
 #: (docs/methods.md, "Local solves"): at 1e3 ssph order 6 on lshape moves in its third digit, at 1e2
-#: every error checked is QR's at its printed digits, or moves no more than the SVD moves it.
+#: 161 of 166 errors are QR's at their printed digits and the other five sit at the round-off floor.
 NORMAL_CONDITION = 1e2
 
 
