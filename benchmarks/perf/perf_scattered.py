@@ -6,7 +6,9 @@ the local work (kernel, local solves, assembly: ``discretise``'s timings), the v
 over ``rounds`` rounds, best of them; DTM-IV's scattered fits also by QR throughout
 (``local_solve="qr"``) beside the default normal equations. The arithmetic floor of a per-node fit
 beside them: forming one normal matrix ``D^T D`` per node at the machine's batched matmul rate, and
-writing one operator per node into fresh memory.
+writing one operator per node into fresh memory. Then the least-squares algebra alone on random
+designs of DTM-IV's shape: the default normal equations, QR, and QR with the condition from the
+singular values of R (the formulation the 1-norm condition replaced).
 Also on the scattered nodes, side by side: the runtime's ``monomials`` (one plane per monomial)
 against the whole-plane ``np.take`` formulation it replaced, on the same offsets (the same values,
 checked). Target: scattered nodes' fits cost at
@@ -27,7 +29,7 @@ from dtmgen import SolveOptions
 from dtmgen.codegen.cache import cached_module
 from dtmgen.runtime import jittered_grid
 from dtmgen.runtime.local import ScaledBasis
-from dtmgen.runtime.local_algebra import pattern_batches
+from dtmgen.runtime.local_algebra import least_squares_pseudo_inverse, pattern_batches
 from dtmgen.runtime.monomials import monomials
 from dtmgen.runtime.neighbours import support_offsets
 from dtmgen.runtime.solver import discretise, prepare
@@ -88,6 +90,33 @@ def operator_write_floor(count: int, rows: int, unknowns: int, repeats: int = 3)
         np.multiply(row, 2.0, out=out)
         best = min(best, time.perf_counter() - start)
         del out
+    return best
+
+
+def qr_with_singular_values(design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares algebra as it was: QR, the condition from the singular values of R, and
+    ``inv(R) Q^T`` (every node well conditioned)."""
+    q, r = np.linalg.qr(design)
+    s = np.linalg.svd(r, compute_uv=False)
+    return np.linalg.inv(r) @ q.transpose(0, 2, 1), s[:, 0] / s[:, -1]
+
+
+def algebra_alone(count: int, rows: int, unknowns: int, repeats: int = 3) -> dict[str, float]:
+    """The pseudo-inverses and conditions alone of ``count`` random ``rows x unknowns`` designs, in
+    the fits' batches, by each formulation, alternated, best of ``repeats`` (seconds)."""
+    design = np.random.default_rng(1).standard_normal((count, rows, unknowns))
+    solves = {
+        "normal": lambda d: least_squares_pseudo_inverse(d, "normal"),
+        "qr": lambda d: least_squares_pseudo_inverse(d, "qr"),
+        "qr, singular values of R": qr_with_singular_values,
+    }
+    best = dict.fromkeys(solves, np.inf)
+    for _ in range(repeats):
+        for name, solve in solves.items():
+            start = time.perf_counter()
+            for batch in pattern_batches(count, rows * unknowns):
+                solve(design[batch])
+            best[name] = min(best[name], time.perf_counter() - start)
     return best
 
 
@@ -170,6 +199,22 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
     print(
         "(target: scattered within 2x of the grid per node; floors: forming D^T D per node alone, writing one "
         "operator per node alone)"
+    )
+    s = setups["dtm4"]
+    count, width = s.neighbours.index.shape
+    unknowns = ScaledBasis.from_module(s.module, s.h).n_free
+    alone = algebra_alone(count, width, unknowns, 1 if report.quick else 3)
+    print(
+        f"least-squares algebra alone, {count} designs {width} x {unknowns}: "
+        + ", ".join(f"{name} {t:.3f} s ({t / count * 1e6:.2f} us/node)" for name, t in alone.items())
+    )
+    for name, t in alone.items():
+        report.figure(f"least-squares algebra alone: {name}", t, "s", f"{count} designs {width} x {unknowns}")
+    report.figure("least-squares algebra alone: qr / normal", alone["qr"] / alone["normal"], "x")
+    report.figure(
+        "least-squares algebra alone: qr with singular values / normal",
+        alone["qr, singular values of R"] / alone["normal"],
+        "x",
     )
 
     module = cached_module("poisson2d", 4)
