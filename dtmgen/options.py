@@ -200,7 +200,9 @@ class SolveOptions:
     )
     local_solve: str = option(
         "qr",
-        "weighted least squares by QR (default), by SVD, or by the thesis's normal equations",
+        "weighted least squares by QR (default; the SVD where a node's fit is rank-deficient), by the thesis's "
+        "normal equations (Cholesky, faster on scattered nodes; QR where a node's fit is too ill-conditioned "
+        "for them), or by SVD",
         parse="choice",
         choices=LOCAL_SOLVES,
     )
