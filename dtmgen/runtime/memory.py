@@ -186,8 +186,12 @@ def solve_need(
     stages = {
         # the supports, and the pairs of a KD-tree search (a grid's stencil builds them in place)
         "neighbour search": nodes + supports + (9 if shared else 16) * N * m,
-        # each block's offsets, quantised pattern keys and masks per neighbour, blocks over the threads
-        "local fits": nodes + supports + operators + parallel * block * m * (32 * d + 16),
+        # each block's offsets, quantised pattern keys and masks per neighbour, blocks over the threads;
+        # a tensor grid finds its patterns from the index differences (8 bytes a node and neighbour)
+        # and forms offsets and kernel values for its patterns only
+        "local fits": nodes + supports + operators + parallel * block * m * (32 * d + 16)
+        if not shared
+        else nodes + supports + operators + parallel * m * (8 * block + (8 * d + 8) * min(block, patterns)),
         # the matrix and at least as much again for its solver (an LU's fill, AMG, Krylov vectors)
         "global system": nodes
         + held

@@ -395,7 +395,15 @@ def test_pattern_sharing_gives_the_fits_of_every_node_on_its_own(scene):
         assert np.allclose(alone.values, reference.values, rtol=0, atol=1e-10 * scale), m
         column = np.abs(reference.coefficients).max(axis=0) + 1e-300  # each Taylor coefficient's own scale
         assert np.all(np.abs(alone.coefficients - reference.coefficients).max(axis=0) <= 1e-8 * column), m
-        assert alone.max_local_condition == pytest.approx(reference.max_local_condition, rel=1e-9)
+        # mirror images share their representative's condition: the 1-norm condition of R moves with
+        # the column order a mirror permutes (within k^2 for k unknowns), the rest is the same fit
+        k = reference.coefficients.shape[1]
+        assert reference.max_local_condition / k**2 <= alone.max_local_condition <= reference.max_local_condition * k**2
+        exact = solve(
+            scene,
+            SolveOptions(method=m, order=2 if scene == "plate" else 4, share_mirrors=False, **kwargs),
+        )
+        assert alone.max_local_condition == pytest.approx(exact.max_local_condition, rel=1e-9)
 
 
 def test_uniform_grids_store_few_local_operators_and_jittered_ones_all():

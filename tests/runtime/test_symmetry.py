@@ -143,7 +143,11 @@ def test_mapped_operators_equal_fits_at_the_patterns_own_offsets(monkeypatch, sc
     o, o0 = shared.fits.offset, alone.fits.offset
     node_tolerance = 128 * np.finfo(float).eps * np.maximum(1.0, alone.fits.condition)
     assert np.all(np.abs(o - o0).max(axis=1) <= node_tolerance * max(np.abs(o0).max(), 1e-300))
-    assert np.allclose(shared.fits.condition, alone.fits.condition, rtol=1e-8)
+    # the 1-norm condition of R depends on the order of its columns, which a mirror permutes: two
+    # designs with one 2-norm condition have 1-norm ones within k^2 of each other (k unknowns)
+    k = alone.fits.offset.shape[1]
+    ratio = shared.fits.condition / alone.fits.condition
+    assert np.all((ratio >= 1 / k**2) & (ratio <= k**2)), (ratio.min(), ratio.max())
     if compare:
         a = solve(scene, SolveOptions(**options)).values
         b = solve(scene, SolveOptions(share_mirrors=False, **options)).values
