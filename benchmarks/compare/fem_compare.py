@@ -4,6 +4,13 @@ Same box [0, 4] x [0, 9], same source (-Lap T = 2 sin x cos y), same Dirichlet d
 measure: the relative L2 error in percent over the solution's nodal values (FEM: all Lagrange
 degrees of freedom; meshless: all nodes). Times are wall seconds of mesh/nodes + assembly +
 solve in this process, after a warm-up run of each configuration (dtmgen: module cache warm).
+Every family sweeps the same density of configurations: meshes of n x about 9/4 n squares (FEM,
+each split into two triangles) and grids of spacing 4 / n (dtmgen and RBF-FD: n + 1 nodes along x,
+about 9/4 n + 1 along y), with n = round(4 * 2^(k/2)) (:data:`SIZES`: 4, 6, 8, 11, 16, ..., a
+factor of about sqrt(2) a step), so that no family's best configuration for a target falls between
+two of its steps while another's does not. FEM runs every size up to :data:`FEM_DOF_LIMIT` degrees
+of freedom, dtmgen (ssph, dtm3, dtm4 at orders 2-8) every spacing down to 4 / :data:`FINEST`,
+RBF-FD (degrees 2, 4, 6) from 4/8 down to the same.
 For each target error the least time each family needs to reach it is reported; then the fastest
 dtmgen and the fastest scikit-fem run of each target are timed again in alternated rounds, and
 their ratio is the figure the targets check (the sweep takes minutes, over which the machine's
@@ -30,6 +37,15 @@ TARGETS = (1e-2, 1e-4, 1e-6)
 SPEED_TARGETS = {1e-4: 20.0, 1e-6: 100.0}
 
 
+#: Intervals along x (the box's side of 4) of every mesh and grid of the sweep, both families:
+#: round(4 * 2^(k/2)), a factor of about sqrt(2) a step; the spacings 1, 1/2, ... 1/128 are among them.
+SIZES = tuple(int(round(4 * 2 ** (k / 2))) for k in range(15))  # 4, 6, 8, 11, 16, 23, ..., 362, 512
+#: FEM meshes stop before this many degrees of freedom (the comparison is settled well before).
+FEM_DOF_LIMIT = 400_000
+#: The meshless grids go down to the spacing 4 / FINEST (1/32: 37 000 nodes).
+FINEST = 128
+
+
 def exact(x, y):
     return np.sin(x) * np.cos(y)
 
@@ -47,18 +63,13 @@ def fem_runs(quick: bool) -> list[dict]:
         return 2 * np.sin(w.x[0]) * np.cos(w.x[1]) * v
 
     elements = {1: skfem.ElementTriP1, 2: skfem.ElementTriP2, 3: skfem.ElementTriP3, 4: skfem.ElementTriP4}
-    sizes = {
-        1: (8, 16, 32, 64, 128, 256, 512),
-        2: (4, 8, 16, 32, 64, 128, 256),
-        3: (4, 8, 16, 32, 64, 128),
-        4: (4, 8, 16, 32, 64, 96),
-    }
+    sizes = {p: SIZES for p in elements}
     if quick:
         elements, sizes = {1: elements[1], 2: elements[2]}, {1: (8, 16), 2: (4, 8)}
     runs = []
     for p, element in elements.items():
         for n in sizes[p]:
-            if (p * n + 1) * (p * int(9 / 4 * n) + 1) > 400_000:
+            if (p * n + 1) * (p * int(9 / 4 * n) + 1) > FEM_DOF_LIMIT:
                 break  # beyond this the comparison is settled and the direct solve needs minutes
 
             def run(n=n, element=element, p=p):
@@ -95,8 +106,8 @@ def dtmgen_runs(quick: bool) -> list[dict]:
     configs = []
     for method in ("dtm4",) if quick else ("ssph", "dtm3", "dtm4"):
         for order, rho in ((4, 4.0), (6, 5.0)) if quick else ((2, 4.0), (4, 4.0), (6, 5.0), (8, 5.0)):
-            for spacing in (1.0, 0.5) if quick else (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125):
-                configs.append((method, order, rho, spacing))
+            for n in (4, 8) if quick else (n for n in SIZES if n <= FINEST):
+                configs.append((method, order, rho, 4 / n))
     runs = []
     for method, order, rho, spacing in configs:
         kwargs = dict(method=method, order=order, spacing=spacing, kernel="rsgf", rho=rho)
@@ -115,12 +126,12 @@ def dtmgen_runs(quick: bool) -> list[dict]:
                 "size": best.nodes.count,
                 "time": wall,
                 "error": best.l2_error_percent,
-                "label": f"{method} p={order} h={spacing}",
+                "label": f"{method} p={order} h={spacing:.4g}",
                 "again": lambda kwargs=kwargs: _dtmgen_wall(solve("poisson2d", SolveOptions(**kwargs))),
             }
         )
         print(
-            f"{method} p={order} rho={rho} h={spacing}: {best.nodes.count} nodes {wall:.3f} s "
+            f"{method} p={order} rho={rho} h={spacing:.4g}: {best.nodes.count} nodes {wall:.3f} s "
             f"{best.l2_error_percent:.3e} %",
             file=sys.stderr,
         )
@@ -162,7 +173,7 @@ def rbffd_runs(report: Report) -> list[dict]:
     scene = load_scene("poisson2d")
     runs = []
     quick = report.quick
-    for spacing in (0.5, 0.25) if quick else (0.5, 0.25, 0.125, 0.0625, 0.03125):
+    for spacing in (0.5, 0.25) if quick else (4 / n for n in SIZES if 8 <= n <= FINEST):
         for degree, stencil in ((2, 21),) if quick else ((2, 21), (4, 45), (6, 70)):
 
             def run(spacing=spacing, stencil=stencil, degree=degree):
@@ -185,7 +196,7 @@ def rbffd_runs(report: Report) -> list[dict]:
                 first = run()
                 wall, err, n = min([first, *(run() for _ in range(2 if first[0] < 2 else 0))], key=lambda t: t[0])
             except Exception as exc:  # noqa: BLE001
-                print(f"RBF-FD failed at h={spacing}, degree {degree}: {exc}", file=sys.stderr)
+                print(f"RBF-FD failed at h={spacing:.4g}, degree {degree}: {exc}", file=sys.stderr)
                 continue
             runs.append(
                 {
@@ -193,10 +204,10 @@ def rbffd_runs(report: Report) -> list[dict]:
                     "size": n,
                     "time": wall,
                     "error": err,
-                    "label": f"deg {degree} h={spacing}",
+                    "label": f"deg {degree} h={spacing:.4g}",
                 }
             )
-            print(f"RBF-FD deg={degree} h={spacing}: {n} nodes {wall:.3f} s {err:.3e} %", file=sys.stderr)
+            print(f"RBF-FD deg={degree} h={spacing:.4g}: {n} nodes {wall:.3f} s {err:.3e} %", file=sys.stderr)
     return runs
 
 

@@ -1,0 +1,174 @@
+"""Warm small solves in process: where a 171- and a 629-node poisson2d solve (dtm4, orders 6 and 8,
+rho 5) spend their time, and with ``--set baseline=PATH`` the same beside another checkout.
+
+Each case is solved ``repeats`` times in one process after two warm-up solves (module cache, kernel
+derivatives and compiled scene warm); the figures are the fastest call's stages (``result.timings``),
+the wall time fem_compare times (``total`` less scene loading and code generation), the part of it
+outside the local fits (less ``local_solve``, the fits' own stage), and the whole library call
+(with the result's checks after ``total``: the consistency self-check, the L2 error). Then a
+cProfile of ``repeats`` solves of the 629-node order-6 case lists the functions of most own time.
+
+With ``--set baseline=PATH``, ``PATH`` a checkout of another commit (``git archive COMMIT | tar -x
+-C /tmp/base``), each case runs in fresh processes alternating between the two checkouts,
+``rounds`` times, and each figure is the least over the rounds: both see the machine as it is
+then. docs/benchmarks.md's "Start-up and small solves" table is such a run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from benchmarks.suite import ROOT, Report
+
+QUICK = "the 171-node order-6 case, 5 solves, no baseline, no profile"
+#: (order, spacing): 171 nodes at spacing 1/2, 629 at 1/4.
+CASES = ((6, 0.5), (6, 0.25), (8, 0.5), (8, 0.25))
+#: The stages of ``result.timings``, in the order they run.
+STAGES = ("neighbours", "kernel", "local_solve", "assembly", "solve")
+PROFILED = (6, 0.25)
+TOP = 14
+
+
+def _options(order: int, spacing: float):
+    from dtmgen import SolveOptions
+
+    return SolveOptions(method="dtm4", order=order, spacing=spacing, kernel="rsgf", rho=5.0)
+
+
+def measure(cases, repeats: int) -> dict:
+    """The fastest of ``repeats`` warm solves of each case, in this process: its stages, the wall
+    fem_compare times, that wall outside the fits and the whole call (milliseconds)."""
+    import time
+
+    from dtmgen.runtime import solve
+
+    out = {}
+    for order, spacing in cases:
+        options = _options(order, spacing)
+        for _ in range(2):
+            solve("poisson2d", options)
+        best: dict | None = None
+        for _ in range(repeats):
+            start = time.perf_counter()
+            result = solve("poisson2d", options)
+            call = time.perf_counter() - start
+            t = result.timings
+            wall = t["total"] - t["scene"] - t["generate"]
+            row = {stage: t.get(stage, 0.0) * 1e3 for stage in STAGES}
+            row.update(
+                wall=wall * 1e3,
+                outside_fits=(wall - t["local_solve"]) * 1e3,
+                call=call * 1e3,
+                after_total=(call - t["total"]) * 1e3,
+            )
+            row["rest"] = row["wall"] - sum(row[s] for s in STAGES)
+            if best is None or row["wall"] < best["wall"]:
+                best = {**row, "call": min(row["call"], best["call"]) if best else row["call"]}
+            else:
+                best["call"] = min(best["call"], row["call"])
+            best["after_total"] = min(best["after_total"], row["after_total"])
+        best.update(nodes=int(result.nodes.count), error=float(result.l2_error_percent))
+        out[f"{order},{spacing}"] = best
+    return out
+
+
+def profile(repeats: int, top: int = TOP) -> list[tuple[str, float, int]]:
+    """The ``top`` functions of most own time over ``repeats`` warm solves of :data:`PROFILED`:
+    ``(function, milliseconds per solve, calls per solve)``."""
+    import cProfile
+    import pstats
+
+    from dtmgen.runtime import solve
+
+    options = _options(*PROFILED)
+    solve("poisson2d", options)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for _ in range(repeats):
+        solve("poisson2d", options)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    rows = []
+    for (path, line, name), (_, calls, own, _, _) in stats.items():
+        where = Path(path)
+        short = f"{where.parent.name}/{where.name}:{line}({name})" if line else name
+        rows.append((short, own / repeats * 1e3, calls // repeats))
+    return sorted(rows, key=lambda r: -r[1])[:top]
+
+
+def _worker(source: Path, cache: str, repeats: int, cases, with_profile: bool) -> dict:
+    """``measure`` (and ``profile``) in a fresh process running the checkout ``source``: this file
+    is loaded by its path, so the other checkout needs only its ``dtmgen``; the process starts in
+    ``source`` (``python -c`` puts its working folder first on the path)."""
+    code = (
+        "import importlib.util, json; import dtmgen; "
+        f"spec = importlib.util.spec_from_file_location('small_solve_worker', {str(Path(__file__).resolve())!r}); "
+        "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
+        f"out = {{'cases': m.measure({list(cases)!r}, {repeats}), 'dtmgen': dtmgen.__file__}}; "
+        f"out['profile'] = m.profile({repeats}) if {with_profile} else []; print(json.dumps(out))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(source), "DTMGEN_CACHE": cache}
+    done = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env, cwd=source)
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    if not Path(found["dtmgen"]).resolve().is_relative_to(Path(source).resolve()):
+        raise RuntimeError(f"the worker for {source} imported {found['dtmgen']}")
+    return found
+
+
+def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 3) -> None:
+    cases = CASES[:1] if report.quick else CASES
+    repeats = 5 if report.quick else repeats
+    sources = {"this checkout": ROOT}
+    if baseline and not report.quick:
+        sources["baseline"] = Path(baseline).resolve()
+        if not (sources["baseline"] / "dtmgen" / "__init__.py").exists():
+            raise FileNotFoundError(f"{baseline} is not a dtmgen checkout")
+    rounds = 1 if report.quick else rounds
+    results: dict[str, dict] = {label: {} for label in sources}
+    profiles: dict[str, list] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(rounds):
+            for label, source in sources.items():  # alternating: both see the machine as it is
+                cache = os.path.join(tmp, label.replace(" ", "-"))
+                found = _worker(source, cache, repeats, cases, with_profile=r == rounds - 1 and not report.quick)
+                for key, row in found["cases"].items():
+                    kept = results[label].setdefault(key, row)
+                    for name, value in row.items():
+                        if name not in ("nodes", "error"):
+                            kept[name] = min(kept[name], value)
+                    if kept["error"] != row["error"]:
+                        raise AssertionError(f"{label}, case {key}: the error changed between runs")
+                if found["profile"]:
+                    profiles[label] = found["profile"]
+    columns = (*STAGES, "rest", "wall", "outside_fits", "after_total", "call")
+    print(
+        f"warm dtmgen.runtime.solve('poisson2d', dtm4, rho 5), fastest of {repeats} in each of {rounds} round(s), ms:"
+    )
+    print(f"{'case':<22}{'source':<15}" + "".join(f"{c:>13}" for c in columns) + "   error %")
+    for key in results["this checkout"]:
+        order, spacing = key.split(",")
+        for label in sources:
+            row = results[label][key]
+            name = f"p={order} {row['nodes']} nodes"
+            print(f"{name:<22}{label:<15}" + "".join(f"{row[c]:13.3f}" for c in columns) + f"   {row['error']:.4e}")
+            suffix = "" if label == "this checkout" else f" ({label})"
+            for c in ("wall", "outside_fits", "call"):
+                report.figure(f"{name}: {c}{suffix}", row[c], "ms", f"fastest of {repeats} x {rounds}")
+        if "baseline" in sources:
+            mine, base = results["this checkout"][key], results["baseline"][key]
+            if mine["error"] != base["error"]:
+                report.note(
+                    f"{key}: the error differs from the baseline's ({mine['error']:.6e} vs {base['error']:.6e})"
+                )
+            for c in ("wall", "outside_fits", "call"):
+                report.figure(f"{name}: {c}, baseline / this checkout", base[c] / mine[c], "x")
+    for label, rows in profiles.items():
+        order, spacing = PROFILED
+        print(f"\n{label}: cProfile of {repeats} solves, p={order} h={spacing}, own time per solve:")
+        for function, ms, calls in rows:
+            print(f"  {ms:8.3f} ms {calls:6d} calls  {function}")
