@@ -53,10 +53,12 @@ def reproduction_error(
         mono = monomials(module.EXPONENTS, offsets)  # (n, m, n_e)
         if basis.per_node:  # (n, m, F, n_free), batched BLAS
             phi = (mono[:, None] @ basis.reduction[ids]).transpose(0, 2, 1, 3)
+        elif F == 1:  # one product over every node and neighbour, no stacked copy
+            phi = (mono.reshape(-1, n_e) @ basis.reduction[0]).reshape(len(ids), m, F, n_free)
         else:  # one product per field over every node and neighbour
             flat = mono.reshape(-1, n_e)
             phi = np.stack([flat @ r for r in basis.reduction], axis=-2).reshape(len(ids), m, F, n_free)
-        phi = phi * nb.mask[ids][:, :, None, None]  # padding slots carry no data
+        phi *= nb.mask[ids][:, :, None, None]  # padding slots carry no data
         operators = fits.patterns[fits.pattern[ids]]
         if fits.left is not None:  # node-dependent: left factor per node times the pattern's right factor
             operators = (fits.left[ids] @ operators.reshape(len(ids), n_t, m * F)).reshape(len(ids), -1, m, F)

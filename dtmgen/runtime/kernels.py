@@ -182,7 +182,12 @@ class Kernel:
         # would print as np.int64(...) in the derivative cache file
         derivative = (0,) * dim if derivative is None else tuple(int(d) for d in derivative)
         func, at_origin = _derivative_function(self.name, self.parameter, dim, derivative)
-        q2 = np.einsum("...d,...d->...", offsets, offsets)
+        if dim <= 2:  # x^2 + y^2 as two products: the einsum's value, at a third of its cost (small arrays)
+            q2 = offsets[..., 0] * offsets[..., 0]
+            if dim == 2:
+                q2 += offsets[..., 1] * offsets[..., 1]
+        else:
+            q2 = np.einsum("...d,...d->...", offsets, offsets)
         inside = q2 <= (self.radius * (1 + 1e-12)) ** 2
         with np.errstate(all="ignore"):
             values = func(*np.moveaxis(offsets, -1, 0))

@@ -355,22 +355,25 @@ def _direct_solve(matrix, rhs, banded, limit: float) -> LinearSolve:
     else:
         values, condition, resolve = _direct(matrix, rhs, limit)
         name = "superlu"
-    residual, error = _residual(matrix, values, rhs), backward_error(matrix, values, rhs)
+    left = matrix @ values - rhs  # one product for both measures
+    residual, error = _residual(matrix, values, rhs, left), backward_error(matrix, values, rhs, left)
     return LinearSolve(values, name, None, residual, condition, error, resolve=resolve, precondition=resolve)
 
 
-def _residual(matrix, values, rhs) -> float:
+def _residual(matrix, values, rhs, left: np.ndarray | None = None) -> float:
+    """``||A x - b|| / ||b||`` (``left``: ``A x - b`` if already at hand)."""
     scale = max(np.linalg.norm(rhs), np.finfo(float).tiny)
-    return float(np.linalg.norm(matrix @ values - rhs) / scale)
+    left = matrix @ values - rhs if left is None else left
+    return float(np.linalg.norm(left) / scale)
 
 
-def backward_error(matrix, values, rhs) -> float:
+def backward_error(matrix, values, rhs, left: np.ndarray | None = None) -> float:
     """The normwise backward error ``||A x - b|| / (||A|| ||x|| + ||b||)`` (infinity norms, Rigal
     and Gaches): the relative change of ``A`` and ``b`` that makes ``x`` exact. A backward-stable
     direct solve gives a few units of the roundoff whatever the condition; the residual relative
     to ``||b||`` alone does not, where ``b`` is small beside ``A x`` (a fourth-order equation's
-    rows, whose right-hand sides carry h^4)."""
-    residual = np.abs(matrix @ values - rhs).max(initial=0.0)
+    rows, whose right-hand sides carry h^4). ``left``: ``A x - b`` if already at hand."""
+    residual = np.abs(matrix @ values - rhs if left is None else left).max(initial=0.0)
     norm_a = _norm_inf(matrix)
     scale = norm_a * np.abs(values).max(initial=0.0) + np.abs(rhs).max(initial=0.0)
     return float(residual / max(scale, np.finfo(float).tiny))
@@ -499,10 +502,19 @@ def banded_condition(lu: np.ndarray, pivots: np.ndarray, kl: int, ku: int, norm:
 
 
 def norm_1(matrix: sps.spmatrix) -> float:
-    """``||A||_1``, the largest column sum of magnitudes (one pass; ``spla.norm`` copies)."""
-    csr = sps.csr_matrix(matrix)
+    """``||A||_1``, the largest column sum of magnitudes (one pass; ``spla.norm`` copies): a
+    weighted bincount of the columns up to :data:`NORM_BINCOUNT_ENTRIES` entries (no sparse
+    matrix to build: 3x faster at 629 nodes), ``A^T 1`` above (1.6x the bincount at 10^6 nodes)."""
+    csr = matrix if sps.isspmatrix_csr(matrix) else sps.csr_matrix(matrix)
+    if csr.nnz <= NORM_BINCOUNT_ENTRIES:
+        sums = np.bincount(csr.indices, weights=np.abs(csr.data), minlength=csr.shape[1])
+        return float(sums.max(initial=0.0))
     magnitudes = sps.csr_matrix((np.abs(csr.data), csr.indices, csr.indptr), shape=csr.shape)
     return float((np.ones(csr.shape[0]) @ magnitudes).max(initial=0.0))  # A^T 1: 1.6x a weighted bincount
+
+
+#: :func:`norm_1` takes a weighted bincount up to this many entries, the sparse product above.
+NORM_BINCOUNT_ENTRIES = 1 << 20
 
 
 def _check_direct(values: np.ndarray, condition: float, limit: float) -> None:

@@ -199,32 +199,50 @@ def _supports_on_lattice(lattice: Lattice, positions: list[np.ndarray], r: float
     """A tensor grid's supports from its stencil, no search (``positions``: the nodes' integer
     positions by axis): node ``i``'s row is ``i`` plus the stencil's flat offsets where the whole
     stencil lies on the grid; the rows of nodes nearer a face than the stencil's reach keep the
-    offsets that stay on it (in the same order), padded."""
+    offsets that stay on it (in the same order), padded with the node itself.
+
+    Which offsets stay on the grid depends only on a node's distances to the faces, capped at the
+    reach (per axis ``min(p, reach)`` below and ``min(count - 1 - p, reach)`` above): the nodes
+    near a face fall into a few dozen such classes however many they are, and each class's offsets
+    and mask are formed once and copied to its nodes' rows (at 629 nodes and rho 5, 440 of the
+    nodes are that near a face)."""
     stencil = lattice_stencil(lattice.steps, r, lattice.counts)
     counts = np.asarray(lattice.counts, dtype=np.int64)
     strides = np.cumprod(np.concatenate(([1], counts[:-1])))
     flat = stencil @ strides
     reach = np.abs(stencil).max(axis=0)
     n, s = lattice.count, len(stencil)
+    dtype = index_dtype(n)
     band = np.zeros(n, dtype=bool)
     for position, k, count in zip(positions, reach, counts, strict=True):
         band |= (position < k) | (position >= count - k)
     edge = np.flatnonzero(band)
-    valid = np.ones((len(edge), s), dtype=bool)
-    for position, offsets, count in zip(positions, stencil.T, counts, strict=True):  # one axis at a time
-        moved = position[edge][:, None] + offsets[None, :]  # (b, s)
-        valid &= (moved >= 0) & (moved < count)
+    key = np.zeros(len(edge), dtype=np.int64)  # each band node's class: per axis (capped distance below, above)
+    for position, k, count in zip(positions, reach, counts, strict=True):
+        at = position[edge]
+        key *= (k + 1) ** 2
+        key += np.minimum(at, k) * (k + 1) + np.minimum(count - 1 - at, k)
+    # the band's classes, without a sort: a table over every possible key
+    seen = np.zeros(int(np.prod((reach + 1) ** 2)), dtype=np.int64)
+    seen[key] = 1
+    classes = np.flatnonzero(seen)
+    valid = np.ones((len(classes), s), dtype=bool)
+    code = classes.copy()
+    for offsets, k in zip(stencil.T[::-1], reach[::-1], strict=True):  # decoded, last axis first
+        code, digits = np.divmod(code, (k + 1) ** 2)
+        low, high = np.divmod(digits, k + 1)
+        valid &= (offsets[None, :] >= -low[:, None]) & (offsets[None, :] <= high[:, None])
     # some node has the whole stencil, or (a grid narrower than the support) the widest band row
     width = s if len(edge) < n else int(valid.sum(axis=1).max(initial=1))
-    index = np.arange(n, dtype=index_dtype(n))[:, None] + flat[None, :width].astype(index_dtype(n))
+    index = np.arange(n, dtype=dtype)[:, None] + flat[None, :width].astype(dtype)
     mask = np.ones((n, width), dtype=bool)
-    if edge.size:  # the offsets that stay on the grid, first, in stencil order; padding after
-        ids = edge[:, None] + flat[None, :]
-        slot = np.cumsum(valid, axis=1) - 1 + (np.arange(len(edge)) * width)[:, None]
-        rows = np.repeat(edge[:, None], width, axis=1)
-        kept = np.zeros((len(edge), width), dtype=bool)
-        rows.ravel()[slot[valid]] = ids[valid]
-        kept.ravel()[slot[valid]] = True
+    if edge.size:  # per class, the offsets that stay on the grid first, in stencil order; padding (0) after
+        order = np.argsort(~valid, axis=1, kind="stable")[:, :width]
+        class_mask = np.take_along_axis(valid, order, axis=1)
+        class_flat = np.where(class_mask, flat[order], 0).astype(dtype)
+        which = (np.cumsum(seen) - 1)[key]
+        rows = class_flat[which]
+        rows += edge.astype(dtype)[:, None]
         index[edge] = rows
-        mask[edge] = kept
+        mask[edge] = class_mask[which]
     return index, mask

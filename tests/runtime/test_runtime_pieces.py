@@ -153,6 +153,8 @@ def test_canonical_order_in_threaded_blocks_equals_one_block(monkeypatch):
         ("plate", {"counts": (5, 3)}, 4.0),  # no node has the whole stencil
         ("plate", {"counts": (40, 9)}, 1.0),  # unequal steps: the coarser axis falls outside r
         ("poisson2d", {"counts": (7, 23)}, 3.3),
+        ("poisson2d", {"spacing": 0.25}, 5.1),  # rho 5: 440 of the 629 nodes nearer a face than the reach
+        ("poisson2d", {"spacing": 0.5}, 5.1),  # 171 nodes, every one near a face
         ("poisson3d", {"nodes": 3000}, 2.5),
         ("bvp1d", {"nodes": 50}, 3.0),
     ],
