@@ -228,11 +228,14 @@ def global_rows(
     sources: np.ndarray | None,
     conditions: tuple[int, ...] | None = None,
     collocation: list[tuple[int, np.ndarray, np.ndarray]] | None = None,
+    boundary_data: dict[str, np.ndarray] | None = None,
 ) -> list[FitRows | DirectRows]:
     """Which global row each node and field gets, as functionals of the nodes' fits (module
     docstring): the interior rows, then per boundary part its Dirichlet rows and its natural rows on
     each field's slots (the node's own row, then its fictitious nodes'), in the order
-    :func:`assemble` builds them. ``conditions`` and ``collocation`` as for :func:`assemble`."""
+    :func:`assemble` builds them. ``conditions`` and ``collocation`` as for :func:`assemble`;
+    ``boundary_data``: each part's ``BOUNDARY_DATA`` at its nodes, where already evaluated (by
+    :func:`~dtmgen.runtime.finite.check_boundary_values`)."""
     F = len(module.FIELDS)
     ne = len(module.EXPONENTS)
     conditions = (1,) * F if conditions is None else tuple(conditions)
@@ -269,7 +272,9 @@ def global_rows(
         normal = nodes.normals[ids].T
         tables, per_node = boundary_table(module, part, nodes.points[ids], nodes.normals[ids])
         data_fn = module.BOUNDARY_DATA[part]
-        if data_fn is None:
+        if boundary_data is not None and part in boundary_data:
+            data_all = boundary_data[part]
+        elif data_fn is None:
             data_all = np.zeros((len(ids), len(index)))
         else:
             data_all = data_fn(*coords, *normal) if module.BOUNDARY_CURVED[part] else data_fn(*coords)
@@ -306,6 +311,7 @@ def assemble(
     collocation: list[tuple[int, np.ndarray, np.ndarray]] | None = None,
     extended_h: float | None = None,
     rows: list[FitRows | DirectRows] | None = None,
+    boundary_data: dict[str, np.ndarray] | None = None,
 ) -> GlobalSystem:
     """The global system. ``conditions[f]`` is how many boundary conditions field ``f`` carries on
     each part (default one): the first is the boundary node's own row, the ``s``-th further one
@@ -315,7 +321,8 @@ def assemble(
     linearised PDE, :mod:`dtmgen.drivers.newton`). ``extended_h`` (the smoothing length) builds
     the matrix in extended precision, each fit row corrected to reproduce its node's basis
     exactly (:mod:`~dtmgen.runtime.refine`). ``rows`` replaces :func:`global_rows` (the eigen
-    driver's rows with the eigenvalue's terms eliminated, :mod:`dtmgen.drivers.eigen`)."""
+    driver's rows with the eigenvalue's terms eliminated, :mod:`dtmgen.drivers.eigen`);
+    ``boundary_data`` as for :func:`global_rows`."""
     N, F = nodes.count, basis.fields
     nfree = basis.n_free
     extended = extended_h is not None
@@ -378,7 +385,7 @@ def assemble(
         direct[row_ids] = True
 
     if rows is None:
-        rows = global_rows(module, nodes, sources, conditions, collocation)
+        rows = global_rows(module, nodes, sources, conditions, collocation, boundary_data)
     for block in rows:
         if isinstance(block, DirectRows):
             direct_rows(block.node_ids, block.row_ids, block.data, block.fields)

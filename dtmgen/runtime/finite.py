@@ -41,9 +41,11 @@ def check_sources(scene, module, sources: np.ndarray | None, at: np.ndarray) -> 
     )
 
 
-def check_boundary_values(scene, module, nodes) -> None:
+def check_boundary_values(scene, module, nodes) -> dict[str, np.ndarray]:
     """Refuse non-finite boundary data at the boundary nodes of every part (``BOUNDARY_DATA``, as
-    the assembly evaluates it: the boundary nodes only, a small share of the work)."""
+    the assembly evaluates it: the boundary nodes only, a small share of the work); returns the
+    data checked, by part, for the assembly to take (:func:`~dtmgen.runtime.assembly.global_rows`)."""
+    checked = {}
     for p_index, part in enumerate(nodes.parts):
         data_fn = module.BOUNDARY_DATA.get(part)
         ids = np.flatnonzero(nodes.part == p_index)
@@ -52,7 +54,10 @@ def check_boundary_values(scene, module, nodes) -> None:
         coords, normal = nodes.points[ids].T, nodes.normals[ids].T
         with np.errstate(all="ignore"):
             data = data_fn(*coords, *normal) if module.BOUNDARY_CURVED[part] else data_fn(*coords)
-        check_boundary_data(scene, module, part, np.asarray(data, dtype=float), nodes.points[ids], ids)
+        data = np.asarray(data, dtype=float)
+        check_boundary_data(scene, module, part, data, nodes.points[ids], ids)
+        checked[part] = data
+    return checked
 
 
 def check_boundary_data(scene, module, part: str, data: np.ndarray, points: np.ndarray, nodes: np.ndarray) -> None:

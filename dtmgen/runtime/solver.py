@@ -162,6 +162,8 @@ class Setup:
     support_chosen: bool = False  # the kernel parameter and h factor are the default support's (support.py)
     #: (N,) each node's spacing over the node set's, where it varies (its support and kernel scale with it)
     ratio: np.ndarray | None = None
+    #: ``(nodes, {part: data})``: the boundary data checked at these nodes, which the assembly takes
+    boundary_data: tuple | None = None
 
     @property
     def nonlinear(self) -> bool:
@@ -294,10 +296,11 @@ def prepare(
     with np.errstate(all="ignore"):  # a non-finite datum is named by check_sources, not warned about by numpy
         sources = module.source_coefficients(*at.T) if hasattr(module, "source_coefficients") else None
     check_sources(scene, module, sources, at)  # runtime/finite.py: a non-finite datum named, not a NaN solve
-    check_boundary_values(scene, module, node_set)
+    boundary_data = (node_set, check_boundary_values(scene, module, node_set))
     required = fit_used(module, node_set)
     chosen = kernel in KERNELS and options.rho is None and options.h_factor is None
-    return Setup(scene, options, module, node_set, at, ker, h, nb, sources, required, timings, started, chosen, ratio)
+    parts = (scene, options, module, node_set, at, ker, h, nb, sources, required, timings, started, chosen, ratio)
+    return Setup(*parts, boundary_data=boundary_data)
 
 
 def _same_supports(neighbours, nodes: NodeSet, radius: float) -> bool:
@@ -358,8 +361,17 @@ def discretise(
     )
     tick_assembly = time.perf_counter()
     extended = extended_precision(scene, options, method)
+    checked = setup.boundary_data  # evaluated once, for the check and the rows
     system = assemble(
-        module, basis, node_set, nb, fits, sources, scene.conditions_needed, extended_h=h if extended else None
+        module,
+        basis,
+        node_set,
+        nb,
+        fits,
+        sources,
+        scene.conditions_needed,
+        extended_h=h if extended else None,
+        boundary_data=checked[1] if checked is not None and checked[0] is node_set else None,
     )
     matrix, scale = equilibrate_rows(system.matrix, len(scene.field_names), in_place=True)  # kept only scaled
     exact_matrix = None

@@ -10,7 +10,8 @@ import scipy.sparse as sps
 
 from dtmgen import SolveOptions
 from dtmgen.runtime import linear
-from dtmgen.runtime.solver import discretise
+from dtmgen.runtime.negligible import drop_negligible
+from dtmgen.runtime.solver import discretise, equilibrate_rows
 
 
 @pytest.fixture(scope="module")
@@ -44,3 +45,30 @@ def test_direct_solve_measures_from_one_product_are_the_separate_ones(system):
     # the banded LU and SuperLU give the same solution to rounding
     other = linear.solve_linear(system.matrix, system.rhs, "superlu")
     assert np.max(np.abs(other.values - x)) <= 1e-12 * np.max(np.abs(x))
+
+
+def test_a_solve_evaluates_each_parts_boundary_data_once_and_assembles_the_same_rows(monkeypatch):
+    """The data checked for finiteness (runtime/finite.py) are the ones the rows take: one
+    evaluation per part, and the system is the one assembled from data evaluated anew."""
+    from dtmgen.runtime import assembly
+    from dtmgen.runtime.solver import prepare
+
+    options = SolveOptions(method="dtm4", order=4, spacing=0.5, kernel="rsgf", rho=4.0)
+    module = prepare("poisson2d", options).module
+    calls = []
+    for part, function in list(module.BOUNDARY_DATA.items()):
+        if function is not None:
+
+            def counted(*args, _f=function, _p=part):
+                calls.append(_p)
+                return _f(*args)
+
+            monkeypatch.setitem(module.BOUNDARY_DATA, part, counted)
+    d = discretise("poisson2d", options)
+    assert sorted(calls) == sorted(p for p, f in module.BOUNDARY_DATA.items() if f is not None)  # once each
+    anew = assembly.assemble(d.module, d.basis, d.nodes, d.neighbours, d.fits, d.sources, d.scene.conditions_needed)
+    assert len(calls) == 2 * len(set(calls))
+    matrix, scale = equilibrate_rows(anew.matrix)
+    drop_negligible(matrix)
+    assert (abs(matrix - d.matrix) > 0).nnz == 0
+    assert np.array_equal(anew.rhs * scale, d.rhs)
