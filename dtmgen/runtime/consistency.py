@@ -34,9 +34,9 @@ def reproduction_error(
     candidates = np.flatnonzero(required)
     if not candidates.size:
         return 0.0
-    if fits.left is None:  # one operator per pattern: check a node of each pattern in use
+    if fits.left is None:  # one operator per pattern: check a node of each pattern in use, in pattern order
         _, first = np.unique(fits.pattern[candidates], return_index=True)
-        candidates = candidates[np.sort(first)]
+        candidates = candidates[first]
     nodes = candidates
     if len(candidates) > SAMPLE:  # every node its own operator: an even sample and the worst-conditioned
         even = candidates[np.linspace(0, len(candidates) - 1, SAMPLE).astype(int)]
@@ -59,7 +59,11 @@ def reproduction_error(
             flat = mono.reshape(-1, n_e)
             phi = np.stack([flat @ r for r in basis.reduction], axis=-2).reshape(len(ids), m, F, n_free)
         phi *= nb.mask[ids][:, :, None, None]  # padding slots carry no data
-        operators = fits.patterns[fits.pattern[ids]]
+        used = fits.pattern[ids]
+        if len(used) and used[-1] - used[0] == len(used) - 1 and np.all(np.diff(used) == 1):
+            operators = fits.patterns[used[0] : used[-1] + 1]  # every pattern once, in order: a view, no gathered copy
+        else:
+            operators = fits.patterns[used]
         if fits.left is not None:  # node-dependent: left factor per node times the pattern's right factor
             operators = (fits.left[ids] @ operators.reshape(len(ids), n_t, m * F)).reshape(len(ids), -1, m, F)
         product = operators.reshape(len(ids), -1, m * F) @ phi.reshape(len(ids), m * F, -1)
