@@ -12,6 +12,12 @@ With ``--set baseline=PATH``, ``PATH`` a checkout of another commit (``git archi
 -C /tmp/base``), each case runs in fresh processes alternating between the two checkouts,
 ``rounds`` times, and each figure is the least over the rounds: both see the machine as it is
 then. docs/benchmarks.md's "Start-up and small solves" table is such a run.
+
+``--set allocator=keep`` runs each process with dtmgen's allocator setting
+(:func:`dtmgen.runtime.allocator.keep_freed_memory`, which the ``dtmgen`` command makes): freed arrays
+are reused instead of mapped afresh, as they are in fem_compare's process, whose larger solves have
+raised glibc's thresholds by the time its small ones run. The default, ``system``, is a library
+call's process as it starts, whose small solves pay each temporary's page faults again.
 """
 
 from __future__ import annotations
@@ -101,13 +107,15 @@ def profile(repeats: int, top: int = TOP) -> list[tuple[str, float, int]]:
     return sorted(rows, key=lambda r: -r[1])[:top]
 
 
-def _worker(source: Path, cache: str, repeats: int, cases, with_profile: bool) -> dict:
+def _worker(source: Path, cache: str, repeats: int, cases, with_profile: bool, allocator: str = "system") -> dict:
     """``measure`` (and ``profile``) in a fresh process running the checkout ``source``: this file
     is loaded by its path, so the other checkout needs only its ``dtmgen``; the process starts in
     ``source`` (``python -c`` puts its working folder first on the path)."""
+    keep = "from dtmgen.runtime.allocator import keep_freed_memory; keep_freed_memory(); "
     code = (
         "import importlib.util, json; import dtmgen; "
-        f"spec = importlib.util.spec_from_file_location('small_solve_worker', {str(Path(__file__).resolve())!r}); "
+        + (keep if allocator == "keep" else "")
+        + f"spec = importlib.util.spec_from_file_location('small_solve_worker', {str(Path(__file__).resolve())!r}); "
         "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
         f"out = {{'cases': m.measure({list(cases)!r}, {repeats}), 'dtmgen': dtmgen.__file__}}; "
         f"out['profile'] = m.profile({repeats}) if {with_profile} else []; print(json.dumps(out))"
@@ -120,7 +128,9 @@ def _worker(source: Path, cache: str, repeats: int, cases, with_profile: bool) -
     return found
 
 
-def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 3) -> None:
+def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 3, allocator: str = "system") -> None:
+    if allocator not in ("system", "keep"):
+        raise ValueError(f"allocator is 'system' or 'keep', not {allocator!r}")
     cases = CASES[:1] if report.quick else CASES
     repeats = 5 if report.quick else repeats
     sources = {"this checkout": ROOT}
@@ -135,7 +145,8 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
         for r in range(rounds):
             for label, source in sources.items():  # alternating: both see the machine as it is
                 cache = os.path.join(tmp, label.replace(" ", "-"))
-                found = _worker(source, cache, repeats, cases, with_profile=r == rounds - 1 and not report.quick)
+                profiled = r == rounds - 1 and not report.quick
+                found = _worker(source, cache, repeats, cases, profiled, allocator)
                 for key, row in found["cases"].items():
                     kept = results[label].setdefault(key, row)
                     for name, value in row.items():
@@ -147,7 +158,8 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
                     profiles[label] = found["profile"]
     columns = (*STAGES, "rest", "wall", "outside_fits", "after_total", "call")
     print(
-        f"warm dtmgen.runtime.solve('poisson2d', dtm4, rho 5), fastest of {repeats} in each of {rounds} round(s), ms:"
+        f"warm dtmgen.runtime.solve('poisson2d', dtm4, rho 5), allocator {allocator}, fastest of {repeats} in each "
+        f"of {rounds} rounds, ms:"
     )
     print(f"{'case':<22}{'source':<15}" + "".join(f"{c:>13}" for c in columns) + "   error %")
     for key in results["this checkout"]:
