@@ -11,10 +11,11 @@ factor of about sqrt(2) a step), so that no family's best configuration for a ta
 two of its steps while another's does not. FEM runs every size up to :data:`FEM_DOF_LIMIT` degrees
 of freedom, dtmgen (ssph, dtm3, dtm4 at orders 2-8) every spacing down to 4 / :data:`FINEST`,
 RBF-FD (degrees 2, 4, 6) from 4/8 down to the same.
-For each target error the least time each family needs to reach it is reported; then the fastest
-dtmgen and the fastest scikit-fem run of each target are timed again in alternated rounds, and
-their ratio is the figure the targets check (the sweep takes minutes, over which the machine's
-speed drifts).
+For each target error the least time each family needs to reach it is reported; then each side's
+fastest runs of each target (up to three, within twice the fastest's sweep time: :func:`candidates`)
+are timed again in alternated rounds, and the ratio of the two sides' least times is the figure the
+targets check (the sweep takes minutes, over which the machine's speed drifts, and one run's best
+of three can miss a configuration by the noise alone).
 
 Writes docs/figures/fem_compare.png and prints the tables that docs/benchmarks.md quotes. Needs
 scikit-fem; the RBF-FD rows need treverhines-rbf (left out, with a note, where it is missing).
@@ -145,16 +146,31 @@ def _dtmgen_wall(result) -> float:
 
 #: Alternated rounds of the side-by-side timing of the fastest configurations of each target.
 ROUNDS = 5
+#: Each side's candidates for a target, timed again side by side: its fastest configurations that
+#: reach the target (at most this many), within :data:`CANDIDATE_SPREAD` of its fastest sweep time.
+CANDIDATES = 3
+CANDIDATE_SPREAD = 2.0
 
 
-def side_by_side(ours: dict, theirs: dict, rounds: int = ROUNDS) -> tuple[float, float]:
-    """The least wall time of each of two runs timed again in alternation, ``rounds`` rounds: both
-    see the machine as it is then (its speed drifts over the minutes the sweep takes)."""
-    mine, peer = [], []
+def side_by_side(ours: list[dict], theirs: list[dict], rounds: int = ROUNDS) -> tuple[dict, float, dict, float]:
+    """Each side's candidate runs timed again in alternation, ``rounds`` rounds (all of one side's,
+    then all of the other's, each round): both sides see the machine as it is then (its speed
+    drifts over the minutes the sweep takes, and a sweep time is one best of three, so the fastest
+    in the sweep need not be the fastest). Returns each side's fastest candidate and its least time."""
+    times: dict[int, list[float]] = {id(r): [] for r in (*ours, *theirs)}
     for _ in range(rounds):
-        mine.append(ours["again"]())
-        peer.append(theirs["again"]())
-    return min(mine), min(peer)
+        for r in (*ours, *theirs):
+            times[id(r)].append(r["again"]())
+    mine = min(ours, key=lambda r: min(times[id(r)]))
+    peer = min(theirs, key=lambda r: min(times[id(r)]))
+    return mine, min(times[id(mine)]), peer, min(times[id(peer)])
+
+
+def candidates(runs: list[dict], families: list[str], target: float) -> list[dict]:
+    """The fastest runs of ``families`` that reach ``target``: at most :data:`CANDIDATES`, each
+    within :data:`CANDIDATE_SPREAD` of the fastest one's sweep time."""
+    ok = sorted((r for r in runs if r["family"] in families and r["error"] <= target), key=lambda r: r["time"])
+    return [r for r in ok[:CANDIDATES] if r["time"] <= CANDIDATE_SPREAD * ok[0]["time"]] if ok else []
 
 
 def rbffd_runs(report: Report) -> list[dict]:
@@ -232,16 +248,19 @@ def run(report: Report) -> None:
     fem = [f for f in families if f.startswith("FEM")]
     ours = [f for f in families if f.startswith("dtmgen")]
     for t in TARGETS:
-        best_ours = min((b for f in ours if (b := least_time(runs, f, t))), key=lambda r: r["time"], default=None)
-        best_fem = min((b for f in fem if (b := least_time(runs, f, t))), key=lambda r: r["time"], default=None)
+        mine, peers = candidates(runs, ours, t), candidates(runs, fem, t)
+        best_ours, best_fem = (mine or [None])[0], (peers or [None])[0]
         name = f"at {t:g} %: scikit-fem's least time / dtmgen's"
         if best_ours and best_fem:
-            ours_time, fem_time = side_by_side(best_ours, best_fem, 2 if report.quick else ROUNDS)
+            rounds = 2 if report.quick else ROUNDS
+            best_ours, ours_time, best_fem, fem_time = side_by_side(mine, peers, rounds)
+            tried = ", ".join(r["label"] for r in mine) + " against " + ", ".join(r["label"] for r in peers)
             print(
                 f"target {t:g} %: dtmgen {ours_time:.4f} s ({best_ours['label']}), scikit-fem {fem_time:.4f} s "
-                f"({best_fem['label']}), timed again side by side: FEM / dtmgen = {fem_time / ours_time:.1f}"
+                f"({best_fem['label']}), timed again side by side: FEM / dtmgen = {fem_time / ours_time:.1f} "
+                f"(candidates {tried})"
             )
-            note = f"{best_fem['label']} against {best_ours['label']}, best of {ROUNDS} alternated rounds"
+            note = f"{best_fem['label']} against {best_ours['label']}, best of {rounds} alternated rounds"
             report.figure(name, fem_time / ours_time, "x", note)
         else:
             report.figure(name, None, "x", "a side did not reach this error")
