@@ -504,7 +504,8 @@ def banded_condition(lu: np.ndarray, pivots: np.ndarray, kl: int, ku: int, norm:
 def norm_1(matrix: sps.spmatrix) -> float:
     """``||A||_1``, the largest column sum of magnitudes (one pass; ``spla.norm`` copies): a
     weighted bincount of the columns up to :data:`NORM_BINCOUNT_ENTRIES` entries (no sparse
-    matrix to build: 3x faster at 629 nodes), ``A^T 1`` above (1.6x the bincount at 10^6 nodes)."""
+    matrix to build: 2.9x faster at 171 nodes, 6 500 entries; equal at 629, 33 000), ``A^T 1``
+    above (1.6x the bincount at 10^6 nodes). The same sums, in the same order, bit for bit."""
     csr = matrix if sps.isspmatrix_csr(matrix) else sps.csr_matrix(matrix)
     if csr.nnz <= NORM_BINCOUNT_ENTRIES:
         sums = np.bincount(csr.indices, weights=np.abs(csr.data), minlength=csr.shape[1])
@@ -514,7 +515,7 @@ def norm_1(matrix: sps.spmatrix) -> float:
 
 
 #: :func:`norm_1` takes a weighted bincount up to this many entries, the sparse product above.
-NORM_BINCOUNT_ENTRIES = 1 << 20
+NORM_BINCOUNT_ENTRIES = 1 << 15
 
 
 def _check_direct(values: np.ndarray, condition: float, limit: float) -> None:

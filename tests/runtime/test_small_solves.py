@@ -1,4 +1,4 @@
-"""The direct solve's measures at small sizes: the 1-norm by a weighted bincount (below
+"""The direct solve's measures at small sizes: the 1-norm by a weighted bincount (up to
 ``NORM_BINCOUNT_ENTRIES``) is the sparse product's bit for bit, and the residual and backward error
 from one product ``A x - b`` are the ones computed each on its own."""
 
