@@ -4,10 +4,18 @@ Same box [0, 4] x [0, 9], same source (-Lap T = 2 sin x cos y), same Dirichlet d
 measure: the relative L2 error in percent over the solution's nodal values (FEM: all Lagrange
 degrees of freedom; meshless: all nodes). Times are wall seconds of mesh/nodes + assembly +
 solve in this process, after a warm-up run of each configuration (dtmgen: module cache warm).
-For each target error the least time each family needs to reach it is reported; then the fastest
-dtmgen and the fastest scikit-fem run of each target are timed again in alternated rounds, and
-their ratio is the figure the targets check (the sweep takes minutes, over which the machine's
-speed drifts).
+Every family sweeps the same density of configurations: meshes of n x about 9/4 n squares (FEM,
+each split into two triangles) and grids of spacing 4 / n (dtmgen and RBF-FD: n + 1 nodes along x,
+about 9/4 n + 1 along y), with n = round(4 * 2^(k/2)) (:data:`SIZES`: 4, 6, 8, 11, 16, ..., a
+factor of about sqrt(2) a step), so that no family's best configuration for a target falls between
+two of its steps while another's does not. FEM runs every size up to :data:`FEM_DOF_LIMIT` degrees
+of freedom, dtmgen (ssph, dtm3, dtm4 at orders 2-8) every spacing down to 4 / :data:`FINEST`,
+RBF-FD (degrees 2, 4, 6) from 4/8 down to the same.
+For each target error the least time each family needs to reach it is reported; then each side's
+fastest runs of each target (up to three, within twice the fastest's sweep time: :func:`candidates`)
+are timed again in alternated rounds, and the ratio of the two sides' least times is the figure the
+targets check (the sweep takes minutes, over which the machine's speed drifts, and one run's best
+of three can miss a configuration by the noise alone).
 
 Writes docs/figures/fem_compare.png and prints the tables that docs/benchmarks.md quotes. Needs
 scikit-fem; the RBF-FD rows need treverhines-rbf (left out, with a note, where it is missing).
@@ -30,6 +38,15 @@ TARGETS = (1e-2, 1e-4, 1e-6)
 SPEED_TARGETS = {1e-4: 20.0, 1e-6: 100.0}
 
 
+#: Intervals along x (the box's side of 4) of every mesh and grid of the sweep, both families:
+#: round(4 * 2^(k/2)), a factor of about sqrt(2) a step; the spacings 1, 1/2, ... 1/128 are among them.
+SIZES = tuple(int(round(4 * 2 ** (k / 2))) for k in range(15))  # 4, 6, 8, 11, 16, 23, ..., 362, 512
+#: FEM meshes stop before this many degrees of freedom (the comparison is settled well before).
+FEM_DOF_LIMIT = 400_000
+#: The meshless grids go down to the spacing 4 / FINEST (1/32: 37 000 nodes).
+FINEST = 128
+
+
 def exact(x, y):
     return np.sin(x) * np.cos(y)
 
@@ -47,18 +64,13 @@ def fem_runs(quick: bool) -> list[dict]:
         return 2 * np.sin(w.x[0]) * np.cos(w.x[1]) * v
 
     elements = {1: skfem.ElementTriP1, 2: skfem.ElementTriP2, 3: skfem.ElementTriP3, 4: skfem.ElementTriP4}
-    sizes = {
-        1: (8, 16, 32, 64, 128, 256, 512),
-        2: (4, 8, 16, 32, 64, 128, 256),
-        3: (4, 8, 16, 32, 64, 128),
-        4: (4, 8, 16, 32, 64, 96),
-    }
+    sizes = {p: SIZES for p in elements}
     if quick:
         elements, sizes = {1: elements[1], 2: elements[2]}, {1: (8, 16), 2: (4, 8)}
     runs = []
     for p, element in elements.items():
         for n in sizes[p]:
-            if (p * n + 1) * (p * int(9 / 4 * n) + 1) > 400_000:
+            if (p * n + 1) * (p * int(9 / 4 * n) + 1) > FEM_DOF_LIMIT:
                 break  # beyond this the comparison is settled and the direct solve needs minutes
 
             def run(n=n, element=element, p=p):
@@ -95,8 +107,8 @@ def dtmgen_runs(quick: bool) -> list[dict]:
     configs = []
     for method in ("dtm4",) if quick else ("ssph", "dtm3", "dtm4"):
         for order, rho in ((4, 4.0), (6, 5.0)) if quick else ((2, 4.0), (4, 4.0), (6, 5.0), (8, 5.0)):
-            for spacing in (1.0, 0.5) if quick else (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125):
-                configs.append((method, order, rho, spacing))
+            for n in (4, 8) if quick else (n for n in SIZES if n <= FINEST):
+                configs.append((method, order, rho, 4 / n))
     runs = []
     for method, order, rho, spacing in configs:
         kwargs = dict(method=method, order=order, spacing=spacing, kernel="rsgf", rho=rho)
@@ -115,12 +127,12 @@ def dtmgen_runs(quick: bool) -> list[dict]:
                 "size": best.nodes.count,
                 "time": wall,
                 "error": best.l2_error_percent,
-                "label": f"{method} p={order} h={spacing}",
+                "label": f"{method} p={order} h={spacing:.4g}",
                 "again": lambda kwargs=kwargs: _dtmgen_wall(solve("poisson2d", SolveOptions(**kwargs))),
             }
         )
         print(
-            f"{method} p={order} rho={rho} h={spacing}: {best.nodes.count} nodes {wall:.3f} s "
+            f"{method} p={order} rho={rho} h={spacing:.4g}: {best.nodes.count} nodes {wall:.3f} s "
             f"{best.l2_error_percent:.3e} %",
             file=sys.stderr,
         )
@@ -134,16 +146,31 @@ def _dtmgen_wall(result) -> float:
 
 #: Alternated rounds of the side-by-side timing of the fastest configurations of each target.
 ROUNDS = 5
+#: Each side's candidates for a target, timed again side by side: its fastest configurations that
+#: reach the target (at most this many), within :data:`CANDIDATE_SPREAD` of its fastest sweep time.
+CANDIDATES = 3
+CANDIDATE_SPREAD = 2.0
 
 
-def side_by_side(ours: dict, theirs: dict, rounds: int = ROUNDS) -> tuple[float, float]:
-    """The least wall time of each of two runs timed again in alternation, ``rounds`` rounds: both
-    see the machine as it is then (its speed drifts over the minutes the sweep takes)."""
-    mine, peer = [], []
+def side_by_side(ours: list[dict], theirs: list[dict], rounds: int = ROUNDS) -> tuple[dict, float, dict, float]:
+    """Each side's candidate runs timed again in alternation, ``rounds`` rounds (all of one side's,
+    then all of the other's, each round): both sides see the machine as it is then (its speed
+    drifts over the minutes the sweep takes, and a sweep time is one best of three, so the fastest
+    in the sweep need not be the fastest). Returns each side's fastest candidate and its least time."""
+    times: dict[int, list[float]] = {id(r): [] for r in (*ours, *theirs)}
     for _ in range(rounds):
-        mine.append(ours["again"]())
-        peer.append(theirs["again"]())
-    return min(mine), min(peer)
+        for r in (*ours, *theirs):
+            times[id(r)].append(r["again"]())
+    mine = min(ours, key=lambda r: min(times[id(r)]))
+    peer = min(theirs, key=lambda r: min(times[id(r)]))
+    return mine, min(times[id(mine)]), peer, min(times[id(peer)])
+
+
+def candidates(runs: list[dict], families: list[str], target: float) -> list[dict]:
+    """The fastest runs of ``families`` that reach ``target``: at most :data:`CANDIDATES`, each
+    within :data:`CANDIDATE_SPREAD` of the fastest one's sweep time."""
+    ok = sorted((r for r in runs if r["family"] in families and r["error"] <= target), key=lambda r: r["time"])
+    return [r for r in ok[:CANDIDATES] if r["time"] <= CANDIDATE_SPREAD * ok[0]["time"]] if ok else []
 
 
 def rbffd_runs(report: Report) -> list[dict]:
@@ -162,7 +189,7 @@ def rbffd_runs(report: Report) -> list[dict]:
     scene = load_scene("poisson2d")
     runs = []
     quick = report.quick
-    for spacing in (0.5, 0.25) if quick else (0.5, 0.25, 0.125, 0.0625, 0.03125):
+    for spacing in (0.5, 0.25) if quick else (4 / n for n in SIZES if 8 <= n <= FINEST):
         for degree, stencil in ((2, 21),) if quick else ((2, 21), (4, 45), (6, 70)):
 
             def run(spacing=spacing, stencil=stencil, degree=degree):
@@ -185,7 +212,7 @@ def rbffd_runs(report: Report) -> list[dict]:
                 first = run()
                 wall, err, n = min([first, *(run() for _ in range(2 if first[0] < 2 else 0))], key=lambda t: t[0])
             except Exception as exc:  # noqa: BLE001
-                print(f"RBF-FD failed at h={spacing}, degree {degree}: {exc}", file=sys.stderr)
+                print(f"RBF-FD failed at h={spacing:.4g}, degree {degree}: {exc}", file=sys.stderr)
                 continue
             runs.append(
                 {
@@ -193,10 +220,10 @@ def rbffd_runs(report: Report) -> list[dict]:
                     "size": n,
                     "time": wall,
                     "error": err,
-                    "label": f"deg {degree} h={spacing}",
+                    "label": f"deg {degree} h={spacing:.4g}",
                 }
             )
-            print(f"RBF-FD deg={degree} h={spacing}: {n} nodes {wall:.3f} s {err:.3e} %", file=sys.stderr)
+            print(f"RBF-FD deg={degree} h={spacing:.4g}: {n} nodes {wall:.3f} s {err:.3e} %", file=sys.stderr)
     return runs
 
 
@@ -221,16 +248,19 @@ def run(report: Report) -> None:
     fem = [f for f in families if f.startswith("FEM")]
     ours = [f for f in families if f.startswith("dtmgen")]
     for t in TARGETS:
-        best_ours = min((b for f in ours if (b := least_time(runs, f, t))), key=lambda r: r["time"], default=None)
-        best_fem = min((b for f in fem if (b := least_time(runs, f, t))), key=lambda r: r["time"], default=None)
+        mine, peers = candidates(runs, ours, t), candidates(runs, fem, t)
+        best_ours, best_fem = (mine or [None])[0], (peers or [None])[0]
         name = f"at {t:g} %: scikit-fem's least time / dtmgen's"
         if best_ours and best_fem:
-            ours_time, fem_time = side_by_side(best_ours, best_fem, 2 if report.quick else ROUNDS)
+            rounds = 2 if report.quick else ROUNDS
+            best_ours, ours_time, best_fem, fem_time = side_by_side(mine, peers, rounds)
+            tried = ", ".join(r["label"] for r in mine) + " against " + ", ".join(r["label"] for r in peers)
             print(
                 f"target {t:g} %: dtmgen {ours_time:.4f} s ({best_ours['label']}), scikit-fem {fem_time:.4f} s "
-                f"({best_fem['label']}), timed again side by side: FEM / dtmgen = {fem_time / ours_time:.1f}"
+                f"({best_fem['label']}), timed again side by side: FEM / dtmgen = {fem_time / ours_time:.1f} "
+                f"(candidates {tried})"
             )
-            note = f"{best_fem['label']} against {best_ours['label']}, best of {ROUNDS} alternated rounds"
+            note = f"{best_fem['label']} against {best_ours['label']}, best of {rounds} alternated rounds"
             report.figure(name, fem_time / ours_time, "x", note)
         else:
             report.figure(name, None, "x", "a side did not reach this error")
