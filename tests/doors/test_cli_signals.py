@@ -28,7 +28,8 @@ def _wait_for(path, proc, timeout: float = 120.0) -> None:
 
 def test_ctrl_c_exits_130_with_one_line_and_no_traceback(tmp_path):
     env = {**os.environ, "DTMGEN_CACHE": str(tmp_path / "cache")}
-    proc = _dtmgen("solve", "poisson2d", "--method", "dtm4", "--order", "8", "--spacing", "0.02", env=env)
+    # about 10 s of work at spacing 0.01 (3.6 x 10^5 nodes), so the signal lands while it runs
+    proc = _dtmgen("solve", "poisson2d", "--method", "dtm4", "--order", "8", "--spacing", "0.01", env=env)
     _wait_for(tmp_path / "cache", proc)  # the cache is made when the module is generated: the solve is at work
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
@@ -59,7 +60,8 @@ def test_a_cache_folder_others_can_write_to_is_refused_with_status_2(tmp_path, m
 def test_ctrl_c_at_the_terminal_ends_a_sweep_and_its_workers_quietly(tmp_path):
     """A terminal sends SIGINT to the whole process group: the sweep's workers ignore it, the sweep exits 130."""
     env = {**os.environ, "DTMGEN_CACHE": str(tmp_path / "cache")}
-    argv = ["trade", "poisson2d", "--methods", "dtm3,dtm4", "--orders", "2,4,6,8", "--spacings", "0.25,0.125,0.0625"]
+    spacings = "0.25,0.125,0.0625,0.03125"  # a sweep of minutes, which the Ctrl-C ends
+    argv = ["trade", "poisson2d", "--methods", "dtm3,dtm4", "--orders", "2,4,6,8", "--spacings", spacings]
     proc = _dtmgen(
         *argv, "--out", str(tmp_path / "trade"), "--quiet", "--workers", "2", env=env, start_new_session=True
     )
