@@ -24,6 +24,7 @@ SymPy, no SciPy): the command line reads it before it knows which command runs.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass, replace
 from typing import Any
@@ -33,7 +34,7 @@ from .scene.errors import SceneError
 #: The meshless methods (docs/methods.md).
 METHODS = ("ssph", "dtm1", "dtm2", "dtm3", "dtm4")
 #: How the least-squares fits (ssph, dtm4) are solved.
-LOCAL_SOLVES = ("qr", "svd", "normal")
+LOCAL_SOLVES = ("qr", "svd", "normal", "compiled")
 #: The global solvers (``auto`` picks by size and structure, docs/architecture.md).
 SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 #: The local bases: reduced with the PDE built in (``dtm``), or the full Taylor basis (``ssph``).
@@ -202,7 +203,8 @@ class SolveOptions:
         "qr",
         "weighted least squares by QR (default; the SVD where a node's fit is rank-deficient), by the thesis's "
         "normal equations (Cholesky, faster on scattered nodes; QR where a node's fit is too ill-conditioned "
-        "for them), or by SVD",
+        "for them), or by SVD; compiled = the normal equations by a compiled per-node kernel (needs numba: "
+        "pip install 'dtmgen[fast]')",
         parse="choice",
         choices=LOCAL_SOLVES,
     )
@@ -282,6 +284,11 @@ class SolveOptions:
     def __post_init__(self) -> None:
         _choice("method", self.method, METHODS)
         _choice("local_solve", self.local_solve, LOCAL_SOLVES)
+        if self.local_solve == "compiled" and importlib.util.find_spec("numba") is None:
+            raise OptionError(
+                "local_solve 'compiled' needs numba, which is not installed: pip install numba "
+                "(or pip install 'dtmgen[fast]'), or choose local_solve 'normal' (the same fit by numpy)"
+            )
         _choice("solver", self.solver, SOLVERS)
         _choice("precision", self.precision, PRECISIONS)
         if self.family is not None:

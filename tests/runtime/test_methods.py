@@ -4,6 +4,7 @@ neighbour (Eq. 3.5-3.10, 4.14-4.21, 4.23-4.35, 4.39/4.44)."""
 
 from __future__ import annotations
 
+from importlib.util import find_spec
 from itertools import product
 from math import comb
 
@@ -89,7 +90,13 @@ def _weight(patterns, kernel, p, derivative=(0, 0)):
 
 
 @pytest.mark.parametrize(("method", "family"), [("ssph", "ssph"), ("dtm4", "dtm")])
-@pytest.mark.parametrize("local_solve", LOCAL_SOLVES)
+@pytest.mark.parametrize(
+    "local_solve",
+    [
+        pytest.param(s, marks=pytest.mark.skipif(s == "compiled" and find_spec("numba") is None, reason="no numba"))
+        for s in LOCAL_SOLVES
+    ],
+)
 def test_least_squares_fits_are_the_weighted_least_squares_solutions(method, family, local_solve):
     """SSPH (Eq. 3.9-3.10: C Q = D F, the normal equations) and DTM-IV: the operator of each
     pattern is ``C^-1 D`` with ``C = sum_j W_j P_j P_j^T``, ``D_j = W_j P_j``."""

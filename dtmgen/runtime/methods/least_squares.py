@@ -40,7 +40,12 @@ def least_squares_patterns(patterns: PatternBlock, known: bool = False):
     neighbours, ``o = -H kappa`` with ``kappa_j = mono_j . c_known``, is then ``-G c_known`` per
     node), in batches of patterns (:func:`~dtmgen.runtime.local_algebra.pattern_batches`). The
     patterns' ``columns`` scale the basis for the factorisation (a varying spacing), the operators
-    then returned unscaled."""
+    then returned unscaled. ``local_solve="compiled"``: the normal equations by one compiled pass
+    per pattern (:mod:`.compiled_fit`)."""
+    if patterns.local_solve == "compiled":
+        from .compiled_fit import compiled_least_squares_patterns
+
+        return compiled_least_squares_patterns(patterns, known)
     module, basis, kernel, columns = patterns.module, patterns.basis, patterns.kernel, patterns.columns
     off_u, mask_u = patterns.offsets, patterns.mask
     u, width = mask_u.shape

@@ -1,0 +1,250 @@
+"""The weighted least-squares fit of distinct neighbour patterns by the normal equations, compiled
+(``local_solve="compiled"``, the optional dependency numba: ``pip install 'dtmgen[fast]'``).
+
+The same fit as ``local_solve="normal"`` (:func:`~dtmgen.runtime.local_algebra.least_squares_pseudo_inverse`,
+the thesis's ``C Q = D F``, Eq. 3.9), one pass per pattern instead of batched numpy passes over
+every pattern: from the pattern's scaled offsets, its kernel weights ``W`` (evaluated by the
+kernel's numpy code first) and the basis ``P = M R`` (the monomials at the offsets times the
+module's reduction, Eq. 5.12; SSPH's is the identity), the weighted design ``D = sqrt(W) P``, the
+normal matrix ``C = D^T D``, its Cholesky factor ``C = R^T R``, ``R^-1`` by substitution, the
+1-norm condition ``||R||_1 ||R^-1||_1`` and the operator rows ``H = R^-1 R^-T D^T sqrt(W)``
+written directly into the output array (with the known part's ``G = sum_j H_j M_j``). A pattern
+whose ``C`` the Cholesky does not take, or whose condition reaches
+:data:`~dtmgen.runtime.local_algebra.NORMAL_CONDITION`, is solved again by the numpy QR path, as
+``normal`` does. numba is imported the first time this fit runs, never by ``import dtmgen``; the
+compiled kernel is cached on disk (numba's ``cache=True``, beside this file's ``__pycache__``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+
+from ...options import OptionError
+from ..local_algebra import NORMAL_CONDITION, pattern_batches
+from .base import PatternBlock, kernel_rows
+
+#: What a user runs to get the compiled fit.
+INSTALL = "pip install numba (or pip install 'dtmgen[fast]')"
+
+_compiled = None
+
+
+def available() -> bool:
+    """Whether numba can be imported (looked up without importing it)."""
+    return importlib.util.find_spec("numba") is not None
+
+
+def compiled_kernel():
+    """The compiled per-pattern kernel (:func:`_fit_patterns` through ``numba.njit``), compiled or
+    loaded from numba's disk cache the first time; :class:`~dtmgen.options.OptionError` naming the
+    install where numba is missing."""
+    global _compiled
+    if _compiled is None:
+        try:
+            import numba
+        except ImportError as error:
+            raise OptionError(f"local_solve 'compiled' needs numba, which is not installed: {INSTALL}") from error
+        _compiled = numba.njit(cache=True, nogil=True, parallel=False, fastmath={"reassoc", "contract"})(
+            _fit_patterns
+        )
+    return _compiled
+
+
+def compiled_least_squares_patterns(patterns: PatternBlock, known: bool = False):
+    """:func:`~dtmgen.runtime.methods.least_squares.least_squares_patterns` by the compiled normal
+    equations (module docstring): the operators ``(u, n_free, m, F)``, their conditions and, with
+    ``known``, ``G`` ``(u, n_free, F, n_e)``; the same as ``local_solve="normal"`` to rounding."""
+    from .least_squares import least_squares_patterns
+
+    fit = compiled_kernel()
+    basis, kernel, columns = patterns.basis, patterns.kernel, patterns.columns
+    off_u, mask_u = patterns.offsets, patterns.mask
+    u, width = mask_u.shape
+    fields, n_free = basis.fields, basis.n_free
+    n_e = len(basis.exponents)
+    if u == 0 or width * fields < n_free:  # no patterns, or fewer rows than unknowns: the SVD, as "normal" does
+        return least_squares_patterns(_solved_by(patterns, "normal"), known)
+    operators = patterns.operators((n_free, width, fields))
+    condition = np.empty(u)
+    G = np.empty((u, n_free, fields, n_e)) if known else np.empty((1, 1, 1, 1))
+    exponents = np.ascontiguousarray(basis.exponents, dtype=np.int64)
+    reduction = np.ascontiguousarray(basis.reduction, dtype=float)
+    unit = np.ones((1, n_free))
+    # the kernel's values (numpy) per batch of patterns: the only temporary a batch has
+    for batch in pattern_batches(u, width):
+        off = np.ascontiguousarray(off_u[batch], dtype=float)
+        weight = np.ascontiguousarray(kernel_rows(kernel, batch)(off) * mask_u[batch], dtype=float)
+        scale = unit if columns is None else np.ascontiguousarray(columns[batch], dtype=float)
+        fit(
+            off,
+            weight,
+            exponents,
+            reduction,
+            scale,
+            columns is not None,
+            NORMAL_CONDITION,
+            operators[batch],
+            G[batch] if known else G,
+            known,
+            condition[batch],
+        )
+    fallback = np.flatnonzero(~(condition < NORMAL_CONDITION))
+    if len(fallback):  # the normal equations' refusals, by QR (the SVD past its limit), as "normal" does
+        sub = PatternBlock(
+            patterns.module,
+            basis,
+            off_u[fallback],
+            mask_u[fallback],
+            kernel_rows(kernel, fallback),
+            "qr",
+            None if columns is None else columns[fallback],
+        )
+        operators[fallback], condition[fallback], G_sub = least_squares_patterns(sub, known)
+        if known:
+            G[fallback] = G_sub
+    return operators, condition, G if known else None
+
+
+def _solved_by(patterns: PatternBlock, how: str) -> PatternBlock:
+    return PatternBlock(
+        patterns.module,
+        patterns.basis,
+        patterns.offsets,
+        patterns.mask,
+        patterns.kernel,
+        how,
+        patterns.columns,
+        patterns.out,
+        patterns.mirrors,
+    )
+
+
+def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out, G, known, condition):  # noqa: C901
+    """The per-pattern fit, compiled by :func:`compiled_kernel` (plain Python as written here).
+
+    ``off (b, m, dim)`` scaled offsets, ``weight (b, m)`` kernel values times the mask, ``exponents
+    (n_e, dim)``, ``reduction (F, n_e, k)``, ``columns (b, k)`` where ``scaled`` (else unused),
+    ``out (b, k, m, F)`` the operators, ``G (b, k, F, n_e)`` where ``known``, ``condition (b,)``;
+    a pattern whose Cholesky fails gets an infinite condition, one whose condition reaches ``limit``
+    keeps its condition and unwritten operators (the caller solves both again)."""
+    b, m, dim = off.shape
+    fields, n_e, k = reduction.shape
+    rows = m * fields
+    order = 0
+    for e in range(n_e):
+        for a in range(dim):
+            order = max(order, exponents[e, a])
+    powers = np.empty((dim, order + 1, m))
+    mono = np.empty((n_e, m))
+    root = np.empty(m)
+    design = np.empty((k, rows))  # D^T: row c the basis column c over the rows (f, j) = f m + j
+    lower = np.zeros((k, k))  # the Cholesky factor L = R^T
+    inverse = np.zeros((k, k))  # L^-1 = R^-T
+    normal_inverse = np.empty((k, k))  # C^-1 = R^-1 R^-T
+    row = np.empty(rows)
+    for n in range(b):
+        for j in range(m):
+            w = weight[n, j]
+            root[j] = np.sqrt(w) if w > 0.0 else 0.0
+        for a in range(dim):
+            for j in range(m):
+                powers[a, 0, j] = 1.0
+            for p in range(1, order + 1):
+                for j in range(m):
+                    powers[a, p, j] = powers[a, p - 1, j] * off[n, j, a]
+        for e in range(n_e):
+            p0 = exponents[e, 0]
+            for j in range(m):
+                mono[e, j] = powers[0, p0, j]
+            for a in range(1, dim):
+                p = exponents[e, a]
+                if p > 0:
+                    for j in range(m):
+                        mono[e, j] *= powers[a, p, j]
+        # the weighted design D = sqrt(W) M R (columns scaled), transposed
+        for c in range(k):
+            s = columns[n, c] if scaled else 1.0
+            for f in range(fields):
+                for j in range(m):
+                    design[c, f * m + j] = 0.0
+                for e in range(n_e):
+                    r = reduction[f, e, c]
+                    if r != 0.0:
+                        for j in range(m):
+                            design[c, f * m + j] += r * mono[e, j]
+                for j in range(m):
+                    design[c, f * m + j] *= root[j] * s
+        # C = D^T D (lower half) and its Cholesky factor, in place of each other
+        factored = True
+        for i in range(k):
+            for c in range(i + 1):
+                t = 0.0
+                for q in range(rows):
+                    t += design[i, q] * design[c, q]
+                for q in range(c):
+                    t -= lower[i, q] * lower[c, q]
+                if i == c:
+                    if not t > 0.0:
+                        factored = False
+                        break
+                    lower[i, i] = np.sqrt(t)
+                else:
+                    lower[i, c] = t / lower[c, c]
+            if not factored:
+                break
+        if not factored:
+            condition[n] = np.inf
+            continue
+        # L^-1 by forward substitution; ||R||_1 and ||R^-1||_1 are the largest row sums of L and L^-1
+        for i in range(k):
+            inverse[i, i] = 1.0 / lower[i, i]
+            for c in range(i):
+                t = 0.0
+                for q in range(c, i):
+                    t += lower[i, q] * inverse[q, c]
+                inverse[i, c] = -t * inverse[i, i]
+        norm_r = 0.0
+        norm_inverse = 0.0
+        for i in range(k):
+            t = 0.0
+            v = 0.0
+            for c in range(i + 1):
+                t += abs(lower[i, c])
+                v += abs(inverse[i, c])
+            norm_r = max(norm_r, t)
+            norm_inverse = max(norm_inverse, v)
+        cond = norm_r * norm_inverse
+        condition[n] = cond
+        if not cond < limit:
+            continue
+        # C^-1 = L^-T L^-1
+        for i in range(k):
+            for c in range(i + 1):
+                t = 0.0
+                for q in range(i, k):
+                    t += inverse[q, i] * inverse[q, c]
+                normal_inverse[i, c] = t
+                normal_inverse[c, i] = t
+        # H = C^-1 D^T, its rows scaled back by the columns and by sqrt(W): the operators
+        for i in range(k):
+            for q in range(rows):
+                row[q] = 0.0
+            for c in range(k):
+                t = normal_inverse[i, c]
+                for q in range(rows):
+                    row[q] += t * design[c, q]
+            s = columns[n, i] if scaled else 1.0
+            for f in range(fields):
+                for j in range(m):
+                    row[f * m + j] *= s * root[j]
+                for j in range(m):
+                    out[n, i, j, f] = row[f * m + j]
+            if known:  # G[k, f, e] = sum_j H[k, j, f] M_j,e
+                for f in range(fields):
+                    for e in range(n_e):
+                        t = 0.0
+                        for j in range(m):
+                            t += row[f * m + j] * mono[e, j]
+                        G[n, i, f, e] = t

@@ -1,0 +1,133 @@
+"""The compiled local solve (runtime/methods/compiled_fit.py, ``local_solve="compiled"``): the same
+operators, conditions and known-part products as the numpy normal equations (``normal``) to 1e-12,
+the same fallback to QR past NORMAL_CONDITION and the same refusals; without numba a clear
+OptionError, and ``import dtmgen`` never imports numba."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import dtmgen.runtime.methods.compiled_fit as compiled_fit
+from dtmgen import SolveOptions
+from dtmgen.options import OptionError
+from dtmgen.runtime import jittered_grid
+from dtmgen.runtime.local_algebra import NORMAL_CONDITION, LocalSystemError
+from dtmgen.runtime.methods import REGISTRY
+from dtmgen.runtime.methods.least_squares import least_squares_patterns
+from dtmgen.runtime.solver import discretise, prepare
+from dtmgen.scene import load_scene
+from tests.runtime.test_methods import _nodes, _patterns
+
+needs_numba = pytest.mark.skipif(not compiled_fit.available(), reason="numba is not installed (pip install numba)")
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+def _both(patterns, known: bool):
+    normal = least_squares_patterns(dataclasses.replace(patterns, local_solve="normal"), known)
+    compiled = least_squares_patterns(dataclasses.replace(patterns, local_solve="compiled"), known)
+    return normal, compiled
+
+
+@needs_numba
+@pytest.mark.parametrize(("method", "family"), [("ssph", "ssph"), ("dtm4", "dtm")])
+def test_the_compiled_fit_is_the_normal_equations_fit(method, family):
+    """An interior pattern (condition 5.6, Cholesky) and a one-sided edge pattern (past
+    NORMAL_CONDITION for SSPH: QR in both), with and without the known part's products ``G``, and
+    with the columns equilibrated (a varying spacing's scaling)."""
+    patterns, _, _ = _patterns(family, method)
+    columns = np.random.default_rng(4).uniform(0.5, 2.0, (patterns.count, patterns.basis.n_free))
+    for block in (patterns, dataclasses.replace(patterns, columns=columns)):
+        for known in (False, True):
+            (ops, cond, G), (c_ops, c_cond, c_G) = _both(block, known)
+            assert _relative(c_ops, ops) <= 1e-12
+            assert np.allclose(c_cond, cond, rtol=1e-12, atol=0)
+            assert (G is None) == (c_G is None) == (not known)
+            if known:
+                assert _relative(c_G, G) <= 1e-12
+    _, condition, _ = _both(patterns, False)[1]
+    assert condition[0] < NORMAL_CONDITION and (family == "dtm" or condition[1] >= NORMAL_CONDITION)
+
+
+@needs_numba
+def test_patterns_past_the_cholesky_limit_or_not_factored_take_qr_as_the_normal_path_does():
+    """Neighbours squeezed towards a line (conditions past NORMAL_CONDITION), and a pattern whose
+    neighbours all sit at one point (C singular: the Cholesky fails, QR then the SVD solve it):
+    operators and conditions those of ``normal``, which solves both by QR."""
+    patterns, _, _ = _patterns("ssph", "ssph")
+    squeezed = patterns.offsets @ np.array([[1.0, 1.0], [0.0, 1e-2]])
+    collapsed = np.where(patterns.mask[..., None] > 0, 0.5, 0.0) * np.ones_like(patterns.offsets)
+    offsets = np.concatenate([patterns.offsets, squeezed, collapsed])
+    block = dataclasses.replace(patterns, offsets=offsets, mask=np.concatenate([patterns.mask] * 3))
+    (ops, cond, G), (c_ops, c_cond, c_G) = _both(block, True)
+    assert (cond[2:] >= NORMAL_CONDITION).all() and cond[0] < NORMAL_CONDITION
+    assert cond[4:].min() > 1e15  # rank-deficient: the SVD's ratio, as normal reports it
+    assert np.array_equal(c_cond[2:], cond[2:])  # the same QR (and SVD) solve
+    assert np.array_equal(c_ops[2:], ops[2:]) and np.array_equal(c_G[2:], G[2:])
+    assert _relative(c_ops[:2], ops[:2]) <= 1e-12
+
+
+@needs_numba
+def test_a_refused_compiled_fit_is_refused_as_the_normal_one():
+    patterns, _, _ = _patterns("ssph", "ssph")
+    messages = []
+    for how in ("normal", "compiled"):
+        with pytest.raises(LocalSystemError) as refused:
+            REGISTRY["ssph"].fit(dataclasses.replace(patterns, local_solve=how), _nodes(max_condition=10.0))
+        messages.append(str(refused.value))
+    assert messages[0] == messages[1] and "node 1" in messages[0]
+
+
+@needs_numba
+@pytest.mark.parametrize("method", ["dtm4", "ssph"])
+def test_a_scattered_solve_by_the_compiled_fit_has_the_normal_equations_matrix(method, monkeypatch):
+    """poisson2d order 4 on jittered nodes (no shared patterns): the global matrix and right-hand
+    side by ``compiled`` are those by ``normal`` to 1e-12 of their largest entries, every pattern
+    fitted by the compiled kernel."""
+    kernel, fitted = compiled_fit.compiled_kernel(), []
+
+    def counted(off, *args):
+        fitted.append(len(off))
+        return kernel(off, *args)
+
+    monkeypatch.setattr(compiled_fit, "_compiled", counted)
+    scene = load_scene("poisson2d")
+    nodes = jittered_grid(scene, 0.08, 0.2)
+    runs = {
+        how: discretise(scene, setup=prepare(scene, SolveOptions(method=method, order=4, local_solve=how), nodes=nodes))
+        for how in ("normal", "compiled")
+    }
+    normal, compiled = runs["normal"], runs["compiled"]
+    assert abs(compiled.matrix - normal.matrix).max() <= 1e-12 * abs(normal.matrix).max()
+    assert np.abs(compiled.rhs - normal.rhs).max() <= 1e-12 * np.abs(normal.rhs).max()
+    assert np.allclose(compiled.fits.condition, normal.fits.condition, rtol=1e-12, atol=0)
+    assert sum(fitted) == len(compiled.fits.pattern) == nodes.count
+
+
+def test_without_numba_the_compiled_solve_is_refused_naming_the_install(monkeypatch):
+    real = compiled_fit.importlib.util.find_spec
+    monkeypatch.setattr("importlib.util.find_spec", lambda name, *a: None if name == "numba" else real(name, *a))
+    with pytest.raises(OptionError, match=r"local_solve 'compiled' needs numba.*pip install numba"):
+        SolveOptions(local_solve="compiled")
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba then raises ImportError
+    monkeypatch.setattr(compiled_fit, "_compiled", None)
+    with pytest.raises(OptionError, match=r"pip install numba"):
+        compiled_fit.compiled_kernel()
+
+
+def test_importing_dtmgen_and_solving_by_the_default_does_not_import_numba():
+    code = (
+        "import sys, dtmgen; from dtmgen.runtime.methods import compiled_fit; "
+        "from dtmgen.runtime.solver import prepare, discretise; from dtmgen.scene import load_scene; "
+        "s = load_scene('poisson2d'); discretise(s, setup=prepare(s, dtmgen.SolveOptions(order=2, spacing=0.2))); "
+        "print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
