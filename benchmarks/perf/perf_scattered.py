@@ -4,9 +4,12 @@ poisson2d's uniform grid of about 10^5 nodes and the same grid with its interior
 to 0.2 spacings (no two nodes then share a neighbour pattern), for DTM-III and DTM-IV at order 4:
 the local work (kernel, local solves, assembly: ``discretise``'s timings), the variants alternated
 over ``rounds`` rounds, best of them; DTM-IV's scattered fits also by the normal equations
-(``local_solve="normal"``: Cholesky, QR for ill-conditioned nodes) beside the default QR. The arithmetic floor of a per-node fit
-beside them: forming one normal matrix ``D^T D`` per node at the machine's batched matmul rate, and
-writing one operator per node into fresh memory. Then the least-squares algebra alone on random
+(``local_solve="normal"``: Cholesky, QR for ill-conditioned nodes) beside the default QR, and where
+numba is installed by the compiled normal equations (``local_solve="compiled"``: one compiled pass
+per node), with numba's import and the kernel's compile time (a fresh disk cache, then the warm
+one), each in a fresh process. The arithmetic floor of a per-node fit beside them: forming one
+normal matrix ``D^T D`` per node at the machine's batched matmul rate, and writing one operator
+per node into fresh memory. Then the least-squares algebra alone on random
 designs of DTM-IV's shape: the normal equations, the default QR, and QR with the condition from the
 singular values of R (the formulation the 1-norm condition replaced).
 Also on the scattered nodes, side by side: the runtime's ``monomials`` (one plane per monomial)
@@ -19,6 +22,10 @@ most twice a grid's per node at the same count.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -30,6 +37,7 @@ from dtmgen.codegen.cache import cached_module
 from dtmgen.runtime import jittered_grid
 from dtmgen.runtime.local import ScaledBasis
 from dtmgen.runtime.local_algebra import least_squares_pseudo_inverse, pattern_batches
+from dtmgen.runtime.methods import compiled_fit
 from dtmgen.runtime.monomials import monomials
 from dtmgen.runtime.neighbours import support_offsets
 from dtmgen.runtime.solver import discretise, prepare
@@ -122,8 +130,47 @@ def algebra_alone(count: int, rows: int, unknowns: int, repeats: int = 3) -> dic
 
 #: The variants timed per method: the grid and the scattered nodes by the default local solve (QR);
 #: for DTM-IV also the scattered nodes by the normal equations (``local_solve="normal"``: Cholesky,
-#: QR for ill-conditioned nodes). DTM-III's moment systems take no local_solve.
-VARIANTS = {"dtm3": ("grid", "scattered"), "dtm4": ("grid", "scattered", "scattered normal")}
+#: QR for ill-conditioned nodes) and, where numba is installed, by the compiled normal equations
+#: (``local_solve="compiled"``). DTM-III's moment systems take no local_solve.
+VARIANTS = {
+    "dtm3": ("grid", "scattered"),
+    "dtm4": ("grid", "scattered", "scattered normal") + (("scattered compiled",) if compiled_fit.available() else ()),
+}
+
+#: Run in a fresh process: numba's import, then the compiled kernel's first fit (its compilation,
+#: or its load from numba's disk cache where that is warm), seconds.
+COMPILE_PROBE = """
+import time
+start = time.perf_counter()
+import numba
+imported = time.perf_counter() - start
+import numpy as np
+from dtmgen.codegen.cache import cached_module
+from dtmgen.runtime.local import ScaledBasis
+from dtmgen.runtime.methods import compiled_fit
+basis = ScaledBasis.from_module(cached_module("poisson2d", 4), 0.01)
+k, e = basis.n_free, len(basis.exponents)
+off, weight = np.random.default_rng(0).uniform(-1, 1, (2, 30, 2)), np.ones((2, 30))
+start = time.perf_counter()
+compiled_fit.compiled_kernel()(off, weight, np.ascontiguousarray(basis.exponents, dtype=np.int64),
+    np.ascontiguousarray(basis.reduction), np.ones((1, k)), False, 100.0, np.empty((2, k, 30, 1)),
+    np.empty((2, k, 1, e)), True, np.empty(2))
+print(imported, time.perf_counter() - start)
+"""
+
+
+def compile_times() -> dict[str, float]:
+    """numba's import and the compiled kernel's first call with a fresh disk cache (compiling it)
+    and then with that cache warm, each in a fresh process (seconds)."""
+    with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        runs = []
+        for _ in range(2):
+            out = subprocess.run(
+                [sys.executable, "-c", COMPILE_PROBE], env=env, capture_output=True, text=True, check=True
+            )
+            runs.append([float(x) for x in out.stdout.split()])
+    return {"import numba": min(r[0] for r in runs), "compile, fresh cache": runs[0][1], "load, warm cache": runs[1][1]}
 
 
 def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
@@ -135,7 +182,7 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
     scattered_nodes = jittered_grid(scene, spacing, 0.2)
     print(f"\nlocal work (kernel + local solves + assembly), poisson2d order 4, seconds, best of {rounds}")
     print(
-        f"{'method':<8}{'nodes':>8}{'grid':>8}{'scattered':>11}{'normal':>8}{'ratio':>7}"
+        f"{'method':<8}{'nodes':>8}{'grid':>8}{'scattered':>11}{'normal':>8}{'compiled':>10}{'ratio':>7}"
         f"{'D^T D':>8}{'GFlop/s':>9}{'written':>9}{'scattered/floors':>18}"
     )
     setups = {}
@@ -144,13 +191,14 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
             "grid": prepare(scene, SolveOptions(method=method, order=4, spacing=spacing)),
             "scattered": prepare(scene, SolveOptions(method=method, order=4), nodes=scattered_nodes),
         }
-        if "scattered normal" in variants:
-            runs["scattered normal"] = prepare(
-                scene, SolveOptions(method=method, order=4, local_solve="normal"), nodes=scattered_nodes
+        for variant in variants[2:]:
+            runs[variant] = prepare(
+                scene, SolveOptions(method=method, order=4, local_solve=variant.split()[1]), nodes=scattered_nodes
             )
         setups[method] = runs["scattered"]
         best = dict.fromkeys(runs, np.inf)
-        local_work(runs["grid"])  # the kernel's derivatives and the module cached, not timed
+        for setup in runs.values():  # the kernel's derivatives and the module cached, numba's kernel loaded: not timed
+            local_work(setup)
         for _ in range(rounds):
             for key, setup in runs.items():
                 best[key] = min(best[key], local_work(setup))
@@ -161,8 +209,10 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
         written = operator_write_floor(count, width, unknowns, 1 if report.quick else 3)
         ratio = best["scattered"] / best["grid"] * runs["grid"].nodes.count / count  # per node
         by_normal = f"{best['scattered normal']:>8.3f}" if "scattered normal" in best else f"{'-':>8}"
+        by_compiled = f"{best['scattered compiled']:>10.3f}" if "scattered compiled" in best else f"{'-':>10}"
         print(
             f"{method:<8}{runs['grid'].nodes.count:>8}{best['grid']:>8.3f}{best['scattered']:>11.3f}{by_normal}"
+            f"{by_compiled}"
             f"{ratio:>7.1f}{floor:>8.3f}{rate:>9.1f}{written:>9.3f}{best['scattered'] / (floor + written):>18.1f}",
             flush=True,
         )
@@ -182,6 +232,21 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
             report.figure(
                 f"{name}: scattered local work, normal / default QR", best["scattered normal"] / best["scattered"], "x"
             )
+        if "scattered compiled" in best:
+            compiled = best["scattered compiled"]
+            report.figure(f"{name}: scattered local work by the compiled fit", compiled, "s", "local_solve='compiled'")
+            report.figure(f"{name}: scattered local work, compiled / default QR", compiled / best["scattered"], "x")
+            report.figure(f"{name}: scattered local work, compiled / normal", compiled / best["scattered normal"], "x")
+            compiled_ratio = compiled / best["grid"] * runs["grid"].nodes.count / count
+            report.figure(f"{name}: local work per node, scattered compiled / grid", compiled_ratio, "x")
+            report.target(
+                f"{name}: local work per node, scattered compiled / grid",
+                "<=",
+                SCATTERED_OVER_GRID,
+                "scattered fits by the compiled kernel at most twice a lattice's per node",
+            )
+        elif method == "dtm4":
+            print("(local_solve='compiled' not timed: numba is not installed; pip install 'dtmgen[fast]')")
         report.figure(f"{name}: local work per node, scattered / grid", ratio, "x", "side by side in one run")
         report.figure(
             f"{name}: floor, one normal matrix per node",
@@ -207,6 +272,11 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
         "(target: scattered within 2x of the grid per node; floors: forming D^T D per node alone, writing one "
         "operator per node alone)"
     )
+    if compiled_fit.available():
+        times = compile_times()
+        print("numba, each in a fresh process: " + ", ".join(f"{k} {t:.2f} s" for k, t in times.items()))
+        for key, t in times.items():
+            report.figure(f"compiled fit: {key}", t, "s", "a fresh process; the kernel's first call on two patterns")
     s = setups["dtm4"]
     count, width = s.neighbours.index.shape
     unknowns = ScaledBasis.from_module(s.module, s.h).n_free

@@ -46,9 +46,7 @@ def compiled_kernel():
             import numba
         except ImportError as error:
             raise OptionError(f"local_solve 'compiled' needs numba, which is not installed: {INSTALL}") from error
-        _compiled = numba.njit(cache=True, nogil=True, parallel=False, fastmath={"reassoc", "contract"})(
-            _fit_patterns
-        )
+        _compiled = numba.njit(cache=True, nogil=True, parallel=False, fastmath={"reassoc", "contract"})(_fit_patterns)
     return _compiled
 
 
