@@ -67,9 +67,16 @@ def take_planes(offsets, derivative, exponents, order):
     return np.moveaxis(out, 0, -1)
 
 
-def local_work(setup) -> float:
+#: The stages of the local work, as ``discretise`` times them.
+STAGES = ("kernel", "local_solve", "assembly")
+
+
+def local_work(setup, parts: dict | None = None) -> float:
+    """The local work's seconds; ``parts`` receives each stage's."""
     t = discretise(setup.scene, setup=setup).timings
-    return t["kernel"] + t["local_solve"] + t["assembly"]
+    if parts is not None:
+        parts.update({stage: t[stage] for stage in STAGES})
+    return sum(t[stage] for stage in STAGES)
 
 
 def normal_matrix_floor(count: int, rows: int, unknowns: int, repeats: int = 3) -> tuple[float, float]:
@@ -196,12 +203,14 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
                 scene, SolveOptions(method=method, order=4, local_solve=variant.split()[1]), nodes=scattered_nodes
             )
         setups[method] = runs["scattered"]
-        best = dict.fromkeys(runs, np.inf)
+        best, split = dict.fromkeys(runs, np.inf), {}
         for setup in runs.values():  # the kernel's derivatives and the module cached, numba's kernel loaded: not timed
             local_work(setup)
         for _ in range(rounds):
             for key, setup in runs.items():
-                best[key] = min(best[key], local_work(setup))
+                parts: dict[str, float] = {}
+                if (seconds := local_work(setup, parts)) < best[key]:
+                    best[key], split[key] = seconds, parts
         scattered = runs["scattered"]
         count, width = scattered.neighbours.index.shape
         unknowns = ScaledBasis.from_module(scattered.module, scattered.h).n_free
@@ -247,6 +256,11 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
             )
         elif method == "dtm4":
             print("(local_solve='compiled' not timed: numba is not installed; pip install 'dtmgen[fast]')")
+        if method == "dtm4":  # where the local work goes, each variant's best round
+            for key, parts in split.items():
+                print(f"  {key:<20}" + ", ".join(f"{stage} {parts[stage]:.3f}" for stage in STAGES))
+                for stage in STAGES:
+                    report.figure(f"{name}: {key}: {stage}", parts[stage], "s", "the best round's split")
         report.figure(f"{name}: local work per node, scattered / grid", ratio, "x", "side by side in one run")
         report.figure(
             f"{name}: floor, one normal matrix per node",
