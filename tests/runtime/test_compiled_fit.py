@@ -86,11 +86,16 @@ def test_a_refused_compiled_fit_is_refused_as_the_normal_one():
 
 
 @needs_numba
-@pytest.mark.parametrize("method", ["dtm4", "ssph"])
-def test_a_scattered_solve_by_the_compiled_fit_has_the_normal_equations_matrix(method, monkeypatch):
-    """poisson2d order 4 on jittered nodes (no shared patterns): the global matrix and right-hand
-    side by ``compiled`` are those by ``normal`` to 1e-12 of their largest entries, every pattern
-    fitted by the compiled kernel."""
+@pytest.mark.parametrize(("name", "method", "order", "spacing"), [
+    ("poisson2d", "dtm4", 4, 0.08), ("poisson2d", "ssph", 4, 0.08),
+    ("plate", "dtm4", 3, 0.1), ("plate", "ssph", 2, 0.1),
+])  # fmt: skip
+def test_a_scattered_solve_by_the_compiled_fit_has_the_normal_equations_matrix(
+    name, method, order, spacing, monkeypatch
+):
+    """poisson2d (one field) and the plate (two, rows per neighbour and field) on jittered nodes (no
+    shared patterns): the global matrix and right-hand side by ``compiled`` are those by ``normal``
+    to 1e-12 of their largest entries, every pattern fitted by the compiled kernel."""
     kernel, fitted = compiled_fit.compiled_kernel(), []
 
     def counted(off, *args):
@@ -98,12 +103,12 @@ def test_a_scattered_solve_by_the_compiled_fit_has_the_normal_equations_matrix(m
         return kernel(off, *args)
 
     monkeypatch.setattr(compiled_fit, "_compiled", counted)
-    scene = load_scene("poisson2d")
-    nodes = jittered_grid(scene, 0.08, 0.2)
-    runs = {
-        how: discretise(scene, setup=prepare(scene, SolveOptions(method=method, order=4, local_solve=how), nodes=nodes))
-        for how in ("normal", "compiled")
-    }
+    scene = load_scene(name)
+    nodes = jittered_grid(scene, spacing, 0.2)
+    runs = {}
+    for how in ("normal", "compiled"):
+        options = SolveOptions(method=method, order=order, local_solve=how)
+        runs[how] = discretise(scene, setup=prepare(scene, options, nodes=nodes))
     normal, compiled = runs["normal"], runs["compiled"]
     assert abs(compiled.matrix - normal.matrix).max() <= 1e-12 * abs(normal.matrix).max()
     assert np.abs(compiled.rhs - normal.rhs).max() <= 1e-12 * np.abs(normal.rhs).max()
