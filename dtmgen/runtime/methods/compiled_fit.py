@@ -145,7 +145,7 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
     for n in range(b):
         for j in range(m):
             w = weight[n, j]
-            root[j] = np.sqrt(w) if w > 0.0 else 0.0
+            root[j] = np.sqrt(w) if w > 0.0 else (0.0 if w <= 0.0 else np.nan)  # a NaN weight reaches QR
         for a in range(dim):
             for j in range(m):
                 powers[a, 0, j] = 1.0
