@@ -11,9 +11,20 @@ import pytest
 from dtmgen.cli import main
 
 
+def _default_sigint() -> None:
+    """A shell without job control starts its background commands with SIGINT ignored, which their
+    children inherit (a CI script run with ``&``): the command under test gets the default back."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _dtmgen(*argv, **kwargs):
     return subprocess.Popen(
-        [sys.executable, "-m", "dtmgen", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs
+        [sys.executable, "-m", "dtmgen", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+        **kwargs,
     )
 
 
