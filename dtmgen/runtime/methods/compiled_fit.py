@@ -50,12 +50,11 @@ def compiled_kernel():
     return _compiled
 
 
-def compiled_least_squares_patterns(patterns: PatternBlock, known: bool = False):
+def compiled_least_squares_patterns(patterns: PatternBlock, known: bool, least_squares_patterns):
     """:func:`~dtmgen.runtime.methods.least_squares.least_squares_patterns` by the compiled normal
     equations (module docstring): the operators ``(u, n_free, m, F)``, their conditions and, with
-    ``known``, ``G`` ``(u, n_free, F, n_e)``; the same as ``local_solve="normal"`` to rounding."""
-    from .least_squares import least_squares_patterns
-
+    ``known``, ``G`` ``(u, n_free, F, n_e)``; the same as ``local_solve="normal"`` to rounding.
+    ``least_squares_patterns``: the numpy fit, for the patterns the compiled one passes on."""
     fit = compiled_kernel()
     basis, kernel, columns = patterns.basis, patterns.kernel, patterns.columns
     off_u, mask_u = patterns.offsets, patterns.mask

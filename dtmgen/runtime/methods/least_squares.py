@@ -45,7 +45,7 @@ def least_squares_patterns(patterns: PatternBlock, known: bool = False):
     if patterns.local_solve == "compiled":
         from .compiled_fit import compiled_least_squares_patterns
 
-        return compiled_least_squares_patterns(patterns, known)
+        return compiled_least_squares_patterns(patterns, known, least_squares_patterns)
     module, basis, kernel, columns = patterns.module, patterns.basis, patterns.kernel, patterns.columns
     off_u, mask_u = patterns.offsets, patterns.mask
     u, width = mask_u.shape
