@@ -54,6 +54,7 @@ GOOD = [
 BAD = Config("poisson2d", SolveOptions(method="dtm3", order=2, spacing=1.0, kernel="linear"))
 
 
+@pytest.mark.slow
 def test_sweep_on_a_local_cluster_records_a_failing_configuration_and_goes_on(client, tmp_path):
     records = run_sweep(GOOD + [BAD], client, out=tmp_path, progress=False)
     statuses = [r["status"] for r in records]
@@ -64,6 +65,7 @@ def test_sweep_on_a_local_cluster_records_a_failing_configuration_and_goes_on(cl
     assert {r["key"] for r in saved} == {c.key for c in GOOD + [BAD]}
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_takes_only_its_run(client, tmp_path):
     def crash_on_ssph(config):
         import os
@@ -221,6 +223,7 @@ def test_every_solved_run_reports_finite_guards():
     assert r.extra["global_condition"] < 1e14
 
 
+@pytest.mark.slow
 def test_trade_on_an_external_scheduler(tmp_path, capsys):
     from distributed import LocalCluster
 

@@ -45,6 +45,7 @@ def _scene(name, exact):
     )
 
 
+@pytest.mark.slow
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.sampled_from(sorted(OPERATORS)),
