@@ -29,7 +29,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from benchmarks.suite import ROOT, Report
+from benchmarks.common.checkouts import checkouts
+from benchmarks.suite import Report
 
 QUICK = "the 171-node order-6 case, 5 solves, no baseline, no profile"
 #: (order, spacing): 171 nodes at spacing 1/2, 629 at 1/4.
@@ -133,11 +134,7 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
         raise ValueError(f"allocator is 'system' or 'keep', not {allocator!r}")
     cases = CASES[:1] if report.quick else CASES
     repeats = 5 if report.quick else repeats
-    sources = {"this checkout": ROOT}
-    if baseline and not report.quick:
-        sources["baseline"] = Path(baseline).resolve()
-        if not (sources["baseline"] / "dtmgen" / "__init__.py").exists():
-            raise FileNotFoundError(f"{baseline} is not a dtmgen checkout")
+    sources = checkouts(baseline, report.quick)
     rounds = 1 if report.quick else rounds
     results: dict[str, dict] = {label: {} for label in sources}
     profiles: dict[str, list] = {}

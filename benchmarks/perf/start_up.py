@@ -25,7 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.suite import ROOT, Report
+from benchmarks.common.checkouts import checkouts
+from benchmarks.suite import Report
 
 QUICK = "one timed run of each command instead of five, no baseline"
 COMMANDS = {
@@ -94,11 +95,7 @@ def in_process_stages(report: Report, repeats: int) -> None:
 
 
 def run(report: Report, *, baseline: str = "", repeats: int = 5) -> None:
-    sources = {"this checkout": ROOT}
-    if baseline and not report.quick:
-        sources["baseline"] = Path(baseline).resolve()
-        if not (sources["baseline"] / "dtmgen" / "__init__.py").exists():
-            raise FileNotFoundError(f"{baseline} is not a dtmgen checkout")
+    sources = checkouts(baseline, report.quick)
     repeats = 1 if report.quick else repeats
     with tempfile.TemporaryDirectory() as tmp:
         envs = {label: _env(path, os.path.join(tmp, label.replace(" ", "-"))) for label, path in sources.items()}
