@@ -87,6 +87,7 @@ class CompiledScene:
         self.field_orders: tuple[int, ...] = tuple(module.FIELD_ORDERS)
         self.conditions_needed: tuple[int, ...] = tuple(module.CONDITIONS_NEEDED)
         self.eigenvalue = None  # an eigenproblem is never compiled
+        self.derived_names: tuple[str, ...] = tuple(table.get("derived", {}))  # their expressions: the full scene's
         self.domain = domain_from_table(table["domain"], f"{self.origin}: domain")
         self.boundary = tuple(
             BoundaryEntry(tuple(parts), kind, label, i, self) for i, (parts, kind, label) in enumerate(module.BOUNDARY)

@@ -46,13 +46,15 @@ def check_points(scene, points: np.ndarray) -> np.ndarray:
 def point_values(result, points) -> list[dict]:
     """``[{"point": [...], "values": {name: value}}]`` for each point: the fields, then the
     derived quantities, from the nearest node's fitted expansion."""
-    from .derived import derived_values
-
     scene = result.scene
     points = check_points(scene, points)
     fields = result.evaluate(points)
     values = {name: fields[:, i] for i, name in enumerate(scene.field_names)}
-    for name in scene.derived:
+    # a compiled scene names its derived quantities without SymPy; only their expressions need it
+    names = scene.__dict__.get("derived_names")
+    for name in tuple(scene.derived) if names is None else names:
+        from .derived import derived_values
+
         values[name] = derived_values(result, name, points)
     return [
         {"point": points[k].tolist(), "values": {name: float(v[k]) for name, v in values.items()}}

@@ -43,3 +43,31 @@ def test_a_cached_scene_file_of_the_user_solves_without_sympy(tmp_path):
     assert not _library_run(tmp_path / "cache", str(scene), 0.25, False)["sympy"]
     scene.write_text(scene.read_text() + "\n# an edit: another file, another key\n")
     assert _library_run(tmp_path / "cache", str(scene), 0.25, False)["sympy"]
+
+
+AT = (
+    "import sys, json, dtmgen; "
+    "r = dtmgen.solve(sys.argv[1], dtmgen.SolveOptions(method='dtm4', order=4, spacing=0.25, estimate=False)); "
+    "at = r.at([[float(c) for c in sys.argv[2].split(',')]]); "
+    "print(json.dumps({'sympy': 'sympy' in sys.modules, 'scene': type(r.scene).__name__, 'at': at}))"
+)
+
+
+def _at_run(cache, scene: str, point: str) -> dict:
+    env = dict(os.environ, DTMGEN_CACHE=str(cache))
+    out = subprocess.run([sys.executable, "-c", AT, scene, point], capture_output=True, text=True, env=env, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_values_at_points_of_a_cached_scene_need_sympy_only_for_derived_quantities(tmp_path):
+    """``result.at`` on a compiled scene: the fields from the expansions without SymPy; the
+    ``[derived]`` quantities (symbolic expressions) from the full scene, the same values."""
+    first = _at_run(tmp_path / "cache", "poisson2d", "1,1")
+    second = _at_run(tmp_path / "cache", "poisson2d", "1,1")
+    assert second["scene"] == "CompiledScene" and not second["sympy"]
+    assert second["at"] == first["at"]
+    first = _at_run(tmp_path / "cache", "kirsch", "3,2")
+    second = _at_run(tmp_path / "cache", "kirsch", "3,2")
+    assert second["scene"] == "CompiledScene" and second["sympy"]
+    assert list(second["at"][0]["values"]) == ["u", "v", "sxx", "syy", "sxy"]
+    assert second["at"] == first["at"]
