@@ -50,9 +50,7 @@ def point_values(result, points) -> list[dict]:
     points = check_points(scene, points)
     fields = result.evaluate(points)
     values = {name: fields[:, i] for i, name in enumerate(scene.field_names)}
-    # a compiled scene names its derived quantities without SymPy; only their expressions need it
-    names = scene.__dict__.get("derived_names")
-    for name in tuple(scene.derived) if names is None else names:
+    for name in scene.derived_names:  # a compiled scene names them without SymPy; their expressions need it
         from .derived import derived_values
 
         values[name] = derived_values(result, name, points)

@@ -125,6 +125,11 @@ class Scene:
     def field_names(self) -> tuple[str, ...]:
         return tuple(f.func.__name__ for f in self.fields)
 
+    @property
+    def derived_names(self) -> tuple[str, ...]:
+        """The names of the ``[derived]`` quantities, in the scene's order."""
+        return tuple(self.derived)
+
     @cached_property
     def field_orders(self) -> tuple[int, ...]:
         """The highest order of derivative of each field in the PDEs (0: it appears undifferentiated)."""
