@@ -256,7 +256,7 @@ class FitSettings:
             options.local_solve,
             options.max_condition,
             options.share_patterns,
-            getattr(options, "share_mirrors", True),
+            options.share_mirrors,
         )
 
     @property
@@ -285,6 +285,11 @@ class FitProblem:
     required: np.ndarray | None = None
     scale: np.ndarray | None = None
     lattice: object = None
+
+    @property
+    def whole_lattice(self) -> bool:
+        """Whether the nodes are all of a tensor grid's, numbered as its lattice."""
+        return self.lattice is not None and self.lattice.count == len(self.points)
 
 
 def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None = None) -> LocalFits:
@@ -331,10 +336,9 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     left = None  # node-dependent expansions: the per-node left factors, written by the blocks in place
     if basis.per_node and fitter.node_dependent:
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
-    on_lattice = lattice_patterns_apply(problem.lattice, nb.radius, problem.h) and problem.lattice.count == N
+    on_lattice = problem.whole_lattice and lattice_patterns_apply(problem.lattice, nb.radius, problem.h)
     # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
-    grid = problem.lattice is not None and problem.lattice.count == N
-    table = SharedClasses() if grid and settings.share_mirrors and len(starts) > 1 else None
+    table = SharedClasses() if problem.whole_lattice and settings.share_mirrors and len(starts) > 1 else None
 
     def fit(lo: int, store: np.ndarray | None = None) -> tuple[BlockFit, float, float]:
         """One block, with the seconds its kernel evaluations took and its own seconds (its operators
@@ -462,7 +466,7 @@ def _fit_block(
     # mirror-image patterns: one fit per class (runtime/symmetry.py), on a grid, or where at least
     # two nodes share each pattern on average (not on scattered nodes, nor nearly so)
     mirrors = None
-    grid = problem.lattice is not None and problem.lattice.count == len(coords[0])
+    grid = problem.whole_lattice
     if (
         (grid or (shared and 2 * len(off_u) <= n))
         and settings.share_patterns
