@@ -156,10 +156,12 @@ def solve_linear(
     except Stagnation:  # no iterate: GMRES forms it only at the end of a restart cycle
         values, info = None, 1
     count = [watch.iterations]
+    left = None
     if values is None:
         residual, what = watch.history[-1], "preconditioned residual"
     else:
-        residual, what = _residual(matrix, values, rhs), "relative residual"
+        left = matrix @ values - rhs  # one product for the residual and the backward error
+        residual, what = _residual(matrix, values, rhs, left), "relative residual"
     if info != 0 or not np.all(np.isfinite(values)) or residual > 100 * tol:
         stalled = f" ({watch.stopped})" if watch.stopped else ""
         if automatic and n <= FALLBACK_LIMIT:  # auto's choice failed: a direct solve where it fits
@@ -182,7 +184,7 @@ def solve_linear(
         count[0],
         residual,
         None,
-        backward_error(matrix, values, rhs),
+        backward_error(matrix, values, rhs, left),
         resolve=resolve,
         precondition=preconditioner.matvec,
     )
@@ -231,9 +233,7 @@ def solve_correction(
         correction = _right_gmres(matrix, first, precondition, target, watch)
     except Stagnation:
         return None
-    if correction is None or not np.all(np.isfinite(correction)):
-        return None
-    if np.linalg.norm(matrix @ correction - first) > 100 * target:
+    if correction is None or not np.all(np.isfinite(correction)):  # _right_gmres checked its true residual
         return None
     return correction
 

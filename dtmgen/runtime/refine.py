@@ -174,6 +174,6 @@ def refine_solution(matrix: sps.csr_matrix, rhs: np.ndarray, linear):
         linear,
         values=values,
         residual=residual,
-        backward_error=backward_error(matrix, x, b),
+        backward_error=backward_error(matrix, x, b, left=r),  # |b - A x|: the residual at hand
         refinement_steps=steps,
     )

@@ -18,6 +18,7 @@ compiled kernel is cached on disk (numba's ``cache=True``, beside this file's ``
 from __future__ import annotations
 
 import importlib.util
+from dataclasses import replace
 
 import numpy as np
 
@@ -62,7 +63,7 @@ def compiled_least_squares_patterns(patterns: PatternBlock, known: bool, least_s
     fields, n_free = basis.fields, basis.n_free
     n_e = len(basis.exponents)
     if u == 0 or width * fields < n_free:  # no patterns, or fewer rows than unknowns: the SVD, as "normal" does
-        return least_squares_patterns(_solved_by(patterns, "normal"), known)
+        return least_squares_patterns(replace(patterns, local_solve="normal"), known)
     operators = patterns.operators((n_free, width, fields))
     condition = np.empty(u)
     G = np.empty((u, n_free, fields, n_e)) if known else np.empty((1, 1, 1, 1))
@@ -89,33 +90,11 @@ def compiled_least_squares_patterns(patterns: PatternBlock, known: bool, least_s
         )
     fallback = np.flatnonzero(~(condition < NORMAL_CONDITION))
     if len(fallback):  # the normal equations' refusals, by QR (the SVD past its limit), as "normal" does
-        sub = PatternBlock(
-            patterns.module,
-            basis,
-            off_u[fallback],
-            mask_u[fallback],
-            kernel_rows(kernel, fallback),
-            "qr",
-            None if columns is None else columns[fallback],
-        )
+        sub = replace(patterns.rows(fallback), local_solve="qr")
         operators[fallback], condition[fallback], G_sub = least_squares_patterns(sub, known)
         if known:
             G[fallback] = G_sub
     return operators, condition, G if known else None
-
-
-def _solved_by(patterns: PatternBlock, how: str) -> PatternBlock:
-    return PatternBlock(
-        patterns.module,
-        patterns.basis,
-        patterns.offsets,
-        patterns.mask,
-        patterns.kernel,
-        how,
-        patterns.columns,
-        patterns.out,
-        patterns.mirrors,
-    )
 
 
 def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out, G, known, condition):  # noqa: C901

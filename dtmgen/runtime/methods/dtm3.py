@@ -17,7 +17,7 @@ import numpy as np
 from ..local_algebra import inverse_with_condition, pattern_batches
 from ..varying import NODE_CHUNK, per_pattern_product
 from .base import BlockFit, BlockNodes, PatternBlock
-from .moments import MomentMethod, TestFunctions, TestRow, kernel_derivative_tests
+from .moments import MomentMethod, TestFunctions, kernel_derivative_tests
 
 
 class DTM3(MomentMethod):
@@ -27,13 +27,9 @@ class DTM3(MomentMethod):
     thesis = "§4.3.3, Eq. 4.39, 4.44"
     node_dependent = True
 
-    def test(self, tests: TestFunctions, field: int, beta: tuple[int, ...]) -> TestRow:
-        phi0, mono0 = tests.values(tests.zero)
-        wb = tests.weight(beta)  # D^b W at the neighbours
-        return TestRow((wb[:, None, :] @ phi0[:, :, field, :])[:, 0], (wb[:, None, :] @ mono0)[:, 0], wb)
-
     def stacked_tests(self, tests: TestFunctions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`test` for every free coefficient at once (:func:`.moments.kernel_derivative_tests`)."""
+        """The test ``D^b W`` of every free coefficient ``b`` at once: its row ``sum_j D^b W_j P_j``,
+        its moments of the monomials and its weights (:func:`.moments.kernel_derivative_tests`)."""
         return kernel_derivative_tests(tests)
 
     def fit_node_dependent(self, patterns: PatternBlock, nodes: BlockNodes, left: np.ndarray | None) -> BlockFit:
