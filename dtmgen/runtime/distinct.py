@@ -7,6 +7,10 @@ import numpy as np
 
 _MIX_SEED = 0
 
+#: Neighbour offsets (over h) are compared as integers of this many units of h: equal to 2^-40 is
+#: the same pattern (local._distinct_patterns, and the mirror images of runtime/symmetry.py).
+QUANTUM = 2.0**40
+
 
 def distinct_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One row index per distinct row of ``keys (n, k)`` (int64) and each row's distinct number,

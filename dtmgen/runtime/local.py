@@ -32,7 +32,7 @@ import scipy.sparse as sps
 from ..options import LOCAL_SOLVES, METHODS  # noqa: F401  (re-exported)
 from . import varying
 from .coupling import Coupling, apply_patterns, sparse_from_dense
-from .distinct import distinct_rows
+from .distinct import QUANTUM, distinct_rows
 from .kernels import Kernel
 from .local_algebra import (  # noqa: F401  (LocalSystemError and INVERSE_CONDITION re-exported)
     INVERSE_CONDITION,
@@ -529,7 +529,7 @@ def lattice_patterns_apply(lattice, radius: float, h: float) -> bool:
 def _distinct_patterns(offsets: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One node per distinct neighbour pattern (offsets equal to 2^-40), and each node's pattern
     (:func:`~dtmgen.runtime.distinct.distinct_rows` of the quantised offsets)."""
-    keys = offsets * 2.0**40  # quantised in place: a temporary fewer than np.where(..., np.round(...))
+    keys = offsets * QUANTUM  # quantised in place: a temporary fewer than np.where(..., np.round(...))
     np.round(keys, out=keys)
     keys[~mask] = 2.0**62
     return distinct_rows(keys.astype(np.int64).reshape(len(keys), -1))

@@ -54,7 +54,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .distinct import distinct_rows
+from .distinct import QUANTUM, distinct_rows
 from .kernels import Kernel
 
 #: How far (relative to the basis's largest entry) ``Sigma_S R`` and ``R T_S`` may differ: the
@@ -277,7 +277,7 @@ def pattern_classes(
     offset ``k step / h`` with its integer ``k``, so they are the same bit for bit."""
     u, m, dim = offsets.shape
     valid = np.asarray(mask) != 0
-    keys = offsets * 2.0**40  # the quantisation of local._distinct_patterns
+    keys = offsets * QUANTUM  # the quantisation of local._distinct_patterns
     np.round(keys, out=keys)
     keys = keys.astype(np.int64)
     keys *= valid[..., None]  # padding: zero
@@ -382,7 +382,7 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
         # offsets are the lattice's to the quantisation (nodes within 1e-9 of a step of it keep theirs)
         steps = np.asarray(steps, dtype=float)
         snapped = np.round(images / steps) * steps
-        close = np.all(np.abs(snapped - images) <= 2.0**-41, axis=(1, 2))
+        close = np.all(np.abs(snapped - images) <= 0.5 / QUANTUM, axis=(1, 2))
         images = np.where(close[:, None, None], snapped, images)
     images = _applied(images, sym.perm[g_lead], sym.signs[g_lead])
     masks = np.take_along_axis(np.asarray(mask)[leads], canonical, axis=1)
