@@ -48,8 +48,7 @@ class DTM2(MomentMethod):
     def test(self, tests: TestFunctions, field: int, beta: tuple[int, ...]) -> TestRow:
         phi0, mono0 = tests.values(tests.zero)
         wb = tests.weight(beta)
-        plain = (wb[:, None, :] @ phi0[:, :, field, :])[:, 0], (wb[:, None, :] @ mono0)[:, 0]  # the gamma = 0 term
-        row, moment = plain[0].copy(), plain[1].copy()
+        row, moment = (wb[:, None, :] @ phi0[:, :, field, :])[:, 0], (wb[:, None, :] @ mono0)[:, 0]  # gamma = 0
         terms = []
         for gamma in _below(beta):
             if not any(gamma):
@@ -59,7 +58,7 @@ class DTM2(MomentMethod):
             row += (weight[:, None, :] @ phig[:, :, field, :])[:, 0]
             moment += (weight[:, None, :] @ monog)[:, 0]
             terms.append((gamma, weight))
-        return TestRow(row, moment, wb, tuple(terms), plain)
+        return TestRow(row, moment, wb, tuple(terms))
 
     def fit(self, patterns: PatternBlock, nodes: BlockNodes) -> BlockFit:
         system, estimates = self.systems(patterns)

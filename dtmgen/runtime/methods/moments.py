@@ -37,14 +37,12 @@ class TestRow:
     """One test function's equation on a batch of patterns: its moments of the basis (the row of
     ``A``, ``(u, n_free)``) and of the monomials (against the known part, ``(u, n_e)``), and its
     weights on the neighbours' values of its field (``(u, m)``). DTM-II also gives the terms whose
-    data derivatives come from the neighbours' fits, ``(gamma, weights (u, m))``, and its
-    row and moments without them (``plain``: DTM-III's, for those fits)."""
+    data derivatives come from the neighbours' fits, ``(gamma, weights (u, m))``."""
 
     row: np.ndarray
     moment: np.ndarray
     data_weight: np.ndarray
     terms: tuple = ()
-    plain: tuple[np.ndarray, np.ndarray] | None = None
 
 
 class TestFunctions:
@@ -152,20 +150,19 @@ class MomentMethod(LocalMethod):
         rows = []  # (u, n_free) per free coefficient: the test row of the basis
         B = np.zeros((u, len(basis.free), width, basis.fields))  # (u, n_free, m, F): each test's weights on the values
         known = []  # (u, n_e): its moments of the monomials, against the known part (sources)
-        plain = False  # dtm2: whether its tests carry DTM-III's rows (their estimates' fits)
         terms = []  # dtm2: (row, field, gamma, weights over neighbours)
         for field, beta in basis.free:
             test = self.test(tests, field, tuple(beta))
             terms.extend((len(rows), field, gamma, weight) for gamma, weight in test.terms)
-            plain = plain or test.plain is not None
             B[:, len(rows), :, field] = test.data_weight  # the same for DTM-III's tests
             rows.append(test.row)
             known.append(test.moment)
         system = solve_moments(np.stack(rows, axis=1), B, np.stack(known, axis=1), terms, out)
         system = self.rescaled(system, columns)
-        if not plain:
+        if not self.couples_neighbours:
             return system, None
-        rows, moments, _ = kernel_derivative_tests(tests)  # DTM-III's rows, formed as DTM-III forms them
+        # DTM-II: the DTM-III fits behind its derivative estimates, their rows formed as DTM-III forms them
+        rows, moments, _ = kernel_derivative_tests(tests)
         return system, solve_moments(rows, B, moments)
 
     @staticmethod
