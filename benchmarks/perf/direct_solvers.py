@@ -19,6 +19,10 @@ row-equilibrated matrices of real discretisations, the variants in one run:
   banded LU, best of 20 (5 above 10^4 unknowns), alternating.
 * ``condition``: the banded LU's condition estimate, LAPACK's ``dgbcon`` against
   ``condition.inverse_norm_1`` on plain ``dgbtrs`` solves (the same algorithm), BLAS on one thread.
+* ``auto``: on one field below ``DIRECT_LIMIT`` unknowns, the direct solve (the banded LU where the
+  band takes it) against AMG-GMRES to ``AUTO_KRYLOV_TOLERANCE``, alternated, best of three (one
+  above 2 x 10^4 unknowns), with the banded LU's multiply-adds per stored entry and what ``auto``
+  picks: this is where ``KRYLOV_WORK_PER_ENTRY`` and ``KRYLOV_FIXED_WORK`` come from.
 """
 
 from __future__ import annotations
@@ -34,12 +38,15 @@ from benchmarks.suite import Report, best_ms, door_arguments, thesis_sized
 from dtmgen.runtime import discretise, jittered_grid, threads, uniform_grid
 from dtmgen.runtime.condition import inverse_norm_1
 from dtmgen.runtime.linear import (
+    AUTO_KRYLOV_TOLERANCE,
     BAND_LIMIT_BYTES,
     BAND_MIN_DENSITY,
     FORCED_BAND_LIMIT_BYTES,
     PLAIN_SOLVE_WORK,
     SUPERLU_OPTIONS,
+    band_widths,
     banded_form,
+    krylov_pays,
     norm_1,
     solve_linear,
     unknown_order,
@@ -165,6 +172,29 @@ CASES = {
         ],
         ("poisson2d dtm3, 10^4", 10_000, lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=10_000)),
         ("poisson2d dtm3, 2x10^4", 20_000, lambda: dict(scene="poisson2d", method="dtm3", order=2, nodes=20_000)),
+    ],
+    "auto": [
+        *[
+            (f"poisson2d {m} p={o}", n, lambda m=m, o=o, n=n: dict(scene="poisson2d", method=m, order=o, nodes=n))
+            for m, o in (("dtm4", 2), ("dtm4", 4), ("dtm4", 8), ("dtm3", 2), ("ssph", 2), ("ssph", 4))
+            for n in (2_500, 6_000, 12_000, 25_000, 45_000)
+        ],
+        *[
+            (f"jittered {m} p={o}", n, lambda m=m, o=o, h=h: dict(**jittered("poisson2d", h, 0.2), method=m, order=o))
+            for m, o in (("dtm3", 2), ("dtm4", 4), ("ssph", 2))
+            for n, h in ((5_763, 0.08), (22_826, 0.04))
+        ],
+        *[
+            (f"diffusion2d dtm4 p={o}", n, lambda o=o, n=n: dict(scene="diffusion2d", method="dtm4", order=o, nodes=n))
+            for o in (2, 4)
+            for n in (6_000, 25_000)
+        ],
+        *[
+            (f"poisson3d {m} p={o}", n, lambda m=m, o=o, n=n: dict(scene="poisson3d", method=m, order=o, nodes=n))
+            for m, o in (("dtm4", 2), ("dtm4", 4), ("ssph", 2))
+            for n in (1_000, 3_375, 8_000, 15_625)
+        ],
+        ("jittered 3D dtm4 p=2", 3_375, lambda: dict(**jittered("poisson3d", 1 / 14, 0.2), method="dtm4", order=2)),
     ],
 }
 
@@ -317,6 +347,37 @@ def condition(report: Report, label, d) -> None:
     report.figure(f"condition {label}, {n} unknowns: relative difference", abs(ours * rcond - 1), "")
 
 
+def auto(report: Report, label, d) -> None:
+    A, fields = d.matrix, d.basis.fields
+    n = A.shape[0]
+    widths = band_widths(A, unknown_order(d.band_order, fields))
+    per_entry = widths.work / A.nnz
+    repeats = 1 if report.quick else 3 if n < 20_000 else 1
+    times = {"direct": [], "amg": []}
+    results = {}
+    for _ in range(repeats):  # alternated: both see the machine as it is then
+        for solver in times:
+            start = time.perf_counter()
+            results[solver] = solve_linear(
+                A, d.rhs, solver, tol=AUTO_KRYLOV_TOLERANCE, fields=fields, family=d.family, band_order=d.band_order
+            )
+            times[solver].append(time.perf_counter() - start)
+    direct, amg = min(times["direct"]), min(times["amg"])
+    exact = results["direct"].values
+    difference = np.linalg.norm(results["amg"].values - exact) / np.linalg.norm(exact)
+    picks = "amg" if fields == 1 and krylov_pays(widths, d.family) else results["direct"].solver
+    name = f"auto {label}, {n} unknowns: direct / amg"
+    report.figure(name, direct / amg, "x", f"band work {per_entry:.0f} per entry; auto picks {picks}")
+    if picks == "amg":
+        report.target(name, ">=", 1.0, "auto takes AMG where it is the faster")
+    print(
+        f"{label:<24} {n:>8} {A.nnz / n:>7.1f} {widths.kl:>5} {per_entry:>9.0f} {widths.work:>9.2e} | "
+        f"{1e3 * direct:>9.1f} {1e3 * amg:>8.1f} {direct / amg:>6.2f} | {results['amg'].iterations:>4} "
+        f"{difference:>8.1e} | {picks}",
+        flush=True,
+    )
+
+
 HEADS = {
     "pick": (
         f"band limit {BAND_LIMIT_BYTES / 2**20:.0f} MiB, least band density {BAND_MIN_DENSITY}; per row: entries a row "
@@ -339,6 +400,10 @@ HEADS = {
         f"{'case':<24} {'n':>6} {'kl':>4} | {'gbtrf ms':>9} {'gbtrs ms':>9} {'gbcon ms':>9} {'ours ms':>8} "
         f"{'gbcon/ours':>10} | {'cond (gbcon)':>12} {'cond (ours)':>12}"
     ),
+    "auto": (
+        f"{'case':<24} {'unknowns':>8} {'nnz/row':>7} {'kl':>5} {'work/nnz':>9} {'work':>9} | "
+        f"{'direct ms':>9} {'amg ms':>8} {'ratio':>6} | {'its':>4} {'rel diff':>8} | auto picks"
+    ),
 }
 STUDIES = {
     "pick": pick,
@@ -346,6 +411,7 @@ STUDIES = {
     "superlu-mode": superlu_mode,
     "band-order": band_order,
     "condition": condition,
+    "auto": auto,
 }
 
 

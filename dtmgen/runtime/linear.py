@@ -33,6 +33,25 @@ from .condition import inverse_norm_1
 from .threads import all_blas_threads
 
 DIRECT_LIMIT = 50_000
+#: Below :data:`DIRECT_LIMIT`, ``auto`` solves one field by AMG-GMRES instead of a direct LU where
+#: that is the cheaper, by a cost model of both measured on the runtime's own matrices
+#: (``benchmarks/run.py direct_solvers --set study=auto``: 2D and 3D grids, jittered nodes, DTM
+#: and SSPH rows, orders 2-8, 10^3 to 4.5 x 10^4 unknowns). The banded LU costs its multiply-adds
+#: (``n kl (kl + ku)``, :attr:`BandWidths.work`, about 5e-11 s each on this machine), which grow
+#: as the band squared: in 2D the band is a row of nodes, on a 3D grid a plane of them (27 000 nodes
+#: at order 4: 11.6 s banded, 0.15 s AMG). AMG-GMRES costs a fixed part (about 8 ms) and its
+#: entries times its iterations (about 55 ns an entry for the ``dtm`` family's rows, 150 ns for
+#: SSPH's, whose smoothed aggregation takes more iterations). ``auto`` takes AMG where the LU's work
+#: exceeds ``KRYLOV_WORK_PER_ENTRY[family]`` per stored entry plus :data:`KRYLOV_FIXED_WORK`: that
+#: model's break-even times 1.5, so that near it the LU, which also gives a condition estimate,
+#: stays. Measured on 2 cores; where more cores speed the banded LU's BLAS the break-even moves up.
+KRYLOV_WORK_PER_ENTRY = {"dtm": 1500.0, "ssph": 4500.0}
+KRYLOV_FIXED_WORK = 2.5e8
+#: ... and solves to this relative residual, not the Krylov default's 1e-10: values within rounding
+#: of the direct solve's (relative differences 5e-15 to 4e-14 at 3 x 10^3 to 2 x 10^4 unknowns,
+#: orders 2-8; at 1e-10 they differed by up to 9e-11, an L2 error of 8.8e-9 % where the LU gives
+#: 9.8e-13 % at order 8), for four or five more iterations than 1e-10 takes.
+AUTO_KRYLOV_TOLERANCE = 1e-13
 #: Up to this many unknowns ``auto`` falls back to SuperLU where its Krylov solve does not converge
 #: (DTM-III at order 4 on 10^5 scattered nodes: AMG-GMRES leaves a residual of 0.06 after 600
 #: iterations; SuperLU solves it in 14 s, in memory: ``dtmgen solve diffusion2d --method dtm3
@@ -127,8 +146,17 @@ def solve_linear(
         raise ValueError(f"unknown basis family {family!r}; choose one of {list(FAMILIES)}")
     n = matrix.shape[0]
     automatic = solver == "auto"
+    widths = None  # the band, where auto measured it for its choice
     if solver == "auto":
-        solver = "direct" if n <= DIRECT_LIMIT else ("amg" if fields == 1 else "gmres")
+        if n > DIRECT_LIMIT:
+            solver = "amg" if fields == 1 else "gmres"
+        else:
+            widths = band_widths(matrix, unknown_order(band_order, fields))
+            if fields == 1 and krylov_pays(widths, family):
+                solver, tol = "amg", min(tol, AUTO_KRYLOV_TOLERANCE)
+            else:
+                banded = fill_band(matrix, widths) if fits_band(widths, BAND_LIMIT_BYTES) else None
+                return _direct_solve(matrix, rhs, banded, condition_limit)
     if solver in ("direct", "banded", "superlu"):
         limit = None if solver == "banded" else BAND_LIMIT_BYTES
         banded = None if solver == "superlu" else banded_form(matrix, limit, unknown_order(band_order, fields))
@@ -166,9 +194,9 @@ def solve_linear(
         stalled = f" ({watch.stopped})" if watch.stopped else ""
         if automatic and n <= FALLBACK_LIMIT:  # auto's choice failed: a direct solve where it fits
             why = f"{solver} did not converge ({what} {residual:.3g} after {count[0]} iterations{stalled})"
-            return replace(
-                _direct_solve(matrix, rhs, None, condition_limit), fallback=f"{why}; solved by SuperLU instead"
-            )
+            banded = fill_band(matrix, widths) if widths is not None and fits_band(widths, BAND_LIMIT_BYTES) else None
+            direct = _direct_solve(matrix, rhs, banded, condition_limit)
+            return replace(direct, fallback=f"{why}; solved by the {direct.solver} LU instead")
         raise SolveError(
             f"{solver} did not converge: {what} {residual:.3g} after {count[0]} iterations{stalled} "
             f"(tolerance {tol:g}); use --solver direct (if it fits in memory) or a better-conditioned "
@@ -199,6 +227,12 @@ CORRECTION_ITERATIONS = 120
 #: Iterations :func:`_right_gmres` makes before it restarts: it keeps two vectors a step (the basis
 #: and its preconditioned images), so 20 hold what SciPy's GMRES holds at a restart of 40.
 CORRECTION_KEPT = 20
+
+
+def krylov_pays(widths: BandWidths, family: str) -> bool:
+    """Whether ``auto`` takes AMG-GMRES instead of the direct LU for one field whose matrix has this
+    band, its rows made by the basis ``family`` (:data:`KRYLOV_WORK_PER_ENTRY`)."""
+    return widths.work > KRYLOV_WORK_PER_ENTRY[family] * widths.csr.nnz + KRYLOV_FIXED_WORK
 
 
 def solve_correction(
@@ -470,6 +504,39 @@ def banded_form(
     goes k-th) or, without one, a reverse Cuthill-McKee ordering of the pattern of ``A + A^T``:
     ``(permutation, kl, ku, ab)``, or None where the band exceeds ``limit_bytes`` or is too sparse
     for :data:`BAND_MIN_DENSITY` (``limit_bytes=None``: only :data:`FORCED_BAND_LIMIT_BYTES`)."""
+    widths = band_widths(matrix, order)
+    if not fits_band(widths, limit_bytes):
+        return None
+    return fill_band(matrix, widths)
+
+
+@dataclass(frozen=True)
+class BandWidths:
+    """A matrix's band under an order of its unknowns: ``permutation`` (``permutation[k]`` goes
+    k-th), ``kl`` and ``ku`` (sub- and super-diagonals), and each entry's ``row - col`` and column
+    in that order (``below``, ``col``), which :func:`fill_band` places."""
+
+    permutation: np.ndarray
+    kl: int
+    ku: int
+    below: np.ndarray = field(repr=False)
+    col: np.ndarray = field(repr=False)
+    csr: sps.csr_matrix = field(repr=False)
+
+    @property
+    def bytes(self) -> int:
+        """The band storage ``gbtrf`` needs, ``(2 kl + ku + 1) n`` doubles."""
+        return (2 * self.kl + self.ku + 1) * len(self.permutation) * 8
+
+    @property
+    def work(self) -> float:
+        """The banded LU's multiply-adds, ``n kl (kl + ku)``: its cost, for ``auto``'s choice."""
+        return float(len(self.permutation)) * self.kl * (self.kl + self.ku)
+
+
+def band_widths(matrix: sps.spmatrix, order: np.ndarray | None = None) -> BandWidths:
+    """The band of ``matrix`` under ``order`` or, without one, a reverse Cuthill-McKee ordering of
+    the pattern of ``A + A^T`` (:func:`banded_form`), before any band storage is allocated."""
     csr = sps.csr_matrix(matrix)
     csr.sum_duplicates()  # a no-op on the assembled (canonical) matrices
     n = matrix.shape[0]
@@ -491,12 +558,23 @@ def banded_form(
     below -= col
     kl = max(int(below.max(initial=0)), 0)
     ku = max(-int(below.min(initial=0)), 0)
-    band_bytes = (2 * kl + ku + 1) * n * 8
-    if limit_bytes is None:  # forced: memory only
-        if band_bytes > FORCED_BAND_LIMIT_BYTES:
-            return None
-    elif band_bytes > limit_bytes or csr.nnz < BAND_MIN_DENSITY * n * (kl + ku + 1):
-        return None
+    return BandWidths(permutation, kl, ku, below, col, csr)
+
+
+def fits_band(widths: BandWidths, limit_bytes: float | None) -> bool:
+    """Whether the banded LU takes the matrix: its band within ``limit_bytes`` and filled to
+    :data:`BAND_MIN_DENSITY` (``limit_bytes=None``, forced: within :data:`FORCED_BAND_LIMIT_BYTES` only)."""
+    n = len(widths.permutation)
+    if limit_bytes is None:
+        return widths.bytes <= FORCED_BAND_LIMIT_BYTES
+    return widths.bytes <= limit_bytes and widths.csr.nnz >= BAND_MIN_DENSITY * n * (widths.kl + widths.ku + 1)
+
+
+def fill_band(matrix: sps.spmatrix, widths: BandWidths) -> tuple[np.ndarray, int, int, np.ndarray]:
+    """:func:`banded_form`'s ``(permutation, kl, ku, ab)`` from the widths :func:`band_widths` found
+    (their passes over the entries reused; ``below`` and ``col`` are consumed)."""
+    csr, kl, ku, n = widths.csr, widths.kl, widths.ku, matrix.shape[0]
+    below, col, permutation = widths.below, widths.col, widths.permutation
     ab = np.zeros((2 * kl + ku + 1, n), order="F")  # kl extra rows for the pivoting's fill
     # entry (row, col) sits at ab[kl + ku + row - col, col]: scattered through the flat (column
     # major) view, 3x faster than the two-index assignment
