@@ -166,26 +166,30 @@ def solve_linear(
                 "use --solver superlu (or auto)"
             )
         return _direct_solve(matrix, rhs, banded, condition_limit)
-    if solver == "amg":
-        preconditioner = amg_preconditioner(matrix, fields, family)
-        method = spla.gmres
-    else:
-        ilu = spla.spilu(matrix.tocsc(), drop_tol=1e-6, fill_factor=15)
-        preconditioner = spla.LinearOperator(matrix.shape, ilu.solve)
-        method = spla.gmres if solver == "gmres" else spla.bicgstab
+    method = spla.gmres if solver in ("amg", "gmres") else spla.bicgstab
     restart = 60
     kwargs = {"restart": restart, "callback_type": "pr_norm"} if method is spla.gmres else {}
     cycles = -(-maxiter // restart) if method is spla.gmres else maxiter  # scipy's gmres counts restart cycles
     watch = StagnationWatch(tol, maxiter, rate_check=method is spla.gmres)
+    broke = None  # why the preconditioner failed, where it did
     try:
+        if solver == "amg":
+            preconditioner = amg_preconditioner(matrix, fields, family)
+        else:
+            ilu = spla.spilu(matrix.tocsc(), drop_tol=1e-6, fill_factor=15)
+            preconditioner = spla.LinearOperator(matrix.shape, ilu.solve)
         values, info = method(
             matrix, rhs, M=preconditioner, rtol=tol, atol=0.0, maxiter=cycles, callback=watch, **kwargs
         )
     except Stagnation:  # no iterate: GMRES forms it only at the end of a restart cycle
         values, info = None, 1
+    except (ValueError, ArithmeticError, RuntimeError) as exc:  # a singular ILU, an AMG level gone non-finite
+        values, info, broke = None, 1, f"{type(exc).__name__}: {exc}"
     count = [watch.iterations]
     left = None
-    if values is None:
+    if broke is not None:
+        residual, what = float("nan"), f"its preconditioner broke down ({broke}); residual"
+    elif values is None:
         residual, what = watch.history[-1], "preconditioned residual"
     else:
         left = matrix @ values - rhs  # one product for the residual and the backward error

@@ -5,6 +5,7 @@ grids' bands are planes of nodes), with the values of the direct solve to roundi
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.sparse as sps
 
 from dtmgen import SolveOptions
@@ -75,3 +76,21 @@ def test_auto_falls_back_to_the_banded_lu_where_its_amg_does_not_converge(monkey
     assert result.fallback and "amg did not converge" in result.fallback
     assert result.solver in result.fallback and result.solver in ("banded", "superlu")
     assert np.allclose(A @ result.values, b)
+
+
+def test_a_preconditioner_that_breaks_down_is_a_fallback_or_a_solve_error_not_a_crash(monkeypatch):
+    """pyamg's coarsest level can go non-finite on an ill-conditioned matrix (SSPH at h factor 3 on
+    4 x 10^4 nodes: its pseudo-inverse refuses NaN with a ValueError)."""
+    from dtmgen.runtime import SolveError
+
+    def broken(*args, **kwargs):
+        raise ValueError("array must not contain infs or NaNs")
+
+    monkeypatch.setattr(linear, "amg_preconditioner", broken)
+    d = _system("poisson2d", method="dtm4", order=2, spacing=0.5)
+    monkeypatch.setattr(linear, "KRYLOV_FIXED_WORK", 0.0)
+    monkeypatch.setattr(linear, "KRYLOV_WORK_PER_ENTRY", {"dtm": 0.0, "ssph": 0.0})
+    result = linear.solve_linear(d.matrix, d.rhs, "auto", fields=1, band_order=d.band_order)
+    assert result.solver == "banded" and "broke down (ValueError: array must not" in result.fallback
+    with pytest.raises(SolveError, match="amg did not converge: its preconditioner broke down"):
+        linear.solve_linear(d.matrix, d.rhs, "amg", fields=1)
