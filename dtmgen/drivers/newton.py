@@ -344,6 +344,7 @@ class NonlinearProblem:
             fields=self.F,
             family=self.family,
             band_order=band_order,
+            derivative_order=max(s.scene.field_orders),
         )
         if not linear.backward_error <= o.residual_tolerance:
             raise SolveError(

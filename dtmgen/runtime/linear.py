@@ -47,6 +47,10 @@ DIRECT_LIMIT = 50_000
 #: stays. Measured on 2 cores; where more cores speed the banded LU's BLAS the break-even moves up.
 KRYLOV_WORK_PER_ENTRY = {"dtm": 1500.0, "ssph": 4500.0}
 KRYLOV_FIXED_WORK = 2.5e8
+#: The equations' highest derivative for which ``auto`` weighs AMG against the LU: AMG's hierarchy
+#: does not serve fourth-order rows (biharmonic2d at 4 481 nodes: a residual of 6e-10 after 230
+#: iterations), which keep the LU below :data:`DIRECT_LIMIT`; unknown orders keep it as well.
+KRYLOV_ORDERS = (1, 2)
 #: ... and solves to this relative residual, not the Krylov default's 1e-10: values within rounding
 #: of the direct solve's (relative differences 5e-15 to 4e-14 at 3 x 10^3 to 2 x 10^4 unknowns,
 #: orders 2-8; at 1e-10 they differed by up to 9e-11, an L2 error of 8.8e-9 % where the LU gives
@@ -134,9 +138,12 @@ def solve_linear(
     fields: int = 1,
     family: str = "dtm",
     band_order: np.ndarray | None = None,
+    derivative_order: int | None = None,
 ) -> LinearSolve:
     """Solve ``matrix @ x = rhs``; ``fields`` (unknowns per node) steers ``auto`` and ``amg``,
-    ``family`` (the local basis that made the matrix) the AMG flavour,
+    ``family`` (the local basis that made the matrix) the AMG flavour, ``derivative_order`` (the
+    equations' highest, where known) whether ``auto`` may weigh AMG against a direct LU below
+    :data:`DIRECT_LIMIT` (:data:`KRYLOV_ORDERS`),
     ``maxiter`` counts Krylov iterations (GMRES restarts every 60). ``band_order`` (a node order,
     e.g. a tensor grid's :meth:`~dtmgen.runtime.nodes.Lattice.band_order`) replaces the reverse
     Cuthill-McKee order of a banded LU."""
@@ -152,7 +159,7 @@ def solve_linear(
             solver = "amg" if fields == 1 else "gmres"
         else:
             widths = band_widths(matrix, unknown_order(band_order, fields))
-            if fields == 1 and krylov_pays(widths, family):
+            if fields == 1 and derivative_order in KRYLOV_ORDERS and krylov_pays(widths, family):
                 solver, tol = "amg", min(tol, AUTO_KRYLOV_TOLERANCE)
             else:
                 banded = fill_band(matrix, widths) if fits_band(widths, BAND_LIMIT_BYTES) else None

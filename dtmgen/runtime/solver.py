@@ -553,6 +553,7 @@ def solve(
             fields=d.basis.fields,
             family=d.family,
             band_order=d.band_order,
+            derivative_order=max(d.scene.field_orders),
         )
         if d.exact_matrix is not None:  # residuals in extended precision, corrections by the same factors
             linear = refine_solution(d.exact_matrix, d.rhs, linear)

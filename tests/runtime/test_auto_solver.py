@@ -34,12 +34,16 @@ def test_auto_takes_amg_on_a_3d_grid_with_the_direct_values_and_the_lu_on_a_2d_o
     wide = band_widths(cube.matrix, unknown_order(cube.band_order, 1))
     narrow = band_widths(plane.matrix, unknown_order(plane.band_order, 1))
     assert krylov_pays(wide, "dtm") and not krylov_pays(narrow, "dtm")
-    auto = linear.solve_linear(cube.matrix, cube.rhs, "auto", fields=1, family="dtm", band_order=cube.band_order)
+    auto = linear.solve_linear(
+        cube.matrix, cube.rhs, "auto", fields=1, family="dtm", band_order=cube.band_order, derivative_order=2
+    )
     direct = linear.solve_linear(cube.matrix, cube.rhs, "direct", fields=1, band_order=cube.band_order)
     assert auto.solver == "amg" and direct.solver == "banded"
     assert auto.residual <= linear.AUTO_KRYLOV_TOLERANCE  # not the Krylov default's 1e-10
     assert np.linalg.norm(auto.values - direct.values) <= 1e-12 * np.linalg.norm(direct.values)
-    flat = linear.solve_linear(plane.matrix, plane.rhs, "auto", fields=1, family="dtm", band_order=plane.band_order)
+    flat = linear.solve_linear(
+        plane.matrix, plane.rhs, "auto", fields=1, family="dtm", band_order=plane.band_order, derivative_order=2
+    )
     assert flat.solver == "banded" and flat.condition is not None
 
 
@@ -48,7 +52,9 @@ def test_a_small_3d_grid_keeps_the_lu_for_the_krylov_solves_fixed_cost():
     widths = band_widths(cube.matrix, unknown_order(cube.band_order, 1))
     assert widths.work > linear.KRYLOV_WORK_PER_ENTRY["dtm"] * cube.matrix.nnz  # the per-entry part alone: AMG
     assert not krylov_pays(widths, "dtm")
-    result = linear.solve_linear(cube.matrix, cube.rhs, "auto", fields=1, family="dtm", band_order=cube.band_order)
+    result = linear.solve_linear(
+        cube.matrix, cube.rhs, "auto", fields=1, family="dtm", band_order=cube.band_order, derivative_order=2
+    )
     assert result.solver == "banded"
 
 
@@ -62,7 +68,9 @@ def test_systems_of_fields_keep_the_direct_lu(monkeypatch):
     monkeypatch.setattr(linear, "KRYLOV_FIXED_WORK", 0.0)
     monkeypatch.setattr(linear, "KRYLOV_WORK_PER_ENTRY", {"dtm": 0.0, "ssph": 0.0})
     plate = _system("plate", method="dtm4", order=2, spacing=1 / 15)
-    result = linear.solve_linear(plate.matrix, plate.rhs, "auto", fields=2, family="dtm", band_order=plate.band_order)
+    result = linear.solve_linear(
+        plate.matrix, plate.rhs, "auto", fields=2, family="dtm", band_order=plate.band_order, derivative_order=2
+    )
     assert result.solver == "banded"
 
 
@@ -72,7 +80,7 @@ def test_auto_falls_back_to_the_banded_lu_where_its_amg_does_not_converge(monkey
     rng = np.random.default_rng(0)
     A = (sps.random(300, 300, density=0.02, random_state=1) + sps.eye(300)).tocsr()
     b = rng.normal(size=300)
-    result = linear.solve_linear(A, b, "auto", fields=1, maxiter=2)
+    result = linear.solve_linear(A, b, "auto", fields=1, maxiter=2, derivative_order=2)
     assert result.fallback and "amg did not converge" in result.fallback
     assert result.solver in result.fallback and result.solver in ("banded", "superlu")
     assert np.allclose(A @ result.values, b)
@@ -90,7 +98,27 @@ def test_a_preconditioner_that_breaks_down_is_a_fallback_or_a_solve_error_not_a_
     d = _system("poisson2d", method="dtm4", order=2, spacing=0.5)
     monkeypatch.setattr(linear, "KRYLOV_FIXED_WORK", 0.0)
     monkeypatch.setattr(linear, "KRYLOV_WORK_PER_ENTRY", {"dtm": 0.0, "ssph": 0.0})
-    result = linear.solve_linear(d.matrix, d.rhs, "auto", fields=1, band_order=d.band_order)
+    result = linear.solve_linear(d.matrix, d.rhs, "auto", fields=1, band_order=d.band_order, derivative_order=2)
     assert result.solver == "banded" and "broke down (ValueError: array must not" in result.fallback
     with pytest.raises(SolveError, match="amg did not converge: its preconditioner broke down"):
         linear.solve_linear(d.matrix, d.rhs, "amg", fields=1)
+
+
+def test_fourth_order_and_unknown_orders_keep_the_lu(monkeypatch):
+    """AMG does not serve fourth-order rows; a caller that does not say the order gets the LU."""
+    monkeypatch.setattr(linear, "KRYLOV_FIXED_WORK", 0.0)
+    monkeypatch.setattr(linear, "KRYLOV_WORK_PER_ENTRY", {"dtm": 0.0, "ssph": 0.0})
+    d = _system("poisson2d", method="dtm4", order=2, spacing=0.5)
+    for order in (4, None):
+        result = linear.solve_linear(d.matrix, d.rhs, "auto", band_order=d.band_order, derivative_order=order)
+        assert result.solver == "banded"
+    assert linear.solve_linear(d.matrix, d.rhs, "auto", band_order=d.band_order, derivative_order=2).solver == "amg"
+
+
+def test_a_solve_on_a_3d_grid_takes_amg_and_a_biharmonic_one_the_lu():
+    from dtmgen.runtime import solve
+
+    cube = solve("poisson3d", SolveOptions(method="dtm4", order=4, spacing=1 / 14))
+    assert cube.extra["solver"] == "amg" and cube.extra["solver_fallback"] is None
+    plate = solve("biharmonic2d", SolveOptions(method="dtm4", order=4, spacing=1 / 64))
+    assert plate.extra["solver"] == "banded"
