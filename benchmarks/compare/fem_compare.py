@@ -9,7 +9,8 @@ each split into two triangles) and grids of spacing 4 / n (dtmgen and RBF-FD: n 
 about 9/4 n + 1 along y), with n = round(4 * 2^(k/2)) (:data:`SIZES`: 4, 6, 8, 11, 16, ..., a
 factor of about sqrt(2) a step), so that no family's best configuration for a target falls between
 two of its steps while another's does not. FEM runs every size up to :data:`FEM_DOF_LIMIT` degrees
-of freedom, dtmgen (ssph, dtm3, dtm4 at orders 2-8) every spacing down to 4 / :data:`FINEST`,
+of freedom, dtmgen (ssph, dtm3, dtm4 at orders 2-8; DTM-IV's orders 6 and 8 also on the smaller
+supports of :data:`SMALLER_SUPPORTS`) every spacing down to 4 / :data:`FINEST`,
 RBF-FD (degrees 2, 4, 6) from 4/8 down to the same.
 For each target error the least time each family needs to reach it is reported; then each side's
 fastest runs of each target (up to three, within twice the fastest's sweep time: :func:`candidates`)
@@ -41,6 +42,10 @@ SPEED_TARGETS = {1e-4: 20.0, 1e-6: 100.0}
 #: Intervals along x (the box's side of 4) of every mesh and grid of the sweep, both families:
 #: round(4 * 2^(k/2)), a factor of about sqrt(2) a step; the spacings 1, 1/2, ... 1/128 are among them.
 SIZES = tuple(int(round(4 * 2 ** (k / 2))) for k in range(15))  # 4, 6, 8, 11, 16, 23, ..., 362, 512
+#: DTM-IV's high orders also on smaller supports than rho 5, as a user trading accuracy for time
+#: would try: fewer neighbours a fit, where the fits still pass their condition limit (rho 4 at
+#: order 8 is refused on some spacings, and those runs are left out).
+SMALLER_SUPPORTS = ((6, 4.5), (8, 4.0), (8, 4.5))
 #: FEM meshes stop before this many degrees of freedom (the comparison is settled well before).
 FEM_DOF_LIMIT = 400_000
 #: The meshless grids go down to the spacing 4 / FINEST (1/32: 37 000 nodes).
@@ -106,7 +111,10 @@ def dtmgen_runs(quick: bool) -> list[dict]:
 
     configs = []
     for method in ("dtm4",) if quick else ("ssph", "dtm3", "dtm4"):
-        for order, rho in ((4, 4.0), (6, 5.0)) if quick else ((2, 4.0), (4, 4.0), (6, 5.0), (8, 5.0)):
+        supports = ((4, 4.0), (6, 5.0)) if quick else ((2, 4.0), (4, 4.0), (6, 5.0), (8, 5.0))
+        if method == "dtm4" and not quick:
+            supports += SMALLER_SUPPORTS
+        for order, rho in supports:
             for n in (4, 8) if quick else (n for n in SIZES if n <= FINEST):
                 configs.append((method, order, rho, 4 / n))
     runs = []
@@ -127,7 +135,8 @@ def dtmgen_runs(quick: bool) -> list[dict]:
                 "size": best.nodes.count,
                 "time": wall,
                 "error": best.l2_error_percent,
-                "label": f"{method} p={order} h={spacing:.4g}",
+                "label": f"{method} p={order} h={spacing:.4g}"
+                + (f" rho={rho:g}" if (order, rho) in SMALLER_SUPPORTS else ""),
                 "again": lambda kwargs=kwargs: _dtmgen_wall(solve("poisson2d", SolveOptions(**kwargs))),
             }
         )
