@@ -102,7 +102,9 @@ def solve(
     warnings = result.extra["warnings"]
     reuse = result.extra.pop("_reuse", None)  # the solve's preconditioner and supports, for the estimate only
     if options.estimate:
-        estimate = estimate_error(result, replace(options, estimate=False, strict=False), reuse)
+        estimate = estimate_error(
+            result, replace(options, estimate=False, strict=False), reuse, support=options.estimate_support
+        )
         result.extra["estimated_error_percent"] = estimate.percent
         result.extra["estimate"] = estimate.as_dict()
         result.extra["_estimate_nodes"] = estimate.nodes

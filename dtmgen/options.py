@@ -249,6 +249,14 @@ class SolveOptions:
         flag="--no-estimate",
         negate=True,
     )
+    estimate_support: str = option(
+        "nearest",
+        "the error estimate's reference supports: nearest (each node's nearest neighbours, two values per local "
+        "unknown, within the default support of the reference's order) or default (that support whole, slower); "
+        "docs/estimates.md",
+        parse="choice",
+        choices=("nearest", "default"),
+    )
     strict: bool = option(
         False,
         "exit with status 4 when the result has warnings (a large estimated error, an inconsistent method or fit, a "

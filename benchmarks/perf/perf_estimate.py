@@ -43,10 +43,10 @@ def run(report: Report, *, rounds: int = 3) -> None:
         warm = solve(scene, SolveOptions(**dict(options, nodes=min(500, options["nodes"]))), keep_solver=True)
         estimate_error(warm, SolveOptions(**warm.extra["options"]), warm.extra.pop("_reuse"))  # modules cached
         del warm
-        best = {"solve": np.inf, "reused": np.inf, "full": np.inf, "whole": np.inf}
+        best = {"solve": np.inf, "reused": np.inf, "nearest": np.inf, "full": np.inf, "whole": np.inf}
         cpu = dict(best)  # CPU seconds (both cores' threads): less moved than wall time by a shared machine's load
-        percents = {}
-        variants = ("reused", "full", "whole")
+        percents, stages = {}, {}
+        variants = ("reused", "nearest", "full", "whole")
         for r in range(rounds):
             start, ticks = time.perf_counter(), time.process_time()
             result = solve(scene, SolveOptions(**options), keep_solver=True)
@@ -54,10 +54,19 @@ def run(report: Report, *, rounds: int = 3) -> None:
             cpu["solve"] = min(cpu["solve"], time.process_time() - ticks)
             reuse = result.extra.pop("_reuse")
             opts = SolveOptions(**result.extra["options"])
-            for key in variants[r % 3 :] + variants[: r % 3]:
+            for key in variants[r % 4 :] + variants[: r % 4]:
                 start, ticks = time.perf_counter(), time.process_time()
-                estimate = estimate_error(result, opts, None if key == "whole" else reuse, lean=key != "full")
-                best[key] = min(best[key], time.perf_counter() - start)
+                estimate = estimate_error(
+                    result,
+                    opts,
+                    None if key == "whole" else reuse,
+                    lean=key != "full",
+                    support="default" if key != "nearest" else "nearest",
+                )
+                seconds = time.perf_counter() - start
+                if seconds < best[key]:
+                    stages[key] = estimate.stages
+                best[key] = min(best[key], seconds)
                 cpu[key] = min(cpu[key], time.process_time() - ticks)
                 percents[key] = estimate.percent
             del reuse, result
@@ -74,15 +83,26 @@ def run(report: Report, *, rounds: int = 3) -> None:
             f"fitted at every node {cpu['full']:.3f} ({cpu['full'] / cpu['solve']:.2f}x), whole {cpu['whole']:.3f} "
             f"({cpu['whole'] / cpu['solve']:.2f}x)\n"
             f"  estimated {percents['reused']:.6g} % (references fitted at every node: {percents['full']:.6g} %, "
-            f"whole references: {percents['whole']:.6g} %), true {true:.4g} %",
+            f"whole references: {percents['whole']:.6g} %), true {true:.4g} %\n"
+            f"  references on the nearest supports: {best['nearest']:.3f} s ({best['nearest'] / best['solve']:.2f}x "
+            f"the solve; CPU {cpu['nearest'] / cpu['solve']:.2f}x), estimated {percents['nearest']:.6g} %",
             flush=True,
         )
+        for key in ("reused", "nearest"):
+            for order, stage in stages[key].items():
+                parts = ", ".join(f"{name} {seconds:.3f}" for name, seconds in stage.items())
+                print(f"  {key} supports, order {order} reference (s): {parts}", flush=True)
         name = f"{label}, {count} nodes"
         report.figure(f"{name}: solve", best["solve"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate reusing the solver", best["reused"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate, references fitted at every node", best["full"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate, references solved whole", best["whole"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate / solve", best["reused"] / best["solve"], "x", "side by side in one run")
+        report.figure(f"{name}: estimate on the nearest supports", best["nearest"], "s", f"best of {rounds}")
+        report.figure(
+            f"{name}: estimate on the nearest supports / solve", best["nearest"] / best["solve"], "x", "in one run"
+        )
+        report.figure(f"{name}: estimated error, nearest supports", percents["nearest"], "%")
         report.target(
             f"{name}: estimate / solve",
             "<=",

@@ -126,8 +126,8 @@ def mixed_scene():
     )
 
 
-def run_case(scene, method, order, spacing, options):
-    options = dict(options)
+def run_case(scene, method, order, spacing, options, support="nearest"):
+    options = dict(options, estimate_support=support)
     jitter = options.pop("jitter", 0.0)
     nodes = jittered_grid(dtmgen.load_scene(scene), spacing, jitter, seed=0) if jitter else None
     where = {} if nodes is not None else {"spacing": spacing}  # a node set of its own goes beside the options
@@ -145,7 +145,7 @@ def run(report: Report) -> None:
                 result = run_case(scene, method, order, spacing, options)
             except (LocalSystemError, SolveError, KernelError, NodeError, dtmgen.SceneError) as exc:
                 rows.append(
-                    f"| {scene} | {method} | {order} | {spacing:.4g} | refused: {str(exc).split(';')[0][:60]} |||||"
+                    f"| {scene} | {method} | {order} | {spacing:.4g} | refused: {str(exc).split(';')[0][:60]} |||||||"
                 )
                 continue
             true, estimate = result.l2_error_percent, result.extra["estimated_error_percent"]
@@ -154,11 +154,18 @@ def run(report: Report) -> None:
                 ratios.append((ratio, label))
             warned = "yes" if result.extra["warnings"] else ""
             note = ", ".join(filter(None, [label, "jitter 0.2" if options.get("jitter") else ""])).strip(", ")
+            whole = run_case(scene, method, order, spacing, options, support="default")  # the default supports'
+            old = whole.extra["estimated_error_percent"]
+            old_ratio = old / true if old is not None and true else None
+            by_order = result.extra["estimate"]["percent_by_order"] if result.extra["estimate"] else {}
+            orders = ", ".join(f"{k}: {_fmt(v)}" for k, v in sorted(by_order.items()))
             rows.append(
                 f"| {scene} | {method} | {order} | {spacing:.4g} | {result.nodes.count} | {true:.3g} | "
-                f"{_fmt(estimate)} | {_fmt(ratio, 2)} | {warned} | {note} |"
+                f"{_fmt(estimate)} | {_fmt(ratio, 2)} | {_fmt(old_ratio, 2)} | {orders} | {warned} | {note} |"
             )
             print(rows[-1], flush=True)
+            timing = (result.extra["estimate"] or {}).get("seconds"), (whole.extra["estimate"] or {}).get("seconds")
+            print(f"    estimate seconds: nearest {timing[0]}, default {timing[1]}", flush=True)
             where = f"{scene} {method} p{order} h={spacing:.4g}" + (f" ({label})" if label else "")
             report.figure(f"{where}: effectivity", ratio, "", f"true {true:.3g} %, estimate {_fmt(estimate)} %")
     cost_rows = cost(report)
@@ -171,19 +178,24 @@ def run(report: Report) -> None:
         "# The error estimate: effectivity and cost",
         "",
         "Every result of `dtmgen solve` and `dtmgen.solve` carries `estimated_error_percent`: the Eq. 5.4 norm",
-        "of the larger difference between the solve and DTM-IV solves of orders p + 1 and p + 2 on the same nodes",
-        '(default supports), relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, "Error',
-        "estimate\"). The effectivity is the estimate over the true error against the scene's `[exact]`. `warned`:",
-        "the result carries a warning (an estimate above 10 %, a method outside its consistency, an inconsistent",
-        "fit, a corner where the boundary data jump, a solve that may have lost accuracy). Produced by",
+        "of the larger difference between the solve and DTM-IV solves of orders p + 1 and p + 2 on the same nodes,",
+        "relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, \"Error estimate\"). Each",
+        "reference fits each node on its nearest neighbours, two neighbour values per local unknown, within the",
+        "default support of the reference's order (`--estimate-support nearest`, the default); `effectivity,",
+        "default supports` is the same solve's estimate with those default supports whole (`--estimate-support",
+        "default`), and `estimate % by reference order` the difference from each reference alone. The",
+        "effectivity is the estimate over the true error against the scene's `[exact]`. `warned`: the result",
+        "carries a warning (an estimate above 10 %, a method outside its consistency, an inconsistent fit, a",
+        "corner where the boundary data jump, a solve that may have lost accuracy). Produced by",
         f"`.venv/bin/python benchmarks/run.py effectivity` (Python {platform.python_version()}, {platform.machine()},",
         "2 cores).",
         "",
         f"Of {len(ratios)} solves, {inside} have an effectivity between 0.5 and 2; the lowest is "
         f"{lowest[0]:.2f} ({lowest[1] or 'no label'}).",
         "",
-        "| scene | method | order | spacing | nodes | true error % | estimate % | effectivity | warned | case |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| scene | method | order | spacing | nodes | true error % | estimate % | effectivity | "
+        "effectivity, default supports | estimate % by reference order | warned | case |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
     ]
@@ -210,8 +222,8 @@ def run(report: Report) -> None:
             "accompanies, in one process after a warm-up (modules and kernels cached), best of two; `dtmgen solve",
             "--no-estimate` (or `estimate=False`) skips it.",
             "",
-            "| scene | method | order | solve (s) | estimate (s) | ratio |",
-            "|---|---|---|---|---|---|",
+            "| scene | method | order | solve (s) | estimate (s) | ratio | estimate, default supports (s) | ratio |",
+            "|---|---|---|---|---|---|---|---|",
             *cost_rows,
             "",
         ]
@@ -223,7 +235,7 @@ def cost(report: Report) -> list[str]:
     nodes = 2000 if report.quick else 100_000
     for scene, method, order in COST[:1] if report.quick else COST:
         dtmgen.solve(scene, SolveOptions(method=method, order=order, nodes=2000))  # warm the caches
-        best_solve = best_estimate = math.inf
+        best_solve = best_estimate = best_default = math.inf
         for _ in range(1 if report.quick else 2):
             tick = time.perf_counter()
             dtmgen.solve(scene, SolveOptions(method=method, order=order, estimate=False, nodes=nodes))
@@ -231,8 +243,13 @@ def cost(report: Report) -> list[str]:
             # the estimate as dtmgen.solve makes it (reusing the solve's supports and global solver)
             result = dtmgen.solve(scene, SolveOptions(method=method, order=order, nodes=nodes))
             best_estimate = min(best_estimate, result.extra["estimate"]["seconds"])
+            whole = SolveOptions(method=method, order=order, nodes=nodes, estimate_support="default")
+            best_default = min(best_default, dtmgen.solve(scene, whole).extra["estimate"]["seconds"])
         ratio = best_estimate / best_solve
-        rows.append(f"| {scene} | {method} | {order} | {best_solve:.2f} | {best_estimate:.2f} | {ratio:.2f} |")
+        rows.append(
+            f"| {scene} | {method} | {order} | {best_solve:.2f} | {best_estimate:.2f} | {ratio:.2f} | "
+            f"{best_default:.2f} | {best_default / best_solve:.2f} |"
+        )
         print(rows[-1], flush=True)
         label = f"cost {scene} {method} p{order}, {result.nodes.count} nodes"
         report.figure(f"{label}: solve", best_solve, "s")

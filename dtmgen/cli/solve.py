@@ -32,6 +32,7 @@ SOLVE_ROWS = (
     "residual_tolerance",
     "family",
     "estimate",
+    "estimate_support",
     "strict",
     "newton_tol",
     "max_newton",

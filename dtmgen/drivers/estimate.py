@@ -21,7 +21,7 @@ Measured effectivities (estimate / true error) are in docs/estimates.md.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -31,6 +31,15 @@ from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solv
 from ..runtime.neighbours import Neighbourhood
 from ..runtime.result import SolveResult
 from ..scene.errors import SceneError
+
+#: The references' supports: each node's nearest neighbours within the default support of the
+#: reference's order (:func:`nearest_supports`), or that default support whole.
+REFERENCE_SUPPORTS = ("nearest", "default")
+#: Columns from the last kept neighbour whose distances are compared with it first (doubled
+#: while a ring of equal distances is longer: up to 96 points on a 3D grid at the ladder's radii).
+RING_BAND = 16
+#: The nearest supports' neighbour values per local unknown.
+NEAREST_PER_UNKNOWN = 2.0
 
 #: An estimated error (percent) above which a result warns (steady and time-dependent alike).
 LARGE_ERROR_PERCENT = 10.0
@@ -48,9 +57,20 @@ class ErrorEstimate:
     method: str | None
     seconds: float
     reason: str = ""
+    #: seconds by reference order and stage (``prepare``, ``kernel``, ``local_solve``, ``assembly``,
+    #: ``correction``), where the reference was a corrected one (:func:`_corrected_reference`)
+    stages: dict = field(default_factory=dict)
+    #: the estimate (percent) against each reference order that gave one
+    by_order: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"order": self.order, "method": self.method, "seconds": self.seconds, "reason": self.reason or None}
+        return {
+            "order": self.order,
+            "method": self.method,
+            "seconds": self.seconds,
+            "reason": self.reason or None,
+            "percent_by_order": {str(k): v for k, v in self.by_order.items()},
+        }
 
 
 def estimate_error(
@@ -59,6 +79,7 @@ def estimate_error(
     reuse: dict | None = None,
     weights: np.ndarray | None = None,
     lean: bool = True,
+    support: str = "nearest",
 ) -> ErrorEstimate:
     """The estimate for ``result``, solved with ``options`` (module docstring): the larger of its
     differences from the solves of orders ``p + 1`` and ``p + 2``. ``reuse``: what the solve kept
@@ -70,12 +91,18 @@ def estimate_error(
     ``lean=False`` (with ``reuse``) builds each reference as a solve would, every node fitted and its
     matrix canonical: the same estimate, slower (:func:`_corrected_reference`)."""
     start = time.perf_counter()
+    if support not in REFERENCE_SUPPORTS:
+        raise ValueError(f"support {support!r}: one of {', '.join(REFERENCE_SUPPORTS)}")
+    per_unknown = NEAREST_PER_UNKNOWN if support == "nearest" else None
     order = options.order
     best: tuple[float, np.ndarray, int, str] | None = None
     reasons = []
     shared: dict = {}  # what one reference evaluated that the next takes (the known functions' transforms)
+    stages: dict = {}
+    by_order: dict = {}
     for higher in (order + 2, order + 1):
-        reference = _reference(result, options, higher, reasons, reuse, lean, shared)
+        stage = stages.setdefault(higher, {})
+        reference = _reference(result, options, higher, reasons, reuse, lean, shared, per_unknown, stage)
         if reference is None:
             continue
         fine, method = reference
@@ -84,12 +111,13 @@ def estimate_error(
         scale = np.linalg.norm(root[:, None] * fine)
         norm = float(np.linalg.norm(root[:, None] * difference))
         percent = 100 * norm / scale if scale > 0 else norm
+        by_order[higher] = percent
         if best is None or percent > best[0]:
             best = (percent, np.abs(difference), higher, method)
     seconds = time.perf_counter() - start
     if best is None:
-        return ErrorEstimate(None, None, None, None, seconds, "; ".join(reasons))
-    return ErrorEstimate(best[0], best[1], best[2], best[3], seconds)
+        return ErrorEstimate(None, None, None, None, seconds, "; ".join(reasons), stages, by_order)
+    return ErrorEstimate(best[0], best[1], best[2], best[3], seconds, stages=stages, by_order=by_order)
 
 
 def reference_options(options: SolveOptions, method: str, order: int) -> SolveOptions:
@@ -106,6 +134,8 @@ def _reference(
     reuse: dict | None,
     lean: bool = True,
     shared: dict | None = None,
+    per_unknown: float | None = None,
+    stage: dict | None = None,
 ):
     """The nodal values ``(N, F)`` of a solve of order ``higher`` on the result's nodes, DTM-IV or
     else SSPH, and its method; or None."""
@@ -121,7 +151,7 @@ def _reference(
                 fine = solve_nonlinear(result.scene, reference, nodes=result.nodes, start_from=result)
                 return fine.values, method
             if reuse is not None:
-                values = _corrected_reference(result, reference, reuse, lean, shared)
+                values = _corrected_reference(result, reference, reuse, lean, shared, per_unknown, stage)
                 if values is not None:
                     return values, method
             return solve(result.scene, reference, nodes=result.nodes).values, method
@@ -170,7 +200,13 @@ def exact_disagreement(result: SolveResult, estimated_percent: float | None) -> 
 
 
 def _corrected_reference(
-    result: SolveResult, reference: SolveOptions, reuse: dict, lean: bool = True, shared: dict | None = None
+    result: SolveResult,
+    reference: SolveOptions,
+    reuse: dict,
+    lean: bool = True,
+    shared: dict | None = None,
+    per_unknown: float | None = None,
+    stage: dict | None = None,
 ) -> np.ndarray | None:
     """The reference's nodal values ``(N, F)`` from its discretisation (its supports the solve's
     where they are the same) and a global solve for its difference from the solve's values,
@@ -193,6 +229,8 @@ def _corrected_reference(
     from ..runtime.threads import serial_blas
 
     shared = {} if shared is None or not lean else shared
+    stage = {} if stage is None else stage
+    tick = time.perf_counter()
     known = shared.get("known")
     setup = prepare(result.scene, reference, nodes=result.nodes, neighbours=reuse.get("neighbours"), known=known)
     if setup.nonlinear:
@@ -201,7 +239,19 @@ def _corrected_reference(
         if setup.sources is not None and "known" not in shared:  # the higher order's: the lower's are among them
             shared["known"] = (setup.module.SOURCES, setup.sources)
         setup = replace(setup, neighbours=supports_rows_use(setup.neighbours, setup.required))
-    d = discretise(result.scene, setup=setup, products_only=lean)
+    full = setup
+    if per_unknown is not None:
+        setup = replace(setup, neighbours=nearest_supports(setup, per_unknown))
+    try:
+        d = discretise(result.scene, setup=setup, products_only=lean)
+    except LocalSystemError:
+        if setup is full:
+            raise
+        d = discretise(result.scene, setup=full, products_only=lean)  # the default support's fits
+    for name in ("kernel", "local_solve", "assembly"):
+        stage[name] = d.timings.get(name, 0.0)
+    stage["prepare"] = time.perf_counter() - tick - sum(stage.values())
+    tick = time.perf_counter()
     start = reuse["values"]
     if d.exact_matrix is not None or d.matrix.shape[0] != len(start):
         return None
@@ -224,7 +274,44 @@ def _corrected_reference(
         values = solved.values
     else:
         values = start + correction
+    stage["correction"] = time.perf_counter() - tick
     return values.reshape(d.nodes.count, d.basis.fields)[: d.nodes.real_count]
+
+
+def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
+    """The setup's supports cut to each node's nearest neighbours: the closest ``ceil(per_unknown x
+    unknowns / fields)`` of them (the node itself among them), and every other at the same distance
+    as the last one kept, so that a ring of equal distances is kept whole (rows of one neighbour
+    pattern stay one pattern, symmetric as before). A node with fewer neighbours keeps them all.
+    The rows are in canonical order (by distance, :func:`~dtmgen.runtime.neighbours.find_neighbours`),
+    so the kept ones are a prefix of each row, and a ring's rest follows its first."""
+    nb, module = setup.neighbours, setup.module
+    unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
+    keep = int(np.ceil(per_unknown * unknowns / len(module.FIELDS)))
+    if keep >= nb.width:
+        return nb
+    # the farthest kept distance, and the rest of its ring after it: the distances of a band of
+    # columns from the last kept one, widened while a row's ring reaches the band's end
+    points, band = setup.nodes.points, RING_BAND
+    while True:
+        stop = min(nb.width, keep - 1 + band)
+        index = nb.index[:, keep - 1 : stop]
+        square = np.zeros(index.shape)
+        for column in np.ascontiguousarray(points.T):
+            part = np.take(column, index) - column[:, None]
+            square += part * part
+        inside = nb.mask[:, keep - 1 : stop]  # a node with fewer than keep neighbours has none here: all kept
+        kept = inside & (square <= square[:, :1] * (1 + 1e-9))
+        if stop == nb.width or not kept[:, -1].any():
+            break
+        band *= 2
+    width = keep - 1 + int((kept * np.arange(1, kept.shape[1] + 1)).max())  # the last kept place of any row
+    if width >= nb.width:
+        return nb
+    mask = nb.mask[:, :width].copy()
+    mask[:, keep - 1 : width] = kept[:, : width - keep + 1]
+    index = np.where(mask, nb.index[:, :width], np.arange(len(mask), dtype=nb.index.dtype)[:, None])  # padding: itself
+    return Neighbourhood(index, mask, nb.radius)
 
 
 def supports_rows_use(neighbours: Neighbourhood, required: np.ndarray) -> Neighbourhood:
