@@ -39,6 +39,8 @@ LOCAL_SOLVES = ("qr", "svd", "normal", "compiled")
 SOLVERS = ("auto", "direct", "banded", "superlu", "gmres", "bicgstab", "amg")
 #: The local bases: reduced with the PDE built in (``dtm``), or the full Taylor basis (``ssph``).
 FAMILIES = ("dtm", "ssph")
+#: The error estimate's reference supports (dtmgen/drivers/estimate.py).
+ESTIMATE_SUPPORTS = ("nearest", "default")
 #: How the interior of a domain other than a box, a disk or a box minus a disk is filled: ``auto``
 #: a lattice where the spacing is one number (its nodes share fits), the advancing front where it
 #: varies; ``scattered`` the advancing front everywhere (docs/geometry.md).
@@ -255,7 +257,7 @@ class SolveOptions:
         "unknown, within the default support of the reference's order) or default (that support whole, slower); "
         "docs/estimates.md",
         parse="choice",
-        choices=("nearest", "default"),
+        choices=ESTIMATE_SUPPORTS,
     )
     strict: bool = option(
         False,
@@ -304,6 +306,7 @@ class SolveOptions:
         _positive_integers(self, ("order", "terms", "nodes", "max_newton"))
         _positive_numbers(self, ("rho", "h_factor", "max_condition", "residual_tolerance", "newton_tol"))
         _choice("fill", self.fill, FILLS)
+        _choice("estimate_support", self.estimate_support, ESTIMATE_SUPPORTS)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise OptionError(f"seed must be a non-negative integer, got {self.seed!r}")
         if isinstance(self.spacing, str):

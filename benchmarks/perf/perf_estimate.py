@@ -90,7 +90,10 @@ def run(report: Report, *, rounds: int = 3) -> None:
         )
         for key in ("reused", "nearest"):
             for order, stage in stages[key].items():
-                parts = ", ".join(f"{name} {seconds:.3f}" for name, seconds in stage.items())
+                parts = ", ".join(
+                    f"{name} {value:.3f}" if isinstance(value, float) else f"{name} {value}"
+                    for name, value in stage.items()
+                )
                 print(f"  {key} supports, order {order} reference (s): {parts}", flush=True)
         name = f"{label}, {count} nodes"
         report.figure(f"{name}: solve", best["solve"], "s", f"best of {rounds}")

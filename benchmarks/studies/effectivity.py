@@ -179,7 +179,7 @@ def run(report: Report) -> None:
         "",
         "Every result of `dtmgen solve` and `dtmgen.solve` carries `estimated_error_percent`: the Eq. 5.4 norm",
         "of the larger difference between the solve and DTM-IV solves of orders p + 1 and p + 2 on the same nodes,",
-        "relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, \"Error estimate\"). Each",
+        'relative to that reference (dtmgen/drivers/estimate.py; docs/methods.md, "Error estimate"). Each',
         "reference fits each node on its nearest neighbours, two neighbour values per local unknown, within the",
         "default support of the reference's order (`--estimate-support nearest`, the default); `effectivity,",
         "default supports` is the same solve's estimate with those default supports whole (`--estimate-support",

@@ -2,13 +2,23 @@
 the same nodes (a hierarchical estimate, as p-adaptive methods use).
 
 The solve of order ``p`` is compared with DTM-IV solves of orders ``p + 1`` and ``p + 2`` on the
-same node set, with the default support for each order: where the expansion's truncation error
+same node set: where the expansion's truncation error
 dominates, a higher-order solution is more accurate and its difference from the first is the
 first's error, node by node. The estimate in percent is Eq. 5.4's norm of the larger of the two
 differences, relative to that reference (the nodes set by Dirichlet rows agree exactly in all). Two
 references, because on a node set too coarse for the geometry the orders do not converge yet (the
 Kirsch plate at spacing 0.25: 5.8, 22, 6.6 % at orders 4, 5, 6) and one reference may agree with
-the first solve by chance (0.8 % from order 6 alone). DTM-IV is the reference because it is
+the first solve by chance (0.8 % from order 6 alone), while on poisson2d (DTM-IV, order 4, 10^5 nodes) the order 5
+reference differs from the solve by 5e-9 % where its error is 4.9e-7 %, which order 6 sees.
+
+A reference need only be clearly more accurate than the solve, not as accurate as the default
+support of its order makes it: by default (``support="nearest"``, ``--estimate-support``) each
+node's fit takes its nearest neighbours within that default support, :data:`NEAREST_PER_UNKNOWN`
+neighbour values per local unknown (:func:`nearest_supports`), which cuts the fits, the assembly
+and every product of the reference's global solve with the support's size (order 6 in 3D: 106
+neighbours a node on average instead of 254). Where a fit on those supports is refused, the
+reference is refitted on the default supports whole. ``support="default"`` keeps them whole.
+Measured effectivities of both are side by side in docs/estimates.md. DTM-IV is the reference because it is
 consistent on every node set, order and equation dtmgen solves; comparing a method with itself
 would hide an error the method makes at every order (DTM-II's: docs/methods.md). Where DTM-IV is
 refused at an order, SSPH is tried.
@@ -21,23 +31,25 @@ Measured effectivities (estimate / true error) are in docs/estimates.md.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from dataclasses import field as dataclass_field
 
 import numpy as np
 
 from ..expansion.limits import MAX_ORDER
-from ..options import SolveOptions
+from ..options import ESTIMATE_SUPPORTS, SolveOptions
 from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
 from ..runtime.neighbours import Neighbourhood
 from ..runtime.result import SolveResult
 from ..scene.errors import SceneError
 
-#: The references' supports: each node's nearest neighbours within the default support of the
-#: reference's order (:func:`nearest_supports`), or that default support whole.
-REFERENCE_SUPPORTS = ("nearest", "default")
-#: Columns from the last kept neighbour whose distances are compared with it first (doubled
-#: while a ring of equal distances is longer: up to 96 points on a 3D grid at the ladder's radii).
-RING_BAND = 16
+#: The references' supports (``ESTIMATE_SUPPORTS``): each node's nearest neighbours within the
+#: default support of the reference's order (:func:`nearest_supports`), or that default support whole.
+REFERENCE_SUPPORTS = ESTIMATE_SUPPORTS
+#: Relative difference of squared distances within which the canonical order's quantised distance
+#: (2^-18 of the radius and finer, runtime/neighbours.py) may order neighbours by their offsets
+#: instead: a ring of equal distances is looked for until a row's distances leave it.
+RING_QUANTUM = 1e-3
 #: The nearest supports' neighbour values per local unknown.
 NEAREST_PER_UNKNOWN = 2.0
 
@@ -57,11 +69,12 @@ class ErrorEstimate:
     method: str | None
     seconds: float
     reason: str = ""
-    #: seconds by reference order and stage (``prepare``, ``kernel``, ``local_solve``, ``assembly``,
-    #: ``correction``), where the reference was a corrected one (:func:`_corrected_reference`)
-    stages: dict = field(default_factory=dict)
+    #: by reference order, where the reference was a corrected one (:func:`_corrected_reference`):
+    #: the seconds of each stage (``prepare``, ``kernel``, ``local_solve``, ``assembly``,
+    #: ``correction``) and the ``support`` its fits took (``nearest``, or ``default`` where refused)
+    stages: dict = dataclass_field(default_factory=dict)
     #: the estimate (percent) against each reference order that gave one
-    by_order: dict = field(default_factory=dict)
+    by_order: dict = dataclass_field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {
@@ -89,7 +102,9 @@ def estimate_error(
     (each node's share of the domain, ``(N,)``) the norm is ``sqrt(sum_i w_i |e_i|^2 / sum_i w_i
     |u_i|^2)``, the L2 integral's quadrature on a node set whose density varies (the adaptive loop's).
     ``lean=False`` (with ``reuse``) builds each reference as a solve would, every node fitted and its
-    matrix canonical: the same estimate, slower (:func:`_corrected_reference`)."""
+    matrix canonical: the same estimate, slower (:func:`_corrected_reference`). ``support``: the
+    references' supports with ``reuse`` (module docstring: ``nearest`` or ``default``); a reference
+    solved whole (no ``reuse``, a nonlinear scene) takes the default supports."""
     start = time.perf_counter()
     if support not in REFERENCE_SUPPORTS:
         raise ValueError(f"support {support!r}: one of {', '.join(REFERENCE_SUPPORTS)}")
@@ -223,7 +238,10 @@ def _corrected_reference(
     nodes no row uses (:func:`supports_rows_use`), a canonical matrix (GMRES only multiplies it: its
     rows stay unsorted, sorted only for the fallback's own solve), and a second evaluation of the
     known functions (the lower reference takes its transforms from the higher one's, ``shared``).
-    ``lean=False`` builds the reference as a solve would (for comparison: perf_estimate)."""
+    ``lean=False`` builds the reference as a solve would (for comparison: perf_estimate).
+    ``per_unknown``: fit on the nearest supports of that many neighbour values per local unknown
+    (:func:`nearest_supports`), and on the whole supports where a fit is refused there; ``stage``
+    receives the seconds of each stage."""
     from ..runtime.linear import solve_correction, solve_linear
     from ..runtime.solver import discretise, prepare
     from ..runtime.threads import serial_blas
@@ -235,22 +253,28 @@ def _corrected_reference(
     setup = prepare(result.scene, reference, nodes=result.nodes, neighbours=reuse.get("neighbours"), known=known)
     if setup.nonlinear:
         return None
-    if lean:
-        if setup.sources is not None and "known" not in shared:  # the higher order's: the lower's are among them
-            shared["known"] = (setup.module.SOURCES, setup.sources)
-        setup = replace(setup, neighbours=supports_rows_use(setup.neighbours, setup.required))
-    full = setup
-    if per_unknown is not None:
-        setup = replace(setup, neighbours=nearest_supports(setup, per_unknown))
-    try:
-        d = discretise(result.scene, setup=setup, products_only=lean)
-    except LocalSystemError:
-        if setup is full:
-            raise
-        d = discretise(result.scene, setup=full, products_only=lean)  # the default support's fits
+    if lean and setup.sources is not None and "known" not in shared:  # the higher order's: the lower's are among them
+        shared["known"] = (setup.module.SOURCES, setup.sources)
+
+    def rows_use(neighbours: Neighbourhood) -> Neighbourhood:
+        return supports_rows_use(neighbours, setup.required) if lean else neighbours
+
+    whole = replace(setup, neighbours=rows_use(setup.neighbours)) if per_unknown is None else None
+    stage["support"] = "default"
+    if whole is not None:
+        d = discretise(result.scene, setup=whole, products_only=lean)
+    else:
+        try:  # a refusal raises here (support_chosen off: no ladder climbed), and the default supports take over
+            near = replace(setup, neighbours=rows_use(nearest_supports(setup, per_unknown)), support_chosen=False)
+            stage["support"] = "nearest"
+            d = discretise(result.scene, setup=near, products_only=lean)
+        except LocalSystemError:
+            stage["support"] = "default"
+            whole = replace(setup, neighbours=rows_use(setup.neighbours))
+            d = discretise(result.scene, setup=whole, products_only=lean)
     for name in ("kernel", "local_solve", "assembly"):
         stage[name] = d.timings.get(name, 0.0)
-    stage["prepare"] = time.perf_counter() - tick - sum(stage.values())
+    stage["prepare"] = time.perf_counter() - tick - sum(stage[name] for name in ("kernel", "local_solve", "assembly"))
     tick = time.perf_counter()
     start = reuse["values"]
     if d.exact_matrix is not None or d.matrix.shape[0] != len(start):
@@ -290,26 +314,36 @@ def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
     keep = int(np.ceil(per_unknown * unknowns / len(module.FIELDS)))
     if keep >= nb.width:
         return nb
-    # the farthest kept distance, and the rest of its ring after it: the distances of a band of
-    # columns from the last kept one, widened while a row's ring reaches the band's end
-    points, band = setup.nodes.points, RING_BAND
-    while True:
-        stop = min(nb.width, keep - 1 + band)
-        index = nb.index[:, keep - 1 : stop]
-        square = np.zeros(index.shape)
-        for column in np.ascontiguousarray(points.T):
-            part = np.take(column, index) - column[:, None]
-            square += part * part
-        inside = nb.mask[:, keep - 1 : stop]  # a node with fewer than keep neighbours has none here: all kept
-        kept = inside & (square <= square[:, :1] * (1 + 1e-9))
-        if stop == nb.width or not kept[:, -1].any():
+    # the farthest kept distance, and the rest of its ring: the columns after it, one at a time, for
+    # the rows whose distances there still lie within the canonical order's quantisation of it
+    n, whole = nb.index.shape
+    columns = np.ascontiguousarray(setup.nodes.points.T)
+
+    def square(rows, column_of_row):
+        total = np.zeros(len(rows))
+        for axis in columns:
+            part = np.take(axis, nb.index[rows, column_of_row]) - np.take(axis, rows)
+            total += part * part
+        return total
+
+    last = square(np.arange(n), keep - 1)
+    going = nb.mask[:, keep - 1].copy()  # a node with fewer than keep neighbours keeps them all
+    kept_rows = []  # per column from keep: the rows that keep it
+    for column in range(keep, whole):
+        rows = np.flatnonzero(going)
+        if not rows.size:
             break
-        band *= 2
-    width = keep - 1 + int((kept * np.arange(1, kept.shape[1] + 1)).max())  # the last kept place of any row
-    if width >= nb.width:
+        distance, inside = square(rows, column), nb.mask[rows, column]
+        kept_rows.append(rows[inside & (distance <= last[rows] * (1 + 1e-9))])
+        going[rows[~(inside & (distance <= last[rows] * (1 + RING_QUANTUM)))]] = False
+    used = [j for j, rows in enumerate(kept_rows) if rows.size]
+    width = keep + (used[-1] + 1 if used else 0)
+    if width >= whole:
         return nb
     mask = nb.mask[:, :width].copy()
-    mask[:, keep - 1 : width] = kept[:, : width - keep + 1]
+    mask[:, keep:] = False
+    for j in used:
+        mask[kept_rows[j], keep + j] = True
     index = np.where(mask, nb.index[:, :width], np.arange(len(mask), dtype=nb.index.dtype)[:, None])  # padding: itself
     return Neighbourhood(index, mask, nb.radius)
 

@@ -17,8 +17,10 @@ def _three_estimates(scene, **options):
     result = solve(scene, SolveOptions(**options), keep_solver=True)
     reuse = result.extra.pop("_reuse")
     opts = SolveOptions(**result.extra["options"])
-    lean = estimate_module.estimate_error(result, opts, reuse)
-    full = estimate_module.estimate_error(result, opts, reuse, lean=False)
+    # the default supports in all three (a reference solved whole takes them; the nearest supports
+    # are tested in test_estimate_support.py)
+    lean = estimate_module.estimate_error(result, opts, reuse, support="default")
+    full = estimate_module.estimate_error(result, opts, reuse, lean=False, support="default")
     whole = estimate_module.estimate_error(result, opts)
     return lean, full, whole
 

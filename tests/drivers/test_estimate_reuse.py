@@ -19,7 +19,7 @@ def _estimates(scene, monkeypatch=None, **options):
     result = solve(scene, SolveOptions(**options), keep_solver=True)
     reuse = result.extra.pop("_reuse")
     opts = SolveOptions(**result.extra["options"])
-    reused = estimate_module.estimate_error(result, opts, reuse)
+    reused = estimate_module.estimate_error(result, opts, reuse, support="default")  # the supports of whole solves
     whole = estimate_module.estimate_error(result, opts)
     return reused, whole, result
 

@@ -1,0 +1,107 @@
+"""The error estimate's references on the nearest supports (dtmgen/drivers/estimate.py,
+``nearest_supports``): what the supports are, the fallback to the default supports where a fit is
+refused, and that the estimate keeps its effectivity (the Kirsch plate at spacing 0.25, where
+one reference agrees with the solve by chance, and manufactured solutions)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import dtmgen
+from dtmgen import SolveOptions
+from dtmgen.drivers import estimate as estimate_module
+from dtmgen.drivers.estimate import LARGE_ERROR_PERCENT, estimate_error, nearest_supports, reference_options
+from dtmgen.options import OptionError
+from dtmgen.runtime.solver import prepare, solve
+
+
+def _setup(scene, order, **options):
+    result = solve(scene, SolveOptions(method="dtm4", order=2, **options))
+    reference = reference_options(SolveOptions(**result.extra["options"]), "dtm4", order)
+    return prepare(result.scene, reference, nodes=result.nodes)
+
+
+def _distances(setup, nb):
+    points = setup.nodes.points
+    offsets = points[nb.index] - points[:, None, :]
+    return np.where(nb.mask, np.linalg.norm(offsets, axis=2), np.inf)
+
+
+@pytest.mark.parametrize(
+    "scene, order, spacing", [("poisson2d", 6, 0.125), ("poisson3d", 6, 0.25), ("kirsch", 5, 0.25)]
+)
+def test_the_nearest_supports_are_each_nodes_nearest_neighbours_with_whole_rings(scene, order, spacing):
+    setup = _setup(scene, order, spacing=spacing)
+    module = setup.module
+    keep = int(np.ceil(2.0 * len(module.FREE) / len(module.FIELDS)))
+    whole, near = setup.neighbours, nearest_supports(setup, 2.0)
+    assert near.width < whole.width and near.radius == whole.radius
+    assert (near.index[:, 0] == np.arange(len(near.index))).all()  # the node itself first
+    # as many as asked for, or all a node has; and a subset of the node's default support
+    assert (near.count == np.where(whole.count >= keep, np.maximum(near.count, keep), whole.count)).all()
+    assert (near.count >= np.minimum(whole.count, keep)).all()
+    for i in range(0, len(near.index), 7):
+        assert set(near.index[i][near.mask[i]]) <= set(whole.index[i][whole.mask[i]])
+    # the nearest: every dropped neighbour is strictly farther than every kept one (rings kept whole)
+    kept, all_ = _distances(setup, near), _distances(setup, whole)
+    farthest = np.where(near.mask, kept, -np.inf).max(axis=1)
+    dropped = all_.copy()
+    for i in range(len(near.index)):  # mark the kept ones
+        dropped[i, np.isin(whole.index[i], near.index[i][near.mask[i]])] = np.inf
+    assert (dropped.min(axis=1) > farthest * (1 + 1e-9)).all()
+    # padding is the node itself, as find_neighbours pads
+    assert (np.where(near.mask, 0, near.index - np.arange(len(near.index))[:, None]) == 0).all()
+
+
+def test_a_refused_fit_on_the_nearest_supports_falls_back_to_the_default_supports(monkeypatch):
+    result = solve("poisson2d", SolveOptions(method="dtm4", order=4, spacing=0.25), keep_solver=True)
+    reuse = result.extra.pop("_reuse")
+    options = SolveOptions(**result.extra["options"])
+    default = estimate_error(result, options, reuse, support="default")
+    near = estimate_error(result, options, reuse)
+    assert [near.stages[k]["support"] for k in (5, 6)] == ["nearest", "nearest"]
+    monkeypatch.setattr(estimate_module, "NEAREST_PER_UNKNOWN", 0.5)  # fewer neighbour values than unknowns
+    fallen_back = estimate_error(result, options, reuse)
+    assert [fallen_back.stages[k]["support"] for k in (5, 6)] == ["default", "default"]
+    assert fallen_back.percent == pytest.approx(default.percent, rel=1e-6)
+    assert fallen_back.order == default.order
+
+
+def test_kirsch_at_spacing_one_quarter_is_still_caught():
+    """Orders 4, 5, 6 give 5.8, 22, 6.6 %: the order 6 reference alone agrees with the solve by
+    chance; the estimate (with order 5's) stays above the true error and warns."""
+    result = dtmgen.solve("kirsch", SolveOptions(method="dtm4", order=4, spacing=0.25))
+    estimated, true = result.extra["estimated_error_percent"], result.l2_error_percent
+    assert estimated > true and estimated > LARGE_ERROR_PERCENT
+    assert any("estimated error" in w for w in result.extra["warnings"])
+    by_order = result.extra["estimate"]["percent_by_order"]
+    assert by_order["6"] < true < by_order["5"]  # the second reference is what catches it
+
+
+@pytest.mark.parametrize(
+    "scene, method, order, spacing, band",
+    [
+        ("poisson2d", "dtm4", 4, 0.25, (0.95, 1.1)),  # 1.01 on the default supports
+        ("poisson2d", "dtm3", 2, 0.25, (0.95, 1.1)),  # 1.01
+        ("poisson3d", "dtm4", 2, 0.25, (0.95, 1.1)),  # 1.02
+        ("graded_plate", "dtm4", 4, 1 / 8, (1.5, 4.0)),  # 2.77: variable coefficients, a system
+    ],
+)
+def test_the_estimate_on_the_nearest_supports_keeps_its_effectivity(scene, method, order, spacing, band):
+    result = dtmgen.solve(scene, SolveOptions(method=method, order=order, spacing=spacing))
+    ratio = result.extra["estimated_error_percent"] / result.l2_error_percent
+    assert band[0] <= ratio <= band[1], ratio
+
+
+def test_the_nearest_supports_are_smaller_and_the_default_stays_whole():
+    result = solve("poisson3d", SolveOptions(method="dtm4", order=4, spacing=0.25), keep_solver=True)
+    reuse = result.extra.pop("_reuse")
+    options = SolveOptions(**result.extra["options"])
+    near = estimate_error(result, options, reuse)
+    whole = estimate_error(result, options, reuse, support="default")
+    assert near.percent == pytest.approx(whole.percent, rel=0.05)
+    with pytest.raises(ValueError, match="nearest, default"):
+        estimate_error(result, options, reuse, support="smallest")
+    with pytest.raises(OptionError, match="estimate_support"):
+        replace(options, estimate_support="smallest")
