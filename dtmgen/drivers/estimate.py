@@ -319,14 +319,15 @@ def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
     n, whole = nb.index.shape
     columns = np.ascontiguousarray(setup.nodes.points.T)
 
-    def square(rows, column_of_row):
-        total = np.zeros(len(rows))
+    def square(rows, column):  # squared distances to the neighbour in ``column`` of ``rows`` (None: all)
+        total = np.zeros(n if rows is None else len(rows))
+        neighbour = nb.index[:, column] if rows is None else nb.index[rows, column]
         for axis in columns:
-            part = np.take(axis, nb.index[rows, column_of_row]) - np.take(axis, rows)
+            part = np.take(axis, neighbour) - (axis if rows is None else np.take(axis, rows))
             total += part * part
         return total
 
-    last = square(np.arange(n), keep - 1)
+    last = square(None, keep - 1)
     going = nb.mask[:, keep - 1].copy()  # a node with fewer than keep neighbours keeps them all
     kept_rows = []  # per column from keep: the rows that keep it
     for column in range(keep, whole):
