@@ -2,14 +2,17 @@
 the same nodes (a hierarchical estimate, as p-adaptive methods use).
 
 The solve of order ``p`` is compared with DTM-IV solves of orders ``p + 1`` and ``p + 2`` on the
-same node set: where the expansion's truncation error
-dominates, a higher-order solution is more accurate and its difference from the first is the
-first's error, node by node. The estimate in percent is Eq. 5.4's norm of the larger of the two
-differences, relative to that reference (the nodes set by Dirichlet rows agree exactly in all). Two
-references, because on a node set too coarse for the geometry the orders do not converge yet (the
-Kirsch plate at spacing 0.25: 5.8, 22, 6.6 % at orders 4, 5, 6) and one reference may agree with
-the first solve by chance (0.8 % from order 6 alone), while on poisson2d (DTM-IV, order 4, 10^5 nodes) the order 5
-reference differs from the solve by 5e-9 % where its error is 4.9e-7 %, which order 6 sees.
+same node set: where the expansion's truncation error dominates, a higher-order solution is more
+accurate and its difference from the first is the first's error, node by node. The estimate in
+percent is Eq. 5.4's norm of the larger of the two differences, relative to that reference (the
+nodes set by Dirichlet rows agree exactly in all). Two references, because on a node set too
+coarse for the geometry the orders do not converge yet (the Kirsch plate at spacing 0.25: 5.8, 22,
+6.6 % at orders 4, 5, 6) and one reference may agree with the first solve by chance (0.8 % from
+order 6 alone), while on poisson2d (DTM-IV, order 4, 10^5 nodes) the order 5 reference differs
+from the solve by 5e-9 % where its error is 4.9e-7 %, which order 6 sees. DTM-IV is the reference
+because it is consistent on every node set, order and equation dtmgen solves; comparing a method
+with itself would hide an error the method makes at every order (DTM-II's: docs/methods.md).
+Where DTM-IV is refused at an order, SSPH is tried.
 
 A reference need only be clearly more accurate than the solve, not as accurate as the default
 support of its order makes it: by default (``support="nearest"``, ``--estimate-support``) each
@@ -17,15 +20,12 @@ node's fit takes its nearest neighbours within that default support, :data:`NEAR
 neighbour values per local unknown (:func:`nearest_supports`), which cuts the fits, the assembly
 and every product of the reference's global solve with the support's size (order 6 in 3D: 106
 neighbours a node on average instead of 254). Where a fit on those supports is refused, the
-reference is refitted on the default supports whole. ``support="default"`` keeps them whole.
-Measured effectivities of both are side by side in docs/estimates.md. DTM-IV is the reference because it is
-consistent on every node set, order and equation dtmgen solves; comparing a method with itself
-would hide an error the method makes at every order (DTM-II's: docs/methods.md). Where DTM-IV is
-refused at an order, SSPH is tried.
+reference is fitted on the next, wider step of the default support's ladder, whole.
+``support="default"`` keeps the default supports whole. The effectivities of both are side by
+side in docs/estimates.md.
 
 What it cannot see: an error no higher order reduces, as near a singularity of the solution
 (discontinuous boundary data at a corner, checked and warned about separately: ``corner_jumps``).
-Measured effectivities (estimate / true error) are in docs/estimates.md.
 """
 
 from __future__ import annotations
@@ -71,7 +71,8 @@ class ErrorEstimate:
     reason: str = ""
     #: by reference order, where the reference was a corrected one (:func:`_corrected_reference`):
     #: the seconds of each stage (``prepare``, ``kernel``, ``local_solve``, ``assembly``,
-    #: ``correction``) and the ``support`` its fits took (``nearest``, or ``default`` where refused)
+    #: ``correction``) and the ``support`` its fits took (``nearest``; ``wider``: a fit refused there,
+    #: the next step of the default support's ladder, whole; ``default``)
     stages: dict = dataclass_field(default_factory=dict)
     #: the estimate (percent) against each reference order that gave one
     by_order: dict = dataclass_field(default_factory=dict)
@@ -240,8 +241,9 @@ def _corrected_reference(
     known functions (the lower reference takes its transforms from the higher one's, ``shared``).
     ``lean=False`` builds the reference as a solve would (for comparison: perf_estimate).
     ``per_unknown``: fit on the nearest supports of that many neighbour values per local unknown
-    (:func:`nearest_supports`), and on the whole supports where a fit is refused there; ``stage``
-    receives the seconds of each stage."""
+    (:func:`nearest_supports`); where a fit is refused there, on the next step of the default
+    support's ladder, whole (as a solve whose default support is refused), or past the ladder's
+    node limit on the default supports whole. ``stage`` receives the seconds of each stage."""
     from ..runtime.linear import solve_correction, solve_linear
     from ..runtime.solver import discretise, prepare
     from ..runtime.threads import serial_blas
@@ -264,12 +266,13 @@ def _corrected_reference(
     if whole is not None:
         d = discretise(result.scene, setup=whole, products_only=lean)
     else:
-        try:  # a refusal raises here (support_chosen off: no ladder climbed), and the default supports take over
-            near = replace(setup, neighbours=rows_use(nearest_supports(setup, per_unknown)), support_chosen=False)
-            stage["support"] = "nearest"
+        # a fit refused there climbs the default support's ladder from the default of the order, as a
+        # solve's does (its next step, whole); past the ladder's advice limit the default supports take over
+        try:
+            near = replace(setup, neighbours=rows_use(nearest_supports(setup, per_unknown)))
             d = discretise(result.scene, setup=near, products_only=lean)
+            stage["support"] = "nearest" if d.support_note is None else "wider"
         except LocalSystemError:
-            stage["support"] = "default"
             whole = replace(setup, neighbours=rows_use(setup.neighbours))
             d = discretise(result.scene, setup=whole, products_only=lean)
     for name in ("kernel", "local_solve", "assembly"):

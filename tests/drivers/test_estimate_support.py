@@ -54,17 +54,31 @@ def test_the_nearest_supports_are_each_nodes_nearest_neighbours_with_whole_rings
     assert (np.where(near.mask, 0, near.index - np.arange(len(near.index))[:, None]) == 0).all()
 
 
-def test_a_refused_fit_on_the_nearest_supports_falls_back_to_the_default_supports(monkeypatch):
-    result = solve("poisson2d", SolveOptions(method="dtm4", order=4, spacing=0.25), keep_solver=True)
+def _estimates(scene, **options):
+    result = solve(scene, SolveOptions(method="dtm4", order=4, **options), keep_solver=True)
     reuse = result.extra.pop("_reuse")
     options = SolveOptions(**result.extra["options"])
-    default = estimate_error(result, options, reuse, support="default")
+    return result, options, reuse, estimate_error(result, options, reuse, support="default")
+
+
+def test_a_fit_refused_for_its_conditioning_on_the_nearest_supports_climbs_the_ladder(monkeypatch):
+    """poisson3d's order 5 at 1.5 neighbour values per unknown: a fit above the condition limit, so
+    that reference is fitted on the next step of the default ladder, whole, as a solve's would be."""
+    result, options, reuse, default = _estimates("poisson3d", spacing=0.25)
     near = estimate_error(result, options, reuse)
     assert [near.stages[k]["support"] for k in (5, 6)] == ["nearest", "nearest"]
+    monkeypatch.setattr(estimate_module, "NEAREST_PER_UNKNOWN", 1.5)
+    wider = estimate_error(result, options, reuse)
+    assert [wider.stages[k]["support"] for k in (5, 6)] == ["wider", "nearest"]
+    assert wider.percent == pytest.approx(default.percent, rel=0.01)  # 0.001913 % against 0.001914 %
+
+
+def test_supports_too_small_for_the_unknowns_fall_back_to_the_default_supports(monkeypatch):
+    result, options, reuse, default = _estimates("poisson2d", spacing=0.25)
     monkeypatch.setattr(estimate_module, "NEAREST_PER_UNKNOWN", 0.5)  # fewer neighbour values than unknowns
     fallen_back = estimate_error(result, options, reuse)
     assert [fallen_back.stages[k]["support"] for k in (5, 6)] == ["default", "default"]
-    assert fallen_back.percent == pytest.approx(default.percent, rel=1e-6)
+    assert fallen_back.percent == pytest.approx(default.percent, rel=1e-9)
     assert fallen_back.order == default.order
 
 
