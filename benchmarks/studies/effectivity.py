@@ -154,17 +154,17 @@ def run(report: Report) -> None:
                 ratios.append((ratio, label))
             warned = "yes" if result.extra["warnings"] else ""
             note = ", ".join(filter(None, [label, "jitter 0.2" if options.get("jitter") else ""])).strip(", ")
-            whole = run_case(scene, method, order, spacing, options, support="default")  # the default supports'
+            whole = run_case(scene, method, order, spacing, options, "default")  # the default supports'
             old = whole.extra["estimated_error_percent"]
             old_ratio = old / true if old is not None and true else None
-            by_order = result.extra["estimate"]["percent_by_order"] if result.extra["estimate"] else {}
+            by_order = (result.extra.get("estimate") or {}).get("percent_by_order", {})
             orders = ", ".join(f"{k}: {_fmt(v)}" for k, v in sorted(by_order.items()))
             rows.append(
                 f"| {scene} | {method} | {order} | {spacing:.4g} | {result.nodes.count} | {true:.3g} | "
                 f"{_fmt(estimate)} | {_fmt(ratio, 2)} | {_fmt(old_ratio, 2)} | {orders} | {warned} | {note} |"
             )
             print(rows[-1], flush=True)
-            timing = (result.extra["estimate"] or {}).get("seconds"), (whole.extra["estimate"] or {}).get("seconds")
+            timing = [(r.extra.get("estimate") or {}).get("seconds") for r in (result, whole)]
             print(f"    estimate seconds: nearest {timing[0]}, default {timing[1]}", flush=True)
             where = f"{scene} {method} p{order} h={spacing:.4g}" + (f" ({label})" if label else "")
             report.figure(f"{where}: effectivity", ratio, "", f"true {true:.3g} %, estimate {_fmt(estimate)} %")
