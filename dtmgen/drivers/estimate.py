@@ -41,6 +41,7 @@ from ..options import ESTIMATE_SUPPORTS, SolveOptions
 from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
 from ..runtime.neighbours import Neighbourhood
 from ..runtime.result import SolveResult
+from ..runtime.support import REFERENCE_NEIGHBOURS_PER_UNKNOWN
 from ..scene.errors import SceneError
 
 #: The references' supports (``ESTIMATE_SUPPORTS``): each node's nearest neighbours within the
@@ -51,7 +52,7 @@ REFERENCE_SUPPORTS = ESTIMATE_SUPPORTS
 #: instead: a ring of equal distances is looked for until a row's distances leave it.
 RING_QUANTUM = 1e-3
 #: The nearest supports' neighbour values per local unknown.
-NEAREST_PER_UNKNOWN = 2.0
+NEAREST_PER_UNKNOWN = REFERENCE_NEIGHBOURS_PER_UNKNOWN
 
 #: An estimated error (percent) above which a result warns (steady and time-dependent alike).
 LARGE_ERROR_PERCENT = 10.0

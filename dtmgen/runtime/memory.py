@@ -23,13 +23,15 @@ radius, at most ``N``), ``F`` fields and ``k`` local unknowns holds, stage after
 The largest stage is the need. Each term is a lower bound of what the stage allocates (measured:
 the traced peaks of 22 solves from 729 to 2 x 10^5 nodes in 1D to 3D are 1.01 to 3.4 times the
 estimate, tests/test_memory_estimate.py), so it refuses only runs that cannot fit: ``--nodes
-100000000`` (206 GiB), poisson3d at spacing 0.005 (49.5 GiB), a kernel whose shape parameter makes
+100000000`` (206 GiB), poisson3d at spacing 0.005 (19 GiB), a kernel whose shape parameter makes
 every node every other's neighbour (``--shape-d 1000000``: ``m = N``), before any array is made,
 not after minutes of work or in the allocator. The need is the largest of the solve's and, where
 the result carries an error estimate, of its two reference solves (orders ``p + 1`` and ``p + 2``,
-with their own wider default supports). The available memory is the kernel's ``MemAvailable``
-(``/proc/meminfo``), at most the room under a control group's limit, else ``os.sysconf``'s
-available pages; where none can be read, nothing is refused.
+counted with the ball that holds as many neighbours as their nearest supports keep, a lower bound of
+the default supports they are cut from; with ``estimate_support="default"`` those whole). The
+available memory is the kernel's ``MemAvailable`` (``/proc/meminfo``), at most the room under a
+control group's limit, else ``os.sysconf``'s available pages; where none can be read, nothing is
+refused.
 """
 
 from __future__ import annotations
@@ -145,6 +147,21 @@ def _neighbours_within(radius: float, steps: tuple[float, ...]) -> int:
     return int(ball / float(np.prod(steps)))
 
 
+def nearest_radius(radius: float, steps: np.ndarray, keep: int) -> float:
+    """The smallest radius up to ``radius`` whose ball around a lattice point of ``steps`` holds
+    ``keep`` lattice points (the point itself included), or ``radius`` where none does."""
+    if neighbours_within(radius, steps) <= keep:
+        return radius
+    low, high = 0.0, radius
+    for _ in range(40):  # bisection on the count, which grows with the radius
+        middle = (low + high) / 2
+        if neighbours_within(middle, steps) >= keep:
+            high = middle
+        else:
+            low = middle
+    return high
+
+
 def solve_need(
     counts: tuple[int, ...],
     lengths: np.ndarray,
@@ -231,7 +248,7 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
     from ..expansion.limits import MAX_ORDER
     from .kernels import KERNELS
     from .nodes import grid_counts
-    from .support import default_support, local_unknowns
+    from .support import REFERENCE_NEIGHBOURS_PER_UNKNOWN, default_support, local_unknowns
 
     if options.spacing is None and options.nodes is None:
         return []
@@ -252,12 +269,18 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
     fields, dim = len(scene.field_names), scene.dimension
     shared = not options.jitter and not curved
 
-    def need(order: int, unknowns: int, exponents: int, rho, h_factor, releases: bool = False) -> MemoryNeed:
+    def need(
+        order: int, unknowns: int, exponents: int, rho, h_factor, releases: bool = False, nearest: bool = False
+    ) -> MemoryNeed:
         if options.kernel in KERNELS:
             rho, h_factor = default_support(options.kernel, dim, unknowns, fields, rho, h_factor)
             radius = KERNELS[options.kernel].radius(rho) * h_factor * spacing
         else:  # a kernel whose radius dtmgen does not know: nothing estimated
             return MemoryNeed(0.0, {}, 0, 0, order, unknowns)
+        if nearest:  # the reference's nearest supports: the ball that holds as many neighbours, a lower bound
+            steps = lengths / np.maximum(np.asarray(counts, dtype=float) - 1, 1)
+            keep = math.ceil(REFERENCE_NEIGHBOURS_PER_UNKNOWN * unknowns / fields)
+            radius = nearest_radius(radius, steps, keep)
         return solve_need(counts, lengths, fraction, radius, fields, unknowns, exponents, order, shared, releases)
 
     unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
@@ -266,7 +289,8 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
         for higher in (options.order + 1, options.order + 2):
             if higher <= MAX_ORDER:
                 reference = local_unknowns(scene, higher, None, "dtm")
-                needs.append(need(higher, reference, comb(higher + dim, dim), None, None))
+                nearest = options.estimate_support == "nearest"
+                needs.append(need(higher, reference, comb(higher + dim, dim), None, None, nearest=nearest))
     return needs
 
 

@@ -28,6 +28,9 @@ from .kernels import KERNELS
 
 #: Neighbour values (neighbours x fields) per local unknown in a corner node's support (2D, 3D).
 NEIGHBOURS_PER_UNKNOWN = 1.5
+#: Neighbour values per local unknown of the error estimate's reference fits on their nearest
+#: supports (dtmgen/drivers/estimate.py, ``nearest_supports``; runtime/memory.py counts them).
+REFERENCE_NEIGHBOURS_PER_UNKNOWN = 2.0
 #: Steps of the default support: (kernel parameter / its default, h / grid spacing).
 LADDER = ((1, 1), (1.25, 1), (1.25, 1.25), (1.5, 1.25), (1.5, 1.5), (2, 1.5), (2, 2), (2.5, 2), (3, 2.5), (4, 3))
 

@@ -38,7 +38,7 @@ def sixteen_gib(monkeypatch):
     [
         (["poisson2d", "--method", "dtm3", "--nodes", "100000000"], ["9.967e+07 nodes", "fewer --nodes"]),
         (["bvp1d", "--method", "dtm3", "--spacing", "1e-9"], ["2e+09 nodes"]),
-        (["poisson3d", "--method", "dtm4", "--spacing", "0.005"], ["8.121e+06 nodes with 179 neighbours"]),
+        (["poisson3d", "--method", "dtm4", "--spacing", "0.005"], ["8.121e+06 nodes with 57 neighbours"]),
         (
             ["poisson2d", "--method", "dtm4", "--spacing", "0.05", "--kernel", "wendland-c2", "--shape-d", "1000000"],
             ["1.466e+04 nodes with 1.466e+04 neighbours", "--shape-d"],
@@ -56,7 +56,8 @@ def test_what_cannot_fit_is_refused_before_any_array(argv, phrases, sixteen_gib,
 
 def test_the_estimate_is_named_when_only_it_does_not_fit(monkeypatch):
     scene = as_scene("poisson3d")
-    options = SolveOptions(method="dtm4", order=4, spacing=0.125)
+    # on the default supports the references need more than the solve (the nearest ones, less)
+    options = SolveOptions(method="dtm4", order=4, spacing=0.125, estimate_support="default")
     module = cached_module(scene, 4)
     needs = estimate_solve(scene, options, module)
     between = (needs[0].bytes + max(n.bytes for n in needs)) / 2
@@ -65,6 +66,8 @@ def test_the_estimate_is_named_when_only_it_does_not_fit(monkeypatch):
     memory.check_solve_memory(
         scene, SolveOptions(method="dtm4", order=4, spacing=0.125, estimate=False), module, available=between
     )
+    nearest = estimate_solve(scene, SolveOptions(method="dtm4", order=4, spacing=0.125), module)
+    assert max(n.bytes for n in nearest[1:]) < nearest[0].bytes < max(n.bytes for n in needs[1:])
     assert issubclass(MemoryNeedError, OptionError)
 
 
