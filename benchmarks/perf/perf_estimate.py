@@ -2,14 +2,16 @@
 
 For poisson2d (DTM-IV, order 4, about 10^5 nodes: GMRES with AMG) and poisson3d (DTM-IV, order 4,
 729 nodes: the banded LU), each round solves once with ``keep_solver=True`` and then estimates
-three ways: with the solve's supports and factors or AMG cycle reused and lean references
-(``dtmgen.solve``'s default: ``estimate_error(result, options, reuse)``, the reuse being what
-``dtmgen.runtime.solve`` keeps in ``extra["_reuse"]``; the references fit only the nodes their rows
-use and assemble their matrices for products only); the same reuse with references fitted at every
-node and assembled as a solve's (``lean=False``); and each reference solved whole (``reuse=None``),
-in an order that turns each round; best of ``rounds``. Prints the solve's time, the estimates'
-times and percents, and the ratios. Target: the estimate at most half the solve's cost at 10^5
-nodes and in 3D.
+four ways: with the solve's supports and factors or AMG cycle reused and lean references on the
+nearest supports (``dtmgen.solve``'s default: ``estimate_error(result, options, reuse)``, the reuse
+being what ``dtmgen.runtime.solve`` keeps in ``extra["_reuse"]``; the references fit each node on
+its nearest neighbours within the default support, only the nodes their rows use, and assemble
+their matrices for products only); the same on the default supports whole (``support="default"``);
+references on the default supports fitted at every node and assembled as a solve's
+(``lean=False``); and each reference solved whole (``reuse=None``), in an order that turns each
+round; best of ``rounds``. Prints the solve's time, the estimates' times and percents, the ratios,
+and each reference's seconds by stage for the first two. Target: the estimate at most half the
+solve's cost at 10^5 nodes and in 3D.
 
     .venv/bin/python benchmarks/run.py perf_estimate [--set rounds=3]
 """
@@ -43,10 +45,10 @@ def run(report: Report, *, rounds: int = 3) -> None:
         warm = solve(scene, SolveOptions(**dict(options, nodes=min(500, options["nodes"]))), keep_solver=True)
         estimate_error(warm, SolveOptions(**warm.extra["options"]), warm.extra.pop("_reuse"))  # modules cached
         del warm
-        best = {"solve": np.inf, "reused": np.inf, "nearest": np.inf, "full": np.inf, "whole": np.inf}
+        best = {"solve": np.inf, "nearest": np.inf, "default": np.inf, "full": np.inf, "whole": np.inf}
         cpu = dict(best)  # CPU seconds (both cores' threads): less moved than wall time by a shared machine's load
         percents, stages = {}, {}
-        variants = ("reused", "nearest", "full", "whole")
+        variants = ("nearest", "default", "full", "whole")
         for r in range(rounds):
             start, ticks = time.perf_counter(), time.process_time()
             result = solve(scene, SolveOptions(**options), keep_solver=True)
@@ -61,7 +63,7 @@ def run(report: Report, *, rounds: int = 3) -> None:
                     opts,
                     None if key == "whole" else reuse,
                     lean=key != "full",
-                    support="default" if key != "nearest" else "nearest",
+                    support="nearest" if key == "nearest" else "default",
                 )
                 seconds = time.perf_counter() - start
                 if seconds < best[key]:
@@ -72,23 +74,23 @@ def run(report: Report, *, rounds: int = 3) -> None:
             del reuse, result
         checked = solve(scene, SolveOptions(**options))
         true, count = checked.l2_error_percent, checked.nodes.count
+        ratio = {key: best[key] / best["solve"] for key in variants}
+        cpu_ratio = {key: cpu[key] / cpu["solve"] for key in variants}
         print(
             f"\n{label}, {count} nodes, best of {rounds}:\n"
-            f"  solve {best['solve']:.3f} s; estimate reusing its solver {best['reused']:.3f} s "
-            f"({best['reused'] / best['solve']:.2f}x the solve); references fitted at every node and assembled "
-            f"as a solve's {best['full']:.3f} s ({best['full'] / best['solve']:.2f}x); each reference solved whole "
-            f"{best['whole']:.3f} s ({best['whole'] / best['solve']:.2f}x)\n"
-            f"  CPU seconds: solve {cpu['solve']:.3f}, estimate {cpu['reused']:.3f} "
-            f"({cpu['reused'] / cpu['solve']:.2f}x), "
-            f"fitted at every node {cpu['full']:.3f} ({cpu['full'] / cpu['solve']:.2f}x), whole {cpu['whole']:.3f} "
-            f"({cpu['whole'] / cpu['solve']:.2f}x)\n"
-            f"  estimated {percents['reused']:.6g} % (references fitted at every node: {percents['full']:.6g} %, "
-            f"whole references: {percents['whole']:.6g} %), true {true:.4g} %\n"
-            f"  references on the nearest supports: {best['nearest']:.3f} s ({best['nearest'] / best['solve']:.2f}x "
-            f"the solve; CPU {cpu['nearest'] / cpu['solve']:.2f}x), estimated {percents['nearest']:.6g} %",
+            f"  solve {best['solve']:.3f} s; estimate (lean references on the nearest supports, reusing the "
+            f"solver) {best['nearest']:.3f} s ({ratio['nearest']:.2f}x the solve); on the default supports "
+            f"{best['default']:.3f} s ({ratio['default']:.2f}x); references on the default supports fitted at every "
+            f"node and assembled as a solve's {best['full']:.3f} s ({ratio['full']:.2f}x); each reference solved "
+            f"whole {best['whole']:.3f} s ({ratio['whole']:.2f}x)\n"
+            f"  CPU seconds: solve {cpu['solve']:.3f}, estimate {cpu['nearest']:.3f} ({cpu_ratio['nearest']:.2f}x), "
+            f"default supports {cpu['default']:.3f} ({cpu_ratio['default']:.2f}x), fitted at every node "
+            f"{cpu['full']:.3f} ({cpu_ratio['full']:.2f}x), whole {cpu['whole']:.3f} ({cpu_ratio['whole']:.2f}x)\n"
+            f"  estimated {percents['nearest']:.6g} % (default supports: {percents['default']:.6g} %, fitted at "
+            f"every node: {percents['full']:.6g} %, whole references: {percents['whole']:.6g} %), true {true:.4g} %",
             flush=True,
         )
-        for key in ("reused", "nearest"):
+        for key in ("nearest", "default"):
             for order, stage in stages[key].items():
                 parts = ", ".join(
                     f"{name} {value:.3f}" if isinstance(value, float) else f"{name} {value}"
@@ -97,26 +99,25 @@ def run(report: Report, *, rounds: int = 3) -> None:
                 print(f"  {key} supports, order {order} reference (s): {parts}", flush=True)
         name = f"{label}, {count} nodes"
         report.figure(f"{name}: solve", best["solve"], "s", f"best of {rounds}")
-        report.figure(f"{name}: estimate reusing the solver", best["reused"], "s", f"best of {rounds}")
+        report.figure(f"{name}: estimate", best["nearest"], "s", f"best of {rounds}, nearest supports")
+        report.figure(f"{name}: estimate, default supports", best["default"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate, references fitted at every node", best["full"], "s", f"best of {rounds}")
         report.figure(f"{name}: estimate, references solved whole", best["whole"], "s", f"best of {rounds}")
-        report.figure(f"{name}: estimate / solve", best["reused"] / best["solve"], "x", "side by side in one run")
-        report.figure(f"{name}: estimate on the nearest supports", best["nearest"], "s", f"best of {rounds}")
-        report.figure(
-            f"{name}: estimate on the nearest supports / solve", best["nearest"] / best["solve"], "x", "in one run"
-        )
-        report.figure(f"{name}: estimated error, nearest supports", percents["nearest"], "%")
+        report.figure(f"{name}: estimate / solve", ratio["nearest"], "x", "side by side in one run")
         report.target(
             f"{name}: estimate / solve",
             "<=",
             ESTIMATE_OVER_SOLVE,
             "the estimate at no more than half the solve's cost at 10^5 nodes and in 3D",
         )
-        report.figure(f"{name}: estimate / solve, CPU seconds", cpu["reused"] / cpu["solve"], "x")
-        report.figure(f"{name}: references fitted at every node / solve", best["full"] / best["solve"], "x")
-        report.figure(f"{name}: references fitted at every node / solve, CPU seconds", cpu["full"] / cpu["solve"], "x")
-        report.figure(f"{name}: whole references / solve", best["whole"] / best["solve"], "x")
-        report.figure(f"{name}: estimated error", percents["reused"], "%")
+        report.figure(f"{name}: estimate / solve, CPU seconds", cpu_ratio["nearest"], "x")
+        report.figure(f"{name}: default supports / solve", ratio["default"], "x")
+        report.figure(f"{name}: default supports / solve, CPU seconds", cpu_ratio["default"], "x")
+        report.figure(f"{name}: references fitted at every node / solve", ratio["full"], "x")
+        report.figure(f"{name}: references fitted at every node / solve, CPU seconds", cpu_ratio["full"], "x")
+        report.figure(f"{name}: whole references / solve", ratio["whole"], "x")
+        report.figure(f"{name}: estimated error", percents["nearest"], "%")
+        report.figure(f"{name}: estimated error, default supports", percents["default"], "%")
         report.figure(f"{name}: estimated error, references fitted at every node", percents["full"], "%")
         report.figure(f"{name}: estimated error, whole references", percents["whole"], "%")
         report.figure(f"{name}: true error", true, "%")

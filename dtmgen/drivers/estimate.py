@@ -179,8 +179,9 @@ def _reference(
 
 #: A true error against the scene's ``[exact]`` more than this many times the estimate warns: the
 #: measured effectivities (estimate / true error, docs/estimates.md) lie between 0.24 (a corner
-#: where the boundary data jump, warned about on its own) and 8.4, so an honest estimate has never
-#: been more than 4.2 times below the true error; ten times is beyond every measured case.
+#: where the boundary data jump, warned about on its own) and 8.0 (8.4 on the default supports),
+#: so an honest estimate has never been more than 4.2 times below the true error; ten times is
+#: beyond every measured case.
 DISAGREEMENT_RATIO = 10.0
 #: ... and the true error is above this (percent): below it the exact solution's own evaluation in
 #: double precision and the solve's rounding (the finest shipped solves reach 1e-9 %) dominate, and
