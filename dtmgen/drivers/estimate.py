@@ -2,35 +2,57 @@
 the same nodes (a hierarchical estimate, as p-adaptive methods use).
 
 The solve of order ``p`` is compared with DTM-IV solves of orders ``p + 1`` and ``p + 2`` on the
-same node set, with the default support for each order: where the expansion's truncation error
-dominates, a higher-order solution is more accurate and its difference from the first is the
-first's error, node by node. The estimate in percent is Eq. 5.4's norm of the larger of the two
-differences, relative to that reference (the nodes set by Dirichlet rows agree exactly in all). Two
-references, because on a node set too coarse for the geometry the orders do not converge yet (the
-Kirsch plate at spacing 0.25: 5.8, 22, 6.6 % at orders 4, 5, 6) and one reference may agree with
-the first solve by chance (0.8 % from order 6 alone). DTM-IV is the reference because it is
-consistent on every node set, order and equation dtmgen solves; comparing a method with itself
-would hide an error the method makes at every order (DTM-II's: docs/methods.md). Where DTM-IV is
-refused at an order, SSPH is tried.
+same node set: where the expansion's truncation error dominates, a higher-order solution is more
+accurate and its difference from the first is the first's error, node by node. The estimate in
+percent is Eq. 5.4's norm of the larger of the two differences, relative to that reference (the
+nodes set by Dirichlet rows agree exactly in all). Two references, because on a node set too
+coarse for the geometry the orders do not converge yet (the Kirsch plate at spacing 0.25: 5.8, 22,
+6.6 % at orders 4, 5, 6) and one reference may agree with the first solve by chance (0.8 % from
+order 6 alone), while on poisson2d (DTM-IV, order 4, 10^5 nodes) the order 5 reference differs
+from the solve by 5e-9 % where its error is 4.9e-7 %, which order 6 sees. DTM-IV is the reference
+because it is consistent on every node set, order and equation dtmgen solves; comparing a method
+with itself would hide an error the method makes at every order (DTM-II's: docs/methods.md).
+Where DTM-IV is refused at an order, SSPH is tried.
+
+A reference need only be clearly more accurate than the solve, not as accurate as the default
+support of its order makes it: by default (``support="nearest"``, ``--estimate-support``) each
+node's fit takes its nearest neighbours within that default support, :data:`NEAREST_PER_UNKNOWN`
+neighbour values per local unknown (:func:`nearest_supports`), which cuts the fits, the assembly
+and every product of the reference's global solve with the support's size (order 6 in 3D: 106
+neighbours a node on average instead of 254). Where a fit on those supports is refused, the
+reference is fitted on the next, wider step of the default support's ladder, whole.
+``support="default"`` keeps the default supports whole. The effectivities of both are side by
+side in docs/estimates.md.
 
 What it cannot see: an error no higher order reduces, as near a singularity of the solution
 (discontinuous boundary data at a corner, checked and warned about separately: ``corner_jumps``).
-Measured effectivities (estimate / true error) are in docs/estimates.md.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from dataclasses import field as dataclass_field
 
 import numpy as np
 
 from ..expansion.limits import MAX_ORDER
-from ..options import SolveOptions
+from ..options import ESTIMATE_SUPPORTS, SolveOptions
 from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
 from ..runtime.neighbours import Neighbourhood
 from ..runtime.result import SolveResult
+from ..runtime.support import REFERENCE_NEIGHBOURS_PER_UNKNOWN
 from ..scene.errors import SceneError
+
+#: The references' supports (``ESTIMATE_SUPPORTS``): each node's nearest neighbours within the
+#: default support of the reference's order (:func:`nearest_supports`), or that default support whole.
+REFERENCE_SUPPORTS = ESTIMATE_SUPPORTS
+#: Relative difference of squared distances within which the canonical order's quantised distance
+#: (2^-18 of the radius and finer, runtime/neighbours.py) may order neighbours by their offsets
+#: instead: a ring of equal distances is looked for until a row's distances leave it.
+RING_QUANTUM = 1e-3
+#: The nearest supports' neighbour values per local unknown.
+NEAREST_PER_UNKNOWN = REFERENCE_NEIGHBOURS_PER_UNKNOWN
 
 #: An estimated error (percent) above which a result warns (steady and time-dependent alike).
 LARGE_ERROR_PERCENT = 10.0
@@ -48,9 +70,22 @@ class ErrorEstimate:
     method: str | None
     seconds: float
     reason: str = ""
+    #: by reference order, where the reference was a corrected one (:func:`_corrected_reference`):
+    #: the seconds of each stage (``prepare``, ``kernel``, ``local_solve``, ``assembly``,
+    #: ``correction``) and the ``support`` its fits took (``nearest``; ``wider``: a fit refused there,
+    #: the next step of the default support's ladder, whole; ``default``)
+    stages: dict = dataclass_field(default_factory=dict)
+    #: the estimate (percent) against each reference order that gave one
+    by_order: dict = dataclass_field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"order": self.order, "method": self.method, "seconds": self.seconds, "reason": self.reason or None}
+        return {
+            "order": self.order,
+            "method": self.method,
+            "seconds": self.seconds,
+            "reason": self.reason or None,
+            "percent_by_order": {str(k): v for k, v in self.by_order.items()},
+        }
 
 
 def estimate_error(
@@ -59,6 +94,7 @@ def estimate_error(
     reuse: dict | None = None,
     weights: np.ndarray | None = None,
     lean: bool = True,
+    support: str = "nearest",
 ) -> ErrorEstimate:
     """The estimate for ``result``, solved with ``options`` (module docstring): the larger of its
     differences from the solves of orders ``p + 1`` and ``p + 2``. ``reuse``: what the solve kept
@@ -68,14 +104,22 @@ def estimate_error(
     (each node's share of the domain, ``(N,)``) the norm is ``sqrt(sum_i w_i |e_i|^2 / sum_i w_i
     |u_i|^2)``, the L2 integral's quadrature on a node set whose density varies (the adaptive loop's).
     ``lean=False`` (with ``reuse``) builds each reference as a solve would, every node fitted and its
-    matrix canonical: the same estimate, slower (:func:`_corrected_reference`)."""
+    matrix canonical: the same estimate, slower (:func:`_corrected_reference`). ``support``: the
+    references' supports with ``reuse`` (module docstring: ``nearest`` or ``default``); a reference
+    solved whole (no ``reuse``, a nonlinear scene) takes the default supports."""
     start = time.perf_counter()
+    if support not in REFERENCE_SUPPORTS:
+        raise ValueError(f"support {support!r}: one of {', '.join(REFERENCE_SUPPORTS)}")
+    per_unknown = NEAREST_PER_UNKNOWN if support == "nearest" else None
     order = options.order
     best: tuple[float, np.ndarray, int, str] | None = None
     reasons = []
     shared: dict = {}  # what one reference evaluated that the next takes (the known functions' transforms)
+    stages: dict = {}
+    by_order: dict = {}
     for higher in (order + 2, order + 1):
-        reference = _reference(result, options, higher, reasons, reuse, lean, shared)
+        stage = stages.setdefault(higher, {})
+        reference = _reference(result, options, higher, reasons, reuse, lean, shared, per_unknown, stage)
         if reference is None:
             continue
         fine, method = reference
@@ -84,12 +128,13 @@ def estimate_error(
         scale = np.linalg.norm(root[:, None] * fine)
         norm = float(np.linalg.norm(root[:, None] * difference))
         percent = 100 * norm / scale if scale > 0 else norm
+        by_order[higher] = percent
         if best is None or percent > best[0]:
             best = (percent, np.abs(difference), higher, method)
     seconds = time.perf_counter() - start
     if best is None:
-        return ErrorEstimate(None, None, None, None, seconds, "; ".join(reasons))
-    return ErrorEstimate(best[0], best[1], best[2], best[3], seconds)
+        return ErrorEstimate(None, None, None, None, seconds, "; ".join(reasons), stages, by_order)
+    return ErrorEstimate(best[0], best[1], best[2], best[3], seconds, stages=stages, by_order=by_order)
 
 
 def reference_options(options: SolveOptions, method: str, order: int) -> SolveOptions:
@@ -106,6 +151,8 @@ def _reference(
     reuse: dict | None,
     lean: bool = True,
     shared: dict | None = None,
+    per_unknown: float | None = None,
+    stage: dict | None = None,
 ):
     """The nodal values ``(N, F)`` of a solve of order ``higher`` on the result's nodes, DTM-IV or
     else SSPH, and its method; or None."""
@@ -121,7 +168,7 @@ def _reference(
                 fine = solve_nonlinear(result.scene, reference, nodes=result.nodes, start_from=result)
                 return fine.values, method
             if reuse is not None:
-                values = _corrected_reference(result, reference, reuse, lean, shared)
+                values = _corrected_reference(result, reference, reuse, lean, shared, per_unknown, stage)
                 if values is not None:
                     return values, method
             return solve(result.scene, reference, nodes=result.nodes).values, method
@@ -132,8 +179,9 @@ def _reference(
 
 #: A true error against the scene's ``[exact]`` more than this many times the estimate warns: the
 #: measured effectivities (estimate / true error, docs/estimates.md) lie between 0.24 (a corner
-#: where the boundary data jump, warned about on its own) and 8.4, so an honest estimate has never
-#: been more than 4.2 times below the true error; ten times is beyond every measured case.
+#: where the boundary data jump, warned about on its own) and 8.0 (8.4 on the default supports),
+#: so an honest estimate has never been more than 4.2 times below the true error; ten times is
+#: beyond every measured case.
 DISAGREEMENT_RATIO = 10.0
 #: ... and the true error is above this (percent): below it the exact solution's own evaluation in
 #: double precision and the solve's rounding (the finest shipped solves reach 1e-9 %) dominate, and
@@ -170,7 +218,13 @@ def exact_disagreement(result: SolveResult, estimated_percent: float | None) -> 
 
 
 def _corrected_reference(
-    result: SolveResult, reference: SolveOptions, reuse: dict, lean: bool = True, shared: dict | None = None
+    result: SolveResult,
+    reference: SolveOptions,
+    reuse: dict,
+    lean: bool = True,
+    shared: dict | None = None,
+    per_unknown: float | None = None,
+    stage: dict | None = None,
 ) -> np.ndarray | None:
     """The reference's nodal values ``(N, F)`` from its discretisation (its supports the solve's
     where they are the same) and a global solve for its difference from the solve's values,
@@ -187,21 +241,46 @@ def _corrected_reference(
     nodes no row uses (:func:`supports_rows_use`), a canonical matrix (GMRES only multiplies it: its
     rows stay unsorted, sorted only for the fallback's own solve), and a second evaluation of the
     known functions (the lower reference takes its transforms from the higher one's, ``shared``).
-    ``lean=False`` builds the reference as a solve would (for comparison: perf_estimate)."""
+    ``lean=False`` builds the reference as a solve would (for comparison: perf_estimate).
+    ``per_unknown``: fit on the nearest supports of that many neighbour values per local unknown
+    (:func:`nearest_supports`); where a fit is refused there, on the next step of the default
+    support's ladder, whole (as a solve whose default support is refused), or past the ladder's
+    node limit on the default supports whole. ``stage`` receives the seconds of each stage."""
     from ..runtime.linear import solve_correction, solve_linear
     from ..runtime.solver import discretise, prepare
     from ..runtime.threads import serial_blas
 
     shared = {} if shared is None or not lean else shared
+    stage = {} if stage is None else stage
+    tick = time.perf_counter()
     known = shared.get("known")
     setup = prepare(result.scene, reference, nodes=result.nodes, neighbours=reuse.get("neighbours"), known=known)
     if setup.nonlinear:
         return None
-    if lean:
-        if setup.sources is not None and "known" not in shared:  # the higher order's: the lower's are among them
-            shared["known"] = (setup.module.SOURCES, setup.sources)
-        setup = replace(setup, neighbours=supports_rows_use(setup.neighbours, setup.required))
-    d = discretise(result.scene, setup=setup, products_only=lean)
+    if lean and setup.sources is not None and "known" not in shared:  # the higher order's: the lower's are among them
+        shared["known"] = (setup.module.SOURCES, setup.sources)
+
+    def rows_use(neighbours: Neighbourhood) -> Neighbourhood:
+        return supports_rows_use(neighbours, setup.required) if lean else neighbours
+
+    whole = replace(setup, neighbours=rows_use(setup.neighbours)) if per_unknown is None else None
+    stage["support"] = "default"
+    if whole is not None:
+        d = discretise(result.scene, setup=whole, products_only=lean)
+    else:
+        # a fit refused there climbs the default support's ladder from the default of the order, as a
+        # solve's does (its next step, whole); past the ladder's advice limit the default supports take over
+        try:
+            near = replace(setup, neighbours=rows_use(nearest_supports(setup, per_unknown)))
+            d = discretise(result.scene, setup=near, products_only=lean)
+            stage["support"] = "nearest" if d.support_note is None else "wider"
+        except LocalSystemError:
+            whole = replace(setup, neighbours=rows_use(setup.neighbours))
+            d = discretise(result.scene, setup=whole, products_only=lean)
+    for name in ("kernel", "local_solve", "assembly"):
+        stage[name] = d.timings.get(name, 0.0)
+    stage["prepare"] = time.perf_counter() - tick - sum(stage[name] for name in ("kernel", "local_solve", "assembly"))
+    tick = time.perf_counter()
     start = reuse["values"]
     if d.exact_matrix is not None or d.matrix.shape[0] != len(start):
         return None
@@ -224,7 +303,55 @@ def _corrected_reference(
         values = solved.values
     else:
         values = start + correction
+    stage["correction"] = time.perf_counter() - tick
     return values.reshape(d.nodes.count, d.basis.fields)[: d.nodes.real_count]
+
+
+def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
+    """The setup's supports cut to each node's nearest neighbours: the closest ``ceil(per_unknown x
+    unknowns / fields)`` of them (the node itself among them), and every other at the same distance
+    as the last one kept, so that a ring of equal distances is kept whole (rows of one neighbour
+    pattern stay one pattern, symmetric as before). A node with fewer neighbours keeps them all.
+    The rows are in canonical order (by distance, :func:`~dtmgen.runtime.neighbours.find_neighbours`),
+    so the kept ones are a prefix of each row, and a ring's rest follows its first."""
+    nb, module = setup.neighbours, setup.module
+    unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
+    keep = int(np.ceil(per_unknown * unknowns / len(module.FIELDS)))
+    if keep >= nb.width:
+        return nb
+    # the farthest kept distance, and the rest of its ring: the columns after it, one at a time, for
+    # the rows whose distances there still lie within the canonical order's quantisation of it
+    n, whole = nb.index.shape
+    columns = np.ascontiguousarray(setup.nodes.points.T)
+
+    def square(rows, column):  # squared distances to the neighbour in ``column`` of ``rows`` (None: all)
+        total = np.zeros(n if rows is None else len(rows))
+        neighbour = nb.index[:, column] if rows is None else nb.index[rows, column]
+        for axis in columns:
+            part = np.take(axis, neighbour) - (axis if rows is None else np.take(axis, rows))
+            total += part * part
+        return total
+
+    last = square(None, keep - 1)
+    going = nb.mask[:, keep - 1].copy()  # a node with fewer than keep neighbours keeps them all
+    kept_rows = []  # per column from keep: the rows that keep it
+    for column in range(keep, whole):
+        rows = np.flatnonzero(going)
+        if not rows.size:
+            break
+        distance, inside = square(rows, column), nb.mask[rows, column]
+        kept_rows.append(rows[inside & (distance <= last[rows] * (1 + 1e-9))])
+        going[rows[~(inside & (distance <= last[rows] * (1 + RING_QUANTUM)))]] = False
+    used = [j for j, rows in enumerate(kept_rows) if rows.size]
+    width = keep + (used[-1] + 1 if used else 0)
+    if width >= whole:
+        return nb
+    mask = nb.mask[:, :width].copy()
+    mask[:, keep:] = False
+    for j in used:
+        mask[kept_rows[j], keep + j] = True
+    index = np.where(mask, nb.index[:, :width], np.arange(len(mask), dtype=nb.index.dtype)[:, None])  # padding: itself
+    return Neighbourhood(index, mask, nb.radius)
 
 
 def supports_rows_use(neighbours: Neighbourhood, required: np.ndarray) -> Neighbourhood:
