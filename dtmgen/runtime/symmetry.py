@@ -49,7 +49,7 @@ from __future__ import annotations
 import itertools
 import threading
 from concurrent.futures import Future
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -84,10 +84,16 @@ class Symmetries:
     free_perm: np.ndarray  # (g, n_free)
     free_sign: np.ndarray  # (g, n_free)
     compose: np.ndarray  # (g, g)
+    free_negative: np.ndarray = field(init=False, repr=False)  # (g, n_free): free_sign < 0, as 0/1
+    mono_negative: np.ndarray = field(init=False, repr=False)  # (g, n_e): mono_sign < 0, as 0/1
 
     @property
     def count(self) -> int:
         return len(self.perm)
+
+    def __post_init__(self) -> None:  # the signs' negatives as 0/1, for the maps' gathers
+        object.__setattr__(self, "free_negative", (self.free_sign < 0).astype(np.int64))
+        object.__setattr__(self, "mono_negative", (self.mono_sign < 0).astype(np.int64))
 
 
 def signed_permutations(dim: int) -> tuple[np.ndarray, np.ndarray]:
@@ -210,30 +216,44 @@ class PatternClasses:
     def operators(self, fitted: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Every pattern's operators ``(u, n_free, m, F)`` into ``out`` from the canonical images'
         ``fitted (r, n_free, m, F)``: ``H'[k, j, f] = s_k H[t(k), pi(j), f]``, by one gather of
-        flat indices per batch of patterns (a copy of each operator at about memory speed)."""
+        flat indices per batch of patterns (a copy of each operator at about memory speed) from
+        the fitted operators and their negatives, so the signs come with the gather."""
         r, n_free, m, F = fitted.shape
-        flat = np.ascontiguousarray(fitted).reshape(-1)
+        signed = _with_negatives(fitted)  # rows k of H, then of -H
         sym = self.symmetries
         step = max(1, MAP_ENTRIES // (n_free * m * F))
-        field = np.arange(F)
         for lo in range(0, self.count, step):
             b = slice(lo, min(self.count, lo + step))
             e = self.element[b]
-            row = (self.of[b] * n_free)[:, None] + sym.free_perm[e]  # (b, n_free): the rows H[t(k)]
-            at = (row[:, :, None] * m + self.neighbours[b][:, None, :])[..., None] * F + field  # (b, n_free, m, F)
-            np.take(flat, at, out=out[b], mode="clip")  # the indices are in range by construction
-            out[b] *= sym.free_sign[e][:, :, None, None]
+            # the row H[t(k)] of each pattern's class, or -H[t(k)] where s_k is negative: (b, n_free)
+            row = (self.of[b] * n_free)[:, None] + sym.free_perm[e] + sym.free_negative[e] * (r * n_free)
+            at = np.multiply(row, m)[:, :, None] + self.neighbours[b][:, None, :]  # (b, n_free, m)
+            if F > 1:
+                at = at[..., None] * F + np.arange(F)
+            np.take(signed, at.reshape(out[b].shape), out=out[b], mode="clip")  # in range by construction
         return out
 
     def known(self, fitted: np.ndarray) -> np.ndarray:
         """Every pattern's ``G (u, n_free, F, n_e)`` from the canonical images':
-        ``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]``."""
+        ``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]``, by one gather from ``G`` and ``-G``."""
         r, n_free, F, n_e = fitted.shape
         sym, e = self.symmetries, self.element
-        taken = fitted.reshape(r * n_free, F, n_e)[(self.of * n_free)[:, None] + sym.free_perm[e]]
-        out = np.take_along_axis(taken, sym.mono_perm[e][:, None, None, :], axis=3)
-        out *= sym.free_sign[e][:, :, None, None] * sym.mono_sign[e][:, None, None, :]
-        return out
+        negative = sym.free_negative[e][:, :, None] ^ sym.mono_negative[e][:, None, :]  # (u, n_free, n_e)
+        row = (self.of * n_free)[:, None] + sym.free_perm[e]  # (u, n_free)
+        at = (row[:, :, None] * (F * n_e) + sym.mono_perm[e][:, None, :]) + negative * (r * n_free * F * n_e)
+        if F > 1:
+            at = at[:, :, None, :] + (np.arange(F) * n_e)[:, None]
+        return np.take(_with_negatives(fitted), at.reshape(len(e), n_free, F, n_e), mode="clip")
+
+
+def _with_negatives(values: np.ndarray) -> np.ndarray:
+    """``values`` and ``-values``, flat, one after the other (a negation is exact: a gather from
+    them is the product with a sign of one, bit for bit)."""
+    flat = np.ascontiguousarray(values).reshape(-1)
+    out = np.empty(2 * flat.size)
+    out[: flat.size] = flat
+    np.negative(flat, out=out[flat.size :])
+    return out
 
 
 @lru_cache(maxsize=4)

@@ -267,3 +267,62 @@ def test_the_option_reaches_the_fits_and_the_command_line():
     add_options(parser, SolveOptions, only=SOLVE_ROWS)
     assert parser.parse_args(["--no-mirror-sharing"]).share_mirrors is False
     assert parser.parse_args([]).share_mirrors is True
+
+
+def _reference_operators(classes, fitted):
+    """``H'[k, j, f] = s_k H[t(k), pi(j), f]`` written out by indices and a product with the signs."""
+    sym_, e = classes.symmetries, classes.element
+    rows = fitted[classes.of[:, None], sym_.free_perm[e]]  # (u, n_free, m, F)
+    out = np.take_along_axis(rows, classes.neighbours[:, None, :, None], axis=2)
+    return out * sym_.free_sign[e][:, :, None, None]
+
+
+def _reference_known(classes, fitted):
+    """``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]`` written out the same way."""
+    sym_, e = classes.symmetries, classes.element
+    rows = fitted[classes.of[:, None], sym_.free_perm[e]]  # (u, n_free, F, n_e)
+    out = np.take_along_axis(rows, sym_.mono_perm[e][:, None, None, :], axis=3)
+    return out * (sym_.free_sign[e][:, :, None, None] * sym_.mono_sign[e][:, None, None, :])
+
+
+@pytest.mark.parametrize(
+    ("scene", "options"),
+    [
+        ("poisson2d", dict(method="dtm4", order=8, spacing=4 / 11, kernel="rsgf", rho=5.0)),
+        ("plate", dict(method="dtm4", order=4, spacing=0.1)),  # two fields
+        ("poisson3d", dict(method="ssph", order=2, spacing=0.25)),
+    ],
+    ids=["poisson2d", "plate", "poisson3d"],
+)
+def test_the_maps_gather_the_signs_bit_for_bit(monkeypatch, scene, options):
+    # the operators' and G's maps gather from the fitted values and their negatives: the product
+    # with each sign, bit for bit (signed zeros included), on the classes of a real block
+    from dtmgen.runtime import local
+
+    found = []
+    classify = local.pattern_classes
+
+    def kept(*args, **kwargs):
+        found.append(classify(*args, **kwargs))
+        return found[-1]
+
+    monkeypatch.setattr(local, "pattern_classes", kept)
+    discretise(scene, SolveOptions(**options))
+    classes = next(c for c in found if c is not None)
+    r, m = classes.offsets.shape[:2]
+    n_free, n_e = classes.symmetries.free_perm.shape[1], classes.symmetries.mono_perm.shape[1]
+    fields = 2 if scene == "plate" else 1
+    rng = np.random.default_rng(1)
+    cases = (
+        (
+            (r, n_free, m, fields),
+            lambda f: classes.operators(f, np.empty((classes.count, *f.shape[1:]))),
+            _reference_operators,
+        ),
+        ((r, n_free, fields, n_e), classes.known, _reference_known),
+    )
+    for shape, mapped, reference in cases:
+        fitted = rng.standard_normal(shape)
+        fitted.reshape(-1)[::7] = 0.0  # zeros: a sign's product makes -0.0, and so must the gather
+        expected, got = reference(classes, fitted), mapped(fitted)
+        assert got.shape == expected.shape and got.tobytes() == expected.tobytes()
