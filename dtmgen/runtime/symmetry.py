@@ -356,15 +356,17 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     u, m, dim = offsets.shape
     # the distinct offsets of the block (by their hashes, checked), and each neighbour's (padding: the extra last)
     seed = _seed(dim)
-    flat = keys[valid]
+    at_valid = np.flatnonzero(valid)  # the neighbours' flat positions
+    flat = np.take(keys.reshape(-1, dim), at_valid, axis=0)
     _, first, inverse = np.unique(_offset_hashes(flat, seed), return_index=True, return_inverse=True)
     vectors = flat[first]  # (n_v, dim)
-    if not np.array_equal(vectors[inverse], flat):  # two offsets with one hash: compared whole
+    if not (np.take(vectors, inverse.ravel(), axis=0) == flat).all():  # two offsets with one hash: compared whole
         first, inverse = distinct_rows(flat)
         vectors = flat[first]
     n_v = len(vectors)
-    index = np.full((u, m), n_v, dtype=np.int64)
-    index[valid] = inverse.ravel()
+    index = np.full(u * m, n_v, dtype=np.int64)
+    index[at_valid] = inverse.ravel()
+    index = index.reshape(u, m)
     own = _offset_hashes(vectors, seed)
     order = np.argsort(own)  # sorted already unless compared whole
     # the elements' images of every offset, a few elements at a time (temporaries near CLASS_ENTRIES):
@@ -380,7 +382,7 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
         at = order[np.minimum(np.searchsorted(own, hashes[g, :n_v], sorter=order), n_v - 1)]  # (g, n_v)
         act[g, :n_v] = np.where(np.all(vectors[at] == images.transpose(1, 0, 2), axis=2), at, -1)
         with np.errstate(over="ignore"):  # order-free: a set's hash is the sum of its offsets' (modulo 2^64)
-            sets[g] = hashes[g][:, index].sum(axis=2, dtype=np.uint64)
+            sets[g] = np.take(hashes[g], index, axis=1).sum(axis=2, dtype=np.uint64)
     best = np.argmin(sets, axis=0)  # the element taking each pattern to its canonical image
     _, lead, klass = np.unique(sets[best, np.arange(u)], return_index=True, return_inverse=True)
     rep = lead[klass.ravel()]  # each pattern's class's first pattern
@@ -397,7 +399,7 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     own_order = hashes[g_lead[:, None], index[leads]]
     own_order[~valid[leads]] = np.iinfo(np.uint64).max
     canonical = np.argsort(own_order, axis=1, kind="stable")  # (r, m): C[i] = S X_lead[canonical[i]]
-    images = np.take_along_axis(offsets[leads], canonical[:, :, None], axis=1)
+    images = offsets[leads[:, None], canonical]
     if steps is not None:  # on the lattice: k step / h, whichever node the image came from, where the
         # offsets are the lattice's to the quantisation (nodes within 1e-9 of a step of it keep theirs)
         steps = np.asarray(steps, dtype=float)
@@ -405,13 +407,11 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
         close = np.all(np.abs(snapped - images) <= 0.5 / QUANTUM, axis=(1, 2))
         images = np.where(close[:, None, None], snapped, images)
     images = _applied(images, sym.perm[g_lead], sym.signs[g_lead])
-    masks = np.take_along_axis(np.asarray(mask)[leads], canonical, axis=1)
+    masks = np.asarray(mask)[leads[:, None], canonical]
     position = np.empty_like(canonical)  # X_lead[k] = S^-1 C[position[k]]
-    np.put_along_axis(position, canonical, np.broadcast_to(np.arange(m), canonical.shape), axis=1)
-    neighbours = np.take_along_axis(position[of], match, axis=1)
-    image_keys = _applied(
-        np.take_along_axis(keys[leads], canonical[:, :, None], axis=1), sym.perm[g_lead], sym.signs[g_lead]
-    )
+    position[np.arange(len(leads))[:, None], canonical] = np.arange(m)
+    neighbours = position[of[:, None], match]
+    image_keys = _applied(keys[leads[:, None], canonical], sym.perm[g_lead], sym.signs[g_lead])
     image_keys[masks == 0] = 0
     class_hashes = sets[g_lead, leads]
     return images, masks, of, sym.compose[best, 0], neighbours, class_hashes, image_keys
@@ -431,9 +431,10 @@ def _matches(index, valid, rep, act, element, inverse, n_v):
     counts = valid.sum(axis=1)
     if u * (n_v + 1) <= POSITIONS:  # a table of each pattern's position of each offset: gathers, no sorts
         pulled = act[inverse[:, None], index]  # the offset S_p^-1 X_p[j], -1 where not one of the block's
-        where = np.full((u, n_v + 1), -1, dtype=np.int64)
-        where[np.repeat(np.arange(u), m), index.ravel()] = np.tile(np.arange(m), u)  # padding: a padded position
-        match = np.where(pulled >= 0, where[rep[:, None], np.maximum(pulled, 0)], -1)
+        where = np.full(u * (n_v + 1), -1, dtype=np.int64)  # rows (u, n_v + 1), flat
+        where[np.arange(0, u * (n_v + 1), n_v + 1)[:, None] + index] = np.arange(m)  # padding: a padded position
+        at = (rep * (n_v + 1))[:, None] + np.maximum(pulled, 0)
+        match = np.where(pulled >= 0, np.take(where, at), -1)
         ok = np.all(match >= 0, axis=1) & (counts == counts[rep])
         return np.maximum(match, 0), ok
     mapped = act[element[:, None], index[rep]]  # the representative's offsets, mapped
@@ -446,7 +447,9 @@ def _matches(index, valid, rep, act, element, inverse, n_v):
 
 def _applied(offsets: np.ndarray, perm: np.ndarray, signs: np.ndarray) -> np.ndarray:
     """``S_r X_r`` for offsets ``(r, m, dim)`` and one signed permutation per row ``(r, dim)``."""
-    return np.take_along_axis(offsets, perm[:, None, :], axis=2) * signs[:, None, :]
+    r, m, dim = offsets.shape
+    at = np.arange(0, r * m * dim, dim).reshape(r, m, 1) + perm[:, None, :]  # offsets[r, j, perm[r, i]], flat
+    return np.take(np.ascontiguousarray(offsets).reshape(-1), at) * signs[:, None, :]
 
 
 class SharedClasses:

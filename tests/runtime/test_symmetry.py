@@ -326,3 +326,14 @@ def test_the_maps_gather_the_signs_bit_for_bit(monkeypatch, scene, options):
         fitted.reshape(-1)[::7] = 0.0  # zeros: a sign's product makes -0.0, and so must the gather
         expected, got = reference(classes, fitted), mapped(fitted)
         assert got.shape == expected.shape and got.tobytes() == expected.tobytes()
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_applied_is_each_rows_signed_permutation(dim):
+    rng = np.random.default_rng(dim)
+    perm, signs = sym.signed_permutations(dim)
+    pick = rng.integers(0, len(perm), size=9)
+    for offsets in (rng.standard_normal((9, 5, dim)), rng.integers(-9, 9, size=(9, 5, dim))):
+        expected = np.stack([x[:, perm[g]] * signs[g] for x, g in zip(offsets, pick, strict=True)])
+        got = sym._applied(offsets, perm[pick], signs[pick])
+        assert got.dtype == expected.dtype and got.tobytes() == expected.tobytes()
