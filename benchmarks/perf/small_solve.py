@@ -1,5 +1,5 @@
-"""Warm small solves in process: where a 171- and a 629-node poisson2d solve (dtm4, orders 6 and 8,
-rho 5) spend their time, and with ``--set baseline=PATH`` the same beside another checkout.
+"""Warm small solves in process: where a 171-, a 312- and a 629-node poisson2d solve (dtm4, orders
+6 and 8, rho 5) spend their time, and with ``--set baseline=PATH`` the same beside another checkout.
 
 Each case is solved ``repeats`` times in one process after two warm-up solves (module cache, kernel
 derivatives and compiled scene warm); the figures are the fastest call's stages (``result.timings``),
@@ -33,8 +33,8 @@ from benchmarks.common.checkouts import checkouts
 from benchmarks.suite import Report
 
 QUICK = "the 171-node order-6 case, 5 solves, no baseline, no profile"
-#: (order, spacing): 171 nodes at spacing 1/2, 629 at 1/4.
-CASES = ((6, 0.5), (6, 0.25), (8, 0.5), (8, 0.25))
+#: (order, spacing): 171 nodes at spacing 1/2, 312 at 4/11 (fem_compare's 1e-4 % solve at order 8), 629 at 1/4.
+CASES = ((6, 0.5), (6, 4 / 11), (6, 0.25), (8, 0.5), (8, 4 / 11), (8, 0.25))
 #: The stages of ``result.timings``, in the order they run.
 STAGES = ("neighbours", "kernel", "local_solve", "assembly", "solve")
 PROFILED = (6, 0.25)
