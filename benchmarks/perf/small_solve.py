@@ -4,9 +4,11 @@
 Each case is solved ``repeats`` times in one process after two warm-up solves (module cache, kernel
 derivatives and compiled scene warm); the figures are the fastest call's stages (``result.timings``),
 the wall time fem_compare times (``total`` less scene loading and code generation), the part of it
-outside the local fits (less ``local_solve``, the fits' own stage), and the whole library call
-(with the result's checks after ``total``: the consistency self-check, the L2 error). Then a
-cProfile of ``repeats`` solves of the 629-node order-6 case lists the functions of most own time.
+outside the local fits (less ``local_solve``, the fits' own stage), the consistency self-check of
+the fits (``check``: inside ``total``, before the global solve, which a large solve makes without
+the supports; part of ``rest``) and the whole library call (with the result's checks after
+``total``: the L2 error, the method's range). Then a cProfile of ``repeats`` solves of the 629-node
+order-6 case lists the functions of most own time.
 
 With ``--set baseline=PATH``, ``PATH`` a checkout of another commit (``git archive COMMIT | tar -x
 -C /tmp/base``), each case runs in fresh processes alternating between the two checkouts,
@@ -52,8 +54,19 @@ def measure(cases, repeats: int) -> dict:
     fem_compare times, that wall outside the fits and the whole call (milliseconds)."""
     import time
 
-    from dtmgen.runtime import solve
+    from dtmgen.runtime import solve, solver
 
+    checked = []  # the consistency self-check's seconds in each solve (solver.fit_consistency, inside total)
+    check = solver.fit_consistency
+
+    def timed_check(d):
+        start = time.perf_counter()
+        try:
+            return check(d)
+        finally:
+            checked.append(time.perf_counter() - start)
+
+    solver.fit_consistency = timed_check
     out = {}
     for order, spacing in cases:
         options = _options(order, spacing)
@@ -68,6 +81,7 @@ def measure(cases, repeats: int) -> dict:
             wall = t["total"] - t["scene"] - t["generate"]
             row = {stage: t.get(stage, 0.0) * 1e3 for stage in STAGES}
             row.update(
+                check=checked[-1] * 1e3,
                 wall=wall * 1e3,
                 outside_fits=(wall - t["local_solve"]) * 1e3,
                 call=call * 1e3,
@@ -79,8 +93,10 @@ def measure(cases, repeats: int) -> dict:
             else:
                 best["call"] = min(best["call"], row["call"])
             best["after_total"] = min(best["after_total"], row["after_total"])
+            best["check"] = min(best["check"], row["check"])
         best.update(nodes=int(result.nodes.count), error=float(result.l2_error_percent))
         out[f"{order},{spacing}"] = best
+    solver.fit_consistency = check
     return out
 
 
@@ -153,7 +169,7 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
                         raise AssertionError(f"{label}, case {key}: the error changed between runs")
                 if found["profile"]:
                     profiles[label] = found["profile"]
-    columns = (*STAGES, "rest", "wall", "outside_fits", "after_total", "call")
+    columns = (*STAGES, "rest", "check", "wall", "outside_fits", "after_total", "call")
     print(
         f"warm dtmgen.runtime.solve('poisson2d', dtm4, rho 5), allocator {allocator}, fastest of {repeats} in each "
         f"of {rounds} rounds, ms:"
@@ -166,7 +182,7 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
             name = f"p={order} {row['nodes']} nodes"
             print(f"{name:<22}{label:<15}" + "".join(f"{row[c]:13.3f}" for c in columns) + f"   {row['error']:.4e}")
             suffix = "" if label == "this checkout" else f" ({label})"
-            for c in ("wall", "outside_fits", "call"):
+            for c in ("wall", "outside_fits", "check", "call"):
                 report.figure(f"{name}: {c}{suffix}", row[c], "ms", f"fastest of {repeats} x {rounds}")
         if "baseline" in sources:
             mine, base = results["this checkout"][key], results["baseline"][key]
