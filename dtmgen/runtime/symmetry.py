@@ -358,7 +358,7 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     seed = _seed(dim)
     at_valid = np.flatnonzero(valid)  # the neighbours' flat positions
     flat = np.take(keys.reshape(-1, dim), at_valid, axis=0)
-    _, first, inverse = np.unique(_offset_hashes(flat, seed), return_index=True, return_inverse=True)
+    first, inverse = first_and_inverse(_offset_hashes(flat, seed))
     vectors = flat[first]  # (n_v, dim)
     if not (np.take(vectors, inverse.ravel(), axis=0) == flat).all():  # two offsets with one hash: compared whole
         first, inverse = distinct_rows(flat)
@@ -384,8 +384,8 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
         with np.errstate(over="ignore"):  # order-free: a set's hash is the sum of its offsets' (modulo 2^64)
             sets[g] = np.take(hashes[g], index, axis=1).sum(axis=2, dtype=np.uint64)
     best = np.argmin(sets, axis=0)  # the element taking each pattern to its canonical image
-    _, lead, klass = np.unique(sets[best, np.arange(u)], return_index=True, return_inverse=True)
-    rep = lead[klass.ravel()]  # each pattern's class's first pattern
+    lead, klass = first_and_inverse(sets[best, np.arange(u)])
+    rep = lead[klass]  # each pattern's class's first pattern
     # p's offsets as the image of its representative's: X_p[j] = S X_rep[match[p, j]], checked exactly
     element = sym.compose[best, best[rep]]
     match, ok = _matches(index, valid, rep, act, element, sym.compose[element, 0], n_v)
@@ -415,6 +415,21 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     image_keys[masks == 0] = 0
     class_hashes = sets[g_lead, leads]
     return images, masks, of, sym.compose[best, 0], neighbours, class_hashes, image_keys
+
+
+def first_and_inverse(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(values, return_index=True, return_inverse=True)[1:]`` of a 1-D array: where each
+    distinct value (ascending) first occurs and each entry's distinct number, from one stable sort
+    (the first of each run of equal values is its first occurrence), without the distinct values
+    themselves: two thirds of numpy's time on a block's few thousand offset hashes."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    starts = np.empty(len(values), dtype=bool)
+    starts[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    inverse = np.empty(len(values), dtype=np.int64)
+    inverse[order] = np.cumsum(starts) - 1
+    return order[starts], inverse
 
 
 #: The largest table of each pattern's position of each offset (patterns times distinct offsets)

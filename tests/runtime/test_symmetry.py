@@ -337,3 +337,13 @@ def test_applied_is_each_rows_signed_permutation(dim):
         expected = np.stack([x[:, perm[g]] * signs[g] for x, g in zip(offsets, pick, strict=True)])
         got = sym._applied(offsets, perm[pick], signs[pick])
         assert got.dtype == expected.dtype and got.tobytes() == expected.tobytes()
+
+
+@pytest.mark.parametrize("size", [0, 1, 7, 4459])
+def test_first_and_inverse_are_uniques(size):
+    rng = np.random.default_rng(size)
+    values = rng.integers(0, 2**63, size=max(size // 60, 1), dtype=np.uint64)[rng.integers(0, max(size // 60, 1), size)]
+    _, first, inverse = np.unique(values, return_index=True, return_inverse=True)
+    got_first, got_inverse = sym.first_and_inverse(values)
+    assert np.array_equal(got_first, first) and np.array_equal(got_inverse, inverse.ravel())
+    assert got_first.dtype == np.intp and got_inverse.dtype == np.int64
