@@ -312,7 +312,10 @@ def pattern_classes(
             return None
     else:  # on a lattice every pattern takes its canonical image (the same in every block)
         candidates = np.arange(u)
-    found = _classes(offsets[candidates], mask[candidates], keys[candidates], valid[candidates], symmetries, steps)
+    if len(candidates) == u:  # every pattern: the arrays themselves, no gathered copies
+        found = _classes(offsets, np.asarray(mask), keys, valid, symmetries, steps)
+    else:
+        found = _classes(offsets[candidates], mask[candidates], keys[candidates], valid[candidates], symmetries, steps)
     if steps is None and (len(candidates) - len(found[0])) * SAVING < u:
         return None  # too few patterns are others' images to pay for the mapping: the fits as they are
     if len(candidates) == u:
