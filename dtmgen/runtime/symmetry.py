@@ -49,7 +49,7 @@ from __future__ import annotations
 import itertools
 import threading
 from concurrent.futures import Future
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -84,10 +84,16 @@ class Symmetries:
     free_perm: np.ndarray  # (g, n_free)
     free_sign: np.ndarray  # (g, n_free)
     compose: np.ndarray  # (g, g)
+    free_negative: np.ndarray = field(init=False, repr=False)  # (g, n_free): free_sign < 0, as 0/1
+    mono_negative: np.ndarray = field(init=False, repr=False)  # (g, n_e): mono_sign < 0, as 0/1
 
     @property
     def count(self) -> int:
         return len(self.perm)
+
+    def __post_init__(self) -> None:  # the signs' negatives as 0/1, for the maps' gathers
+        object.__setattr__(self, "free_negative", (self.free_sign < 0).astype(np.int64))
+        object.__setattr__(self, "mono_negative", (self.mono_sign < 0).astype(np.int64))
 
 
 def signed_permutations(dim: int) -> tuple[np.ndarray, np.ndarray]:
@@ -210,30 +216,44 @@ class PatternClasses:
     def operators(self, fitted: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Every pattern's operators ``(u, n_free, m, F)`` into ``out`` from the canonical images'
         ``fitted (r, n_free, m, F)``: ``H'[k, j, f] = s_k H[t(k), pi(j), f]``, by one gather of
-        flat indices per batch of patterns (a copy of each operator at about memory speed)."""
+        flat indices per batch of patterns (a copy of each operator at about memory speed) from
+        the fitted operators and their negatives, so the signs come with the gather."""
         r, n_free, m, F = fitted.shape
-        flat = np.ascontiguousarray(fitted).reshape(-1)
+        signed = _with_negatives(fitted)  # rows k of H, then of -H
         sym = self.symmetries
         step = max(1, MAP_ENTRIES // (n_free * m * F))
-        field = np.arange(F)
         for lo in range(0, self.count, step):
             b = slice(lo, min(self.count, lo + step))
             e = self.element[b]
-            row = (self.of[b] * n_free)[:, None] + sym.free_perm[e]  # (b, n_free): the rows H[t(k)]
-            at = (row[:, :, None] * m + self.neighbours[b][:, None, :])[..., None] * F + field  # (b, n_free, m, F)
-            np.take(flat, at, out=out[b], mode="clip")  # the indices are in range by construction
-            out[b] *= sym.free_sign[e][:, :, None, None]
+            # the row H[t(k)] of each pattern's class, or -H[t(k)] where s_k is negative: (b, n_free)
+            row = (self.of[b] * n_free)[:, None] + sym.free_perm[e] + sym.free_negative[e] * (r * n_free)
+            at = np.multiply(row, m)[:, :, None] + self.neighbours[b][:, None, :]  # (b, n_free, m)
+            if F > 1:
+                at = at[..., None] * F + np.arange(F)
+            np.take(signed, at.reshape(out[b].shape), out=out[b], mode="clip")  # in range by construction
         return out
 
     def known(self, fitted: np.ndarray) -> np.ndarray:
         """Every pattern's ``G (u, n_free, F, n_e)`` from the canonical images':
-        ``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]``."""
+        ``G'[k, f, e'] = s_k sigma_e' G[t(k), f, tau(e')]``, by one gather from ``G`` and ``-G``."""
         r, n_free, F, n_e = fitted.shape
         sym, e = self.symmetries, self.element
-        taken = fitted.reshape(r * n_free, F, n_e)[(self.of * n_free)[:, None] + sym.free_perm[e]]
-        out = np.take_along_axis(taken, sym.mono_perm[e][:, None, None, :], axis=3)
-        out *= sym.free_sign[e][:, :, None, None] * sym.mono_sign[e][:, None, None, :]
-        return out
+        negative = sym.free_negative[e][:, :, None] ^ sym.mono_negative[e][:, None, :]  # (u, n_free, n_e)
+        row = (self.of * n_free)[:, None] + sym.free_perm[e]  # (u, n_free)
+        at = (row[:, :, None] * (F * n_e) + sym.mono_perm[e][:, None, :]) + negative * (r * n_free * F * n_e)
+        if F > 1:
+            at = at[:, :, None, :] + (np.arange(F) * n_e)[:, None]
+        return np.take(_with_negatives(fitted), at.reshape(len(e), n_free, F, n_e), mode="clip")
+
+
+def _with_negatives(values: np.ndarray) -> np.ndarray:
+    """``values`` and ``-values``, flat, one after the other (a negation is exact: a gather from
+    them is the product with a sign of one, bit for bit)."""
+    flat = np.ascontiguousarray(values).reshape(-1)
+    out = np.empty(2 * flat.size)
+    out[: flat.size] = flat
+    np.negative(flat, out=out[flat.size :])
+    return out
 
 
 @lru_cache(maxsize=4)
@@ -292,7 +312,10 @@ def pattern_classes(
             return None
     else:  # on a lattice every pattern takes its canonical image (the same in every block)
         candidates = np.arange(u)
-    found = _classes(offsets[candidates], mask[candidates], keys[candidates], valid[candidates], symmetries, steps)
+    if len(candidates) == u:  # every pattern: the arrays themselves, no gathered copies
+        found = _classes(offsets, np.asarray(mask), keys, valid, symmetries, steps)
+    else:
+        found = _classes(offsets[candidates], mask[candidates], keys[candidates], valid[candidates], symmetries, steps)
     if steps is None and (len(candidates) - len(found[0])) * SAVING < u:
         return None  # too few patterns are others' images to pay for the mapping: the fits as they are
     if len(candidates) == u:
@@ -336,15 +359,17 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     u, m, dim = offsets.shape
     # the distinct offsets of the block (by their hashes, checked), and each neighbour's (padding: the extra last)
     seed = _seed(dim)
-    flat = keys[valid]
-    _, first, inverse = np.unique(_offset_hashes(flat, seed), return_index=True, return_inverse=True)
+    at_valid = np.flatnonzero(valid)  # the neighbours' flat positions
+    flat = np.take(keys.reshape(-1, dim), at_valid, axis=0)
+    first, inverse = first_and_inverse(_offset_hashes(flat, seed))
     vectors = flat[first]  # (n_v, dim)
-    if not np.array_equal(vectors[inverse], flat):  # two offsets with one hash: compared whole
+    if not (np.take(vectors, inverse.ravel(), axis=0) == flat).all():  # two offsets with one hash: compared whole
         first, inverse = distinct_rows(flat)
         vectors = flat[first]
     n_v = len(vectors)
-    index = np.full((u, m), n_v, dtype=np.int64)
-    index[valid] = inverse.ravel()
+    index = np.full(u * m, n_v, dtype=np.int64)
+    index[at_valid] = inverse.ravel()
+    index = index.reshape(u, m)
     own = _offset_hashes(vectors, seed)
     order = np.argsort(own)  # sorted already unless compared whole
     # the elements' images of every offset, a few elements at a time (temporaries near CLASS_ENTRIES):
@@ -360,10 +385,10 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
         at = order[np.minimum(np.searchsorted(own, hashes[g, :n_v], sorter=order), n_v - 1)]  # (g, n_v)
         act[g, :n_v] = np.where(np.all(vectors[at] == images.transpose(1, 0, 2), axis=2), at, -1)
         with np.errstate(over="ignore"):  # order-free: a set's hash is the sum of its offsets' (modulo 2^64)
-            sets[g] = hashes[g][:, index].sum(axis=2, dtype=np.uint64)
+            sets[g] = np.take(hashes[g], index, axis=1).sum(axis=2, dtype=np.uint64)
     best = np.argmin(sets, axis=0)  # the element taking each pattern to its canonical image
-    _, lead, klass = np.unique(sets[best, np.arange(u)], return_index=True, return_inverse=True)
-    rep = lead[klass.ravel()]  # each pattern's class's first pattern
+    lead, klass = first_and_inverse(sets[best, np.arange(u)])
+    rep = lead[klass]  # each pattern's class's first pattern
     # p's offsets as the image of its representative's: X_p[j] = S X_rep[match[p, j]], checked exactly
     element = sym.compose[best, best[rep]]
     match, ok = _matches(index, valid, rep, act, element, sym.compose[element, 0], n_v)
@@ -377,7 +402,7 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
     own_order = hashes[g_lead[:, None], index[leads]]
     own_order[~valid[leads]] = np.iinfo(np.uint64).max
     canonical = np.argsort(own_order, axis=1, kind="stable")  # (r, m): C[i] = S X_lead[canonical[i]]
-    images = np.take_along_axis(offsets[leads], canonical[:, :, None], axis=1)
+    images = offsets[leads[:, None], canonical]
     if steps is not None:  # on the lattice: k step / h, whichever node the image came from, where the
         # offsets are the lattice's to the quantisation (nodes within 1e-9 of a step of it keep theirs)
         steps = np.asarray(steps, dtype=float)
@@ -385,16 +410,29 @@ def _classes(offsets, mask, keys, valid, sym: Symmetries, steps):
         close = np.all(np.abs(snapped - images) <= 0.5 / QUANTUM, axis=(1, 2))
         images = np.where(close[:, None, None], snapped, images)
     images = _applied(images, sym.perm[g_lead], sym.signs[g_lead])
-    masks = np.take_along_axis(np.asarray(mask)[leads], canonical, axis=1)
+    masks = np.asarray(mask)[leads[:, None], canonical]
     position = np.empty_like(canonical)  # X_lead[k] = S^-1 C[position[k]]
-    np.put_along_axis(position, canonical, np.broadcast_to(np.arange(m), canonical.shape), axis=1)
-    neighbours = np.take_along_axis(position[of], match, axis=1)
-    image_keys = _applied(
-        np.take_along_axis(keys[leads], canonical[:, :, None], axis=1), sym.perm[g_lead], sym.signs[g_lead]
-    )
+    position[np.arange(len(leads))[:, None], canonical] = np.arange(m)
+    neighbours = position[of[:, None], match]
+    image_keys = _applied(keys[leads[:, None], canonical], sym.perm[g_lead], sym.signs[g_lead])
     image_keys[masks == 0] = 0
     class_hashes = sets[g_lead, leads]
     return images, masks, of, sym.compose[best, 0], neighbours, class_hashes, image_keys
+
+
+def first_and_inverse(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(values, return_index=True, return_inverse=True)[1:]`` of a 1-D array: where each
+    distinct value (ascending) first occurs and each entry's distinct number, from one stable sort
+    (the first of each run of equal values is its first occurrence), without the distinct values
+    themselves: two thirds of numpy's time on a block's few thousand offset hashes."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    starts = np.empty(len(values), dtype=bool)
+    starts[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    inverse = np.empty(len(values), dtype=np.int64)
+    inverse[order] = np.cumsum(starts) - 1
+    return order[starts], inverse
 
 
 #: The largest table of each pattern's position of each offset (patterns times distinct offsets)
@@ -411,9 +449,10 @@ def _matches(index, valid, rep, act, element, inverse, n_v):
     counts = valid.sum(axis=1)
     if u * (n_v + 1) <= POSITIONS:  # a table of each pattern's position of each offset: gathers, no sorts
         pulled = act[inverse[:, None], index]  # the offset S_p^-1 X_p[j], -1 where not one of the block's
-        where = np.full((u, n_v + 1), -1, dtype=np.int64)
-        where[np.repeat(np.arange(u), m), index.ravel()] = np.tile(np.arange(m), u)  # padding: a padded position
-        match = np.where(pulled >= 0, where[rep[:, None], np.maximum(pulled, 0)], -1)
+        where = np.full(u * (n_v + 1), -1, dtype=np.int64)  # rows (u, n_v + 1), flat
+        where[np.arange(0, u * (n_v + 1), n_v + 1)[:, None] + index] = np.arange(m)  # padding: a padded position
+        at = (rep * (n_v + 1))[:, None] + np.maximum(pulled, 0)
+        match = np.where(pulled >= 0, np.take(where, at), -1)
         ok = np.all(match >= 0, axis=1) & (counts == counts[rep])
         return np.maximum(match, 0), ok
     mapped = act[element[:, None], index[rep]]  # the representative's offsets, mapped
@@ -426,7 +465,9 @@ def _matches(index, valid, rep, act, element, inverse, n_v):
 
 def _applied(offsets: np.ndarray, perm: np.ndarray, signs: np.ndarray) -> np.ndarray:
     """``S_r X_r`` for offsets ``(r, m, dim)`` and one signed permutation per row ``(r, dim)``."""
-    return np.take_along_axis(offsets, perm[:, None, :], axis=2) * signs[:, None, :]
+    r, m, dim = offsets.shape
+    at = np.arange(0, r * m * dim, dim).reshape(r, m, 1) + perm[:, None, :]  # offsets[r, j, perm[r, i]], flat
+    return np.take(np.ascontiguousarray(offsets).reshape(-1), at) * signs[:, None, :]
 
 
 class SharedClasses:
