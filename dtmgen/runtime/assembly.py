@@ -33,6 +33,17 @@ from .threads import map_blocks
 #: ``entries(lo, hi) -> (columns, values)`` of a block's rows ``lo:hi``, in row order.
 Entries = Callable[[int, int], tuple[np.ndarray, np.ndarray]]
 
+#: How a block's rows hold their columns: in any order with repeats, in non-decreasing order
+#: with repeats, or distinct and increasing (ordered: a matrix is as ordered as its least ordered block).
+UNSORTED, SORTED, CANONICAL = 0, 1, 2
+
+#: The fits' rows are written with their columns in order (each support's indices sorted in its
+#: chunk's thread, a shared pattern's order found once), so SciPy only adds the padding's repeats
+#: instead of sorting every row in one thread (``csr_sort_indices``): 0.5-0.7x the scattered
+#: assembly from 10^3 to 10^5 nodes, 0.8-0.9x a grid's, the same matrix (the padding's repeated
+#: columns carry zero weights). False: SciPy sorts (benchmarks/perf/perf_scattered.py compares both).
+ROWS_IN_ORDER = True
+
 
 @dataclass(frozen=True)
 class GlobalSystem:
@@ -48,8 +59,9 @@ class _RowBlocks:
     entries chunk by chunk, from a function of a row range. ``build`` counts the entries per
     row, allocates the CSR arrays once and writes each chunk at its rows' running fill (the
     chunks of one block over a thread pool: their rows, hence their places, are disjoint), then
-    sums duplicates once. No COO triplets (24 bytes an entry), no row sort, and no entries held
-    in blocks beside the matrix: at 10^6 nodes, fresh memory is much of the assembly's cost."""
+    sums duplicates once (without a row sort where every block's rows come in column order). No
+    COO triplets (24 bytes an entry) and no entries held in blocks beside the matrix: at 10^6
+    nodes, fresh memory is much of the assembly's cost."""
 
     def __init__(self, shape: tuple[int, int], dtype=np.float64):
         self.shape, self.dtype = shape, dtype
@@ -81,7 +93,14 @@ class _RowBlocks:
         if len(rows) and np.bincount(rows).max() > 1:  # an internal invariant: placement needs distinct rows
             raise ValueError("a block of global rows names a row twice; split it into blocks of distinct rows")
         lengths = np.broadcast_to(np.asarray(lengths, dtype=np.int64), rows.shape)
-        self.blocks.append((rows, lengths, entries, chunk, canonical))
+        self.blocks.append((rows, lengths, entries, chunk, CANONICAL if canonical else UNSORTED))
+
+    def add_sorted(self, rows: np.ndarray, lengths: np.ndarray | int, entries: Entries, chunk: int = CHUNK) -> None:
+        """As :meth:`add_chunked`, for rows whose columns ``entries`` gives in non-decreasing
+        order, repeats allowed (a support's padding): a matrix of only such rows and canonical
+        ones, each row from one block, adds its repeats without sorting its rows."""
+        self.add_chunked(rows, lengths, entries, chunk)
+        self.blocks[-1] = (*self.blocks[-1][:4], SORTED)
 
     def build(self, canonical: bool = True) -> sps.csr_matrix:
         """The CSR matrix; ``canonical=False`` leaves each row's entries as written (no sort, repeats
@@ -104,10 +123,14 @@ class _RowBlocks:
         matrix = sps.csr_matrix((data, indices, indptr), shape=self.shape)
         if not canonical:
             return matrix
-        if all(block[4] for block in self.blocks) and blocks_per_row.max(initial=0) <= 1:
-            matrix.has_canonical_format = True  # every row whole from one canonical block (DTM-II)
-        else:
-            matrix.sum_duplicates()  # sorts each row's columns and adds repeats (padding slots)
+        whole = blocks_per_row.max(initial=0) <= 1  # every row whole from one block
+        order = min((block[4] for block in self.blocks), default=CANONICAL)
+        if whole and order == CANONICAL:
+            matrix.has_canonical_format = True  # DTM-II's rows, Dirichlet rows
+            return matrix
+        if whole and order == SORTED:
+            matrix.has_sorted_indices = True  # true of every row: SciPy skips its row sort
+        matrix.sum_duplicates()  # sorts each row's columns unless they are, and adds repeats (padding slots)
         return matrix
 
 
@@ -144,6 +167,44 @@ def _place(rows, lengths, entries: Entries, chunk: int, fill, indices, data) -> 
         data[at] = vals
 
     map_blocks(write, range(0, len(rows), chunk))
+
+
+def ascending_supports(support: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each row of ``support (n, m)`` in non-decreasing order, and ``weights (n, m, ...)``
+    permuted with it; a row's repeated indices (its padding) keep their order. One sort of
+    integer keys (index, slot) per row, stable by construction."""
+    n, m = support.shape
+    bits = max(1, (m - 1).bit_length())
+    keys = (support.astype(np.int64) << bits) | np.arange(m)
+    keys.sort(axis=1)
+    slots = keys & ((1 << bits) - 1)
+    slots += (np.arange(n) * m)[:, None]
+    ordered = (keys >> bits).astype(support.dtype)
+    flat = weights.reshape(n * m, -1)
+    return ordered, np.take(flat, slots.ravel(), axis=0).reshape(weights.shape)
+
+
+#: Rows of a chunk on at most one pattern in this many take each pattern's column order from its
+#: first node (checked, per-row sorts where it does not hold), rather than a sort per row.
+SHARED_ORDER = 4
+
+
+def _shared_in_order(support, ids, first, which, per_pattern):
+    """Rows on shared patterns with their columns in order: each pattern's order is that of its
+    first node's index differences (on a lattice numbered as its lattice, the same for all of its
+    nodes), applied to its weights once. Returns the columns ``(n, m)``, the weights ``(n, m, F)``,
+    each row's slot of the node itself and the rows that this order does not sort (to sort on
+    their own)."""
+    n, m = support.shape
+    lead = support[first].astype(np.int64) - ids[first, None]
+    order = np.argsort(lead, axis=1, kind="stable")  # (k, m): the padding (difference 0) keeps its slot order
+    arranged = np.take_along_axis(per_pattern, order[:, :, None], axis=1)
+    own_slot = np.argmax(order == 0, axis=1)[which]  # where each row's slot 0 (the node itself) went
+    flat = order[which]
+    flat += (np.arange(n) * m)[:, None]
+    columns = np.take(support.ravel(), flat.ravel()).reshape(n, m)
+    unsorted = np.flatnonzero((columns[:, 1:] < columns[:, :-1]).any(axis=1))
+    return columns, arranged[which], own_slot, unsorted
 
 
 def _coefficient_operator(basis: ScaledBasis, L: np.ndarray):
@@ -336,6 +397,9 @@ def assemble(
     if extended and fits.extra is not None:
         raise ValueError("extended precision needs plain fits (not DTM-II's coupled ones)")
     entries = _RowBlocks((N * F, N * F), EXTENDED if extended else np.float64)
+    # rows written in column order where the matrix is to be canonical (not for products only, not
+    # in extended precision, whose corrected padding weights need not be zero)
+    in_order = canonical and not extended and fits.extra is None and ROWS_IN_ORDER
     coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
@@ -355,28 +419,44 @@ def assemble(
             known = None
         shared = on_free.shape[0] == 1 and fits.left is None
 
+        def own(coeff: np.ndarray, slot: np.ndarray | int, lo: int, hi: int) -> None:
+            """The diagonal onto the node's own value, at ``slot`` of each row ``lo:hi``."""
+            if diagonal:
+                coeff[np.arange(hi - lo), slot, row_ids[lo:hi] % F] += diagonal
+
         def chunk_entries(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
             ids = node_ids[lo:hi]
             pattern = fits.pattern[ids]
             if shared:  # the same row on the same pattern gives the same coefficients: once each
-                used, which = np.unique(pattern, return_inverse=True)
+                used, first, which = np.unique(pattern, return_index=True, return_inverse=True)
+                which = which.ravel()
                 per_pattern = np.empty((len(used), m * F))  # (k, m F), the used operators gathered a batch at a time
                 for batch in pattern_batches(len(used), nfree * m * F):
                     per_pattern[batch] = on_free[0] @ fits.patterns[used[batch]].reshape(-1, nfree, m * F)
-                coeff = per_pattern[which.ravel()].reshape(len(ids), m, F)
+                if in_order and SHARED_ORDER * len(used) <= len(ids):  # each pattern's column order once
+                    support, coeff, slot, unsorted = _shared_in_order(
+                        fits.index[ids], ids, first, which, per_pattern.reshape(-1, m, F)
+                    )
+                    own(coeff, slot, lo, hi)
+                    if unsorted.size:  # rows the pattern's order does not sort (not on a lattice)
+                        support[unsorted], coeff[unsorted] = ascending_supports(support[unsorted], coeff[unsorted])
+                    return support[:, :, None] * F + np.arange(F), coeff
+                coeff = per_pattern[which].reshape(len(ids), m, F)
             else:
                 coeff = fits.row_weights(ids, on_free[lo:hi])
             if extended:  # reproduce the node's basis at the exact offsets, in extended precision
                 mono = monomials_at_neighbours(module, nodes.points, fits.index, ids, fits.pattern, extended_h)
                 red = basis.reduction[ids] if basis.per_node else basis.reduction
                 coeff = consistent_weights(coeff, on_free[lo:hi], lambda d: fits.row_weights(ids, d), mono, red)
-            if diagonal:
-                coeff[np.arange(len(ids)), 0, row_ids[lo:hi] % F] += diagonal
-            return fits.index[ids][:, :, None] * F + np.arange(F), coeff
+            own(coeff, 0, lo, hi)
+            support = fits.index[ids]
+            if in_order:
+                support, coeff = ascending_supports(support, coeff)
+            return support[:, :, None] * F + np.arange(F), coeff
 
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is None:
-            entries.add_chunked(row_ids, m * F, chunk_entries)
+            (entries.add_sorted if in_order else entries.add_chunked)(row_ids, m * F, chunk_entries)
         else:  # DTM-II: these one-hop parts join the neighbour-derivative coupling's product below
             coupled.append((row_ids, node_ids, on_free, chunk_entries(0, len(node_ids))[1]))
         const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
