@@ -26,6 +26,10 @@ from ...options import OptionError
 from ..local_algebra import NORMAL_CONDITION, pattern_batches
 from .base import PatternBlock, kernel_rows
 
+#: The kernel's loops over a pattern's neighbours run over a multiple of this many (the padding's
+#: weights zero): whole passes of the vectorised loops (four AVX-512 registers), no scalar remainder.
+LANES = 32
+
 #: What a user runs to get the compiled fit.
 INSTALL = "pip install numba (or pip install 'dtmgen[fast]')"
 
@@ -107,14 +111,15 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
     keeps its condition and unwritten operators (the caller solves both again)."""
     b, m, dim = off.shape
     fields, n_e, k = reduction.shape
-    rows = m * fields
+    mp = -(-m // LANES) * LANES  # neighbours padded with zero weights: whole vector loops, no scalar remainders
+    rows = mp * fields
     order = 0
     for e in range(n_e):
         for a in range(dim):
             order = max(order, exponents[e, a])
-    powers = np.empty((dim, order + 1, m))
-    mono = np.empty((n_e, m))
-    root = np.empty(m)
+    powers = np.zeros((dim, order + 1, mp))
+    mono = np.empty((n_e, mp))
+    root = np.zeros(mp)
     design = np.empty((k, rows))  # D^T: row c the basis column c over the rows (f, j) = f m + j
     lower = np.zeros((k, k))  # the Cholesky factor L = R^T
     inverse = np.zeros((k, k))  # L^-1 = R^-T
@@ -125,33 +130,35 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
             w = weight[n, j]
             root[j] = np.sqrt(w) if w > 0.0 else (0.0 if w <= 0.0 else np.nan)  # a NaN weight reaches QR
         for a in range(dim):
-            for j in range(m):
+            for j in range(mp):
                 powers[a, 0, j] = 1.0
-            for p in range(1, order + 1):
-                for j in range(m):
-                    powers[a, p, j] = powers[a, p - 1, j] * off[n, j, a]
+            for j in range(m):
+                powers[a, 1, j] = off[n, j, a]
+            for p in range(2, order + 1):
+                for j in range(mp):
+                    powers[a, p, j] = powers[a, p - 1, j] * powers[a, 1, j]
         for e in range(n_e):
             p0 = exponents[e, 0]
-            for j in range(m):
+            for j in range(mp):
                 mono[e, j] = powers[0, p0, j]
             for a in range(1, dim):
                 p = exponents[e, a]
                 if p > 0:
-                    for j in range(m):
+                    for j in range(mp):
                         mono[e, j] *= powers[a, p, j]
         # the weighted design D = sqrt(W) M R (columns scaled), transposed
         for c in range(k):
             s = columns[n, c] if scaled else 1.0
             for f in range(fields):
-                for j in range(m):
-                    design[c, f * m + j] = 0.0
+                for j in range(mp):
+                    design[c, f * mp + j] = 0.0
                 for e in range(n_e):
                     r = reduction[f, e, c]
                     if r != 0.0:
-                        for j in range(m):
-                            design[c, f * m + j] += r * mono[e, j]
-                for j in range(m):
-                    design[c, f * m + j] *= root[j] * s
+                        for j in range(mp):
+                            design[c, f * mp + j] += r * mono[e, j]
+                for j in range(mp):
+                    design[c, f * mp + j] *= root[j] * s
         # C = D^T D (lower half) and its Cholesky factor, in place of each other
         factored = True
         for i in range(k):
@@ -203,24 +210,65 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
                     t += inverse[q, i] * inverse[q, c]
                 normal_inverse[i, c] = t
                 normal_inverse[c, i] = t
-        # H = C^-1 D^T, its rows scaled back by the columns and by sqrt(W): the operators
+        # H = C^-1 D^T, its rows scaled back by the columns and by sqrt(W): the operators (four
+        # terms a pass over the row, so the row is loaded and stored a quarter as often)
         for i in range(k):
-            for q in range(rows):
-                row[q] = 0.0
-            for c in range(k):
-                t = normal_inverse[i, c]
+            c = 0
+            if k >= 2:
+                t0 = normal_inverse[i, 0]
+                t1 = normal_inverse[i, 1]
                 for q in range(rows):
-                    row[q] += t * design[c, q]
+                    row[q] = t0 * design[0, q] + t1 * design[1, q]
+                c = 2
+            else:
+                for q in range(rows):
+                    row[q] = 0.0
+            while c + 4 <= k:
+                t0 = normal_inverse[i, c]
+                t1 = normal_inverse[i, c + 1]
+                t2 = normal_inverse[i, c + 2]
+                t3 = normal_inverse[i, c + 3]
+                for q in range(rows):
+                    row[q] += t0 * design[c, q] + t1 * design[c + 1, q] + t2 * design[c + 2, q] + t3 * design[c + 3, q]
+                c += 4
+            while c < k:
+                t0 = normal_inverse[i, c]
+                for q in range(rows):
+                    row[q] += t0 * design[c, q]
+                c += 1
             s = columns[n, i] if scaled else 1.0
             for f in range(fields):
+                for j in range(mp):
+                    row[f * mp + j] *= s * root[j]
+            if fields == 1:  # contiguous on both sides
                 for j in range(m):
-                    row[f * m + j] *= s * root[j]
+                    out[n, i, j, 0] = row[j]
+            else:
                 for j in range(m):
-                    out[n, i, j, f] = row[f * m + j]
-            if known:  # G[k, f, e] = sum_j H[k, j, f] M_j,e
+                    for f in range(fields):
+                        out[n, i, j, f] = row[f * mp + j]
+            if known:  # G[k, f, e] = sum_j H[k, j, f] M_j,e, four monomials a pass over the row
                 for f in range(fields):
-                    for e in range(n_e):
-                        t = 0.0
-                        for j in range(m):
-                            t += row[f * m + j] * mono[e, j]
-                        G[n, i, f, e] = t
+                    e = 0
+                    while e + 4 <= n_e:
+                        t0 = 0.0
+                        t1 = 0.0
+                        t2 = 0.0
+                        t3 = 0.0
+                        for j in range(mp):
+                            v = row[f * mp + j]
+                            t0 += v * mono[e, j]
+                            t1 += v * mono[e + 1, j]
+                            t2 += v * mono[e + 2, j]
+                            t3 += v * mono[e + 3, j]
+                        G[n, i, f, e] = t0
+                        G[n, i, f, e + 1] = t1
+                        G[n, i, f, e + 2] = t2
+                        G[n, i, f, e + 3] = t3
+                        e += 4
+                    while e < n_e:
+                        t0 = 0.0
+                        for j in range(mp):
+                            t0 += row[f * mp + j] * mono[e, j]
+                        G[n, i, f, e] = t0
+                        e += 1
