@@ -24,7 +24,14 @@ def distinct_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         hashed = words @ mix  # wraps modulo 2^64
     _, first, inverse = np.unique(hashed, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
-    if not np.array_equal(keys[first][inverse], keys):
+    # a collision can only hide in a hash that several rows share: only those rows are compared
+    # (none on scattered nodes, whose rows all hash apart)
+    shared = np.flatnonzero(np.bincount(inverse, minlength=len(first))[inverse] > 1)
+    if len(shared) == len(keys):
+        collided = not np.array_equal(keys[first][inverse], keys)
+    else:
+        collided = len(shared) > 0 and not np.array_equal(keys[first[inverse[shared]]], keys[shared])
+    if collided:
         rows = words.view(np.dtype((np.void, words.dtype.itemsize * words.shape[1]))).ravel()
         _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
