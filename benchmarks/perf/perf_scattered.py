@@ -7,7 +7,9 @@ over ``rounds`` rounds, best of them; DTM-IV's scattered fits also by the normal
 (``local_solve="normal"``: Cholesky, QR for ill-conditioned nodes) beside the default QR, and where
 numba is installed by the compiled normal equations (``local_solve="compiled"``: one compiled pass
 per node), with numba's import and the kernel's compile time (a fresh disk cache, then the warm
-one), each in a fresh process. The arithmetic floor of a per-node fit beside them: forming one
+one), each in a fresh process; the grid and the scattered nodes also with the assembly's rows sorted by
+SciPy's ``csr_sort_indices`` (``assembly.ROWS_IN_ORDER = False``) beside the rows written in
+column order (the default), the assemblies' ratio printed. The arithmetic floor of a per-node fit beside them: forming one
 normal matrix ``D^T D`` per node at the machine's batched matmul rate, and writing one operator
 per node into fresh memory. Then the least-squares algebra alone on random
 designs of DTM-IV's shape: the normal equations, the default QR, and QR with the condition from the
@@ -34,7 +36,7 @@ from threadpoolctl import threadpool_limits
 from benchmarks.suite import Report
 from dtmgen import SolveOptions
 from dtmgen.codegen.cache import cached_module
-from dtmgen.runtime import jittered_grid
+from dtmgen.runtime import assembly, jittered_grid
 from dtmgen.runtime.local import ScaledBasis
 from dtmgen.runtime.local_algebra import least_squares_pseudo_inverse, pattern_batches
 from dtmgen.runtime.methods import compiled_fit
@@ -71,9 +73,15 @@ def take_planes(offsets, derivative, exponents, order):
 STAGES = ("kernel", "local_solve", "assembly")
 
 
-def local_work(setup, parts: dict | None = None) -> float:
-    """The local work's seconds; ``parts`` receives each stage's."""
-    t = discretise(setup.scene, setup=setup).timings
+def local_work(setup, parts: dict | None = None, rows_in_order: bool = True) -> float:
+    """The local work's seconds; ``parts`` receives each stage's. ``rows_in_order=False``: the
+    assembly's rows left to SciPy's row sort (``assembly.ROWS_IN_ORDER``) instead of written in
+    column order."""
+    assembly.ROWS_IN_ORDER = rows_in_order
+    try:
+        t = discretise(setup.scene, setup=setup).timings
+    finally:
+        assembly.ROWS_IN_ORDER = True
     if parts is not None:
         parts.update({stage: t[stage] for stage in STAGES})
     return sum(t[stage] for stage in STAGES)
@@ -143,6 +151,9 @@ VARIANTS = {
     "dtm3": ("grid", "scattered"),
     "dtm4": ("grid", "scattered", "scattered normal") + (("scattered compiled",) if compiled_fit.available() else ()),
 }
+#: Beside them, for DTM-IV: the grid and the scattered nodes by the default local solve with the
+#: assembly's rows sorted by SciPy (``assembly.ROWS_IN_ORDER = False``) instead of written in order.
+SCIPY_SORTED = {"grid, SciPy's row sort": "grid", "scattered, SciPy's row sort": "scattered"}
 
 #: Run in a fresh process: numba's import, then the compiled kernel's first fit (its compilation,
 #: or its load from numba's disk cache where that is warm), seconds.
@@ -202,6 +213,8 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
             runs[variant] = prepare(
                 scene, SolveOptions(method=method, order=4, local_solve=variant.split()[1]), nodes=scattered_nodes
             )
+        if method == "dtm4":
+            runs.update({key: runs[of] for key, of in SCIPY_SORTED.items()})
         setups[method] = runs["scattered"]
         best, split = dict.fromkeys(runs, np.inf), {}
         for setup in runs.values():  # the kernel's derivatives and the module cached, numba's kernel loaded: not timed
@@ -209,7 +222,7 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
         for _ in range(rounds):
             for key, setup in runs.items():
                 parts: dict[str, float] = {}
-                if (seconds := local_work(setup, parts)) < best[key]:
+                if (seconds := local_work(setup, parts, key not in SCIPY_SORTED)) < best[key]:
                     best[key], split[key] = seconds, parts
         scattered = runs["scattered"]
         count, width = scattered.neighbours.index.shape
@@ -258,9 +271,13 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
             print("(local_solve='compiled' not timed: numba is not installed; pip install 'dtmgen[fast]')")
         if method == "dtm4":  # where the local work goes, each variant's best round
             for key, parts in split.items():
-                print(f"  {key:<20}" + ", ".join(f"{stage} {parts[stage]:.3f}" for stage in STAGES))
+                print(f"  {key:<28}" + ", ".join(f"{stage} {parts[stage]:.3f}" for stage in STAGES))
                 for stage in STAGES:
                     report.figure(f"{name}: {key}: {stage}", parts[stage], "s", "the best round's split")
+            for key, of in SCIPY_SORTED.items():
+                ratio_sort = split[of]["assembly"] / split[key]["assembly"]
+                print(f"  assembly, {of}: rows in order / SciPy's row sort {ratio_sort:.2f}")
+                report.figure(f"{name}: {of} assembly, rows in order / SciPy's row sort", ratio_sort, "x")
         report.figure(f"{name}: local work per node, scattered / grid", ratio, "x", "side by side in one run")
         report.figure(
             f"{name}: floor, one normal matrix per node",
