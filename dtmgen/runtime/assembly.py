@@ -428,11 +428,17 @@ def assemble(
             ids = node_ids[lo:hi]
             pattern = fits.pattern[ids]
             if shared:  # the same row on the same pattern gives the same coefficients: once each
-                used, first, which = np.unique(pattern, return_index=True, return_inverse=True)
-                which = which.ravel()
+                if len(pattern) and pattern[-1] - pattern[0] == len(pattern) - 1 and np.all(np.diff(pattern) == 1):
+                    # a pattern per node, in node order (scattered nodes): their operators read in place
+                    used = first = which = np.arange(len(pattern))
+                    source = fits.patterns[pattern[0] : pattern[-1] + 1]
+                else:
+                    used, first, which = np.unique(pattern, return_index=True, return_inverse=True)
+                    which, source = which.ravel(), None
                 per_pattern = np.empty((len(used), m * F))  # (k, m F), the used operators gathered a batch at a time
                 for batch in pattern_batches(len(used), nfree * m * F):
-                    per_pattern[batch] = on_free[0] @ fits.patterns[used[batch]].reshape(-1, nfree, m * F)
+                    block = fits.patterns[used[batch]] if source is None else source[batch]
+                    per_pattern[batch] = on_free[0] @ block.reshape(-1, nfree, m * F)
                 if in_order and SHARED_ORDER * len(used) <= len(ids):  # each pattern's column order once
                     support, coeff, slot, unsorted = _shared_in_order(
                         fits.index[ids], ids, first, which, per_pattern.reshape(-1, m, F)
@@ -441,7 +447,7 @@ def assemble(
                     if unsorted.size:  # rows the pattern's order does not sort (not on a lattice)
                         support[unsorted], coeff[unsorted] = ascending_supports(support[unsorted], coeff[unsorted])
                     return support[:, :, None] * F + np.arange(F), coeff
-                coeff = per_pattern[which].reshape(len(ids), m, F)
+                coeff = (per_pattern if source is not None else per_pattern[which]).reshape(len(ids), m, F)
             else:
                 coeff = fits.row_weights(ids, on_free[lo:hi])
             if extended:  # reproduce the node's basis at the exact offsets, in extended precision
