@@ -526,10 +526,27 @@ def lattice_patterns_apply(lattice, radius: float, h: float) -> bool:
     return bool(np.all(2 * reach < counts)) and magnitude * np.finfo(float).eps < 2.0**-40 * h
 
 
+#: Neighbours (after the node itself) whose offsets are compared first: where they already tell
+#: every node apart (scattered nodes), so do the whole patterns, and the rest is not quantised.
+PROBE_SLOTS = 4
+
+
 def _distinct_patterns(offsets: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One node per distinct neighbour pattern (offsets equal to 2^-40), and each node's pattern
-    (:func:`~dtmgen.runtime.distinct.distinct_rows` of the quantised offsets)."""
+    (:func:`~dtmgen.runtime.distinct.distinct_rows` of the quantised offsets); every node its own,
+    in node order, where the first :data:`PROBE_SLOTS` neighbours differ already."""
+    n, m = mask.shape
+    if m > PROBE_SLOTS + 1:
+        probe = slice(1, PROBE_SLOTS + 1)
+        first, _ = distinct_rows(_quantised(offsets[:, probe], mask[:, probe]).reshape(n, -1))
+        if len(first) == n:
+            return np.arange(n), np.arange(n)
+    return distinct_rows(_quantised(offsets, mask).reshape(n, -1))
+
+
+def _quantised(offsets: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Offsets ``(n, m, dim)`` as integers of :data:`QUANTUM` units, padding at ``2^62``."""
     keys = offsets * QUANTUM  # quantised in place: a temporary fewer than np.where(..., np.round(...))
     np.round(keys, out=keys)
     keys[~mask] = 2.0**62
-    return distinct_rows(keys.astype(np.int64).reshape(len(keys), -1))
+    return keys.astype(np.int64)

@@ -44,3 +44,25 @@ def test_repeated_rows_share_their_number():
     base = rng.integers(0, 50, size=(7, 4))
     picks = rng.integers(0, 7, size=60)
     _check(base[picks], len(np.unique(base[picks], axis=0)))
+
+
+def test_distinct_patterns_take_the_probe_only_where_it_tells_every_node_apart():
+    from dtmgen.runtime import local
+    from dtmgen.runtime.local import _distinct_patterns
+
+    rng = np.random.default_rng(3)
+    n, m = 40, 9
+    offsets = rng.uniform(-2, 2, size=(n, m, 2))
+    offsets[:, 0] = 0.0
+    mask = np.ones((n, m), dtype=bool)
+    mask[::3, -2:] = False  # padded supports
+    first, inverse = _distinct_patterns(offsets, mask)  # scattered: every node its own, in node order
+    assert np.array_equal(first, np.arange(n)) and np.array_equal(inverse, np.arange(n))
+    # nodes alike in the probed neighbours but not beyond them, and nodes alike throughout
+    same = offsets.copy()
+    same[1, : local.PROBE_SLOTS + 1] = same[0, : local.PROBE_SLOTS + 1]  # differs past the probe
+    same[2] = same[0]  # the same pattern as node 0
+    mask[1:3] = mask[0]
+    first, inverse = _distinct_patterns(same, mask)
+    assert len(first) == n - 1 and inverse[2] == inverse[0] and inverse[1] != inverse[0]
+    assert np.array_equal(first, distinct_rows(local._quantised(same, mask).reshape(n, -1))[0])
