@@ -9,9 +9,10 @@ numba is installed by the compiled normal equations (``local_solve="compiled"``:
 per node), with numba's import and the kernel's compile time (a fresh disk cache, then the warm
 one), each in a fresh process; the grid and the scattered nodes also with the assembly's rows sorted by
 SciPy's ``csr_sort_indices`` (``assembly.ROWS_IN_ORDER = False``) beside the rows written in
-column order (the default), the assemblies' ratio printed. The arithmetic floor of a per-node fit beside them: forming one
-normal matrix ``D^T D`` per node at the machine's batched matmul rate, and writing one operator
-per node into fresh memory. Then the least-squares algebra alone on random
+column order (the default), the assemblies' ratio printed (each its best round). The arithmetic
+floor of a per-node fit beside them: forming one normal matrix ``D^T D`` per node at the
+machine's batched matmul rate, and writing one operator per node into fresh memory. Then the
+least-squares algebra alone on random
 designs of DTM-IV's shape: the normal equations, the default QR, and QR with the condition from the
 singular values of R (the formulation the 1-norm condition replaced).
 Also on the scattered nodes, side by side: the runtime's ``monomials`` (one plane per monomial)
@@ -216,7 +217,7 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
         if method == "dtm4":
             runs.update({key: runs[of] for key, of in SCIPY_SORTED.items()})
         setups[method] = runs["scattered"]
-        best, split = dict.fromkeys(runs, np.inf), {}
+        best, split, assembled = dict.fromkeys(runs, np.inf), {}, dict.fromkeys(runs, np.inf)
         for setup in runs.values():  # the kernel's derivatives and the module cached, numba's kernel loaded: not timed
             local_work(setup)
         for _ in range(rounds):
@@ -224,6 +225,7 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
                 parts: dict[str, float] = {}
                 if (seconds := local_work(setup, parts, key not in SCIPY_SORTED)) < best[key]:
                     best[key], split[key] = seconds, parts
+                assembled[key] = min(assembled[key], parts["assembly"])  # the assembly's own best round
         scattered = runs["scattered"]
         count, width = scattered.neighbours.index.shape
         unknowns = ScaledBasis.from_module(scattered.module, scattered.h).n_free
@@ -275,9 +277,13 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
                 for stage in STAGES:
                     report.figure(f"{name}: {key}: {stage}", parts[stage], "s", "the best round's split")
             for key, of in SCIPY_SORTED.items():
-                ratio_sort = split[of]["assembly"] / split[key]["assembly"]
-                print(f"  assembly, {of}: rows in order / SciPy's row sort {ratio_sort:.2f}")
-                report.figure(f"{name}: {of} assembly, rows in order / SciPy's row sort", ratio_sort, "x")
+                ratio_sort = assembled[of] / assembled[key]
+                print(
+                    f"  assembly, {of}: rows in order {assembled[of]:.3f} s, SciPy's row sort {assembled[key]:.3f} s, "
+                    f"{ratio_sort:.2f}x (each its best round)"
+                )
+                figure = f"{name}: {of} assembly, rows in order / SciPy's row sort"
+                report.figure(figure, ratio_sort, "x", "each its best round")
         report.figure(f"{name}: local work per node, scattered / grid", ratio, "x", "side by side in one run")
         report.figure(
             f"{name}: floor, one normal matrix per node",
