@@ -136,3 +136,21 @@ def test_importing_dtmgen_and_solving_by_the_default_does_not_import_numba():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@needs_numba
+@pytest.mark.parametrize("width", [20, 32, 33, 64])
+def test_the_compiled_fit_pads_any_support_width_to_whole_vector_passes(width):
+    """The kernel's loops run over the neighbours padded to a multiple of LANES with zero weights:
+    supports cut to ``width`` neighbours (below, at and just past a multiple) or padded past the
+    pattern's own, the operators and G those of ``normal``, and the padding slots' operators zero."""
+    patterns, _, _ = _patterns("dtm", "dtm4")
+    m = patterns.offsets.shape[1]
+    offsets = np.zeros((patterns.count, max(m, width), 2))
+    mask = np.zeros((patterns.count, max(m, width)))
+    offsets[:, :m], mask[:, :m] = patterns.offsets, patterns.mask
+    block = dataclasses.replace(patterns, offsets=offsets[:, :width], mask=mask[:, :width])
+    (ops, cond, G), (c_ops, c_cond, c_G) = _both(block, True)
+    assert ops.shape[2] == width and _relative(c_ops, ops) <= 1e-12 and _relative(c_G, G) <= 1e-12
+    assert np.allclose(c_cond, cond, rtol=1e-12, atol=0)
+    assert not c_ops.transpose(0, 2, 1, 3)[block.mask == 0].any()  # no weight on a padding slot
