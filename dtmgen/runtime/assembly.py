@@ -39,8 +39,8 @@ UNSORTED, SORTED, CANONICAL = 0, 1, 2
 
 #: The fits' rows are written with their columns in order (each support's indices sorted in its
 #: chunk's thread, a shared pattern's order found once), so SciPy only adds the padding's repeats
-#: instead of sorting every row in one thread (``csr_sort_indices``): 0.5-0.7x the scattered
-#: assembly from 10^3 to 10^5 nodes, 0.8-0.9x a grid's, the same matrix (the padding's repeated
+#: instead of sorting every row in one thread (``csr_sort_indices``): 0.5-0.9x the scattered
+#: assembly from 700 to 10^5 nodes, 0.8-1.0x a grid's, the same matrix (the padding's repeated
 #: columns carry zero weights). False: SciPy sorts (benchmarks/perf/perf_scattered.py compares both).
 ROWS_IN_ORDER = True
 
