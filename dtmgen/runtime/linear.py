@@ -43,10 +43,12 @@ DIRECT_LIMIT = 50_000
 #: entries times its iterations (about 55 ns an entry for the ``dtm`` family's rows, 150 ns for
 #: SSPH's, whose smoothed aggregation takes more iterations). ``auto`` takes AMG where the LU's work
 #: exceeds ``KRYLOV_WORK_PER_ENTRY[family]`` per stored entry plus :data:`KRYLOV_FIXED_WORK`: that
-#: model's break-even times 1.5, so that near it the LU, which also gives a condition estimate,
-#: stays. Measured on 2 cores; where more cores speed the banded LU's BLAS the break-even moves up.
+#: model's break-even times 1.5 per entry and 2 for the fixed part (variable coefficients' rows,
+#: diffusion2d at 5 929 unknowns, take AMG 0.87-0.93 times the LU's speed at 1.5), so that near it
+#: the LU, which also gives a condition estimate, stays. Measured on 2 cores; where more cores
+#: speed the banded LU's BLAS the break-even moves up.
 KRYLOV_WORK_PER_ENTRY = {"dtm": 1500.0, "ssph": 4500.0}
-KRYLOV_FIXED_WORK = 2.5e8
+KRYLOV_FIXED_WORK = 3.5e8
 #: The equations' highest derivative for which ``auto`` weighs AMG against the LU: AMG's hierarchy
 #: does not serve fourth-order rows (biharmonic2d at 4 481 nodes: a residual of 6e-10 after 230
 #: iterations), which keep the LU below :data:`DIRECT_LIMIT`; unknown orders keep it as well.
