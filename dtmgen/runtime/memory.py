@@ -23,12 +23,13 @@ radius, at most ``N``), ``F`` fields and ``k`` local unknowns holds, stage after
 The largest stage is the need. Each term is a lower bound of what the stage allocates (measured:
 the traced peaks of 22 solves from 729 to 2 x 10^5 nodes in 1D to 3D are 1.01 to 3.4 times the
 estimate, tests/test_memory_estimate.py), so it refuses only runs that cannot fit: ``--nodes
-100000000`` (206 GiB), poisson3d at spacing 0.005 (19 GiB), a kernel whose shape parameter makes
+100000000`` (206 GiB), poisson3d at spacing 0.005 (27 GiB), a kernel whose shape parameter makes
 every node every other's neighbour (``--shape-d 1000000``: ``m = N``), before any array is made,
 not after minutes of work or in the allocator. The need is the largest of the solve's and, where
 the result carries an error estimate, of its two reference solves (orders ``p + 1`` and ``p + 2``,
-counted with the ball that holds as many neighbours as their nearest supports keep, a lower bound of
-the default supports they are cut from; with ``estimate_support="default"`` those whole). The
+their default supports searched and held, their fits, operators and rows counted on the ball that
+holds as many neighbours as their nearest supports keep; with ``estimate_support="default"`` on the
+default supports whole). The
 available memory is the kernel's ``MemAvailable`` (``/proc/meminfo``), at most the room under a
 control group's limit, else ``os.sysconf``'s available pages; where none can be read, nothing is
 refused.
@@ -173,6 +174,7 @@ def solve_need(
     order: int,
     shared: bool,
     releases: bool = False,
+    kept_radius: float | None = None,
 ) -> MemoryNeed:
     """The lower bound of the module docstring for one solve: a grid of ``counts`` per axis over a
     box of ``lengths`` of which ``fraction`` lies in the domain, a support of ``radius`` (units of
@@ -180,8 +182,10 @@ def solve_need(
     nodes form a tensor grid, which shares neighbour patterns and takes its supports from a stencil
     (no jitter, no curved part); ``releases``: the solve lets go of its supports for its global
     solve on such a grid of :data:`RELEASE_SUPPORTS_FROM` nodes or more (a solve's own, not its
-    error estimate's reference solves). The stages hold their arrays one after the other: the
-    largest stage is the need."""
+    error estimate's reference solves); ``kept_radius``: the supports are searched and held at
+    ``radius`` but the fits, operators and rows use the neighbours within this one (the error
+    estimate's nearest supports, cut from the default ones). The stages hold their arrays one after
+    the other: the largest stage is the need."""
     from .local import CHUNK
     from .threads import HELPERS
 
@@ -189,16 +193,17 @@ def solve_need(
     steps = lengths / np.maximum(counts_ - 1, 1)
     d = len(counts)
     N = float(np.prod(counts_)) * fraction
-    m = min(float(neighbours_within(radius, steps)), N)
-    reach = np.floor(radius / steps)
+    m = min(float(neighbours_within(radius, steps)), N)  # searched and held
+    kept = m if kept_radius is None else min(float(neighbours_within(kept_radius, steps)), m)  # fitted
+    reach = np.floor((radius if kept_radius is None else kept_radius) / steps)
     patterns = min(float(np.prod(np.minimum(counts_, 2 * reach + 1))), N) if shared else N
-    entries = N * fields * m * fields
+    entries = N * fields * kept * fields
     per_entry = 12.0 if entries < 2**31 else 16.0
     block = min(N, CHUNK)
     parallel = min(HELPERS + 1, max(1.0, math.ceil(N / CHUNK)))
     nodes = N * (16 * d + 8)
     supports = 9 * N * m
-    operators = 8 * patterns * unknowns * m * fields
+    operators = 8 * patterns * unknowns * kept * fields
     held = 0.0 if releases and shared and N >= RELEASE_SUPPORTS_FROM else supports  # through the global solve
     stages = {
         # the supports, and the pairs of a KD-tree search (a grid's stencil builds them in place)
@@ -206,9 +211,9 @@ def solve_need(
         # each block's offsets, quantised pattern keys and masks per neighbour, blocks over the threads;
         # a tensor grid finds its patterns from the index differences (8 bytes a node and neighbour)
         # and forms offsets and kernel values for its patterns only
-        "local fits": nodes + supports + operators + parallel * block * m * (32 * d + 16)
+        "local fits": nodes + supports + operators + parallel * block * kept * (32 * d + 16)
         if not shared
-        else nodes + supports + operators + parallel * m * (8 * block + (8 * d + 8) * min(block, patterns)),
+        else nodes + supports + operators + parallel * kept * (8 * block + (8 * d + 8) * min(block, patterns)),
         # the matrix and at least as much again for its solver (an LU's fill, AMG, Krylov vectors)
         "global system": nodes
         + held
@@ -277,11 +282,12 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
             radius = KERNELS[options.kernel].radius(rho) * h_factor * spacing
         else:  # a kernel whose radius dtmgen does not know: nothing estimated
             return MemoryNeed(0.0, {}, 0, 0, order, unknowns)
-        if nearest:  # the reference's nearest supports: the ball that holds as many neighbours, a lower bound
+        kept = None
+        if nearest:  # the reference's nearest supports, cut from the default ones it searches and holds
             steps = lengths / np.maximum(np.asarray(counts, dtype=float) - 1, 1)
             keep = math.ceil(REFERENCE_NEIGHBOURS_PER_UNKNOWN * unknowns / fields)
-            radius = nearest_radius(radius, steps, keep)
-        return solve_need(counts, lengths, fraction, radius, fields, unknowns, exponents, order, shared, releases)
+            kept = nearest_radius(radius, steps, keep)
+        return solve_need(counts, lengths, fraction, radius, fields, unknowns, exponents, order, shared, releases, kept)
 
     unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
     needs = [need(options.order, unknowns, len(module.EXPONENTS), options.rho, options.h_factor, releases=True)]
