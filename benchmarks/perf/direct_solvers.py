@@ -44,9 +44,9 @@ from dtmgen.runtime.linear import (
     FORCED_BAND_LIMIT_BYTES,
     PLAIN_SOLVE_WORK,
     SUPERLU_OPTIONS,
+    auto_takes_krylov,
     band_widths,
     banded_form,
-    krylov_pays,
     norm_1,
     solve_linear,
     unknown_order,
@@ -365,7 +365,8 @@ def auto(report: Report, label, d) -> None:
     direct, amg = min(times["direct"]), min(times["amg"])
     exact = results["direct"].values
     difference = np.linalg.norm(results["amg"].values - exact) / np.linalg.norm(exact)
-    picks = "amg" if fields == 1 and krylov_pays(widths, d.family) else results["direct"].solver
+    order = max(d.scene.field_orders)
+    picks = "amg" if auto_takes_krylov(widths, fields, d.family, order) else results["direct"].solver
     name = f"auto {label}, {n} unknowns: direct / amg"
     report.figure(name, direct / amg, "x", f"band work {per_entry:.0f} per entry; auto picks {picks}")
     if picks == "amg":

@@ -307,13 +307,21 @@ def _corrected_reference(
     return values.reshape(d.nodes.count, d.basis.fields)[: d.nodes.real_count]
 
 
+#: A neighbour at a squared distance within this relative tolerance of the last kept one is of its
+#: ring and kept (:func:`nearest_supports`): equal distances on a lattice, up to rounding.
+RING_EQUAL = 1e-9
+
+
 def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
     """The setup's supports cut to each node's nearest neighbours: the closest ``ceil(per_unknown x
     unknowns / fields)`` of them (the node itself among them), and every other at the same distance
     as the last one kept, so that a ring of equal distances is kept whole (rows of one neighbour
     pattern stay one pattern, symmetric as before). A node with fewer neighbours keeps them all.
     The rows are in canonical order (by distance, :func:`~dtmgen.runtime.neighbours.find_neighbours`),
-    so the kept ones are a prefix of each row, and a ring's rest follows its first."""
+    so the kept ones are the first of each row and those after them within :data:`RING_EQUAL` of the
+    last kept distance; the mask marks them, and is not always a prefix (a neighbour within the
+    canonical order's quantisation of that distance but beyond :data:`RING_EQUAL` is left out, and
+    the ring's rest after it kept). The radius stays the search's, from which the rows were cut."""
     nb, module = setup.neighbours, setup.module
     unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
     keep = int(np.ceil(per_unknown * unknowns / len(module.FIELDS)))
@@ -340,7 +348,7 @@ def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
         if not rows.size:
             break
         distance, inside = square(rows, column), nb.mask[rows, column]
-        kept_rows.append(rows[inside & (distance <= last[rows] * (1 + 1e-9))])
+        kept_rows.append(rows[inside & (distance <= last[rows] * (1 + RING_EQUAL))])
         going[rows[~(inside & (distance <= last[rows] * (1 + RING_QUANTUM)))]] = False
     used = [j for j, rows in enumerate(kept_rows) if rows.size]
     width = keep + (used[-1] + 1 if used else 0)

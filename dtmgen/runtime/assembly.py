@@ -398,8 +398,10 @@ def assemble(
         raise ValueError("extended precision needs plain fits (not DTM-II's coupled ones)")
     entries = _RowBlocks((N * F, N * F), EXTENDED if extended else np.float64)
     # rows written in column order where the matrix is to be canonical (not for products only, not
-    # in extended precision, whose corrected padding weights need not be zero)
-    in_order = canonical and not extended and fits.extra is None and ROWS_IN_ORDER
+    # in extended precision, whose corrected padding weights need not be zero), for one field: with
+    # several, a padded support's repeats give columns s F, s F + 1, s F, ... (not in order), which
+    # SciPy's sum_duplicates on rows flagged sorted would not add up
+    in_order = canonical and not extended and fits.extra is None and ROWS_IN_ORDER and F == 1
     coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)

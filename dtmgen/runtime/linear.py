@@ -161,7 +161,7 @@ def solve_linear(
             solver = "amg" if fields == 1 else "gmres"
         else:
             widths = band_widths(matrix, unknown_order(band_order, fields))
-            if fields == 1 and derivative_order in KRYLOV_ORDERS and krylov_pays(widths, family):
+            if auto_takes_krylov(widths, fields, family, derivative_order):
                 solver, tol = "amg", min(tol, AUTO_KRYLOV_TOLERANCE)
             else:
                 banded = fill_band(matrix, widths) if fits_band(widths, BAND_LIMIT_BYTES) else None
@@ -240,6 +240,12 @@ CORRECTION_ITERATIONS = 120
 #: Iterations :func:`_right_gmres` makes before it restarts: it keeps two vectors a step (the basis
 #: and its preconditioned images), so 20 hold what SciPy's GMRES holds at a restart of 40.
 CORRECTION_KEPT = 20
+
+
+def auto_takes_krylov(widths: BandWidths, fields: int, family: str, derivative_order: int | None) -> bool:
+    """Whether ``auto`` solves a system below :data:`DIRECT_LIMIT` by AMG-GMRES rather than a direct
+    LU: one field, equations of an order in :data:`KRYLOV_ORDERS`, and :func:`krylov_pays`."""
+    return fields == 1 and derivative_order in KRYLOV_ORDERS and krylov_pays(widths, family)
 
 
 def krylov_pays(widths: BandWidths, family: str) -> bool:

@@ -13,7 +13,9 @@ from .threads import map_blocks
 
 @dataclass(frozen=True)
 class Neighbourhood:
-    """``index[i, :count[i]]`` are the nodes within ``radius`` of node ``i`` (itself first)."""
+    """``index[i][mask[i]]`` are the nodes within ``radius`` of node ``i`` (itself first), in
+    canonical order, a prefix of each row as a search gives them (a row cut afterwards, as the
+    error estimate's nearest supports are, may leave holes that its mask marks)."""
 
     index: np.ndarray  # (N, m) int (32-bit below INDEX32_LIMIT nodes), padded with the node itself
     mask: np.ndarray  # (N, m) bool

@@ -250,7 +250,7 @@ def _with_negatives(values: np.ndarray) -> np.ndarray:
     """``values`` and ``-values``, flat, one after the other (a negation is exact: a gather from
     them is the product with a sign of one, bit for bit)."""
     flat = np.ascontiguousarray(values).reshape(-1)
-    out = np.empty(2 * flat.size)
+    out = np.empty(2 * flat.size, dtype=flat.dtype)
     out[: flat.size] = flat
     np.negative(flat, out=out[flat.size :])
     return out

@@ -115,6 +115,8 @@ def test_the_nearest_supports_are_smaller_and_the_default_stays_whole():
     near = estimate_error(result, options, reuse)
     whole = estimate_error(result, options, reuse, support="default")
     assert near.percent == pytest.approx(whole.percent, rel=0.05)
+    assert {stage["support"] for stage in near.stages.values()} == {"nearest"}  # both references
+    assert {stage["support"] for stage in whole.stages.values()} == {"default"} and len(whole.stages) == 2
     with pytest.raises(ValueError, match="nearest, default"):
         estimate_error(result, options, reuse, support="smallest")
     with pytest.raises(OptionError, match="estimate_support"):

@@ -58,7 +58,7 @@ def test_a_small_3d_grid_keeps_the_lu_for_the_krylov_solves_fixed_cost():
     assert result.solver == "banded"
 
 
-def test_ssph_rows_need_a_wider_band_than_the_dtm_family_before_amg(monkeypatch):
+def test_ssph_rows_need_a_wider_band_than_the_dtm_family_before_amg():
     d = _system("poisson2d", method="ssph", order=2, spacing=0.04)  # 22 826 nodes
     widths = band_widths(d.matrix, unknown_order(d.band_order, 1))
     assert krylov_pays(widths, "dtm") and not krylov_pays(widths, "ssph")

@@ -82,7 +82,7 @@ def _matrices(monkeypatch, scene_name: str, method: str, spacing: float, scatter
         ("poisson2d", "dtm4", 0.1, True, {}),  # scattered: a sort per row, padded supports
         ("poisson2d", "dtm3", 0.1, True, {}),
         ("poisson2d", "ssph", 0.1, False, {}),  # a grid: each shared pattern's order once
-        ("kirsch", "dtm4", 0.1, False, {}),  # two fields, shared patterns off a lattice (their rows sorted alone)
+        ("lshape", "dtm4", 0.05, False, {}),  # generated nodes: shared patterns off a lattice (their rows sorted alone)
         # two conditions a boundary node: the fictitious nodes' rows (in double: extended keeps SciPy's sort)
         ("biharmonic2d", "dtm4", 0.1, True, {"precision": "double"}),
     ],
@@ -111,10 +111,18 @@ def test_shared_patterns_off_a_lattice_fall_back_to_sorting_their_rows(monkeypat
         return original(support, weights)
 
     monkeypatch.setattr(assembly, "ascending_supports", spy)
-    ordered, by_scipy, setup = _matrices(monkeypatch, "kirsch", "dtm4", 0.1, False)
+    ordered, by_scipy, setup = _matrices(monkeypatch, "lshape", "dtm4", 0.05, False)
     assert setup.nodes.lattice is None and calls  # some rows' pattern order did not sort them
     assert sum(calls) < setup.nodes.count  # but most rows took their pattern's order
     assert abs(ordered - by_scipy).max() == 0
+
+
+def test_systems_of_fields_keep_scipys_sort(monkeypatch, sorts):
+    """With two fields a padded support's repeats give columns s F, s F + 1, s F, ...: such rows
+    are left to SciPy's sort, the same matrix either way."""
+    ordered, by_scipy, setup = _matrices(monkeypatch, "kirsch", "dtm4", 0.1, False)
+    assert sorts["rows"] == 2 * by_scipy.shape[0]  # both sides sorted by SciPy
+    assert abs(ordered - by_scipy).max() == 0 and ordered.has_canonical_format
 
 
 def test_extended_precision_and_products_only_keep_scipys_order(monkeypatch, sorts):
@@ -129,3 +137,20 @@ def test_extended_precision_and_products_only_keep_scipys_order(monkeypatch, sor
         scene, setup=prepare(scene, SolveOptions(method="dtm4", order=4, spacing=0.1)), products_only=True
     ).matrix
     assert not products.has_sorted_indices
+
+
+@pytest.mark.parametrize("scene, spacing", [("kirsch", 0.25), ("plate", 1 / 15), ("poisson2d", 0.5)])
+def test_the_assembled_matrix_itself_is_canonical_with_one_field_or_several(scene, spacing):
+    """The matrix as ``assemble`` gives it (before the negligible entries are dropped): its rows
+    sorted and each column once, checked on the raw arrays, not by the flag the code sets."""
+    from dtmgen.runtime.assembly import assemble
+
+    setup = prepare(scene, SolveOptions(method="dtm4", order=2, spacing=spacing, estimate=False))
+    d = discretise(setup.scene, setup=setup)
+    matrix = assemble(setup.module, d.basis, d.nodes, d.neighbours, d.fits, d.sources).matrix
+    raw = sps.csr_matrix((matrix.data, matrix.indices, matrix.indptr), shape=matrix.shape)
+    raw.has_canonical_format = False  # ask SciPy to look at the arrays
+    indices = raw.indices.copy()
+    for row in range(raw.shape[0]):
+        part = indices[raw.indptr[row] : raw.indptr[row + 1]]
+        assert np.all(np.diff(part) > 0), f"row {row} of {scene} not strictly increasing"

@@ -117,7 +117,7 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
     for e in range(n_e):
         for a in range(dim):
             order = max(order, exponents[e, a])
-    powers = np.zeros((dim, order + 1, mp))
+    powers = np.zeros((dim, max(order, 1) + 1, mp))  # the first power is written at every order
     mono = np.empty((n_e, mp))
     root = np.zeros(mp)
     design = np.empty((k, rows))  # D^T: row c the basis column c over the rows (f, j) = f m + j
