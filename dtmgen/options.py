@@ -212,8 +212,9 @@ class SolveOptions:
     )
     solver: str = option(
         "auto",
-        "global solver: auto = direct LU up to 5e4 unknowns, above GMRES + AMG (one field) or GMRES + ILU (systems), "
-        "SuperLU where those do not converge (up to 2e5 unknowns); direct = LAPACK banded LU where its band (a "
+        "global solver: auto = direct LU up to 5e4 unknowns (GMRES + AMG instead for one second-order field where the "
+        "LU's band makes it the dearer, as on 3D grids), above GMRES + AMG (one field) or GMRES + ILU (systems), "
+        "a direct LU where those do not converge (up to 2e5 unknowns); direct = LAPACK banded LU where its band (a "
         "uniform grid's order, else RCM) is narrow, SuperLU otherwise (banded, superlu force one)",
         parse="choice",
         choices=SOLVERS,
