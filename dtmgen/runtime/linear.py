@@ -164,8 +164,7 @@ def solve_linear(
             if auto_takes_krylov(widths, fields, family, derivative_order):
                 solver, tol = "amg", min(tol, AUTO_KRYLOV_TOLERANCE)
             else:
-                banded = fill_band(matrix, widths) if fits_band(widths, BAND_LIMIT_BYTES) else None
-                return _direct_solve(matrix, rhs, banded, condition_limit)
+                return _direct_solve(matrix, rhs, banded_form(matrix, BAND_LIMIT_BYTES, widths=widths), condition_limit)
     if solver in ("direct", "banded", "superlu"):
         limit = None if solver == "banded" else BAND_LIMIT_BYTES
         banded = None if solver == "superlu" else banded_form(matrix, limit, unknown_order(band_order, fields))
@@ -207,7 +206,7 @@ def solve_linear(
         stalled = f" ({watch.stopped})" if watch.stopped else ""
         if automatic and n <= FALLBACK_LIMIT:  # auto's choice failed: a direct solve where it fits
             why = f"{solver} did not converge ({what} {residual:.3g} after {count[0]} iterations{stalled})"
-            banded = fill_band(matrix, widths) if widths is not None and fits_band(widths, BAND_LIMIT_BYTES) else None
+            banded = None if widths is None else banded_form(matrix, BAND_LIMIT_BYTES, widths=widths)
             direct = _direct_solve(matrix, rhs, banded, condition_limit)
             return replace(direct, fallback=f"{why}; solved by the {direct.solver} LU instead")
         raise SolveError(
@@ -517,16 +516,20 @@ def unknown_order(node_order: np.ndarray | None, fields: int) -> np.ndarray | No
 
 
 def banded_form(
-    matrix: sps.spmatrix, limit_bytes: float | None, order: np.ndarray | None = None
+    matrix: sps.spmatrix,
+    limit_bytes: float | None,
+    order: np.ndarray | None = None,
+    widths: BandWidths | None = None,
 ) -> tuple[np.ndarray, int, int, np.ndarray] | None:
     """The matrix in LAPACK band storage under ``order`` (a permutation of the unknowns: ``order[k]``
     goes k-th) or, without one, a reverse Cuthill-McKee ordering of the pattern of ``A + A^T``:
     ``(permutation, kl, ku, ab)``, or None where the band exceeds ``limit_bytes`` or is too sparse
-    for :data:`BAND_MIN_DENSITY` (``limit_bytes=None``: only :data:`FORCED_BAND_LIMIT_BYTES`)."""
-    widths = band_widths(matrix, order)
+    for :data:`BAND_MIN_DENSITY` (``limit_bytes=None``: only :data:`FORCED_BAND_LIMIT_BYTES`).
+    ``widths``: the band :func:`band_widths` already measured (in place of ``order``; consumed)."""
+    widths = band_widths(matrix, order) if widths is None else widths
     if not fits_band(widths, limit_bytes):
         return None
-    return fill_band(matrix, widths)
+    return fill_band(widths)
 
 
 @dataclass(frozen=True)
@@ -589,10 +592,10 @@ def fits_band(widths: BandWidths, limit_bytes: float | None) -> bool:
     return widths.bytes <= limit_bytes and widths.csr.nnz >= BAND_MIN_DENSITY * n * (widths.kl + widths.ku + 1)
 
 
-def fill_band(matrix: sps.spmatrix, widths: BandWidths) -> tuple[np.ndarray, int, int, np.ndarray]:
+def fill_band(widths: BandWidths) -> tuple[np.ndarray, int, int, np.ndarray]:
     """:func:`banded_form`'s ``(permutation, kl, ku, ab)`` from the widths :func:`band_widths` found
-    (their passes over the entries reused; ``below`` and ``col`` are consumed)."""
-    csr, kl, ku, n = widths.csr, widths.kl, widths.ku, matrix.shape[0]
+    (their passes over the entries reused; ``below`` and ``col`` are consumed: once per widths)."""
+    csr, kl, ku, n = widths.csr, widths.kl, widths.ku, widths.csr.shape[0]
     below, col, permutation = widths.below, widths.col, widths.permutation
     ab = np.zeros((2 * kl + ku + 1, n), order="F")  # kl extra rows for the pivoting's fill
     # entry (row, col) sits at ab[kl + ku + row - col, col]: scattered through the flat (column

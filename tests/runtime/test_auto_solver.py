@@ -25,7 +25,9 @@ def test_band_widths_and_fill_give_the_banded_form():
     assert (widths.kl, widths.ku) == (kl, ku) and np.array_equal(widths.permutation, permutation)
     assert widths.bytes == ab.nbytes and widths.work == len(permutation) * kl * (kl + ku)
     assert fits_band(widths, None)
-    assert np.array_equal(fill_band(d.matrix, band_widths(d.matrix, order))[3], ab)
+    assert np.array_equal(fill_band(band_widths(d.matrix, order))[3], ab)
+    again = banded_form(d.matrix, None, widths=band_widths(d.matrix, order))
+    assert np.array_equal(again[3], ab) and np.array_equal(again[0], permutation)
 
 
 def test_auto_takes_amg_on_a_3d_grid_with_the_direct_values_and_the_lu_on_a_2d_one():
