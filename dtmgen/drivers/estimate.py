@@ -41,12 +41,9 @@ from ..options import ESTIMATE_SUPPORTS, SolveOptions
 from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
 from ..runtime.neighbours import Neighbourhood
 from ..runtime.result import SolveResult
-from ..runtime.support import REFERENCE_NEIGHBOURS_PER_UNKNOWN
+from ..runtime.support import REFERENCE_NEIGHBOURS_PER_UNKNOWN, module_unknowns
 from ..scene.errors import SceneError
 
-#: The references' supports (``ESTIMATE_SUPPORTS``): each node's nearest neighbours within the
-#: default support of the reference's order (:func:`nearest_supports`), or that default support whole.
-REFERENCE_SUPPORTS = ESTIMATE_SUPPORTS
 #: Relative difference of squared distances within which the canonical order's quantised distance
 #: (2^-18 of the radius and finer, runtime/neighbours.py) may order neighbours by their offsets
 #: instead: a ring of equal distances is looked for until a row's distances leave it.
@@ -108,8 +105,8 @@ def estimate_error(
     references' supports with ``reuse`` (module docstring: ``nearest`` or ``default``); a reference
     solved whole (no ``reuse``, a nonlinear scene) takes the default supports."""
     start = time.perf_counter()
-    if support not in REFERENCE_SUPPORTS:
-        raise ValueError(f"support {support!r}: one of {', '.join(REFERENCE_SUPPORTS)}")
+    if support not in ESTIMATE_SUPPORTS:  # nearest or default (module docstring)
+        raise ValueError(f"support {support!r}: one of {', '.join(ESTIMATE_SUPPORTS)}")
     per_unknown = NEAREST_PER_UNKNOWN if support == "nearest" else None
     order = options.order
     best: tuple[float, np.ndarray, int, str] | None = None
@@ -323,7 +320,7 @@ def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
     canonical order's quantisation of that distance but beyond :data:`RING_EQUAL` is left out, and
     the ring's rest after it kept). The radius stays the search's, from which the rows were cut."""
     nb, module = setup.neighbours, setup.module
-    unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
+    unknowns = module_unknowns(module)
     keep = int(np.ceil(per_unknown * unknowns / len(module.FIELDS)))
     if keep >= nb.width:
         return nb

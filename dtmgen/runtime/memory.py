@@ -253,7 +253,7 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
     from ..expansion.limits import MAX_ORDER
     from .kernels import KERNELS
     from .nodes import grid_counts
-    from .support import REFERENCE_NEIGHBOURS_PER_UNKNOWN, default_support, local_unknowns
+    from .support import REFERENCE_NEIGHBOURS_PER_UNKNOWN, default_support, local_unknowns, module_unknowns
 
     if options.spacing is None and options.nodes is None:
         return []
@@ -289,7 +289,7 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
             kept = nearest_radius(radius, steps, keep)
         return solve_need(counts, lengths, fraction, radius, fields, unknowns, exponents, order, shared, releases, kept)
 
-    unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
+    unknowns = module_unknowns(module)
     needs = [need(options.order, unknowns, len(module.EXPONENTS), options.rho, options.h_factor, releases=True)]
     if options.estimate:
         for higher in (options.order + 1, options.order + 2):

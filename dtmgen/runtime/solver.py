@@ -29,7 +29,7 @@ from .nodes import INTERIOR, NodeSet, uniform_grid
 from .refine import available as refine_available
 from .refine import refine_solution
 from .result import SolveResult, l2_error_percent
-from .support import check_support, default_support, local_unknowns, wider_supports
+from .support import check_support, default_support, local_unknowns, module_unknowns, wider_supports
 from .threads import serial_blas
 
 if TYPE_CHECKING:
@@ -274,7 +274,7 @@ def prepare(
             "a fourth-order equation needs outside the boundary have no reliable fit; use --method dtm3, dtm4 or ssph"
         )
     if kernel in KERNELS:  # a default support wide enough for the order (support.py); explicit values stay
-        unknowns = len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
+        unknowns = module_unknowns(module)
         fields = len(module.FIELDS)
         parameter, h_factor = default_support(kernel, scene.dimension, unknowns, fields, options.rho, options.h_factor)
     else:

@@ -86,6 +86,12 @@ def default_support(
     return float(spec.default * scale), float(hf)
 
 
+def module_unknowns(module) -> int:
+    """The local unknowns of a node under a generated ``module``: its free coefficients (``dtm``
+    family) or the full Taylor basis's coefficients of every field (``ssph``)."""
+    return len(module.FREE) if module.FAMILY == "dtm" else len(module.EXPONENTS) * len(module.FIELDS)
+
+
 def local_unknowns(scene, order: int, terms: int | None, family: str) -> int:
     """The local unknowns of a node before anything is generated: the full Taylor basis's
     coefficients (``ssph``), less one per PDE relation within the truncation (``dtm``), at most
