@@ -208,6 +208,7 @@ def test_cache_generates_once_and_regenerates_damaged_entries(tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporaries
 
 
+@pytest.mark.slow
 def test_generating_poisson2d_at_order_8_is_deterministic_across_processes(tmp_path):
     code = "from dtmgen import generate; import sys; sys.stdout.write(generate('poisson2d', 8).text)"
     outs = {

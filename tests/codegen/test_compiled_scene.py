@@ -151,6 +151,7 @@ def test_a_warm_solve_in_a_fresh_process_imports_no_sympy(tmp_path):
         assert warm[key] == cold[key], key
 
 
+@pytest.mark.slow
 def test_a_warm_solve_of_a_scene_file_of_the_user_imports_no_sympy(tmp_path):
     scene = tmp_path / "mine.toml"
     scene.write_text((SCENES / "robin_coefficient.toml").read_text())

@@ -12,6 +12,7 @@ from dtmgen.cli import main
 ADAPT = ["adapt", "lshape_corner", "--order", "2", "--spacing", "0.125", "--solver", "superlu", "--quiet"]
 
 
+@pytest.mark.slow
 def test_adapt_writes_every_output_and_exits_0_at_the_target(tmp_path, capsys):
     out = tmp_path / "run"
     assert main([*ADAPT, "--target", "0.02", "--out", str(out)]) == 0
@@ -28,6 +29,7 @@ def test_adapt_writes_every_output_and_exits_0_at_the_target(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_adapt_exits_3_when_the_target_is_not_reached_and_keeps_what_it_has(tmp_path, capsys):
     out = tmp_path / "run"
     code = main([*ADAPT, "--target", "1e-9", "--max-nodes", "2500", "--no-uniform", "--out", str(out)])

@@ -259,6 +259,7 @@ def test_pareto_plot_is_not_drawn_without_a_solved_run(tmp_path):
     assert not (tmp_path / "pareto.png").exists()
 
 
+@pytest.mark.slow
 def test_trade_that_solves_nothing_says_so_and_exits_non_zero(tmp_path, capsys):
     out = tmp_path / "trade"
     argv = ["trade", "poisson2d", "--methods", "dtm3", "--kernels", "linear", "--orders", "2", "--spacings", "1"]

@@ -9,6 +9,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from tests.conftest import SCENES
 
 SOLVE = (
@@ -36,6 +38,7 @@ def test_a_cached_shipped_scene_solves_without_sympy(tmp_path):
     assert {k: v for k, v in second.items() if k != "sympy"} == {k: v for k, v in first.items() if k != "sympy"}
 
 
+@pytest.mark.slow
 def test_a_cached_scene_file_of_the_user_solves_without_sympy(tmp_path):
     scene = tmp_path / "mine.toml"
     scene.write_text((SCENES / "robin_coefficient.toml").read_text())
@@ -59,6 +62,7 @@ def _at_run(cache, scene: str, point: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_values_at_points_of_a_cached_scene_need_sympy_only_for_derived_quantities(tmp_path):
     """``result.at`` on a compiled scene: the fields from the expansions without SymPy; the
     ``[derived]`` quantities (symbolic expressions) from the full scene, the same values."""

@@ -78,6 +78,7 @@ def test_every_finished_iteration_is_on_disk_when_the_run_is_interrupted(tmp_pat
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
 
 
+@pytest.mark.slow
 def test_the_outputs_of_a_finished_run(tmp_path):
     run = dtmgen.adapt(
         "lshape_corner",

@@ -138,6 +138,7 @@ def test_resuming_a_finished_branch_computes_nothing(tmp_path, capsys):
     assert _points(out) == before and "lam reached 2" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_the_probe_case_writes_its_266_points_and_the_fold(tmp_path, capsys):
     out = tmp_path / "branch"
     code = main(
@@ -169,6 +170,7 @@ def test_the_probe_case_writes_its_266_points_and_the_fold(tmp_path, capsys):
     assert len(record["folds"]) == 1 and abs(record["folds"][0]["parameter"] - 3.5138306) < 1e-6
 
 
+@pytest.mark.slow
 def test_a_kill_between_the_branch_and_its_state_resumes_to_the_same_branch(tmp_path, monkeypatch, every_point):
     whole = tmp_path / "whole"
     assert main([*BRATU, "--out", str(whole)]) == 0

@@ -299,6 +299,7 @@ def test_near_finds_the_eigenvalues_around_a_shift():
 
 
 # -- spurious modes ----------------------------------------------------------------------------
+@pytest.mark.slow
 def test_spurious_modes_are_discarded_and_reported():
     """DTM-III at order 6 on the 11 x 11 grid has pairs on the nodes next to the boundary between
     5 pi^2 and 10 pi^2 that no higher order reproduces."""

@@ -61,7 +61,7 @@ def test_graded_nodes_scale_their_sources_by_their_own_spacing():
         ("dtm4", 4, 3.0),
         ("dtm3", 4, 3.0),
         ("ssph", 4, 3.0),
-        ("dtm4", 6, 4.5),
+        pytest.param("dtm4", 6, 4.5, marks=pytest.mark.slow),
     ],
 )
 def test_graded_square_membrane_converges_at_the_expansions_rate(method, order, rate):

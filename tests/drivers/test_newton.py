@@ -238,6 +238,7 @@ def test_a_nonlinear_system_converges(method):
     assert fine.extra["newton_iterations"] <= 5 and fine.extra["newton_residuals"][-1] < 1e-14
 
 
+@pytest.mark.slow
 def test_the_python_example_of_docs_nonlinear_runs():
     import re
 

@@ -19,7 +19,15 @@ v = sp.Function("v")(sp.Symbol("x"))
 
 @pytest.mark.parametrize(
     "expr",
-    [u * (1 - u), u**3 - 2 * u * v, sp.exp(u), sp.log(u), u ** sp.Rational(1, 2), u**-1, sp.sin(u) * sp.cos(v)],
+    [
+        u * (1 - u),
+        u**3 - 2 * u * v,
+        sp.exp(u),
+        sp.log(u),
+        u ** sp.Rational(1, 2),
+        u**-1,
+        pytest.param(sp.sin(u) * sp.cos(v), marks=pytest.mark.slow),
+    ],
 )
 def test_the_time_recursions_reproduce_sympys_series(expr):
     """u(t) and v(t) given by their Taylor coefficients at two 'nodes'; each rule's coefficients
@@ -40,7 +48,7 @@ def test_the_time_recursions_reproduce_sympys_series(expr):
         np.testing.assert_allclose(got[:, node], want, rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize("q", [1, 2, 3])
+@pytest.mark.parametrize("q", [1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)])
 def test_fisher_kpp_steps_at_the_taylor_order(q):
     errors = [
         dtmgen.solve(
@@ -57,6 +65,7 @@ def test_fisher_kpp_steps_at_the_taylor_order(q):
     assert math.log2(errors[0] / errors[1]) == pytest.approx(q, abs=0.1)
 
 
+@pytest.mark.slow
 def test_fisher_kpp_converges_in_space():
     errors = [
         dtmgen.solve(

@@ -46,6 +46,7 @@ def test_block_minus_ball_in_3d_converges():
     assert errors[1] < 0.1 and np.log2(errors[0] / errors[1]) > 2.0, errors
 
 
+@pytest.mark.slow
 def test_imported_tetrahedral_mesh_converges_at_about_order_4():
     """``bored_block``: a gmsh tetrahedral mesh's block with a bore, Neumann top (planar) and bore
     (curved, each node's normal from the mesh): dtm4 order 4 from spacing 0.2 to 0.1 (measured

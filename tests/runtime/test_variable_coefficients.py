@@ -99,6 +99,7 @@ def variable_problems(draw):
     return coords, u, lhs, exact, node, order
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(variable_problems())
 def test_generated_node_dependent_rows_hold_for_exact_taylor_coefficients(problem):

@@ -79,6 +79,7 @@ def test_a_worker_that_dies_takes_only_its_run(client, tmp_path):
     assert "worker died" in records[1]["reason"]
 
 
+@pytest.mark.slow
 def test_resume_skips_runs_already_done(client, tmp_path):
     run_sweep(GOOD[:2], client, out=tmp_path, progress=False)
     calls = []

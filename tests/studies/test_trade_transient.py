@@ -16,6 +16,7 @@ HEAT = ["trade", "heat2d", "--methods", "dtm4", "--orders", "4", "--spacings", "
 HEAT += ["--h-factors", "1", "--integrators", "taylor", "--steps", "8,32", "--time-orders", "2,4", "--workers", "1"]
 
 
+@pytest.mark.slow
 def test_trade_on_heat2d_sweeps_steps_and_orders_and_recommends_a_rerunnable_command(tmp_path, capsys):
     out = tmp_path / "trade"
     assert main([*HEAT, "--target", "0.1", "--out", str(out), "--quiet"]) == 0
