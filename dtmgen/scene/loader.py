@@ -19,7 +19,7 @@ from .expressions import (
 )
 from .files import resolve_scene_path, shipped_scene_names  # noqa: F401  (SymPy-free, re-exported)
 from .model import NORMALS, BoundaryCondition, Scene
-from .tables import KNOWN_KEYS, TIME_KEYS, read_domain, string_list
+from .tables import KNOWN_KEYS, TIME_KEYS, check_boundary_keys, read_domain, string_list
 from .time import TransientScene, transient_from_mapping
 
 _LOADED: dict[Path, tuple[str, Scene]] = {}  # path -> (its text, the scene built from it)
@@ -196,9 +196,7 @@ def _boundary(raw: object, ns: Namespace, applied: dict, origin: str) -> list[Bo
             raise SceneError("where must name a boundary part or a list of parts", where=f"{key}.where")
         kind = entry.get("kind")
         if kind == "dirichlet":
-            extra = set(entry) - {"where", "kind", "field", "value", "label"}
-            if extra:
-                raise SceneError(f"unknown keys {sorted(extra)} for a dirichlet entry", where=key)
+            check_boundary_keys(entry, "dirichlet", key)
             name = entry.get("field")
             if name not in applied:
                 raise SceneError(
@@ -211,9 +209,7 @@ def _boundary(raw: object, ns: Namespace, applied: dict, origin: str) -> list[Bo
             value = parse_expression(entry["value"], value_ns, where=f"{key}.value")
             eqs = (sp.Eq(applied[name], value, evaluate=False),)
         elif kind == "equation":
-            extra = set(entry) - {"where", "kind", "equations", "label"}
-            if extra:
-                raise SceneError(f"unknown keys {sorted(extra)} for an equation entry", where=key)
+            check_boundary_keys(entry, "equation", key)
             texts = entry.get("equations")
             if not isinstance(texts, list) or not texts:
                 raise SceneError("an equation entry needs a list of equations", where=f"{key}.equations")

@@ -29,6 +29,26 @@ KNOWN_KEYS = {
 }
 
 
+#: The keys of a ``[[boundary]]`` entry of each kind, and an example of the entry (README, "Scene files").
+BOUNDARY_KEYS = {
+    "dirichlet": (("where", "kind", "field", "value", "label"), 'field = "u", value = "x*y"'),
+    "equation": (("where", "kind", "equations", "label"), 'equations = ["nx*diff(u, x) + ny*diff(u, y) = 0"]'),
+}
+
+
+def check_boundary_keys(entry: dict, kind: str, where: str) -> None:
+    """Refuse a ``[[boundary]]`` entry of ``kind`` with keys it does not take, naming them, the
+    keys it takes and an example (:data:`BOUNDARY_KEYS`)."""
+    known, example = BOUNDARY_KEYS[kind]
+    extra = set(entry) - set(known)
+    if extra:
+        article = "an" if kind[0] in "aeiou" else "a"
+        raise SceneError(
+            f"unknown keys {sorted(extra)} for {article} {kind} entry; it takes {', '.join(known)} (e.g. {example})",
+            where=where,
+        )
+
+
 def read_domain(raw: object, where: str, symbols: dict | None = None, folder: Path | None = None) -> Domain:
     """``kind = "box" | "disk" | "polygon" | "implicit" | "union" | "intersection" | "difference" |
     "mesh" | "nodes"`` (docs/geometry.md); ``symbols`` are the coordinates and the parameters

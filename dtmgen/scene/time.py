@@ -37,7 +37,7 @@ from .expressions import (
     parse_expression,
 )
 from .model import NORMALS, BoundaryCondition, Scene
-from .tables import KNOWN_KEYS, TIME_KEYS, read_domain, string_list
+from .tables import KNOWN_KEYS, TIME_KEYS, check_boundary_keys, read_domain, string_list
 
 
 @dataclass(frozen=True)
@@ -260,9 +260,7 @@ def transient_from_mapping(data: dict, origin: str, folder: Path | None = None) 
         kind = entry.get("kind")
         label = str(entry.get("label", ""))
         if kind == "dirichlet":
-            extra = set(entry) - {"where", "kind", "field", "value", "label"}
-            if extra:
-                raise SceneError(f"unknown keys {sorted(extra)} for a dirichlet entry", where=key)
+            check_boundary_keys(entry, "dirichlet", key)
             fname = entry.get("field")
             if fname not in space_fields:
                 raise SceneError(f"field {fname!r} is not declared; fields are {fields}", where=f"{key}.field")
@@ -274,9 +272,7 @@ def transient_from_mapping(data: dict, origin: str, folder: Path | None = None) 
             boundary_data[marker] = BoundaryDatum(marker, kind, numeric(value), f"{key}.value", fields.index(fname))
             equations = (sp.Eq(space_fields[fname], marker, evaluate=False),)
         elif kind == "equation":
-            extra = set(entry) - {"where", "kind", "equations", "label"}
-            if extra:
-                raise SceneError(f"unknown keys {sorted(extra)} for an equation entry", where=key)
+            check_boundary_keys(entry, "equation", key)
             texts = entry.get("equations")
             if not isinstance(texts, list) or not texts:
                 raise SceneError("an equation entry needs a list of equations", where=f"{key}.equations")

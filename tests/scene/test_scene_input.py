@@ -121,6 +121,14 @@ MALFORMED = {
     "normal in pde": (_toml(equations='["diff(T, x, 2) + nx = 0"]'), "unknown name 'nx'"),
     "bad toml": ("name = ", "not valid TOML"),
     "unknown key": (_toml(colour='"red"'), "unknown top-level keys"),
+    "dirichlet values": (
+        _toml(_bc='[[boundary]]\nwhere = "all"\nkind = "dirichlet"\nvalues = { T = "0" }\n'),
+        "unknown keys ['values'] for a dirichlet entry; it takes where, kind, field, value, label",
+    ),
+    "equation value": (
+        _toml(_bc='[[boundary]]\nwhere = "all"\nkind = "equation"\nvalue = "0"\n'),
+        "unknown keys ['value'] for an equation entry; it takes where, kind, equations, label",
+    ),
     "no field": (_toml(equations='["x = 0"]'), "contains no field"),
     "bad bounds": (_toml().replace("[[0, 1], [0, 1]]", "[[1, 0], [0, 1]]"), "low must be below high"),
 }
