@@ -172,8 +172,8 @@ k, e = basis.n_free, len(basis.exponents)
 off, weight = np.random.default_rng(0).uniform(-1, 1, (2, 30, 2)), np.ones((2, 30))
 start = time.perf_counter()
 compiled_fit.compiled_kernel()(off, weight, np.ascontiguousarray(basis.exponents, dtype=np.int64),
-    np.ascontiguousarray(basis.reduction), np.ones((1, k)), False, 100.0, np.empty((2, k, 30, 1)),
-    np.empty((2, k, 1, e)), True, np.empty(2))
+    np.ascontiguousarray(basis.reduction), np.ones((1, k)), False, 100.0, np.empty((2, k, 30, 1)), np.empty(2),
+    1, np.empty((2, k, 1, e)), np.empty((1, 1, 1)), np.empty((1, 1)), np.empty((1, 1)))
 print(imported, time.perf_counter() - start)
 """
 

@@ -420,6 +420,7 @@ def assemble(
             on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
             known = None
         shared = on_free.shape[0] == 1 and fits.left is None
+        term = np.flatnonzero(on_free[0]) if shared else None  # the free coefficients a shared row takes
 
         def own(coeff: np.ndarray, slot: np.ndarray | int, lo: int, hi: int) -> None:
             """The diagonal onto the node's own value, at ``slot`` of each row ``lo:hi``."""
@@ -438,9 +439,17 @@ def assemble(
                     used, first, which = np.unique(pattern, return_index=True, return_inverse=True)
                     which, source = which.ravel(), None
                 per_pattern = np.empty((len(used), m * F))  # (k, m F), the used operators gathered a batch at a time
-                for batch in pattern_batches(len(used), nfree * m * F):
-                    block = fits.patterns[used[batch]] if source is None else source[batch]
-                    per_pattern[batch] = on_free[0] @ block.reshape(-1, nfree, m * F)
+                if len(term) == 1:  # one free coefficient (a DTM node's own value): its operator rows alone, read
+                    # once, the same values as the whole product (whose other terms are exact zeros)
+                    rows_of = fits.patterns[:, term[0]].reshape(-1, m * F)
+                    if source is None:
+                        np.multiply(np.take(rows_of, used, axis=0), on_free[0, term[0]], out=per_pattern)
+                    else:
+                        np.multiply(rows_of[pattern[0] : pattern[-1] + 1], on_free[0, term[0]], out=per_pattern)
+                else:
+                    for batch in pattern_batches(len(used), nfree * m * F):
+                        block = fits.patterns[used[batch]] if source is None else source[batch]
+                        per_pattern[batch] = on_free[0] @ block.reshape(-1, nfree, m * F)
                 if in_order and SHARED_ORDER * len(used) <= len(ids):  # each pattern's column order once
                     support, coeff, slot, unsorted = _shared_in_order(
                         fits.index[ids], ids, first, which, per_pattern.reshape(-1, m, F)

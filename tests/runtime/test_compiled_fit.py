@@ -1,13 +1,14 @@
 """The compiled local solve (runtime/methods/compiled_fit.py, ``local_solve="compiled"``): the same
-operators, conditions and known-part products as the numpy normal equations (``normal``) to 1e-12,
-the same fallback to QR past NORMAL_CONDITION and the same refusals; without numba a clear
-OptionError, and ``import dtmgen`` never imports numba."""
+operators, conditions, known-part products and (each node its own pattern) known-part offsets as
+the numpy normal equations (``normal``) to 1e-12, the same fallback to QR past NORMAL_CONDITION and
+the same refusals; without numba a clear OptionError, and ``import dtmgen`` never imports numba."""
 
 from __future__ import annotations
 
 import dataclasses
 import subprocess
 import sys
+from importlib import resources
 
 import numpy as np
 import pytest
@@ -18,9 +19,10 @@ from dtmgen.options import OptionError
 from dtmgen.runtime import jittered_grid
 from dtmgen.runtime.local_algebra import NORMAL_CONDITION, LocalSystemError
 from dtmgen.runtime.methods import REGISTRY
+from dtmgen.runtime.methods.base import known_offset
 from dtmgen.runtime.methods.least_squares import least_squares_patterns
 from dtmgen.runtime.solver import discretise, prepare
-from dtmgen.scene import load_scene
+from dtmgen.scene import load_scene, scene_from_toml
 from tests.runtime.test_methods import _nodes, _patterns
 
 needs_numba = pytest.mark.skipif(not compiled_fit.available(), reason="numba is not installed (pip install numba)")
@@ -86,24 +88,63 @@ def test_a_refused_compiled_fit_is_refused_as_the_normal_one():
 
 
 @needs_numba
+def test_offsets_applied_in_the_kernel_are_the_known_part_products():
+    """Each pattern one node's (scattered nodes): the kernel's offsets ``-H kappa`` (the known part
+    at the neighbours) equal ``-G K s`` from the numpy normal equations' ``G`` to 1e-12, for
+    patterns the Cholesky takes and for those passed on to QR (squeezed towards a line), with the
+    columns equilibrated or not; the operators and conditions are those without offsets."""
+    patterns, _, _ = _patterns("dtm", "dtm4")
+    squeezed = patterns.offsets @ np.array([[1.0, 1.0], [0.0, 1e-2]])
+    block = dataclasses.replace(
+        patterns, offsets=np.concatenate([patterns.offsets, squeezed]), mask=np.concatenate([patterns.mask] * 2)
+    )
+    known = block.basis.known
+    sources = np.random.default_rng(5).standard_normal((block.count, known.shape[-1]))
+    columns = np.random.default_rng(6).uniform(0.5, 2.0, (block.count, block.basis.n_free))
+    for fitted in (block, dataclasses.replace(block, columns=columns)):
+        ops, cond, G = least_squares_patterns(dataclasses.replace(fitted, local_solve="normal"), True)
+        compiled = dataclasses.replace(fitted, local_solve="compiled")
+        c_ops, c_cond, offset = compiled_fit.compiled_least_squares_patterns(
+            compiled, True, least_squares_patterns, sources=sources
+        )
+        expected = known_offset(G, known, slice(None), sources)
+        assert offset.shape == (block.count, block.basis.n_free)
+        assert _relative(offset, expected) <= 1e-12
+        assert _relative(c_ops, ops) <= 1e-12 and np.allclose(c_cond, cond, rtol=1e-12, atol=0)
+        assert (c_cond[2:] >= NORMAL_CONDITION).all() and (c_cond[:2] < NORMAL_CONDITION).all()  # both paths
+
+
+def _loaded_plate() -> str:
+    """The plate (two fields) with body forces: a known part in both equations."""
+    text = (resources.files("dtmgen.scenes") / "plate.toml").read_text()
+    loaded = text.replace('diff(v, x, y) = 0"', 'diff(v, x, y) = x*y - 1"').replace(
+        'diff(v, y, 2) = 0"', 'diff(v, y, 2) = sin(x) + y^2"'
+    )
+    assert loaded.count('= 0"') == text.count('= 0"') - 2  # both equations loaded
+    return loaded.replace('name = "plate"', 'name = "loaded_plate"')
+
+
+@needs_numba
 @pytest.mark.parametrize(("name", "method", "order", "spacing"), [
     ("poisson2d", "dtm4", 4, 0.08), ("poisson2d", "ssph", 4, 0.08),
-    ("plate", "dtm4", 3, 0.1), ("plate", "ssph", 2, 0.1),
+    ("plate", "dtm4", 3, 0.1), ("plate", "ssph", 2, 0.1), ("loaded plate", "dtm4", 3, 0.1),
 ])  # fmt: skip
 def test_a_scattered_solve_by_the_compiled_fit_has_the_normal_equations_matrix(
     name, method, order, spacing, monkeypatch
 ):
-    """poisson2d (one field) and the plate (two, rows per neighbour and field) on jittered nodes (no
-    shared patterns): the global matrix and right-hand side by ``compiled`` are those by ``normal``
-    to 1e-12 of their largest entries, every pattern fitted by the compiled kernel."""
-    kernel, fitted = compiled_fit.compiled_kernel(), []
+    """poisson2d (one field, a source) and the plate (two, rows per neighbour and field; unloaded and
+    with body forces) on jittered nodes (no shared patterns): the global matrix and right-hand side
+    by ``compiled`` are those by ``normal`` to 1e-12 of their largest entries, every pattern fitted
+    by the compiled kernel, which applies a known part itself (offsets, no ``G``)."""
+    kernel, fitted, modes = compiled_fit.compiled_kernel(), [], set()
 
     def counted(off, *args):
         fitted.append(len(off))
+        modes.add(args[8])  # the known part: 0 none, 1 G, 2 the nodes' offsets
         return kernel(off, *args)
 
     monkeypatch.setattr(compiled_fit, "_compiled", counted)
-    scene = load_scene(name)
+    scene = load_scene(name) if name != "loaded plate" else scene_from_toml(_loaded_plate())
     nodes = jittered_grid(scene, spacing, 0.2)
     runs = {}
     for how in ("normal", "compiled"):
@@ -114,6 +155,10 @@ def test_a_scattered_solve_by_the_compiled_fit_has_the_normal_equations_matrix(
     assert np.abs(compiled.rhs - normal.rhs).max() <= 1e-12 * np.abs(normal.rhs).max()
     assert np.allclose(compiled.fits.condition, normal.fits.condition, rtol=1e-12, atol=0)
     assert sum(fitted) == len(compiled.fits.pattern) == nodes.count
+    has_known = bool(normal.fits.offset.any())
+    assert has_known == (method == "dtm4" and name != "plate") and modes == ({2} if has_known else {0})
+    if has_known:
+        assert _relative(compiled.fits.offset, normal.fits.offset) <= 1e-12
 
 
 def test_without_numba_the_compiled_solve_is_refused_naming_the_install(monkeypatch):

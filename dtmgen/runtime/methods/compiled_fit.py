@@ -24,11 +24,12 @@ import numpy as np
 
 from ...options import OptionError
 from ..local_algebra import NORMAL_CONDITION, pattern_batches
-from .base import PatternBlock, kernel_rows
+from .base import PatternBlock, kernel_rows, known_offset
 
 #: The kernel's loops over a pattern's neighbours run over a multiple of this many (the padding's
-#: weights zero): whole passes of the vectorised loops (four AVX-512 registers), no scalar remainder.
-LANES = 32
+#: weights zero): whole AVX-512 registers. Eight, not 32: a support of 55 neighbours then takes 56
+#: slots, not 64, and the kernel 0.88x the time (benchmarks/perf/perf_scattered.py's setting).
+LANES = 8
 
 #: What a user runs to get the compiled fit.
 INSTALL = "pip install numba (or pip install 'dtmgen[fast]')"
@@ -55,22 +56,41 @@ def compiled_kernel():
     return _compiled
 
 
-def compiled_least_squares_patterns(patterns: PatternBlock, known: bool, least_squares_patterns):
+def compiled_least_squares_patterns(
+    patterns: PatternBlock, known: bool, least_squares_patterns, sources: np.ndarray | None = None
+):
     """:func:`~dtmgen.runtime.methods.least_squares.least_squares_patterns` by the compiled normal
     equations (module docstring): the operators ``(u, n_free, m, F)``, their conditions and, with
     ``known``, ``G`` ``(u, n_free, F, n_e)``; the same as ``local_solve="normal"`` to rounding.
-    ``least_squares_patterns``: the numpy fit, for the patterns the compiled one passes on."""
+    ``sources`` (each pattern one node's, in node order: its source transforms ``(u, n_s)``): with
+    ``known``, the nodes' offsets of the known part ``o = -H kappa`` ``(u, n_free)`` (as
+    :func:`~dtmgen.runtime.methods.base.known_offset` gives them from ``G``) in place of ``G``,
+    applied inside the kernel at each node's neighbours (``kappa_j = M_j K s``), with no ``G``
+    formed. ``least_squares_patterns``: the numpy fit, for the patterns the compiled one passes on."""
     fit = compiled_kernel()
     basis, kernel, columns = patterns.basis, patterns.kernel, patterns.columns
     off_u, mask_u = patterns.offsets, patterns.mask
     u, width = mask_u.shape
     fields, n_free = basis.fields, basis.n_free
     n_e = len(basis.exponents)
+    per_node = known and sources is not None
+
+    def by_numpy(block: PatternBlock, rows):
+        """The numpy fit of ``block`` (the patterns ``rows``), with offsets in place of ``G`` where asked."""
+        operators, condition, G = least_squares_patterns(block, known)
+        if per_node:
+            return operators, condition, known_offset(G, basis.known, slice(None), sources[rows])
+        return operators, condition, G
+
     if u == 0 or width * fields < n_free:  # no patterns, or fewer rows than unknowns: the SVD, as "normal" does
-        return least_squares_patterns(replace(patterns, local_solve="normal"), known)
+        return by_numpy(replace(patterns, local_solve="normal"), slice(None))
     operators = patterns.operators((n_free, width, fields))
     condition = np.empty(u)
-    G = np.empty((u, n_free, fields, n_e)) if known else np.empty((1, 1, 1, 1))
+    mode = 0 if not known else (2 if per_node else 1)
+    G = np.empty((u, n_free, fields, n_e)) if mode == 1 else np.empty((1, 1, 1, 1))
+    offset = np.empty((u, n_free)) if mode == 2 else np.empty((1, 1))
+    known_matrix = np.ascontiguousarray(basis.known, dtype=float) if mode == 2 else np.empty((1, 1, 1))
+    source_rows = np.ascontiguousarray(sources, dtype=float) if mode == 2 else np.empty((1, 1))
     exponents = np.ascontiguousarray(basis.exponents, dtype=np.int64)
     reduction = np.ascontiguousarray(basis.reduction, dtype=float)
     unit = np.ones((1, n_free))
@@ -88,20 +108,27 @@ def compiled_least_squares_patterns(patterns: PatternBlock, known: bool, least_s
             columns is not None,
             NORMAL_CONDITION,
             operators[batch],
-            G[batch] if known else G,
-            known,
             condition[batch],
+            mode,
+            G[batch] if mode == 1 else G,
+            known_matrix,
+            source_rows[batch] if mode == 2 else source_rows,
+            offset[batch] if mode == 2 else offset,
         )
     fallback = np.flatnonzero(~(condition < NORMAL_CONDITION))
     if len(fallback):  # the normal equations' refusals, by QR (the SVD past its limit), as "normal" does
         sub = replace(patterns.rows(fallback), local_solve="qr")
-        operators[fallback], condition[fallback], G_sub = least_squares_patterns(sub, known)
-        if known:
-            G[fallback] = G_sub
-    return operators, condition, G if known else None
+        operators[fallback], condition[fallback], known_sub = by_numpy(sub, fallback)
+        if mode == 1:
+            G[fallback] = known_sub
+        elif mode == 2:
+            offset[fallback] = known_sub
+    return operators, condition, (None, G, offset)[mode]
 
 
-def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out, G, known, condition):  # noqa: C901
+def _fit_patterns(  # noqa: C901
+    off, weight, exponents, reduction, columns, scaled, limit, out, condition, known, G, known_matrix, sources, offset
+):
     """The per-pattern fit, compiled by :func:`compiled_kernel` (plain Python as written here).
 
     ``off (b, m, dim)`` scaled offsets, ``weight (b, m)`` kernel values times the mask, ``exponents
@@ -125,6 +152,8 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
     inverse = np.zeros((k, k))  # L^-1 = R^-T
     normal_inverse = np.empty((k, k))  # C^-1 = R^-1 R^-T
     row = np.empty(rows)
+    kappa = np.zeros(rows)
+    n_s = known_matrix.shape[2]
     for n in range(b):
         for j in range(m):
             w = weight[n, j]
@@ -146,6 +175,17 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
                 if p > 0:
                     for j in range(mp):
                         mono[e, j] *= powers[a, p, j]
+        if known == 2:  # the known part at the neighbours, kappa_(f, j) = sum_e M_j,e (K s_n)_(f, e)
+            for f in range(fields):
+                for j in range(mp):
+                    kappa[f * mp + j] = 0.0
+                for e in range(n_e):
+                    c = 0.0
+                    for q in range(n_s):
+                        c += known_matrix[f, e, q] * sources[n, q]
+                    if c != 0.0:
+                        for j in range(mp):
+                            kappa[f * mp + j] += c * mono[e, j]
         # the weighted design D = sqrt(W) M R (columns scaled), transposed
         for c in range(k):
             s = columns[n, c] if scaled else 1.0
@@ -159,13 +199,35 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
                             design[c, f * mp + j] += r * mono[e, j]
                 for j in range(mp):
                     design[c, f * mp + j] *= root[j] * s
-        # C = D^T D (lower half) and its Cholesky factor, in place of each other
+        # C = D^T D (lower half), four entries a pass over row i (its loads shared), then its Cholesky factor
+        for i in range(k):
+            c = 0
+            while c + 4 <= i + 1:
+                t0 = 0.0
+                t1 = 0.0
+                t2 = 0.0
+                t3 = 0.0
+                for q in range(rows):
+                    v = design[i, q]
+                    t0 += v * design[c, q]
+                    t1 += v * design[c + 1, q]
+                    t2 += v * design[c + 2, q]
+                    t3 += v * design[c + 3, q]
+                lower[i, c] = t0
+                lower[i, c + 1] = t1
+                lower[i, c + 2] = t2
+                lower[i, c + 3] = t3
+                c += 4
+            while c <= i:
+                t0 = 0.0
+                for q in range(rows):
+                    t0 += design[i, q] * design[c, q]
+                lower[i, c] = t0
+                c += 1
         factored = True
         for i in range(k):
             for c in range(i + 1):
-                t = 0.0
-                for q in range(rows):
-                    t += design[i, q] * design[c, q]
+                t = lower[i, c]
                 for q in range(c):
                     t -= lower[i, q] * lower[c, q]
                 if i == c:
@@ -210,20 +272,35 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
                     t += inverse[q, i] * inverse[q, c]
                 normal_inverse[i, c] = t
                 normal_inverse[c, i] = t
-        # H = C^-1 D^T, its rows scaled back by the columns and by sqrt(W): the operators (four
-        # terms a pass over the row, so the row is loaded and stored a quarter as often)
+        # H = C^-1 D^T, its rows scaled back by the columns and by sqrt(W): the operators. A first pass
+        # over the row takes the first k mod 4 terms (or four), each further pass four (the row loaded
+        # and stored a quarter as often), a last one scales the row and writes it out
+        first = k % 4 if k % 4 else 4
         for i in range(k):
-            c = 0
-            if k >= 2:
+            if first == 1:
+                t0 = normal_inverse[i, 0]
+                for q in range(rows):
+                    row[q] = t0 * design[0, q]
+            elif first == 2:
                 t0 = normal_inverse[i, 0]
                 t1 = normal_inverse[i, 1]
                 for q in range(rows):
                     row[q] = t0 * design[0, q] + t1 * design[1, q]
-                c = 2
-            else:
+            elif first == 3:
+                t0 = normal_inverse[i, 0]
+                t1 = normal_inverse[i, 1]
+                t2 = normal_inverse[i, 2]
                 for q in range(rows):
-                    row[q] = 0.0
-            while c + 4 <= k:
+                    row[q] = t0 * design[0, q] + t1 * design[1, q] + t2 * design[2, q]
+            else:
+                t0 = normal_inverse[i, 0]
+                t1 = normal_inverse[i, 1]
+                t2 = normal_inverse[i, 2]
+                t3 = normal_inverse[i, 3]
+                for q in range(rows):
+                    row[q] = t0 * design[0, q] + t1 * design[1, q] + t2 * design[2, q] + t3 * design[3, q]
+            c = first
+            while c < k:
                 t0 = normal_inverse[i, c]
                 t1 = normal_inverse[i, c + 1]
                 t2 = normal_inverse[i, c + 2]
@@ -231,12 +308,16 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
                 for q in range(rows):
                     row[q] += t0 * design[c, q] + t1 * design[c + 1, q] + t2 * design[c + 2, q] + t3 * design[c + 3, q]
                 c += 4
-            while c < k:
-                t0 = normal_inverse[i, c]
-                for q in range(rows):
-                    row[q] += t0 * design[c, q]
-                c += 1
             s = columns[n, i] if scaled else 1.0
+            if known == 2:  # the node's offset o_k = -sum_(j, f) H[k, j, f] kappa_(f, j), beside the write
+                t0 = 0.0
+                for f in range(fields):
+                    for j in range(m):
+                        v = row[f * mp + j] * (s * root[j])
+                        out[n, i, j, f] = v
+                        t0 += v * kappa[f * mp + j]
+                offset[n, i] = -t0
+                continue
             for f in range(fields):
                 for j in range(mp):
                     row[f * mp + j] *= s * root[j]
@@ -247,7 +328,7 @@ def _fit_patterns(off, weight, exponents, reduction, columns, scaled, limit, out
                 for j in range(m):
                     for f in range(fields):
                         out[n, i, j, f] = row[f * mp + j]
-            if known:  # G[k, f, e] = sum_j H[k, j, f] M_j,e, four monomials a pass over the row
+            if known == 1:  # G[k, f, e] = sum_j H[k, j, f] M_j,e, four monomials a pass over the row
                 for f in range(fields):
                     e = 0
                     while e + 4 <= n_e:

@@ -23,6 +23,17 @@ class LeastSquaresMethod(LocalMethod):
 
     def fit(self, patterns: PatternBlock, nodes: BlockNodes) -> BlockFit:
         has_known = nodes.sources is not None and patterns.basis.known is not None
+        own_patterns = patterns.mirrors is None and isinstance(nodes.gather, slice)  # each node its own, in order
+        if has_known and patterns.local_solve == "compiled" and own_patterns:
+            # every node its own pattern (scattered nodes): the kernel applies the known part at each
+            # node's neighbours itself, without the patterns' G (n_e products a neighbour instead of one)
+            from .compiled_fit import compiled_least_squares_patterns
+
+            operators, condition, offset = compiled_least_squares_patterns(
+                patterns, True, least_squares_patterns, sources=nodes.sources
+            )
+            nodes.check(condition, self.name)
+            return BlockFit(operators, nodes.pattern, offset, condition)
         operators, condition_u, G_u = shared_fit(least_squares_patterns, patterns, known=has_known)
         condition = condition_u[nodes.gather]
         nodes.check(condition, self.name)
