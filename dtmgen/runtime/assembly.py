@@ -207,6 +207,12 @@ def _shared_in_order(support, ids, first, which, per_pattern):
     return columns, arranged[which], own_slot, unsorted
 
 
+def _columns(support: np.ndarray, F: int) -> np.ndarray:
+    """The global columns ``(n, m, F)`` of supports ``(n, m)``: ``node F + field`` (the supports
+    themselves, not a copy, for one field)."""
+    return support[:, :, None] if F == 1 else support[:, :, None] * F + np.arange(F)
+
+
 def _coefficient_operator(basis: ScaledBasis, L: np.ndarray):
     """For rows ``L`` over physical full coefficients: ``L U R~`` (over free) and ``L U K~``
     (a node-independent basis)."""
@@ -431,34 +437,32 @@ def assemble(
             ids = node_ids[lo:hi]
             pattern = fits.pattern[ids]
             if shared:  # the same row on the same pattern gives the same coefficients: once each
-                if len(pattern) and pattern[-1] - pattern[0] == len(pattern) - 1 and np.all(np.diff(pattern) == 1):
-                    # a pattern per node, in node order (scattered nodes): their operators read in place
-                    used = first = which = np.arange(len(pattern))
-                    source = fits.patterns[pattern[0] : pattern[-1] + 1]
+                if len(pattern) and np.all(np.diff(pattern) > 0):  # a pattern per node (scattered nodes)
+                    used, first, which = pattern, np.arange(len(pattern)), None
                 else:
                     used, first, which = np.unique(pattern, return_index=True, return_inverse=True)
-                    which, source = which.ravel(), None
+                    which = which.ravel()
+                # a pattern per node, in node order: their operators read in place
+                run = which is None and pattern[-1] - pattern[0] == len(pattern) - 1
+                in_place = slice(pattern[0], pattern[-1] + 1) if run else None
                 per_pattern = np.empty((len(used), m * F))  # (k, m F), the used operators gathered a batch at a time
                 if len(term) == 1:  # one free coefficient (a DTM node's own value): its operator rows alone, read
                     # once, the same values as the whole product (whose other terms are exact zeros)
                     rows_of = fits.patterns[:, term[0]].reshape(-1, m * F)
-                    if source is None:
-                        np.multiply(np.take(rows_of, used, axis=0), on_free[0, term[0]], out=per_pattern)
-                    else:
-                        np.multiply(rows_of[pattern[0] : pattern[-1] + 1], on_free[0, term[0]], out=per_pattern)
+                    np.multiply(rows_of[used if in_place is None else in_place], on_free[0, term[0]], out=per_pattern)
                 else:
                     for batch in pattern_batches(len(used), nfree * m * F):
-                        block = fits.patterns[used[batch]] if source is None else source[batch]
+                        block = fits.patterns[used[batch]] if in_place is None else fits.patterns[in_place][batch]
                         per_pattern[batch] = on_free[0] @ block.reshape(-1, nfree, m * F)
-                if in_order and SHARED_ORDER * len(used) <= len(ids):  # each pattern's column order once
+                if in_order and which is not None and SHARED_ORDER * len(used) <= len(ids):  # each pattern's order once
                     support, coeff, slot, unsorted = _shared_in_order(
                         fits.index[ids], ids, first, which, per_pattern.reshape(-1, m, F)
                     )
                     own(coeff, slot, lo, hi)
                     if unsorted.size:  # rows the pattern's order does not sort (not on a lattice)
                         support[unsorted], coeff[unsorted] = ascending_supports(support[unsorted], coeff[unsorted])
-                    return support[:, :, None] * F + np.arange(F), coeff
-                coeff = (per_pattern if source is not None else per_pattern[which]).reshape(len(ids), m, F)
+                    return _columns(support, F), coeff
+                coeff = (per_pattern if which is None else per_pattern[which]).reshape(len(ids), m, F)
             else:
                 coeff = fits.row_weights(ids, on_free[lo:hi])
             if extended:  # reproduce the node's basis at the exact offsets, in extended precision
@@ -469,7 +473,7 @@ def assemble(
             support = fits.index[ids]
             if in_order:
                 support, coeff = ascending_supports(support, coeff)
-            return support[:, :, None] * F + np.arange(F), coeff
+            return _columns(support, F), coeff
 
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is None:
