@@ -11,7 +11,9 @@ one), each in a fresh process; the grid and the scattered nodes also with the as
 SciPy's ``csr_sort_indices`` (``assembly.ROWS_IN_ORDER = False``) beside the rows written in
 column order (the default), the assemblies' ratio printed (each its best round). The arithmetic
 floor of a per-node fit beside them: forming one normal matrix ``D^T D`` per node at the
-machine's batched matmul rate, and writing one operator per node into fresh memory. Then the
+machine's batched matmul rate, and writing one operator per node into fresh memory; beside the
+compiled fit, its kernel's arithmetic per node counted from its loops against that floor's, and the
+bytes of operator it writes and the assembly reads back. Then the
 least-squares algebra alone on random
 designs of DTM-IV's shape: the normal equations, the default QR, and QR with the condition from the
 singular values of R (the formulation the 1-norm condition replaced).
@@ -115,6 +117,24 @@ def operator_write_floor(count: int, rows: int, unknowns: int, repeats: int = 3)
         best = min(best, time.perf_counter() - start)
         del out
     return best
+
+
+def compiled_costs(basis: ScaledBasis, width: int) -> tuple[float, int, int]:
+    """The compiled kernel's arithmetic per node on a support of ``width`` neighbours (counted from
+    its loops: the monomials and the known part at the neighbours, the weighted design, half of
+    ``C = D^T D``, the operator rows ``C^-1 D^T``, their scaling, write and offset; the factorisation's
+    ``k^3`` terms left out), and the bytes of operator it writes and the assembly's interior rows
+    (one free coefficient each) read back."""
+    slots = -(-width // compiled_fit.LANES) * compiled_fit.LANES
+    fields, n_e, k = basis.reduction.shape
+    rows = slots * fields
+    order = int(np.max(basis.exponents))
+    monomials = slots * (n_e + basis.exponents.shape[1] * order)
+    known = 0 if basis.known is None else 2 * n_e * rows
+    design = 2 * int(np.count_nonzero(basis.reduction)) * slots + 2 * k * rows
+    normal = k * (k + 1) * rows
+    operator = 2 * k * k * rows + 4 * k * rows
+    return float(monomials + known + design + normal + operator), 8 * k * width * fields, 8 * width * fields
 
 
 def qr_with_singular_values(design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -230,7 +250,7 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
         count, width = scattered.neighbours.index.shape
         unknowns = ScaledBasis.from_module(scattered.module, scattered.h).n_free
         floor, rate = normal_matrix_floor(count, width, unknowns, 1 if report.quick else 3)
-        written = operator_write_floor(count, width, unknowns, 1 if report.quick else 3)
+        written = written_s = operator_write_floor(count, width, unknowns, 1 if report.quick else 3)
         ratio = best["scattered"] / best["grid"] * runs["grid"].nodes.count / count  # per node
         by_normal = f"{best['scattered normal']:>8.3f}" if "scattered normal" in best else f"{'-':>8}"
         by_compiled = f"{best['scattered compiled']:>10.3f}" if "scattered compiled" in best else f"{'-':>10}"
@@ -269,6 +289,18 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
                 SCATTERED_OVER_GRID,
                 "scattered fits by the compiled kernel at most twice a lattice's per node",
             )
+            basis = ScaledBasis.from_module(scattered.module, scattered.h)
+            flops, written, read = compiled_costs(basis, width)
+            floor_flops = 2.0 * width * basis.n_free**2
+            fit = split["scattered compiled"]
+            print(
+                f"  compiled kernel, per node: {flops:.0f} flops ({flops / floor_flops:.1f}x the D^T D floor's "
+                f"{floor_flops:.0f}), {written} bytes of operator written, {read} read back by the assembly's "
+                f"interior rows; kernel + local_solve {fit['kernel']:.3f} + {fit['local_solve']:.3f} s against "
+                f"the floors' {floor:.3f} + {written_s:.3f} s"
+            )
+            report.figure(f"{name}: compiled kernel flops per node", flops, "", f"{flops / floor_flops:.2f}x the floor")
+            report.figure(f"{name}: compiled kernel flops / D^T D floor's", flops / floor_flops, "x", "counted")
         elif method == "dtm4":
             print("(local_solve='compiled' not timed: numba is not installed; pip install 'dtmgen[fast]')")
         if method == "dtm4":  # where the local work goes, each variant's best round
