@@ -8,7 +8,10 @@ kernel's numpy code first) and the basis ``P = M R`` (the monomials at the offse
 module's reduction, Eq. 5.12; SSPH's is the identity), the weighted design ``D = sqrt(W) P``, the
 normal matrix ``C = D^T D``, its Cholesky factor ``C = R^T R``, ``R^-1`` by substitution, the
 1-norm condition ``||R||_1 ||R^-1||_1`` and the operator rows ``H = R^-1 R^-T D^T sqrt(W)``
-written directly into the output array (with the known part's ``G = sum_j H_j M_j``). A pattern
+written directly into the output array, with the known part: on shared patterns their
+``G = sum_j H_j M_j``, where every node is its own pattern (scattered nodes) the node's offset
+``o = -H kappa`` from its known coefficients at its neighbours, ``kappa_j = M_j K s_n``, one
+product a neighbour instead of ``G``'s ``n_e``. A pattern
 whose ``C`` the Cholesky does not take, or whose condition reaches
 :data:`~dtmgen.runtime.local_algebra.NORMAL_CONDITION`, is solved again by the numpy QR path, as
 ``normal`` does. numba is imported the first time this fit runs, never by ``import dtmgen``; the
@@ -133,9 +136,12 @@ def _fit_patterns(  # noqa: C901
 
     ``off (b, m, dim)`` scaled offsets, ``weight (b, m)`` kernel values times the mask, ``exponents
     (n_e, dim)``, ``reduction (F, n_e, k)``, ``columns (b, k)`` where ``scaled`` (else unused),
-    ``out (b, k, m, F)`` the operators, ``G (b, k, F, n_e)`` where ``known``, ``condition (b,)``;
-    a pattern whose Cholesky fails gets an infinite condition, one whose condition reaches ``limit``
-    keeps its condition and unwritten operators (the caller solves both again)."""
+    ``out (b, k, m, F)`` the operators, ``condition (b,)``; ``known``: 0 no known part, 1 the
+    patterns' ``G (b, k, F, n_e)``, 2 each pattern one node's offsets ``offset (b, k)`` from its
+    source transforms ``sources (b, n_s)`` and the known part's ``known_matrix (F, n_e, n_s)``
+    (an array its mode does not use may be any of its dimension). A pattern whose Cholesky fails
+    gets an infinite condition, one whose condition reaches ``limit`` keeps its condition and
+    unwritten operators (the caller solves both again)."""
     b, m, dim = off.shape
     fields, n_e, k = reduction.shape
     mp = -(-m // LANES) * LANES  # neighbours padded with zero weights: whole vector loops, no scalar remainders
