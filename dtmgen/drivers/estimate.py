@@ -244,7 +244,7 @@ def _corrected_reference(
     support's ladder, whole (as a solve whose default support is refused), or past the ladder's
     node limit on the default supports whole. ``stage`` receives the seconds of each stage."""
     from ..runtime.linear import solve_correction, solve_linear
-    from ..runtime.solver import discretise, prepare
+    from ..runtime.solver import prepare
     from ..runtime.threads import serial_blas
 
     shared = {} if shared is None or not lean else shared
@@ -263,17 +263,17 @@ def _corrected_reference(
     whole = replace(setup, neighbours=rows_use(setup.neighbours)) if per_unknown is None else None
     stage["support"] = "default"
     if whole is not None:
-        d = discretise(result.scene, setup=whole, products_only=lean)
+        d = _reference_system(whole, lean)
     else:
         # a fit refused there climbs the default support's ladder from the default of the order, as a
         # solve's does (its next step, whole); past the ladder's advice limit the default supports take over
         try:
             near = replace(setup, neighbours=rows_use(nearest_supports(setup, per_unknown)))
-            d = discretise(result.scene, setup=near, products_only=lean)
+            d = _reference_system(near, lean)
             stage["support"] = "nearest" if d.support_note is None else "wider"
         except LocalSystemError:
             whole = replace(setup, neighbours=rows_use(setup.neighbours))
-            d = discretise(result.scene, setup=whole, products_only=lean)
+            d = _reference_system(whole, lean)
     for name in ("kernel", "local_solve", "assembly"):
         stage[name] = d.timings.get(name, 0.0)
     stage["prepare"] = time.perf_counter() - tick - sum(stage[name] for name in ("kernel", "local_solve", "assembly"))
@@ -287,6 +287,7 @@ def _corrected_reference(
             correction = solve_correction(d.matrix, d.rhs, start, reuse["precondition"])
     if correction is None:  # the solve's preconditioner does not serve here: the reference's matrix solved whole
         d.matrix.sum_duplicates()  # canonical rows (sorted, repeats summed) for a factorisation or AMG
+        d.matrix.eliminate_zeros()  # the padding's and the pruned entries' zeros (product_rows.py keeps them)
         with serial_blas():
             solved = solve_linear(
                 d.matrix,
@@ -302,6 +303,34 @@ def _corrected_reference(
         values = start + correction
     stage["correction"] = time.perf_counter() - tick
     return values.reshape(d.nodes.count, d.basis.fields)[: d.nodes.real_count]
+
+
+def _reference_system(setup, lean: bool):
+    """A reference's discretisation on ``setup``: with ``lean``, its fits (:func:`~dtmgen.runtime.solver.fitted`)
+    and the rows for products only written straight from them (:func:`~dtmgen.runtime.product_rows.product_system`:
+    the products of the assembled, equilibrated and pruned matrix, bit for bit, without its
+    assembly), where they apply; else :func:`~dtmgen.runtime.solver.discretise` (``products_only``
+    with ``lean``). Its ``timings["assembly"]`` holds the rows' seconds."""
+    from ..runtime.product_rows import product_system
+    from ..runtime.solver import Discretisation, discretise, extended_precision, fitted
+    from ..runtime.threads import serial_blas
+
+    scene, options = setup.scene, setup.options
+    if not lean or scene.eigenvalue is not None or extended_precision(scene, options, options.method):
+        return discretise(scene, setup=setup, products_only=lean)
+    with serial_blas():  # as discretise: the fits' small products on one BLAS thread each
+        setup, basis, fits, note = fitted(setup)
+        tick = time.perf_counter()
+        checked = setup.boundary_data
+        data = checked[1] if checked is not None and checked[0] is setup.nodes else None
+        system = product_system(setup.module, basis, setup.nodes, fits, setup.sources, scene.conditions_needed, data)
+    if system is None:  # DTM-II's coupled rows (never a reference's): assembled as a solve's
+        return discretise(scene, setup=setup, products_only=True)
+    timings = setup.timings
+    timings["assembly"] = time.perf_counter() - tick
+    parts = (scene, options.method, options.order, options.terms, setup.kernel, setup.h, setup.nodes, basis, fits)
+    rest = (setup.sources, setup.required, system.matrix, system.rhs, system.direct, timings, setup.module.FAMILY)
+    return Discretisation(*parts, *rest, options, setup.module, setup.neighbours, None, note)
 
 
 #: A neighbour at a squared distance within this relative tolerance of the last kept one is of its

@@ -58,20 +58,21 @@ def test_a_node_no_row_fits_keeps_a_one_neighbour_support_and_the_others_theirs(
 def test_the_references_fit_fewer_patterns_where_dirichlet_rows_set_most_nodes(monkeypatch):
     """On a 3D grid with Dirichlet faces most nodes' fits are left out: the references factor one
     pattern for all of them instead of one per boundary node (the fits that cost most in 3D)."""
-    counts = {}
-    real = solver_module.discretise
+    counts = []
+    real = solver_module.fitted
 
-    def counted(*args, **kwargs):
-        d = real(*args, **kwargs)
-        counts.setdefault(bool(kwargs.get("products_only")), []).append(len(d.fits.patterns))
-        return d
+    def counted(setup):
+        fitted = real(setup)
+        counts.append(len(fitted[2].patterns))
+        return fitted
 
-    monkeypatch.setattr(solver_module, "discretise", counted)
+    monkeypatch.setattr(solver_module, "fitted", counted)
     lean, full, _ = _three_estimates("poisson3d", method="dtm4", order=4, spacing=0.25)
     assert lean.percent == pytest.approx(full.percent, rel=1e-9)
     interior = 27  # 3^3 of the 5^3 nodes
-    assert counts[True] == [interior + 1, interior + 1]  # orders 6 and 5: one pattern per interior node, one shared
-    assert all(c > 2 * interior for c in counts[False]), counts
+    # the solve, the lean references, those fitted at every node (then solved whole): orders 6 and 5 each
+    assert counts[1:3] == [interior + 1, interior + 1]  # one pattern per interior node, one shared
+    assert all(c > 2 * interior for c in counts[3:5]), counts
 
 
 def test_a_matrix_for_products_has_the_products_of_the_canonical_one():

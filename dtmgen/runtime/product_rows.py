@@ -1,0 +1,156 @@
+"""A global system for products only, written straight from the fits: one row of the supports' width
+per global row, scaled and pruned as it is written.
+
+The error estimate's references only multiply their matrices (a GMRES correction preconditioned by
+the solve's own factors or AMG cycle: :func:`~dtmgen.runtime.linear.solve_correction`), so their
+rows need no sort, no summed repeats and no compacted storage. Here each global row holds exactly
+``m F`` entries, the columns of its node's support in the support's order (the padding's zeros
+kept: a node's own index, zero weight), so the CSR arrays are one ``(N F, m F)`` block of weights
+and the supports' own index array: no placement of entries row by row. Rows that share a fit
+pattern (every node of a grid's interior) share their weights, their largest magnitude and so their
+scale: each is computed once per pattern and gathered once to its rows. The scale and the pruning
+are those of the solve's system (Eq. 5.33-5.36 rows, each divided by its largest magnitude,
+entries at the rounding level of their row set to zero: :func:`~dtmgen.runtime.solver.equilibrate_rows`,
+:mod:`~dtmgen.runtime.negligible`), so every product with the matrix is the one with the assembled,
+equilibrated and pruned matrix, bit for bit: the same nonzero terms in the same order, the
+pruned and padding ones zeros (``tests/drivers/test_estimate_rows.py``).
+
+:func:`product_system` returns None where its rows do not apply (DTM-II's coupled rows, rows in
+extended precision); :func:`~dtmgen.runtime.assembly.assemble` then builds the rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sps
+
+from .assembly import DirectRows, FitRows, _coefficient_operator, _node_coefficient_operator, global_rows
+from .linear import SolveError
+from .local import LocalFits, ScaledBasis
+from .local_algebra import pattern_batches
+from .negligible import NEGLIGIBLE
+from .nodes import NodeSet
+
+
+@dataclass(frozen=True)
+class ProductSystem:
+    """``matrix @ values.ravel() = rhs``, the rows equilibrated (each row's largest magnitude one),
+    the matrix for products only (rows of equal width, repeats and zeros kept); ``direct``: the rows
+    that set a nodal value directly (Dirichlet)."""
+
+    matrix: sps.csr_matrix
+    rhs: np.ndarray
+    direct: np.ndarray
+
+
+def product_system(
+    module,
+    basis: ScaledBasis,
+    nodes: NodeSet,
+    fits: LocalFits,
+    sources: np.ndarray | None,
+    conditions: tuple[int, ...] | None = None,
+    boundary_data: dict[str, np.ndarray] | None = None,
+) -> ProductSystem | None:
+    """The equilibrated global system of ``fits`` for products only (module docstring), the rows
+    of :func:`~dtmgen.runtime.assembly.global_rows`; None where DTM-II couples the fits or a row is
+    not written exactly once (then assemble)."""
+    if fits.extra is not None:
+        return None
+    N, F = nodes.count, basis.fields
+    n_rows = N * F
+    m = fits.index.shape[1]
+    width = m * F
+    data = np.empty((n_rows, width))
+    node_of_row = np.empty(n_rows, dtype=np.int64)
+    scale = np.empty(n_rows)
+    rhs = np.zeros(n_rows)
+    direct = np.zeros(n_rows, dtype=bool)
+    written = np.zeros(n_rows, dtype=np.int64)
+    for block in global_rows(module, nodes, sources, conditions, None, boundary_data):
+        written[block.row_ids] += 1
+        node_of_row[block.row_ids] = block.node_ids
+        if isinstance(block, DirectRows):
+            _direct_rows(block, data, scale, rhs, direct, F)
+        else:
+            _fit_rows(block, basis, fits, sources, data, scale, rhs, F)
+    if not np.all(written == 1):
+        return None
+    columns = fits.index  # row r holds its node's support: with one field, most often row r is node r's
+    if F > 1 or not np.array_equal(node_of_row, np.arange(n_rows)):
+        columns = fits.index[node_of_row]
+        if F > 1:  # node j's values T[j, f] are global columns j F + f, fields inner (assembly.py)
+            columns = (columns[:, :, None] * F + np.arange(F, dtype=columns.dtype)).reshape(n_rows, width)
+    indices = np.ascontiguousarray(columns).ravel()
+    indptr = np.arange(0, n_rows * width + 1, width, dtype=indices.dtype)
+    matrix = sps.csr_matrix((data.ravel(), indices, indptr), shape=(n_rows, n_rows), copy=False)
+    return ProductSystem(matrix, rhs * scale, direct)
+
+
+def _direct_rows(block: DirectRows, data, scale, rhs, direct, F: int) -> None:
+    """``T[node, field] = data``: one at the node's own slot (first in its support) and field."""
+    data[block.row_ids] = 0.0
+    data[block.row_ids, block.fields] = 1.0  # slot 0 (the node itself), field f: column node F + f
+    scale[block.row_ids] = 1.0
+    rhs[block.row_ids] = block.data
+    direct[block.row_ids] = True
+
+
+def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, data, scale, rhs, F: int) -> None:
+    """``L c_i + diagonal T_i = data`` (assembly.py's fit rows), each row scaled by its largest
+    magnitude and pruned of entries at the rounding level; one row per pattern where the rows share
+    ``L`` (computed once, gathered to its nodes)."""
+    node_ids, row_ids, L, diagonal = block.node_ids, block.row_ids, block.L, block.diagonal
+    nfree, m = basis.n_free, fits.index.shape[1]
+    if diagonal and not np.array_equal(fits.index[node_ids, 0], node_ids):  # Neighbourhood's contract
+        raise ValueError("supports must list each node first; the diagonal would land on another node")
+    if basis.per_node:
+        on_free, known = _node_coefficient_operator(basis, np.atleast_2d(L), node_ids)
+        on_src = None
+    else:
+        on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))
+        known = None
+    field = row_ids % F
+    shared = on_free.shape[0] == 1 and fits.left is None and (F == 1 or np.all(field == field[0]))
+    if shared:
+        used, first, which = np.unique(fits.pattern[node_ids], return_index=True, return_inverse=True)
+        rows = np.empty((len(used), m * F))
+        for batch in pattern_batches(len(used), nfree * m * F):
+            rows[batch] = on_free[0] @ fits.patterns[used[batch]].reshape(-1, nfree, m * F)
+        if diagonal:
+            rows[:, int(field[0]) if len(field) else 0] += diagonal  # slot 0 (the node itself), the row's field
+        factor = _equilibrated(rows, row_ids[first])
+        which = which.ravel()
+        data[row_ids] = rows[which]
+        scale[row_ids] = factor[which]
+    else:
+        on_rows = np.broadcast_to(on_free, (len(node_ids), nfree))
+        rows = fits.row_weights(node_ids, on_rows).reshape(len(node_ids), m * F)
+        if diagonal:
+            rows[np.arange(len(node_ids)), field] += diagonal
+        scale[row_ids] = _equilibrated(rows, row_ids)
+        data[row_ids] = rows
+    on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
+    const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
+    if on_src is not None and sources is not None:
+        const += np.einsum("ns,ns->n", np.broadcast_to(on_src, (len(node_ids), on_src.shape[1])), sources[node_ids])
+    if known is not None:
+        const += known
+    rhs[row_ids] = block.data - const
+
+
+def _equilibrated(rows: np.ndarray, row_ids: np.ndarray) -> np.ndarray:
+    """Scale ``rows`` in place to a largest magnitude of one (the same products as
+    :func:`~dtmgen.runtime.solver.equilibrate_rows`: the largest of max and -min, one reciprocal,
+    one product an entry), zero the entries at or below :data:`NEGLIGIBLE`, and return the scale
+    factors; an empty row is an error naming a global row (``row_ids``: one per row of ``rows``)."""
+    largest = np.maximum(rows.max(axis=1, initial=0.0), -rows.min(axis=1, initial=0.0))
+    if np.any(largest == 0):
+        i = int(row_ids[int(np.flatnonzero(largest == 0)[0])])
+        raise SolveError(f"global row {i} is empty; its local fit is degenerate")  # as equilibrate_rows says
+    factor = 1.0 / largest
+    rows *= factor[:, None]
+    np.copyto(rows, 0.0, where=np.abs(rows) <= NEGLIGIBLE)
+    return factor
