@@ -98,7 +98,7 @@ def test_an_empty_row_is_named():
 def test_fitted_is_what_the_written_rows_are_made_from():
     setup = prepare("poisson2d", SolveOptions(method="dtm4", order=4, spacing=0.25))
     _, basis, fits, _ = fitted(setup)
-    checked = setup.boundary_data[1]
-    system = product_system(setup.module, basis, setup.nodes, fits, setup.sources, setup.scene.conditions_needed, checked)
+    checked, conditions = setup.boundary_data[1], setup.scene.conditions_needed
+    system = product_system(setup.module, basis, setup.nodes, fits, setup.sources, conditions, checked)
     d = discretise("poisson2d", SolveOptions(method="dtm4", order=4, spacing=0.25))
     np.testing.assert_allclose(system.matrix.toarray(), d.matrix.toarray(), rtol=0, atol=0)
