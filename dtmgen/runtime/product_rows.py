@@ -61,23 +61,34 @@ def product_system(
         return None
     N, F = nodes.count, basis.fields
     n_rows = N * F
-    m = fits.index.shape[1]
-    width = m * F
-    data = np.empty((n_rows, width))
+    width = fits.index.shape[1] * F
+    # each global row is a row of ``table`` (a pattern's scaled weights, a unit row, a row of its own),
+    # gathered once into the matrix's data in row order
+    tables, scales = [_unit_rows(F, width)], [np.ones(F)]
+    take = np.empty(n_rows, dtype=np.int64)
     node_of_row = np.empty(n_rows, dtype=np.int64)
-    scale = np.empty(n_rows)
     rhs = np.zeros(n_rows)
     direct = np.zeros(n_rows, dtype=bool)
     written = np.zeros(n_rows, dtype=np.int64)
+    filled = F
     for block in global_rows(module, nodes, sources, conditions, None, boundary_data):
         written[block.row_ids] += 1
         node_of_row[block.row_ids] = block.node_ids
         if isinstance(block, DirectRows):
-            _direct_rows(block, data, scale, rhs, direct, F)
-        else:
-            _fit_rows(block, basis, fits, sources, data, scale, rhs, F)
+            take[block.row_ids] = block.fields  # the unit row of its field
+            rhs[block.row_ids] = block.data
+            direct[block.row_ids] = True
+            continue
+        rows, factor, which = _fit_rows(block, basis, fits, sources, rhs, F)
+        take[block.row_ids] = which + filled
+        tables.append(rows)
+        scales.append(factor)
+        filled += len(rows)
     if not np.all(written == 1):
         return None
+    table = np.concatenate(tables) if len(tables) > 1 else tables[0]
+    data = np.take(table, take, axis=0)
+    scale = np.take(np.concatenate(scales), take)
     columns = fits.index  # row r holds its node's support: with one field, most often row r is node r's
     if F > 1 or not np.array_equal(node_of_row, np.arange(n_rows)):
         columns = fits.index[node_of_row]
@@ -89,19 +100,19 @@ def product_system(
     return ProductSystem(matrix, rhs * scale, direct)
 
 
-def _direct_rows(block: DirectRows, data, scale, rhs, direct, F: int) -> None:
-    """``T[node, field] = data``: one at the node's own slot (first in its support) and field."""
-    data[block.row_ids] = 0.0
-    data[block.row_ids, block.fields] = 1.0  # slot 0 (the node itself), field f: column node F + f
-    scale[block.row_ids] = 1.0
-    rhs[block.row_ids] = block.data
-    direct[block.row_ids] = True
+def _unit_rows(F: int, width: int) -> np.ndarray:
+    """The Dirichlet rows ``T[node, f] = data`` of each field ``f``: one at the node's own slot
+    (first in its support) and field, column ``node F + f``."""
+    rows = np.zeros((F, width))
+    rows[np.arange(F), np.arange(F)] = 1.0
+    return rows
 
 
-def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, data, scale, rhs, F: int) -> None:
-    """``L c_i + diagonal T_i = data`` (assembly.py's fit rows), each row scaled by its largest
-    magnitude and pruned of entries at the rounding level; one row per pattern where the rows share
-    ``L`` (computed once, gathered to its nodes)."""
+def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs, F: int):
+    """``L c_i + diagonal T_i = data`` (assembly.py's fit rows), scaled by their largest magnitude
+    and pruned of entries at the rounding level: the distinct rows, their scale factors and each
+    row's one of them (one per pattern where the rows share ``L``, else one per row). Writes the
+    rows' right-hand sides (unscaled) into ``rhs``."""
     node_ids, row_ids, L, diagonal = block.node_ids, block.row_ids, block.L, block.diagonal
     nfree, m = basis.n_free, fits.index.shape[1]
     if diagonal and not np.array_equal(fits.index[node_ids, 0], node_ids):  # Neighbourhood's contract
@@ -123,15 +134,13 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, data
             rows[:, int(field[0]) if len(field) else 0] += diagonal  # slot 0 (the node itself), the row's field
         factor = _equilibrated(rows, row_ids[first])
         which = which.ravel()
-        data[row_ids] = rows[which]
-        scale[row_ids] = factor[which]
     else:
         on_rows = np.broadcast_to(on_free, (len(node_ids), nfree))
         rows = fits.row_weights(node_ids, on_rows).reshape(len(node_ids), m * F)
         if diagonal:
             rows[np.arange(len(node_ids)), field] += diagonal
-        scale[row_ids] = _equilibrated(rows, row_ids)
-        data[row_ids] = rows
+        factor = _equilibrated(rows, row_ids)
+        which = np.arange(len(node_ids))
     on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
     const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
     if on_src is not None and sources is not None:
@@ -139,6 +148,7 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, data
     if known is not None:
         const += known
     rhs[row_ids] = block.data - const
+    return rows, factor, which
 
 
 def _equilibrated(rows: np.ndarray, row_ids: np.ndarray) -> np.ndarray:
