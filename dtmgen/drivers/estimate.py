@@ -39,15 +39,12 @@ import numpy as np
 from ..expansion.limits import MAX_ORDER
 from ..options import ESTIMATE_SUPPORTS, SolveOptions
 from ..runtime import KernelError, LocalSystemError, NodeError, SolveError, solve
-from ..runtime.neighbours import Neighbourhood
+from ..runtime.neighbours import Neighbourhood, find_neighbours
 from ..runtime.result import SolveResult
-from ..runtime.support import REFERENCE_NEIGHBOURS_PER_UNKNOWN, module_unknowns
+from ..runtime.support import REFERENCE_NEIGHBOURS_PER_UNKNOWN
 from ..scene.errors import SceneError
+from .estimate_supports import nearest_count, nearest_on_lattice, nearest_supports, supports_rows_use
 
-#: Relative difference of squared distances within which the canonical order's quantised distance
-#: (2^-18 of the radius and finer, runtime/neighbours.py) may order neighbours by their offsets
-#: instead: a ring of equal distances is looked for until a row's distances leave it.
-RING_QUANTUM = 1e-3
 #: The nearest supports' neighbour values per local unknown.
 NEAREST_PER_UNKNOWN = REFERENCE_NEIGHBOURS_PER_UNKNOWN
 
@@ -251,7 +248,20 @@ def _corrected_reference(
     stage = {} if stage is None else stage
     tick = time.perf_counter()
     known = shared.get("known")
-    setup = prepare(result.scene, reference, nodes=result.nodes, neighbours=reuse.get("neighbours"), known=known)
+    found: dict = {}
+
+    def nearest_found(nodes, radius, module):  # a lattice's nearest supports, without the default ones
+        found["nearest"] = nearest_on_lattice(nodes, radius, nearest_count(module, per_unknown))
+        return found["nearest"]
+
+    setup = prepare(
+        result.scene,
+        reference,
+        nodes=result.nodes,
+        neighbours=reuse.get("neighbours"),
+        known=known,
+        supports=None if per_unknown is None else nearest_found,
+    )
     if setup.nonlinear:
         return None
     if lean and setup.sources is not None and "known" not in shared:  # the higher order's: the lower's are among them
@@ -267,13 +277,16 @@ def _corrected_reference(
     else:
         # a fit refused there climbs the default support's ladder from the default of the order, as a
         # solve's does (its next step, whole); past the ladder's advice limit the default supports take over
+        nearest = found.get("nearest")
         try:
-            near = replace(setup, neighbours=rows_use(nearest_supports(setup, per_unknown)))
-            d = _reference_system(near, lean)
+            near = nearest if nearest is not None else nearest_supports(setup, per_unknown)
+            d = _reference_system(replace(setup, neighbours=rows_use(near)), lean)
             stage["support"] = "nearest" if d.support_note is None else "wider"
         except LocalSystemError:
-            whole = replace(setup, neighbours=rows_use(setup.neighbours))
-            d = _reference_system(whole, lean)
+            default = setup.neighbours
+            if nearest is not None:  # the default supports themselves, searched now
+                default = find_neighbours(setup.nodes.points, default.radius, setup.nodes.lattice)
+            d = _reference_system(replace(setup, neighbours=rows_use(default)), lean)
     for name in ("kernel", "local_solve", "assembly"):
         stage[name] = d.timings.get(name, 0.0)
     stage["prepare"] = time.perf_counter() - tick - sum(stage[name] for name in ("kernel", "local_solve", "assembly"))
@@ -331,78 +344,6 @@ def _reference_system(setup, lean: bool):
     parts = (scene, options.method, options.order, options.terms, setup.kernel, setup.h, setup.nodes, basis, fits)
     rest = (setup.sources, setup.required, system.matrix, system.rhs, system.direct, timings, setup.module.FAMILY)
     return Discretisation(*parts, *rest, options, setup.module, setup.neighbours, None, note)
-
-
-#: A neighbour at a squared distance within this relative tolerance of the last kept one is of its
-#: ring and kept (:func:`nearest_supports`): equal distances on a lattice, up to rounding.
-RING_EQUAL = 1e-9
-
-
-def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
-    """The setup's supports cut to each node's nearest neighbours: the closest ``ceil(per_unknown x
-    unknowns / fields)`` of them (the node itself among them), and every other at the same distance
-    as the last one kept, so that a ring of equal distances is kept whole (rows of one neighbour
-    pattern stay one pattern, symmetric as before). A node with fewer neighbours keeps them all.
-    The rows are in canonical order (by distance, :func:`~dtmgen.runtime.neighbours.find_neighbours`),
-    so the kept ones are the first of each row and those after them within :data:`RING_EQUAL` of the
-    last kept distance; the mask marks them, and is not always a prefix (a neighbour within the
-    canonical order's quantisation of that distance but beyond :data:`RING_EQUAL` is left out, and
-    the ring's rest after it kept). The radius stays the search's, from which the rows were cut."""
-    nb, module = setup.neighbours, setup.module
-    unknowns = module_unknowns(module)
-    keep = int(np.ceil(per_unknown * unknowns / len(module.FIELDS)))
-    if keep >= nb.width:
-        return nb
-    # the farthest kept distance, and the rest of its ring: the columns after it, one at a time, for
-    # the rows whose distances there still lie within the canonical order's quantisation of it
-    n, whole = nb.index.shape
-    columns = np.ascontiguousarray(setup.nodes.points.T)
-
-    def square(rows, column):  # squared distances to the neighbour in ``column`` of ``rows`` (None: all)
-        total = np.zeros(n if rows is None else len(rows))
-        neighbour = nb.index[:, column] if rows is None else nb.index[rows, column]
-        for axis in columns:
-            part = np.take(axis, neighbour) - (axis if rows is None else np.take(axis, rows))
-            total += part * part
-        return total
-
-    last = square(None, keep - 1)
-    going = nb.mask[:, keep - 1].copy()  # a node with fewer than keep neighbours keeps them all
-    kept_rows = []  # per column from keep: the rows that keep it
-    for column in range(keep, whole):
-        rows = np.flatnonzero(going)
-        if not rows.size:
-            break
-        distance, inside = square(rows, column), nb.mask[rows, column]
-        kept_rows.append(rows[inside & (distance <= last[rows] * (1 + RING_EQUAL))])
-        going[rows[~(inside & (distance <= last[rows] * (1 + RING_QUANTUM)))]] = False
-    used = [j for j, rows in enumerate(kept_rows) if rows.size]
-    width = keep + (used[-1] + 1 if used else 0)
-    if width >= whole:
-        return nb
-    mask = nb.mask[:, :width].copy()
-    mask[:, keep:] = False
-    for j in used:
-        mask[kept_rows[j], keep + j] = True
-    index = np.where(mask, nb.index[:, :width], np.arange(len(mask), dtype=nb.index.dtype)[:, None])  # padding: itself
-    return Neighbourhood(index, mask, nb.radius)
-
-
-def supports_rows_use(neighbours: Neighbourhood, required: np.ndarray) -> Neighbourhood:
-    """The supports with each node whose fit no global row uses (``required`` false: every field
-    set by a Dirichlet row, a fictitious node) reduced to the node itself. A reference needs its
-    nodal values only, not the fitted coefficients of such nodes (a solve keeps them for its
-    result), so their fits are left out: the reduced nodes share one pattern of one neighbour,
-    fitted once (reported in the fits' conditions, refused nowhere: no row uses it). The fits and
-    rows of the other nodes are those of the whole supports, their neighbours the same. On a
-    3D grid with Dirichlet faces this is more than half the nodes (386 of 729 at 9^3)."""
-    off = ~np.asarray(required, dtype=bool)
-    if not off.any():
-        return neighbours
-    index, mask = neighbours.index.copy(), neighbours.mask.copy()
-    index[off] = np.flatnonzero(off).astype(index.dtype)[:, None]  # padding is the node itself
-    mask[off, 1:] = False
-    return Neighbourhood(index, mask, neighbours.radius)
 
 
 def corner_jumps(result: SolveResult, tolerance: float = 1e-6) -> list[str]:

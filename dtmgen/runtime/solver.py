@@ -212,6 +212,7 @@ def prepare(
     keep: tuple[str, ...] = (),
     neighbours=None,
     known: tuple[tuple, np.ndarray] | None = None,
+    supports=None,
 ) -> Setup:
     """Everything of a discretisation up to the local fits (:class:`Setup`); ``keep`` names
     parameters of a nonlinear scene that stay arguments of the generated functions
@@ -219,7 +220,9 @@ def prepare(
     radius is this setup's (the error estimate's higher orders). ``known``: the known functions'
     transforms evaluated before on the same nodes by another order's module of the same scene,
     ``(its SOURCES, its sources (N, n_s))``: this module's columns are taken from them where all
-    are there (the error estimate's lower reference), else evaluated."""
+    are there (the error estimate's lower reference), else evaluated. ``supports``: a function
+    ``(nodes, radius, module) -> Neighbourhood or None`` whose supports stand for the search's
+    within ``radius`` where it gives them (the error estimate's nearest supports on a lattice)."""
     if opted_in():  # a process-wide setting: only where the program asked for it (allocator.py)
         keep_freed_memory()
     timings: dict[str, float] = {}
@@ -282,7 +285,10 @@ def prepare(
     ker = Kernel.make(kernel, parameter)
     h = h_factor * node_set.spacing
     ratio = _spacing_ratio(node_set, method, module, scene)
-    if ratio is None and neighbours is not None and _same_supports(neighbours, node_set, ker.radius * h):
+    nb = None if ratio is not None or supports is None else supports(node_set, ker.radius * h, module)
+    if nb is not None:
+        pass
+    elif ratio is None and neighbours is not None and _same_supports(neighbours, node_set, ker.radius * h):
         nb = neighbours
     elif ratio is None:
         nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)

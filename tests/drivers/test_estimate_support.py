@@ -11,8 +11,10 @@ import pytest
 import dtmgen
 from dtmgen import SolveOptions
 from dtmgen.drivers import estimate as estimate_module
+from dtmgen.drivers import estimate_supports
 from dtmgen.drivers.estimate import LARGE_ERROR_PERCENT, estimate_error, nearest_supports, reference_options
 from dtmgen.options import OptionError
+from dtmgen.runtime import solver as solver_module
 from dtmgen.runtime.solver import prepare, solve
 
 
@@ -52,6 +54,58 @@ def test_the_nearest_supports_are_each_nodes_nearest_neighbours_with_whole_rings
     assert (dropped.min(axis=1) > farthest * (1 + 1e-9)).all()
     # padding is the node itself, as find_neighbours pads
     assert (np.where(near.mask, 0, near.index - np.arange(len(near.index))[:, None]) == 0).all()
+
+
+@pytest.mark.parametrize(
+    "scene, order, options",
+    [
+        ("poisson2d", 6, dict(spacing=0.125)),
+        ("poisson2d", 5, dict(spacing=0.25)),
+        ("poisson3d", 6, dict(spacing=0.125)),  # 9^3: the brief's 3D case
+        ("poisson3d", 5, dict(spacing=0.25)),  # 5^3: no node has the whole stencil
+        ("diffusion2d", 6, dict(spacing=0.0625)),
+        ("poisson2d", 6, dict(nodes=700)),  # unequal steps along x and y
+    ],
+)
+def test_a_lattices_nearest_supports_are_the_cut_of_its_default_supports(scene, order, options):
+    """nearest_on_lattice builds, class by class, what nearest_supports cuts from the default
+    supports node by node: the same index and mask arrays."""
+    setup = _setup(scene, order, **options)
+    assert setup.nodes.lattice is not None
+    keep = estimate_supports.nearest_count(setup.module, 2.0)
+    built = estimate_supports.nearest_on_lattice(setup.nodes, setup.neighbours.radius, keep)
+    cut = nearest_supports(setup, 2.0)
+    assert built is not None and cut is not setup.neighbours
+    np.testing.assert_array_equal(built.index, cut.index)
+    np.testing.assert_array_equal(built.mask, cut.mask)
+    assert built.radius == cut.radius and built.index.dtype == cut.index.dtype
+
+
+def test_nodes_off_a_lattice_or_supports_kept_whole_are_searched():
+    scattered = _setup("kirsch", 5, spacing=0.25)
+    assert estimate_supports.nearest_on_lattice(scattered.nodes, scattered.neighbours.radius, 20) is None
+    grid = _setup("poisson2d", 6, spacing=0.25)
+    width = grid.neighbours.width
+    assert estimate_supports.nearest_on_lattice(grid.nodes, grid.neighbours.radius, width) is None  # all of them
+
+
+def test_the_references_on_a_lattice_take_the_built_supports(monkeypatch):
+    """The estimate's references on a grid prepare with the lattice's nearest supports, so no
+    default support is searched (the solve's own supports aside), and the estimate is the one on
+    the cut supports, bit for bit."""
+    searched = []
+    real = solver_module.find_neighbours
+    monkeypatch.setattr(solver_module, "find_neighbours", lambda *a, **k: searched.append(a[1]) or real(*a, **k))
+    result = solve("poisson3d", SolveOptions(method="dtm4", order=4, spacing=0.125), keep_solver=True)
+    reuse, options = result.extra.pop("_reuse"), SolveOptions(**result.extra["options"])
+    searched.clear()
+    built = estimate_error(result, options, reuse)
+    assert searched == []
+    monkeypatch.setattr(estimate_module, "nearest_on_lattice", lambda *a: None)  # cut from the searched ones
+    cut = estimate_error(result, options, reuse)
+    assert len(searched) == 2
+    assert built.percent == cut.percent and built.by_order == cut.by_order
+    np.testing.assert_array_equal(built.nodes, cut.nodes)
 
 
 def _estimates(scene, **options):

@@ -1,0 +1,187 @@
+"""The error estimate's reference supports: each node's nearest neighbours within the default
+support of the reference's order (:func:`nearest_supports`, found without the default support's
+rows on a tensor grid: :func:`nearest_on_lattice`), and the supports of the nodes no global row
+fits reduced to the node itself (:func:`supports_rows_use`). dtmgen/drivers/estimate.py says why a
+reference takes them; docs/estimates.md, "What the references compute", measures them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..runtime.neighbours import Neighbourhood, index_dtype, lattice_stencil
+from ..runtime.nodes import NodeSet
+from ..runtime.support import module_unknowns
+
+#: Relative difference of squared distances within which the canonical order's quantised distance
+#: (2^-18 of the radius and finer, runtime/neighbours.py) may order neighbours by their offsets
+#: instead: a ring of equal distances is looked for until a row's distances leave it.
+RING_QUANTUM = 1e-3
+#: A neighbour at a squared distance within this relative tolerance of the last kept one is of its
+#: ring and kept (:func:`nearest_supports`): equal distances on a lattice, up to rounding.
+RING_EQUAL = 1e-9
+
+
+def nearest_count(module, per_unknown: float) -> int:
+    """The neighbours a nearest support keeps before its last ring: ``ceil(per_unknown x unknowns /
+    fields)`` of a node under ``module``."""
+    return int(np.ceil(per_unknown * module_unknowns(module) / len(module.FIELDS)))
+
+
+def nearest_supports(setup, per_unknown: float) -> Neighbourhood:
+    """The setup's supports cut to each node's nearest neighbours: the closest ``ceil(per_unknown x
+    unknowns / fields)`` of them (the node itself among them), and every other at the same distance
+    as the last one kept, so that a ring of equal distances is kept whole (rows of one neighbour
+    pattern stay one pattern, symmetric as before). A node with fewer neighbours keeps them all.
+    The rows are in canonical order (by distance, :func:`~dtmgen.runtime.neighbours.find_neighbours`),
+    so the kept ones are the first of each row and those after them within :data:`RING_EQUAL` of the
+    last kept distance; the mask marks them, and is not always a prefix (a neighbour within the
+    canonical order's quantisation of that distance but beyond :data:`RING_EQUAL` is left out, and
+    the ring's rest after it kept). The radius stays the search's, from which the rows were cut."""
+    nb = setup.neighbours
+    keep = nearest_count(setup.module, per_unknown)
+    if keep >= nb.width:
+        return nb
+    n = len(nb.index)
+    columns = np.ascontiguousarray(setup.nodes.points.T)
+
+    def square(rows, column):  # squared distances to the neighbour in ``column`` of ``rows`` (None: all)
+        total = np.zeros(n if rows is None else len(rows))
+        neighbour = nb.index[:, column] if rows is None else nb.index[rows, column]
+        for axis in columns:
+            part = np.take(axis, neighbour) - (axis if rows is None else np.take(axis, rows))
+            total += part * part
+        return total
+
+    cut = _ring_cut(square, nb.mask, keep)
+    if cut is None:
+        return nb
+    mask = cut
+    width = mask.shape[1]
+    index = np.where(mask, nb.index[:, :width], np.arange(len(mask), dtype=nb.index.dtype)[:, None])  # padding: itself
+    return Neighbourhood(index, mask, nb.radius)
+
+
+def _ring_cut(square: Callable, mask: np.ndarray, keep: int) -> np.ndarray | None:
+    """The kept neighbours' mask ``(n, width)`` of rows in canonical order whose first ``keep`` are
+    kept and then the rest of the last kept one's ring (:func:`nearest_supports`), or None where
+    that is every row whole. ``square(rows, column)``: the squared distances to the neighbours in
+    ``column`` of ``rows`` (None: every row)."""
+    whole = mask.shape[1]
+    # the farthest kept distance, and the rest of its ring: the columns after it, one at a time, for
+    # the rows whose distances there still lie within the canonical order's quantisation of it
+    last = square(None, keep - 1)
+    going = mask[:, keep - 1].copy()  # a node with fewer than keep neighbours keeps them all
+    kept_rows = []  # per column from keep: the rows that keep it
+    for column in range(keep, whole):
+        rows = np.flatnonzero(going)
+        if not rows.size:
+            break
+        distance, inside = square(rows, column), mask[rows, column]
+        kept_rows.append(rows[inside & (distance <= last[rows] * (1 + RING_EQUAL))])
+        going[rows[~(inside & (distance <= last[rows] * (1 + RING_QUANTUM)))]] = False
+    used = [j for j, rows in enumerate(kept_rows) if rows.size]
+    width = keep + (used[-1] + 1 if used else 0)
+    if width >= whole:
+        return None
+    kept = mask[:, :width].copy()
+    kept[:, keep:] = False
+    for j in used:
+        kept[kept_rows[j], keep + j] = True
+    return kept
+
+
+def nearest_on_lattice(nodes: NodeSet, radius: float, keep: int) -> Neighbourhood | None:
+    """:func:`nearest_supports` of the supports within ``radius`` of a tensor grid's nodes, without
+    those supports: the same index and mask, or None where the nodes are not all of a lattice's (or
+    the nearest supports are the whole ones, for which the search is the way).
+
+    On a lattice a node's row is the stencil's offsets that stay on the grid, in the stencil's
+    canonical order (:func:`~dtmgen.runtime.neighbours._supports_on_lattice`), and which of them
+    stay depends only on the node's distances to the faces capped at the stencil's reach: the
+    interior and a few dozen (2D) to a few hundred (3D) classes near the faces. Each class's row is
+    cut once, on the offsets' squared lengths (equal distances on the lattice are equal to the
+    rounding, far within :data:`RING_EQUAL`; distinct ones differ by far more than
+    :data:`RING_QUANTUM`), and its kept offsets written to its nodes: ``N x`` the kept width
+    instead of ``N x`` the stencil's (3D at order 6: 123 of 509 columns), and no cut per node."""
+    lattice = nodes.lattice
+    if lattice is None or lattice.count != nodes.count:
+        return None
+    positions = lattice.positions()
+    if not lattice.describes(nodes.points, positions):
+        return None
+    r = radius * (1 + 1e-9)  # find_neighbours' closed ball
+    stencil = lattice_stencil(lattice.steps, r, lattice.counts)
+    counts = np.asarray(lattice.counts, dtype=np.int64)
+    strides = np.cumprod(np.concatenate(([1], counts[:-1])))
+    flat = stencil @ strides
+    reach = np.abs(stencil).max(axis=0)
+    n, s = lattice.count, len(stencil)
+    band = np.zeros(n, dtype=bool)
+    for position, k, count in zip(positions, reach, counts, strict=True):
+        band |= (position < k) | (position >= count - k)
+    edge = np.flatnonzero(band)
+    key = np.zeros(len(edge), dtype=np.int64)  # each band node's class, as _supports_on_lattice numbers them
+    for position, k, count in zip(positions, reach, counts, strict=True):
+        at = position[edge]
+        key *= (k + 1) ** 2
+        key += np.minimum(at, k) * (k + 1) + np.minimum(count - 1 - at, k)
+    classes, which = np.unique(key, return_inverse=True)
+    valid = np.ones((len(classes), s), dtype=bool)
+    code = classes.copy()
+    for offsets, k in zip(stencil.T[::-1], reach[::-1], strict=True):  # decoded, last axis first
+        code, digits = np.divmod(code, (k + 1) ** 2)
+        low, high = np.divmod(digits, k + 1)
+        valid &= (offsets[None, :] >= -low[:, None]) & (offsets[None, :] <= high[:, None])
+    interior = len(edge) < n
+    width = s if interior else int(valid.sum(axis=1).max(initial=1))
+    if keep >= width:
+        return None
+    # the class rows (the interior's first, where there is one): offsets that stay, in stencil order
+    valid = np.concatenate([np.ones((1, s), dtype=bool), valid]) if interior else valid
+    order = np.argsort(~valid, axis=1, kind="stable")[:, :width]
+    row_mask = np.take_along_axis(valid, order, axis=1)
+    physical = stencil * np.asarray(lattice.steps)
+    lengths = np.einsum("sd,sd->s", physical, physical)
+    row_square = np.where(row_mask, lengths[order], 0.0)  # padding: the node itself
+
+    def square(rows, column):
+        return row_square[:, column] if rows is None else row_square[rows, column]
+
+    kept = _ring_cut(square, row_mask, keep)
+    if kept is None:
+        return None
+    kept_width = kept.shape[1]
+    row_flat = np.where(kept, flat[order[:, :kept_width]], 0)
+    dtype = index_dtype(n)
+    index = np.empty((n, kept_width), dtype=dtype)
+    mask = np.empty((n, kept_width), dtype=bool)
+    if interior:
+        index[:] = row_flat[0].astype(dtype)
+        index += np.arange(n, dtype=dtype)[:, None]
+        mask[:] = kept[0]
+    if edge.size:
+        which = which.ravel() + (1 if interior else 0)
+        rows = row_flat[which].astype(dtype)
+        rows += edge.astype(dtype)[:, None]
+        index[edge] = rows
+        mask[edge] = kept[which]
+    return Neighbourhood(index, mask, radius)
+
+
+def supports_rows_use(neighbours: Neighbourhood, required: np.ndarray) -> Neighbourhood:
+    """The supports with each node whose fit no global row uses (``required`` false: every field
+    set by a Dirichlet row, a fictitious node) reduced to the node itself. A reference needs its
+    nodal values only, not the fitted coefficients of such nodes (a solve keeps them for its
+    result), so their fits are left out: the reduced nodes share one pattern of one neighbour,
+    fitted once (reported in the fits' conditions, refused nowhere: no row uses it). The fits and
+    rows of the other nodes are those of the whole supports, their neighbours the same. On a
+    3D grid with Dirichlet faces this is more than half the nodes (386 of 729 at 9^3)."""
+    off = ~np.asarray(required, dtype=bool)
+    if not off.any():
+        return neighbours
+    index, mask = neighbours.index.copy(), neighbours.mask.copy()
+    index[off] = np.flatnonzero(off).astype(index.dtype)[:, None]  # padding is the node itself
+    mask[off, 1:] = False
+    return Neighbourhood(index, mask, neighbours.radius)
