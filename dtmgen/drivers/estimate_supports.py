@@ -138,22 +138,31 @@ def nearest_on_lattice(nodes: NodeSet, radius: float, keep: int) -> Neighbourhoo
     width = s if interior else int(valid.sum(axis=1).max(initial=1))
     if keep >= width:
         return None
-    # the class rows (the interior's first, where there is one): offsets that stay, in stencil order
+    # the class rows (the interior's first, where there is one): the offsets that stay, in stencil order,
+    # each at the column of its rank among them; the cut of :func:`_ring_cut` on them, by rank
     valid = np.concatenate([np.ones((1, s), dtype=bool), valid]) if interior else valid
-    order = np.argsort(~valid, axis=1, kind="stable")[:, :width]
-    row_mask = np.take_along_axis(valid, order, axis=1)
+    rank = np.cumsum(valid, axis=1)  # 1-based column of each staying offset in its class's row
     physical = stencil * np.asarray(lattice.steps)
-    lengths = np.einsum("sd,sd->s", physical, physical)
-    row_square = np.where(row_mask, lengths[order], 0.0)  # padding: the node itself
-
-    def square(rows, column):
-        return row_square[:, column] if rows is None else row_square[rows, column]
-
-    kept = _ring_cut(square, row_mask, keep)
-    if kept is None:
+    lengths = np.einsum("sd,sd->s", physical, physical)  # squared distances, in the stencil's order
+    at_keep = np.argmax(rank >= keep, axis=1)  # the stencil position of each class's keep-th offset
+    full = rank[:, -1] >= keep  # classes with fewer keep all theirs
+    last = np.where(full, lengths[at_keep], np.inf)
+    # past the keep-th: the rest of its ring, while the distances stay within the ring's
+    # quantisation (the stencil is in canonical order, so a row leaves it once and for all)
+    ring = (rank > keep) & (lengths[None, :] <= last[:, None] * (1 + RING_EQUAL))
+    beyond = (rank > keep) & (lengths[None, :] > last[:, None] * (1 + RING_QUANTUM))
+    ring &= np.cumsum(beyond & valid, axis=1) == 0
+    kept = valid & ((rank <= keep) | ring)
+    kept_width = max(keep, int(np.max(np.where(kept, rank, 0))))
+    if kept_width >= width:
         return None
-    kept_width = kept.shape[1]
-    row_flat = np.where(kept, flat[order[:, :kept_width]], 0)
+    rows, positions = np.nonzero(kept)
+    columns = rank[rows, positions] - 1
+    row_mask = np.zeros((len(valid), kept_width), dtype=bool)
+    row_mask[rows, columns] = True
+    row_flat = np.zeros((len(valid), kept_width), dtype=np.int64)
+    row_flat[rows, columns] = flat[positions]
+    kept = row_mask
     dtype = index_dtype(n)
     index = np.empty((n, kept_width), dtype=dtype)
     mask = np.empty((n, kept_width), dtype=bool)
