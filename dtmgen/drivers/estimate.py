@@ -331,12 +331,24 @@ def _reference_system(setup, lean: bool):
     scene, options = setup.scene, setup.options
     if not lean or scene.eigenvalue is not None or extended_precision(scene, options, options.method):
         return discretise(scene, setup=setup, products_only=lean)
+    sources, module, nodes = setup.sources, setup.module, setup.nodes
+    # a grid's few patterns: the known part of each row taken per pattern, not fitted per node
+    by_pattern = (
+        sources is not None
+        and setup.ratio is None
+        and module.FAMILY == "dtm"
+        and not hasattr(module, "constraint_rows")
+        and nodes.lattice is not None
+        and nodes.lattice.count == nodes.count
+    )
     with serial_blas():  # as discretise: the fits' small products on one BLAS thread each
-        setup, basis, fits, note = fitted(setup)
+        setup, basis, fits, note = fitted(replace(setup, sources=None) if by_pattern else setup)
         tick = time.perf_counter()
         checked = setup.boundary_data
-        data = checked[1] if checked is not None and checked[0] is setup.nodes else None
-        system = product_system(setup.module, basis, setup.nodes, fits, setup.sources, scene.conditions_needed, data)
+        data = checked[1] if checked is not None and checked[0] is nodes else None
+        neighbourhood = (nodes.points, setup.h) if by_pattern else None
+        system = product_system(module, basis, nodes, fits, sources, scene.conditions_needed, data, neighbourhood)
+    setup = replace(setup, sources=sources)
     if system is None:  # DTM-II's coupled rows (never a reference's): assembled as a solve's
         return discretise(scene, setup=setup, products_only=True)
     timings = setup.timings

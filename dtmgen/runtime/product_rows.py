@@ -53,11 +53,16 @@ def product_system(
     sources: np.ndarray | None,
     conditions: tuple[int, ...] | None = None,
     boundary_data: dict[str, np.ndarray] | None = None,
+    neighbourhood: tuple[np.ndarray, float] | None = None,
 ) -> ProductSystem | None:
     """The equilibrated global system of ``fits`` for products only (module docstring), the rows
     of :func:`~dtmgen.runtime.assembly.global_rows`; None where DTM-II couples the fits or a row is
-    not written exactly once (then assemble)."""
+    not written exactly once (then assemble). ``neighbourhood``: ``(points, h)`` where the fits were
+    made without the known functions' transforms (their offsets zero: :func:`known_by_pattern`), whose
+    share of each right-hand side is then taken per pattern."""
     if fits.extra is not None:
+        return None
+    if neighbourhood is not None and (basis.per_node or fits.left is not None or basis.known is None):
         return None
     N, F = nodes.count, basis.fields
     n_rows = N * F
@@ -79,7 +84,7 @@ def product_system(
             rhs[block.row_ids] = block.data
             direct[block.row_ids] = True
             continue
-        rows, factor, which = _fit_rows(block, basis, fits, sources, rhs, F)
+        rows, factor, which = _fit_rows(block, basis, fits, sources, rhs, F, module, neighbourhood)
         take[block.row_ids] = which + filled
         tables.append(rows)
         scales.append(factor)
@@ -108,11 +113,12 @@ def _unit_rows(F: int, width: int) -> np.ndarray:
     return rows
 
 
-def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs, F: int):
+def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs, F: int, module, neighbourhood):
     """``L c_i + diagonal T_i = data`` (assembly.py's fit rows), scaled by their largest magnitude
     and pruned of entries at the rounding level: the distinct rows, their scale factors and each
     row's one of them (one per pattern where the rows share ``L``, else one per row). Writes the
-    rows' right-hand sides (unscaled) into ``rhs``."""
+    rows' right-hand sides (unscaled) into ``rhs``; with ``neighbourhood`` (fits without the known
+    part) their known part at the neighbours from each pattern's rows (:func:`known_by_pattern`)."""
     node_ids, row_ids, L, diagonal = block.node_ids, block.row_ids, block.L, block.diagonal
     nfree, m = basis.n_free, fits.index.shape[1]
     if diagonal and not np.array_equal(fits.index[node_ids, 0], node_ids):  # Neighbourhood's contract
@@ -130,6 +136,8 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs,
         rows = np.empty((len(used), m * F))
         for batch in pattern_batches(len(used), nfree * m * F):
             rows[batch] = on_free[0] @ fits.patterns[used[batch]].reshape(-1, nfree, m * F)
+        if neighbourhood is not None:  # before the diagonal and the scale: the rows' weights on the fits
+            per_source = known_by_pattern(module, basis, fits, node_ids[first], rows, *neighbourhood)
         if diagonal:
             rows[:, int(field[0]) if len(field) else 0] += diagonal  # slot 0 (the node itself), the row's field
         factor = _equilibrated(rows, row_ids[first])
@@ -137,18 +145,51 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs,
     else:
         on_rows = np.broadcast_to(on_free, (len(node_ids), nfree))
         rows = fits.row_weights(node_ids, on_rows).reshape(len(node_ids), m * F)
+        if neighbourhood is not None:
+            per_source = known_by_pattern(module, basis, fits, node_ids, rows, *neighbourhood)
         if diagonal:
             rows[np.arange(len(node_ids)), field] += diagonal
         factor = _equilibrated(rows, row_ids)
         which = np.arange(len(node_ids))
     on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
-    const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
+    if neighbourhood is None:
+        const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
+    else:  # o_i = -G_p(i) K~ s_i on the fit's side: -(w_p M_p) K~ s_i on the row's
+        const = -np.einsum("ns,ns->n", per_source[which], sources[node_ids])
     if on_src is not None and sources is not None:
         const += np.einsum("ns,ns->n", np.broadcast_to(on_src, (len(node_ids), on_src.shape[1])), sources[node_ids])
     if known is not None:
         const += known
     rhs[row_ids] = block.data - const
     return rows, factor, which
+
+
+def known_by_pattern(module, basis: ScaledBasis, fits: LocalFits, nodes, rows, points, h: float) -> np.ndarray:
+    """Each row's weights on the known functions' transforms at its node ``(len(rows), n_s)``:
+    the rows' weights ``rows (n, m F)`` on the fits of ``nodes`` (one node of each row's pattern),
+    times the monomials at that node's neighbours, times ``K~``. The fits' offsets are
+    ``o_i = -G_p K~ s_i`` with ``G_p = sum_j H_pj mono_pj`` (a pattern's operators on the monomials
+    at its scaled offsets, :func:`~dtmgen.runtime.methods.base.known_offset`), so a row ``w_p =
+    L U R~ H_p`` takes ``-(w_p mono_p) K~ s_i`` from them: per pattern, not per node and free
+    coefficient, the same sum in another order (equal to the rounding). Batches of rows keep the
+    monomials' temporaries small."""
+    from .neighbours import support_offsets
+
+    F, n_e, n_s = basis.fields, len(basis.exponents), basis.known.shape[-1]
+    m = fits.index.shape[1]
+    known = basis.known.reshape(F * n_e, n_s)
+    columns = np.ascontiguousarray(points.T)
+    zero = (0,) * points.shape[1]
+    out = np.empty((len(nodes), n_s))
+    for batch in pattern_batches(len(nodes), m * (n_e + F)):
+        ids = np.asarray(nodes[batch])
+        offsets = support_offsets(columns, fits.index[ids], ids)
+        offsets /= h
+        mono = basis.monomials(module, offsets, zero)  # (b, m, n_e)
+        weights = rows[batch].reshape(len(ids), m, F)
+        on_known = np.einsum("bjf,bje->bfe", weights, mono).reshape(len(ids), F * n_e)
+        out[batch] = on_known @ known
+    return out
 
 
 def _equilibrated(rows: np.ndarray, row_ids: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
 """The error estimate's reference rows for products only, written straight from the fits
-(dtmgen/runtime/product_rows.py): every product with them, and the right-hand side, is bit for bit
-that of the assembled, equilibrated and pruned matrix a reference took before, on the kinds of rows
+(dtmgen/runtime/product_rows.py): every product with them is bit for bit that of the assembled,
+equilibrated and pruned matrix, and so is the right-hand side (to its rounding on a grid, whose
+known part is taken per pattern), on the kinds of rows
 a reference has (grid interiors sharing one pattern, scattered nodes each their own, a system of two
 fields with traction rows, curved boundary rows per node, node-dependent bases, fictitious nodes)."""
 
@@ -50,7 +51,12 @@ def test_the_written_rows_multiply_as_the_assembled_ones_bit_for_bit(scene, orde
     rng = np.random.default_rng(0)
     for x in (rng.standard_normal(a.shape[0]), assembled.rhs):
         np.testing.assert_array_equal(a @ x, b @ x)
-    np.testing.assert_array_equal(assembled.rhs, written.rhs)
+    by_pattern = not np.any(written.fits.offset) and np.any(assembled.fits.offset)  # fitted without the known part
+    assert by_pattern == (scene in ("poisson2d", "poisson3d") and "jitter" not in options)  # grids with sources
+    if not by_pattern:  # the fits' own offsets: the same sums
+        np.testing.assert_array_equal(assembled.rhs, written.rhs)
+    else:  # a grid's known part by pattern (product_rows.known_by_pattern): the same sums in another order
+        np.testing.assert_allclose(written.rhs, assembled.rhs, rtol=0, atol=1e-15 * np.abs(assembled.rhs).max())
     np.testing.assert_array_equal(assembled.direct, written.direct)
     # the fallback's canonical form is the assembled matrix's
     a.sum_duplicates(), b.sum_duplicates(), b.eliminate_zeros()
