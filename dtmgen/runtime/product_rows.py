@@ -132,7 +132,7 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs,
     field = row_ids % F
     shared = on_free.shape[0] == 1 and fits.left is None and (F == 1 or np.all(field == field[0]))
     if shared:
-        used, first, which = np.unique(fits.pattern[node_ids], return_index=True, return_inverse=True)
+        used, first, which = _labels(fits.pattern[node_ids], len(fits.patterns))
         rows = np.empty((len(used), m * F))
         for batch in pattern_batches(len(used), nfree * m * F):
             rows[batch] = on_free[0] @ fits.patterns[used[batch]].reshape(-1, nfree, m * F)
@@ -141,7 +141,6 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs,
         if diagonal:
             rows[:, int(field[0]) if len(field) else 0] += diagonal  # slot 0 (the node itself), the row's field
         factor = _equilibrated(rows, row_ids[first])
-        which = which.ravel()
     else:
         on_rows = np.broadcast_to(on_free, (len(node_ids), nfree))
         rows = fits.row_weights(node_ids, on_rows).reshape(len(node_ids), m * F)
@@ -162,6 +161,19 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs,
         const += known
     rhs[row_ids] = block.data - const
     return rows, factor, which
+
+
+def _labels(pattern: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(pattern, return_index=True, return_inverse=True)`` of labels in ``[0, count)``
+    without a sort: the labels used (increasing), each one's first place and each entry's label's
+    rank among them."""
+    seen = np.zeros(count, dtype=bool)
+    seen[pattern] = True
+    used = np.flatnonzero(seen)
+    rank = np.cumsum(seen) - 1
+    first = np.full(count, len(pattern), dtype=np.int64)
+    np.minimum.at(first, pattern, np.arange(len(pattern)))
+    return used, first[used], rank[pattern]
 
 
 def known_by_pattern(module, basis: ScaledBasis, fits: LocalFits, nodes, rows, points, h: float) -> np.ndarray:

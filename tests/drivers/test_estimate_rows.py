@@ -108,3 +108,14 @@ def test_fitted_is_what_the_written_rows_are_made_from():
     system = product_system(setup.module, basis, setup.nodes, fits, setup.sources, conditions, checked)
     d = discretise("poisson2d", SolveOptions(method="dtm4", order=4, spacing=0.25))
     np.testing.assert_allclose(system.matrix.toarray(), d.matrix.toarray(), rtol=0, atol=0)
+
+
+def test_pattern_labels_are_numpys_unique_without_a_sort():
+    from dtmgen.runtime.product_rows import _labels
+
+    rng = np.random.default_rng(3)
+    for count, size in ((50, 1000), (3, 10), (4, 0), (5000, 5000)):
+        pattern = rng.integers(0, count, size)
+        expected = np.unique(pattern, return_index=True, return_inverse=True)
+        for got, want in zip(_labels(pattern, count), expected, strict=True):
+            np.testing.assert_array_equal(got, want.ravel())
