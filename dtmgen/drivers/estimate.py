@@ -241,7 +241,7 @@ def _corrected_reference(
     support's ladder, whole (as a solve whose default support is refused), or past the ladder's
     node limit on the default supports whole. ``stage`` receives the seconds of each stage."""
     from ..runtime.linear import solve_correction, solve_linear
-    from ..runtime.solver import prepare
+    from ..runtime.solver import fit_used, prepare
     from ..runtime.threads import serial_blas
 
     shared = {} if shared is None or not lean else shared
@@ -251,7 +251,8 @@ def _corrected_reference(
     found: dict = {}
 
     def nearest_found(nodes, radius, module):  # a lattice's nearest supports, without the default ones
-        found["nearest"] = nearest_on_lattice(nodes, radius, nearest_count(module, per_unknown))
+        alone = ~fit_used(module, nodes) if lean else None  # supports_rows_use's, written at once
+        found["nearest"] = nearest_on_lattice(nodes, radius, nearest_count(module, per_unknown), alone)
         return found["nearest"]
 
     setup = prepare(
@@ -279,8 +280,8 @@ def _corrected_reference(
         # solve's does (its next step, whole); past the ladder's advice limit the default supports take over
         nearest = found.get("nearest")
         try:
-            near = nearest if nearest is not None else nearest_supports(setup, per_unknown)
-            d = _reference_system(replace(setup, neighbours=rows_use(near)), lean)
+            near = nearest if nearest is not None else rows_use(nearest_supports(setup, per_unknown))
+            d = _reference_system(replace(setup, neighbours=near), lean)
             stage["support"] = "nearest" if d.support_note is None else "wider"
         except LocalSystemError:
             default = setup.neighbours

@@ -92,10 +92,13 @@ def _ring_cut(square: Callable, mask: np.ndarray, keep: int) -> np.ndarray | Non
     return kept
 
 
-def nearest_on_lattice(nodes: NodeSet, radius: float, keep: int) -> Neighbourhood | None:
+def nearest_on_lattice(
+    nodes: NodeSet, radius: float, keep: int, alone: np.ndarray | None = None
+) -> Neighbourhood | None:
     """:func:`nearest_supports` of the supports within ``radius`` of a tensor grid's nodes, without
     those supports: the same index and mask, or None where the nodes are not all of a lattice's (or
-    the nearest supports are the whole ones, for which the search is the way).
+    the nearest supports are the whole ones, for which the search is the way). ``alone``: the nodes
+    whose supports are the node itself, as :func:`supports_rows_use` leaves them (written so at once).
 
     On a lattice a node's row is the stencil's offsets that stay on the grid, in the stencil's
     canonical order (:func:`~dtmgen.runtime.neighbours._supports_on_lattice`), and which of them
@@ -176,6 +179,10 @@ def nearest_on_lattice(nodes: NodeSet, radius: float, keep: int) -> Neighbourhoo
         rows += edge.astype(dtype)[:, None]
         index[edge] = rows
         mask[edge] = kept[which]
+    if alone is not None and np.any(alone):
+        ids = np.flatnonzero(alone)
+        index[ids] = ids.astype(dtype)[:, None]
+        mask[ids, 1:] = False
     return Neighbourhood(index, mask, radius)
 
 

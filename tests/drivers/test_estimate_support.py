@@ -79,6 +79,10 @@ def test_a_lattices_nearest_supports_are_the_cut_of_its_default_supports(scene, 
     np.testing.assert_array_equal(built.index, cut.index)
     np.testing.assert_array_equal(built.mask, cut.mask)
     assert built.radius == cut.radius and built.index.dtype == cut.index.dtype
+    alone = estimate_supports.nearest_on_lattice(setup.nodes, setup.neighbours.radius, keep, ~setup.required)
+    lean = estimate_supports.supports_rows_use(cut, setup.required)
+    np.testing.assert_array_equal(alone.index, lean.index)
+    np.testing.assert_array_equal(alone.mask, lean.mask)
 
 
 def test_nodes_off_a_lattice_or_supports_kept_whole_are_searched():
