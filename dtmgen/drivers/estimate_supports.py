@@ -144,7 +144,7 @@ def nearest_on_lattice(
     # the class rows (the interior's first, where there is one): the offsets that stay, in stencil order,
     # each at the column of its rank among them; the cut of :func:`_ring_cut` on them, by rank
     valid = np.concatenate([np.ones((1, s), dtype=bool), valid]) if interior else valid
-    rank = np.cumsum(valid, axis=1)  # 1-based column of each staying offset in its class's row
+    rank = np.cumsum(valid, axis=1, dtype=np.int32)  # 1-based column of each staying offset in its class's row
     physical = stencil * np.asarray(lattice.steps)
     lengths = np.einsum("sd,sd->s", physical, physical)  # squared distances, in the stencil's order
     at_keep = np.argmax(rank >= keep, axis=1)  # the stencil position of each class's keep-th offset
@@ -152,10 +152,12 @@ def nearest_on_lattice(
     last = np.where(full, lengths[at_keep], np.inf)
     # past the keep-th: the rest of its ring, while the distances stay within the ring's
     # quantisation (the stencil is in canonical order, so a row leaves it once and for all)
-    ring = (rank > keep) & (lengths[None, :] <= last[:, None] * (1 + RING_EQUAL))
-    beyond = (rank > keep) & (lengths[None, :] > last[:, None] * (1 + RING_QUANTUM))
-    ring &= np.cumsum(beyond & valid, axis=1) == 0
-    kept = valid & ((rank <= keep) | ring)
+    after = rank > keep
+    ring = after & (lengths[None, :] <= last[:, None] * (1 + RING_EQUAL))
+    beyond = after & valid & (lengths[None, :] > last[:, None] * (1 + RING_QUANTUM))
+    leaves = np.where(beyond.any(axis=1), np.argmax(beyond, axis=1), s)  # where each row leaves the ring
+    ring &= np.arange(s)[None, :] < leaves[:, None]
+    kept = valid & (~after | ring)
     kept_width = max(keep, int(np.max(np.where(kept, rank, 0))))
     if kept_width >= width:
         return None
