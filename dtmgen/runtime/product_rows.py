@@ -13,7 +13,8 @@ are those of the solve's system (Eq. 5.33-5.36 rows, each divided by its largest
 entries at the rounding level of their row set to zero: :func:`~dtmgen.runtime.solver.equilibrate_rows`,
 :mod:`~dtmgen.runtime.negligible`), so every product with the matrix is the one with the assembled,
 equilibrated and pruned matrix, bit for bit: the same nonzero terms in the same order, the
-pruned and padding ones zeros (``tests/drivers/test_estimate_rows.py``).
+pruned and padding ones zeros, or left out where most are (:data:`COMPACT_BELOW`)
+(``tests/drivers/test_estimate_rows.py``).
 
 :func:`product_system` returns None where its rows do not apply (DTM-II's coupled rows, rows in
 extended precision); :func:`~dtmgen.runtime.assembly.assemble` then builds the rows.
@@ -32,6 +33,12 @@ from .local import LocalFits, ScaledBasis
 from .local_algebra import pattern_batches
 from .negligible import NEGLIGIBLE
 from .nodes import NodeSet
+
+#: Rows whose entries are fewer than this share nonzero are compacted to their nonzeros (the
+#: assembled matrix's entries, in its order): on poisson3d's 9^3 grid at order 6, 42 % of the
+#: written entries are nonzero (a Dirichlet node's row is one entry of the support's width, and the
+#: nearest supports' rows vary in length), at 10^5 nodes in 2D 92 %, where the rows stay as written.
+COMPACT_BELOW = 0.75
 
 
 @dataclass(frozen=True)
@@ -99,6 +106,12 @@ def product_system(
         columns = fits.index[node_of_row]
         if F > 1:  # node j's values T[j, f] are global columns j F + f, fields inner (assembly.py)
             columns = (columns[:, :, None] * F + np.arange(F, dtype=columns.dtype)).reshape(n_rows, width)
+    if np.count_nonzero(data) < COMPACT_BELOW * data.size:  # mostly zeros (3D supports, Dirichlet faces): dropped
+        kept = data != 0
+        indptr = np.zeros(n_rows + 1, dtype=columns.dtype)
+        np.cumsum(np.count_nonzero(kept, axis=1), out=indptr[1:])
+        matrix = sps.csr_matrix((data[kept], columns[kept], indptr), shape=(n_rows, n_rows), copy=False)
+        return ProductSystem(matrix, rhs * scale, direct)
     indices = np.ascontiguousarray(columns).ravel()
     indptr = np.arange(0, n_rows * width + 1, width, dtype=indices.dtype)
     matrix = sps.csr_matrix((data.ravel(), indices, indptr), shape=(n_rows, n_rows), copy=False)

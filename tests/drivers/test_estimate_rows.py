@@ -47,7 +47,11 @@ def test_the_written_rows_multiply_as_the_assembled_ones_bit_for_bit(scene, orde
     assembled, written = _both(scene, order, method="dtm4", order=order - 2, **options)
     a, b = assembled.matrix, written.matrix
     assert a.shape == b.shape and b.nnz >= a.nnz
-    assert np.all(np.diff(b.indptr) == b.indptr[1])  # rows of one width: no placement row by row
+    if np.count_nonzero(b.data) == b.nnz:  # mostly zeros: compacted to the assembled matrix's entries
+        assert b.nnz == a.nnz
+        np.testing.assert_array_equal(b.indptr, a.indptr)
+    else:
+        assert np.all(np.diff(b.indptr) == b.indptr[1])  # rows of one width: no placement row by row
     rng = np.random.default_rng(0)
     for x in (rng.standard_normal(a.shape[0]), assembled.rhs):
         np.testing.assert_array_equal(a @ x, b @ x)
