@@ -232,14 +232,16 @@ def _corrected_reference(
     reference whole; where the preconditioner does not serve, the reference's matrix is solved.
 
     ``lean`` (the default) leaves out what the reference's nodal values do not need: the fits of
-    nodes no row uses (:func:`supports_rows_use`), a canonical matrix (GMRES only multiplies it: its
-    rows stay unsorted, sorted only for the fallback's own solve), and a second evaluation of the
-    known functions (the lower reference takes its transforms from the higher one's, ``shared``).
-    ``lean=False`` builds the reference as a solve would (for comparison: perf_estimate).
-    ``per_unknown``: fit on the nearest supports of that many neighbour values per local unknown
-    (:func:`nearest_supports`); where a fit is refused there, on the next step of the default
-    support's ladder, whole (as a solve whose default support is refused), or past the ladder's
-    node limit on the default supports whole. ``stage`` receives the seconds of each stage."""
+    nodes no row uses (:func:`supports_rows_use`), an assembled matrix (GMRES only multiplies it: its
+    rows are written straight from the fits, :func:`_reference_system`, summed and sorted only for
+    the fallback's own solve), and a second evaluation of the known functions (the lower reference
+    takes its transforms from the higher one's, ``shared``). ``lean=False`` builds the reference as
+    a solve would (for comparison: perf_estimate). ``per_unknown``: fit on the nearest supports of
+    that many neighbour values per local unknown (:func:`nearest_supports`; on a tensor grid built
+    from its stencil without the default supports, :func:`nearest_on_lattice`); where a fit is
+    refused there, on the next step of the default support's ladder, whole (as a solve whose
+    default support is refused), or past the ladder's node limit on the default supports whole.
+    ``stage`` receives the seconds of each stage."""
     from ..runtime.linear import solve_correction, solve_linear
     from ..runtime.solver import fit_used, prepare
     from ..runtime.threads import serial_blas
