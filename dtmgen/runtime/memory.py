@@ -23,13 +23,14 @@ radius, at most ``N``), ``F`` fields and ``k`` local unknowns holds, stage after
 The largest stage is the need. Each term is a lower bound of what the stage allocates (measured:
 the traced peaks of 22 solves from 729 to 2 x 10^5 nodes in 1D to 3D are 1.01 to 3.4 times the
 estimate, tests/test_memory_estimate.py), so it refuses only runs that cannot fit: ``--nodes
-100000000`` (206 GiB), poisson3d at spacing 0.005 (27 GiB), a kernel whose shape parameter makes
+100000000`` (206 GiB), poisson3d at spacing 0.004 (37 GiB), a kernel whose shape parameter makes
 every node every other's neighbour (``--shape-d 1000000``: ``m = N``), before any array is made,
 not after minutes of work or in the allocator. The need is the largest of the solve's and, where
 the result carries an error estimate, of its two reference solves (orders ``p + 1`` and ``p + 2``,
-their default supports searched and held, their fits, operators and rows counted on the ball that
-holds as many neighbours as their nearest supports keep; with ``estimate_support="default"`` on the
-default supports whole). The
+their fits, operators and rows counted on the ball that holds as many neighbours as their nearest
+supports keep, and their default supports searched and held, except on a box's tensor grid, whose
+nearest supports are built from the stencil; with ``estimate_support="default"`` on the default
+supports whole). The
 available memory is the kernel's ``MemAvailable`` (``/proc/meminfo``), at most the room under a
 control group's limit, else ``os.sysconf``'s available pages; where none can be read, nothing is
 refused.
@@ -251,6 +252,7 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
     from math import comb
 
     from ..expansion.limits import MAX_ORDER
+    from ..scene.domains import Box
     from .kernels import KERNELS
     from .nodes import grid_counts
     from .support import REFERENCE_NEIGHBOURS_PER_UNKNOWN, default_support, local_unknowns, module_unknowns
@@ -273,6 +275,7 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
     spacing = float(np.min(lengths / np.maximum(np.asarray(counts, dtype=float) - 1, 1)))
     fields, dim = len(scene.field_names), scene.dimension
     shared = not options.jitter and not curved
+    lattice = shared and isinstance(domain, Box)  # the nodes are a Lattice (runtime/nodes/grid.py)
 
     def need(
         order: int, unknowns: int, exponents: int, rho, h_factor, releases: bool = False, nearest: bool = False
@@ -287,6 +290,8 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
             steps = lengths / np.maximum(np.asarray(counts, dtype=float) - 1, 1)
             keep = math.ceil(REFERENCE_NEIGHBOURS_PER_UNKNOWN * unknowns / fields)
             kept = nearest_radius(radius, steps, keep)
+            if lattice:  # a box's tensor grid: built from the stencil at the kept radius, nothing wider held
+                radius, kept = kept, None
         return solve_need(counts, lengths, fraction, radius, fields, unknowns, exponents, order, shared, releases, kept)
 
     unknowns = module_unknowns(module)

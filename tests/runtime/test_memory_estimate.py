@@ -38,7 +38,7 @@ def sixteen_gib(monkeypatch):
     [
         (["poisson2d", "--method", "dtm3", "--nodes", "100000000"], ["9.967e+07 nodes", "fewer --nodes"]),
         (["bvp1d", "--method", "dtm3", "--spacing", "1e-9"], ["2e+09 nodes"]),
-        (["poisson3d", "--method", "dtm4", "--spacing", "0.005"], ["8.121e+06 nodes with 179 neighbours"]),
+        (["poisson3d", "--method", "dtm4", "--spacing", "0.005"], ["8.121e+06 nodes with 57 neighbours"]),
         (
             ["poisson2d", "--method", "dtm4", "--spacing", "0.05", "--kernel", "wendland-c2", "--shape-d", "1000000"],
             ["1.466e+04 nodes with 1.466e+04 neighbours", "--shape-d"],
