@@ -51,14 +51,19 @@ def reproduction_error(
         ids = nodes[batch]
         offsets = support_offsets(columns, nb.index[ids], ids) / h  # (n, m, dim)
         mono = monomials(module.EXPONENTS, offsets)  # (n, m, n_e)
+        padded = ~nb.mask[ids]  # padding slots carry no data
         if basis.per_node:  # (n, m, F, n_free), batched BLAS
             phi = (mono[:, None] @ basis.reduction[ids]).transpose(0, 2, 1, 3)
-        elif F == 1:  # one product over every node and neighbour, no stacked copy
-            phi = (mono.reshape(-1, n_e) @ basis.reduction[0]).reshape(len(ids), m, F, n_free)
+            phi[padded] = 0.0
+        elif F == 1:  # one product over every node and neighbour on the monomials' planes, no copy of them
+            planes = np.moveaxis(mono, -1, 0).reshape(n_e, -1)  # (n_e, n m), contiguous: monomials' own layout
+            phi_t = (basis.reduction[0].T @ planes).reshape(n_free, len(ids), m)
+            phi_t[:, padded] = 0.0
+            phi = phi_t.transpose(1, 2, 0)[:, :, None, :]  # (n, m, 1, n_free), a view
         else:  # one product per field over every node and neighbour
             flat = mono.reshape(-1, n_e)
             phi = np.stack([flat @ r for r in basis.reduction], axis=-2).reshape(len(ids), m, F, n_free)
-        phi *= nb.mask[ids][:, :, None, None]  # padding slots carry no data
+            phi[padded] = 0.0
         used = fits.pattern[ids]
         if len(used) and used[-1] - used[0] == len(used) - 1 and np.all(np.diff(used) == 1):
             operators = fits.patterns[used[0] : used[-1] + 1]  # every pattern once, in order: a view, no gathered copy
@@ -67,5 +72,6 @@ def reproduction_error(
         if fits.left is not None:  # node-dependent: left factor per node times the pattern's right factor
             operators = (fits.left[ids] @ operators.reshape(len(ids), n_t, m * F)).reshape(len(ids), -1, m, F)
         product = operators.reshape(len(ids), -1, m * F) @ phi.reshape(len(ids), m * F, -1)
-        largest = max(largest, float(np.max(np.abs(product - np.eye(n_free)[None]))))
+        product -= np.eye(n_free)
+        largest = max(largest, float(np.abs(product, out=product).max(initial=0.0)))
     return largest

@@ -151,12 +151,14 @@ def _neighbours_within(radius: float, steps: tuple[float, ...]) -> int:
 def nearest_radius(radius: float, steps: np.ndarray, keep: int) -> float:
     """The smallest radius up to ``radius`` whose ball around a lattice point of ``steps`` holds
     ``keep`` lattice points (the point itself included), or ``radius`` where none does."""
-    if neighbours_within(radius, steps) <= keep:
+    steps = tuple(float(s) for s in np.asarray(steps, dtype=float))  # once, not at each of the 40 counts
+    radius = float(radius)
+    if _neighbours_within(radius, steps) <= keep:
         return radius
     low, high = 0.0, radius
     for _ in range(40):  # bisection on the count, which grows with the radius
         middle = (low + high) / 2
-        if neighbours_within(middle, steps) >= keep:
+        if _neighbours_within(middle, steps) >= keep:
             high = middle
         else:
             low = middle
