@@ -4,10 +4,12 @@
 Each case is solved ``repeats`` times in one process after two warm-up solves (module cache, kernel
 derivatives and compiled scene warm); the figures are the fastest call's stages (``result.timings``),
 the wall time fem_compare times (``total`` less scene loading and code generation), the part of it
-outside the local fits (less ``local_solve``, the fits' own stage), the consistency self-check of
-the fits (``check``: inside ``total``, before the global solve, which a large solve makes without
-the supports; part of ``rest``) and the whole library call (with the result's checks after
-``total``: the L2 error, the method's range). Then a cProfile of ``repeats`` solves of the 629-node
+outside the local fits (less ``local_solve``, the fits' own stage), the functions of :data:`INNER`
+(the consistency self-check of the fits, ``check``: inside ``total``, before the global solve, which
+a large solve makes without the supports, part of ``rest``; inside ``local_solve``, a grid's
+distinct patterns, ``patterns``, their mirror classes, ``classes``, and the pseudo-inverses of the
+weighted designs, ``pinv``, the fits' algebra) and the whole library call (with the result's
+checks after ``total``: the L2 error, the method's range). Then a cProfile of ``repeats`` solves of the 629-node
 order-6 case lists the functions of most own time.
 
 With ``--set baseline=PATH``, ``PATH`` a checkout of another commit (``git archive COMMIT | tar -x
@@ -24,6 +26,7 @@ call's process as it starts, whose small solves pay each temporary's page faults
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import subprocess
@@ -39,6 +42,16 @@ QUICK = "the 171-node order-6 case, 5 solves, no baseline, no profile"
 CASES = ((6, 0.5), (6, 4 / 11), (6, 0.25), (8, 0.5), (8, 4 / 11), (8, 0.25))
 #: The stages of ``result.timings``, in the order they run.
 STAGES = ("neighbours", "kernel", "local_solve", "assembly", "solve")
+#: Functions timed inside each solve, by the name of their column: the consistency self-check (inside
+#: ``total``, part of "rest") and two parts of the local fits (``local_solve``): the bookkeeping of the
+#: shared patterns (a grid's distinct patterns and their mirror classes) and the fits' algebra (the
+#: pseudo-inverses of the weighted designs: QR or Cholesky, the triangular inverse, the products).
+INNER = {
+    "check": ("dtmgen.runtime.solver", "fit_consistency"),
+    "patterns": ("dtmgen.runtime.local", "_lattice_patterns"),
+    "classes": ("dtmgen.runtime.local", "pattern_classes"),
+    "pinv": ("dtmgen.runtime.methods.least_squares", "least_squares_pseudo_inverse"),
+}
 PROFILED = (6, 0.25)
 TOP = 14
 
@@ -54,19 +67,24 @@ def measure(cases, repeats: int) -> dict:
     fem_compare times, that wall outside the fits and the whole call (milliseconds)."""
     import time
 
-    from dtmgen.runtime import solve, solver
+    from dtmgen.runtime import solve
 
-    checked = []  # the consistency self-check's seconds in each solve (solver.fit_consistency, inside total)
-    check = solver.fit_consistency
+    # seconds inside each solve (summed over its calls) of the functions of INNER, patched here
+    spent = {name: 0.0 for name in INNER}
+    patched = []
+    for name, (module_name, attribute) in INNER.items():
+        module = importlib.import_module(module_name)
+        original = getattr(module, attribute)
 
-    def timed_check(d):
-        start = time.perf_counter()
-        try:
-            return check(d)
-        finally:
-            checked.append(time.perf_counter() - start)
+        def timed(*args, _original=original, _name=name, **kwargs):
+            start = time.perf_counter()
+            try:
+                return _original(*args, **kwargs)
+            finally:
+                spent[_name] += time.perf_counter() - start
 
-    solver.fit_consistency = timed_check
+        setattr(module, attribute, timed)
+        patched.append((module, attribute, original))
     out = {}
     for order, spacing in cases:
         options = _options(order, spacing)
@@ -74,6 +92,8 @@ def measure(cases, repeats: int) -> dict:
             solve("poisson2d", options)
         best: dict | None = None
         for _ in range(repeats):
+            for name in spent:
+                spent[name] = 0.0
             start = time.perf_counter()
             result = solve("poisson2d", options)
             call = time.perf_counter() - start
@@ -81,7 +101,7 @@ def measure(cases, repeats: int) -> dict:
             wall = t["total"] - t["scene"] - t["generate"]
             row = {stage: t.get(stage, 0.0) * 1e3 for stage in STAGES}
             row.update(
-                check=checked[-1] * 1e3,
+                **{name: seconds * 1e3 for name, seconds in spent.items()},
                 wall=wall * 1e3,
                 outside_fits=(wall - t["local_solve"]) * 1e3,
                 call=call * 1e3,
@@ -93,10 +113,12 @@ def measure(cases, repeats: int) -> dict:
             else:
                 best["call"] = min(best["call"], row["call"])
             best["after_total"] = min(best["after_total"], row["after_total"])
-            best["check"] = min(best["check"], row["check"])
+            for name in spent:
+                best[name] = min(best[name], row[name])
         best.update(nodes=int(result.nodes.count), error=float(result.l2_error_percent))
         out[f"{order},{spacing}"] = best
-    solver.fit_consistency = check
+    for module, attribute, original in patched:
+        setattr(module, attribute, original)
     return out
 
 
@@ -169,7 +191,7 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
                         raise AssertionError(f"{label}, case {key}: the error changed between runs")
                 if found["profile"]:
                     profiles[label] = found["profile"]
-    columns = (*STAGES, "rest", "check", "wall", "outside_fits", "after_total", "call")
+    columns = (*STAGES, "rest", *INNER, "wall", "outside_fits", "after_total", "call")
     print(
         f"warm dtmgen.runtime.solve('poisson2d', dtm4, rho 5), allocator {allocator}, fastest of {repeats} in each "
         f"of {rounds} rounds, ms:"
@@ -182,7 +204,7 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
             name = f"p={order} {row['nodes']} nodes"
             print(f"{name:<22}{label:<15}" + "".join(f"{row[c]:13.3f}" for c in columns) + f"   {row['error']:.4e}")
             suffix = "" if label == "this checkout" else f" ({label})"
-            for c in ("wall", "outside_fits", "check", "call"):
+            for c in ("wall", "outside_fits", *INNER, "call"):
                 report.figure(f"{name}: {c}{suffix}", row[c], "ms", f"fastest of {repeats} x {rounds}")
         if "baseline" in sources:
             mine, base = results["this checkout"][key], results["baseline"][key]

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 _MIX_SEED = 0
@@ -12,6 +14,15 @@ _MIX_SEED = 0
 QUANTUM = 2.0**40
 
 
+@lru_cache(maxsize=64)
+def _mix(width: int) -> np.ndarray:
+    """The odd 64-bit multipliers that hash a row of ``width`` words (the same for every call:
+    drawn once per width, not by a new generator each call)."""
+    mix = np.random.default_rng(_MIX_SEED).integers(1, 2**63, size=width, dtype=np.uint64) | np.uint64(1)
+    mix.flags.writeable = False
+    return mix
+
+
 def distinct_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One row index per distinct row of ``keys (n, k)`` (int64) and each row's distinct number,
     ``keys[first][inverse] == keys``. Rows are hashed to one integer each and the hashes made
@@ -19,7 +30,7 @@ def distinct_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     comparing whole rows."""
     keys = np.ascontiguousarray(keys, dtype=np.int64)
     words = keys.reshape(len(keys), -1).view(np.uint64)
-    mix = np.random.default_rng(_MIX_SEED).integers(1, 2**63, size=words.shape[1], dtype=np.uint64) | np.uint64(1)
+    mix = _mix(words.shape[1])
     with np.errstate(over="ignore"):
         hashed = words @ mix  # wraps modulo 2^64
     _, first, inverse = np.unique(hashed, return_index=True, return_inverse=True)
