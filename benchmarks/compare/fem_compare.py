@@ -3,7 +3,11 @@
 Same box [0, 4] x [0, 9], same source (-Lap T = 2 sin x cos y), same Dirichlet data, same error
 measure: the relative L2 error in percent over the solution's nodal values (FEM: all Lagrange
 degrees of freedom; meshless: all nodes). Times are wall seconds of mesh/nodes + assembly +
-solve in this process, after a warm-up run of each configuration (dtmgen: module cache warm).
+solve in this process, after a warm-up run of each configuration (dtmgen: module cache warm;
+its ``total`` less scene loading and code generation, :func:`_dtmgen_wall`: what a warm call finds
+cached is its generated module, compiled scene and kernel derivatives, nothing of its node set or
+data, so every timed call makes its nodes, supports, fits, matrix and factors anew; the fastest
+configuration's whole library call is printed beside it, :func:`_dtmgen_call`).
 Every family sweeps the same density of configurations: meshes of n x about 9/4 n squares (FEM,
 each split into two triangles) and grids of spacing 4 / n (dtmgen and RBF-FD: n + 1 nodes along x,
 about 9/4 n + 1 along y), with n = round(4 * 2^(k/2)) (:data:`SIZES`: 4, 6, 8, 11, 16, ..., a
@@ -138,6 +142,7 @@ def dtmgen_runs(quick: bool) -> list[dict]:
                 "label": f"{method} p={order} h={spacing:.4g}"
                 + (f" rho={rho:g}" if (order, rho) in SMALLER_SUPPORTS else ""),
                 "again": lambda kwargs=kwargs: _dtmgen_wall(solve("poisson2d", SolveOptions(**kwargs))),
+                "call": lambda kwargs=kwargs: _dtmgen_call(solve, kwargs),
             }
         )
         print(
@@ -153,6 +158,15 @@ def _dtmgen_wall(result) -> float:
     return result.timings["total"] - result.timings["generate"] - result.timings["scene"]
 
 
+def _dtmgen_call(solve, kwargs: dict) -> float:
+    """The wall seconds of the whole library call ``solve("poisson2d", options)``: the timed wall
+    of :func:`_dtmgen_wall` with the scene's loading and the module cache's lookup before it and the
+    result's checks after ``total`` (the L2 error against the exact solution, the method's range)."""
+    start = time.perf_counter()
+    solve("poisson2d", SolveOptions(**kwargs))
+    return time.perf_counter() - start
+
+
 #: Alternated rounds of the side-by-side timing of the fastest configurations of each target.
 ROUNDS = 5
 #: Each side's candidates for a target, timed again side by side: its fastest configurations that
@@ -161,18 +175,26 @@ CANDIDATES = 3
 CANDIDATE_SPREAD = 2.0
 
 
-def side_by_side(ours: list[dict], theirs: list[dict], rounds: int = ROUNDS) -> tuple[dict, float, dict, float]:
+def side_by_side(
+    ours: list[dict], theirs: list[dict], rounds: int = ROUNDS
+) -> tuple[dict, float, dict, float, float | None]:
     """Each side's candidate runs timed again in alternation, ``rounds`` rounds (all of one side's,
     then all of the other's, each round): both sides see the machine as it is then (its speed
     drifts over the minutes the sweep takes, and a sweep time is one best of three, so the fastest
-    in the sweep need not be the fastest). Returns each side's fastest candidate and its least time."""
+    in the sweep need not be the fastest). A run with a ``call`` (dtmgen's whole library call) has
+    it timed too, right after its ``again``. Returns each side's fastest candidate and its least
+    time, and the least whole call of our fastest (None where it has none)."""
     times: dict[int, list[float]] = {id(r): [] for r in (*ours, *theirs)}
+    calls: dict[int, list[float]] = {id(r): [] for r in ours if "call" in r}
     for _ in range(rounds):
         for r in (*ours, *theirs):
             times[id(r)].append(r["again"]())
+            if id(r) in calls:
+                calls[id(r)].append(r["call"]())
     mine = min(ours, key=lambda r: min(times[id(r)]))
     peer = min(theirs, key=lambda r: min(times[id(r)]))
-    return mine, min(times[id(mine)]), peer, min(times[id(peer)])
+    call = min(calls[id(mine)]) if id(mine) in calls else None
+    return mine, min(times[id(mine)]), peer, min(times[id(peer)]), call
 
 
 def candidates(runs: list[dict], families: list[str], target: float) -> list[dict]:
@@ -262,7 +284,7 @@ def run(report: Report) -> None:
         name = f"at {t:g} %: scikit-fem's least time / dtmgen's"
         if best_ours and best_fem:
             rounds = 2 if report.quick else ROUNDS
-            best_ours, ours_time, best_fem, fem_time = side_by_side(mine, peers, rounds)
+            best_ours, ours_time, best_fem, fem_time, call_time = side_by_side(mine, peers, rounds)
             tried = ", ".join(r["label"] for r in mine) + " against " + ", ".join(r["label"] for r in peers)
             print(
                 f"target {t:g} %: dtmgen {ours_time:.4f} s ({best_ours['label']}), scikit-fem {fem_time:.4f} s "
@@ -271,6 +293,12 @@ def run(report: Report) -> None:
             )
             note = f"{best_fem['label']} against {best_ours['label']}, best of {rounds} alternated rounds"
             report.figure(name, fem_time / ours_time, "x", note)
+            if call_time is not None:  # the whole library call, timed in the same rounds
+                print(
+                    f"  its whole library call (scene loading, module cache lookup, the result's checks after "
+                    f"total): {call_time:.4f} s, FEM / dtmgen = {fem_time / call_time:.1f}"
+                )
+                report.figure(f"{name}, dtmgen's whole library call", fem_time / call_time, "x", note)
         else:
             report.figure(name, None, "x", "a side did not reach this error")
             ours_text = f"{best_ours['time']:.3f} s" if best_ours else "not reached"
