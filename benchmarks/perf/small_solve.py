@@ -1,5 +1,6 @@
 """Warm small solves in process: where a 171-, a 312- and a 629-node poisson2d solve (dtm4, orders
-6 and 8, rho 5) spend their time, and with ``--set baseline=PATH`` the same beside another checkout.
+6 and 8, rho 5, or ``--set rho=R``) spend their time, and with ``--set baseline=PATH`` the same
+beside another checkout.
 
 Each case is solved ``repeats`` times in one process after two warm-up solves (module cache, kernel
 derivatives and compiled scene warm); the figures are the fastest call's stages (``result.timings``),
@@ -56,18 +57,18 @@ PROFILED = (6, 0.25)
 TOP = 14
 
 
-def _options(order: int, spacing: float):
+def _options(order: int, spacing: float, rho: float = 5.0):
     from dtmgen import SolveOptions
 
-    return SolveOptions(method="dtm4", order=order, spacing=spacing, kernel="rsgf", rho=5.0)
+    return SolveOptions(method="dtm4", order=order, spacing=spacing, kernel="rsgf", rho=rho)
 
 
-def measure(cases, repeats: int) -> dict:
+def measure(cases, repeats: int, rho: float = 5.0) -> dict:
     """The fastest of ``repeats`` warm solves of each case, in this process: its stages, the wall
     fem_compare times, that wall outside the fits and the whole call (milliseconds)."""
     import time
 
-    from dtmgen.runtime import solve
+    from dtmgen.runtime import LocalSystemError, solve
 
     # seconds inside each solve (summed over its calls) of the functions of INNER, patched here
     spent = {name: 0.0 for name in INNER}
@@ -87,9 +88,13 @@ def measure(cases, repeats: int) -> dict:
         patched.append((module, attribute, original))
     out = {}
     for order, spacing in cases:
-        options = _options(order, spacing)
-        for _ in range(2):
-            solve("poisson2d", options)
+        options = _options(order, spacing, rho)
+        try:
+            for _ in range(2):
+                solve("poisson2d", options)
+        except LocalSystemError as exc:  # a support too small for the order here (rho 4 at order 8, spacing 1/2)
+            out[f"{order},{spacing}"] = {"refused": str(exc)[:80]}
+            continue
         best: dict | None = None
         for _ in range(repeats):
             for name in spent:
@@ -122,7 +127,7 @@ def measure(cases, repeats: int) -> dict:
     return out
 
 
-def profile(repeats: int, top: int = TOP) -> list[tuple[str, float, int]]:
+def profile(repeats: int, top: int = TOP, rho: float = 5.0) -> list[tuple[str, float, int]]:
     """The ``top`` functions of most own time over ``repeats`` warm solves of :data:`PROFILED`:
     ``(function, milliseconds per solve, calls per solve)``."""
     import cProfile
@@ -130,7 +135,7 @@ def profile(repeats: int, top: int = TOP) -> list[tuple[str, float, int]]:
 
     from dtmgen.runtime import solve
 
-    options = _options(*PROFILED)
+    options = _options(*PROFILED, rho)
     solve("poisson2d", options)
     profiler = cProfile.Profile()
     profiler.enable()
@@ -146,7 +151,9 @@ def profile(repeats: int, top: int = TOP) -> list[tuple[str, float, int]]:
     return sorted(rows, key=lambda r: -r[1])[:top]
 
 
-def _worker(source: Path, cache: str, repeats: int, cases, with_profile: bool, allocator: str = "system") -> dict:
+def _worker(
+    source: Path, cache: str, repeats: int, cases, with_profile: bool, allocator: str = "system", rho: float = 5.0
+) -> dict:
     """``measure`` (and ``profile``) in a fresh process running the checkout ``source``: this file
     is loaded by its path, so the other checkout needs only its ``dtmgen``; the process starts in
     ``source`` (``python -c`` puts its working folder first on the path)."""
@@ -156,8 +163,8 @@ def _worker(source: Path, cache: str, repeats: int, cases, with_profile: bool, a
         + (keep if allocator == "keep" else "")
         + f"spec = importlib.util.spec_from_file_location('small_solve_worker', {str(Path(__file__).resolve())!r}); "
         "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
-        f"out = {{'cases': m.measure({list(cases)!r}, {repeats}), 'dtmgen': dtmgen.__file__}}; "
-        f"out['profile'] = m.profile({repeats}) if {with_profile} else []; print(json.dumps(out))"
+        f"out = {{'cases': m.measure({list(cases)!r}, {repeats}, {rho!r}), 'dtmgen': dtmgen.__file__}}; "
+        f"out['profile'] = m.profile({repeats}, rho={rho!r}) if {with_profile} else []; print(json.dumps(out))"
     )
     env = {**os.environ, "PYTHONPATH": str(source), "DTMGEN_CACHE": cache}
     done = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env, cwd=source)
@@ -167,7 +174,15 @@ def _worker(source: Path, cache: str, repeats: int, cases, with_profile: bool, a
     return found
 
 
-def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 3, allocator: str = "system") -> None:
+def run(
+    report: Report,
+    *,
+    baseline: str = "",
+    repeats: int = 40,
+    rounds: int = 3,
+    allocator: str = "system",
+    rho: float = 5.0,
+) -> None:
     if allocator not in ("system", "keep"):
         raise ValueError(f"allocator is 'system' or 'keep', not {allocator!r}")
     cases = CASES[:1] if report.quick else CASES
@@ -181,8 +196,11 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
             for label, source in sources.items():  # alternating: both see the machine as it is
                 cache = os.path.join(tmp, label.replace(" ", "-"))
                 profiled = r == rounds - 1 and not report.quick
-                found = _worker(source, cache, repeats, cases, profiled, allocator)
+                found = _worker(source, cache, repeats, cases, profiled, allocator, float(rho))
                 for key, row in found["cases"].items():
+                    if "refused" in row:
+                        results[label][key] = row
+                        continue
                     kept = results[label].setdefault(key, row)
                     for name, value in row.items():
                         if name not in ("nodes", "error"):
@@ -193,12 +211,15 @@ def run(report: Report, *, baseline: str = "", repeats: int = 40, rounds: int = 
                     profiles[label] = found["profile"]
     columns = (*STAGES, "rest", *INNER, "wall", "outside_fits", "after_total", "call")
     print(
-        f"warm dtmgen.runtime.solve('poisson2d', dtm4, rho 5), allocator {allocator}, fastest of {repeats} in each "
-        f"of {rounds} rounds, ms:"
+        f"warm dtmgen.runtime.solve('poisson2d', dtm4, rho {float(rho):g}), allocator {allocator}, "
+        f"fastest of {repeats} in each of {rounds} rounds, ms:"
     )
     print(f"{'case':<22}{'source':<15}" + "".join(f"{c:>13}" for c in columns) + "   error %")
     for key in results["this checkout"]:
         order, spacing = key.split(",")
+        if any("refused" in results[label][key] for label in sources):
+            print(f"p={order} h={float(spacing):.4g}: refused ({results['this checkout'][key].get('refused', '')})")
+            continue
         for label in sources:
             row = results[label][key]
             name = f"p={order} {row['nodes']} nodes"
