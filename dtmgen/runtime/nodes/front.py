@@ -138,39 +138,53 @@ class NodeGrid:
         return out
 
     def _conflicts(self, points, h, level) -> np.ndarray:
+        """Each point's test against the nodes of every level it reaches, in two passes over the
+        cells: first the block of 3^d cells around its own (where a conflicting node mostly lies:
+        a candidate in a filled region conflicts there), then the rest of the stencil for the points
+        not yet in conflict. A point conflicts where any node is closer, so the passes' split does
+        not change the answer, only how many slots are gathered."""
         out = np.zeros(len(points), dtype=bool)
         limit = (self.zeta * h) ** 2
         for lc in np.unique(level):
             sel = np.flatnonzero(level == lc)
             reach = self.zeta * float(h[sel].max())
             at = points[sel]
-            for lv in range(max(0, int(lc) - self.down), self.levels):
-                grid = self.grids[lv]
-                if grid is None:
-                    continue
-                flat = self._stencil(grid, reach)
-                cells = self._cells(grid, at)[:, None] + flat[None, :]
-                ids = grid["slots"][cells].reshape(len(sel), -1)
-                filled = np.flatnonzero(ids >= 0)  # most slots are empty: only the filled ones are gathered
-                if not len(filled):
-                    continue
-                row = filled // ids.shape[1]
-                node = ids.ravel()[filled]
-                d2 = np.zeros(len(filled))
-                for axis in range(self.dim):  # one axis at a time: gathers of single coordinates
-                    gap = self.columns[axis].take(node)
-                    gap -= at[:, axis].take(row)
-                    gap *= gap
-                    d2 += gap
-                hit = row[d2 < limit[sel].take(row)]
-                out[sel[hit]] = True
+            found = np.zeros(len(sel), dtype=bool)
+            levels = [lv for lv in range(max(0, int(lc) - self.down), self.levels) if self.grids[lv] is not None]
+            cells = {lv: self._cells(self.grids[lv], at) for lv in levels}
+            rows = np.arange(len(sel))
+            for near in (True, False):
+                if not near:
+                    rows = np.flatnonzero(~found)
+                    if not len(rows):
+                        break
+                for lv in levels:
+                    grid = self.grids[lv]
+                    flat = self._stencil(grid, reach, near)
+                    if not len(flat):
+                        continue
+                    ids = grid["slots"][cells[lv][rows][:, None] + flat[None, :]].reshape(len(rows), -1)
+                    filled = np.flatnonzero(ids >= 0)  # most slots are empty: only the filled ones are gathered
+                    if not len(filled):
+                        continue
+                    row = rows.take(filled // ids.shape[1])
+                    node = ids.ravel()[filled]
+                    d2 = np.zeros(len(filled))
+                    for axis in range(self.dim):  # one axis at a time: gathers of single coordinates
+                        gap = self.columns[axis].take(node)
+                        gap -= at[:, axis].take(row)
+                        gap *= gap
+                        d2 += gap
+                    found[row[d2 < limit.take(sel.take(row))]] = True
+            out[sel[found]] = True
         return out
 
-    def _stencil(self, grid: dict, reach: float) -> np.ndarray:
+    def _stencil(self, grid: dict, reach: float, near: bool) -> np.ndarray:
         """Flat offsets of the cells within ``reach`` of a point's cell: the block of
         ``ceil(reach / size)`` cells each way, less those no point of which lies within ``reach``
         of any point of the centre cell (a block's corners: a fifth of the 2D block, half the
-        3D one), whose nodes could not conflict."""
+        3D one), whose nodes could not conflict; ``near``: only the 3^d cells that touch the centre
+        cell (none of whose points is farther from it than nothing), else only the others."""
         w = int(math.ceil(reach / grid["size"] - 1e-9))
         if w > self.pad:
             w = self.pad
@@ -182,7 +196,8 @@ class NodeGrid:
             gaps = np.maximum(np.abs(offsets) - 1, 0) * grid["size"]  # the least distance per axis between the cells
             block = grid[("block", w)] = (offsets @ grid["strides"], np.einsum("sd,sd->s", gaps, gaps))
         flat, gap2 = block
-        return flat[gap2 < (reach * (1 + 1e-9)) ** 2]
+        within = gap2 < (reach * (1 + 1e-9)) ** 2
+        return flat[within & (gap2 == 0) if near else within & (gap2 > 0)]
 
 
 def resolve(candidates: np.ndarray, h: np.ndarray, zeta: float = ZETA) -> np.ndarray:

@@ -43,20 +43,30 @@ def surface_nodes(domain: Domain, spacing: Spacing, rank: dict[str, int], rng: n
             return
         if insert:  # a front's nodes are in the grid already
             grid.insert(points, spacing.check(points))
+        leaf_of = np.asarray(leaf_of)
+        normals = np.empty_like(points)
+        for k in np.unique(leaf_of):  # each leaf's normals at all its points at once
+            at = leaf_of == k
+            normals[at] = leaves[k].normal(points[at])
         out_p.append(points)
         out_part.append(np.array([parts.index(leaves[k].part) for k in leaf_of]))
-        out_n.append(np.vstack([leaves[k].normal(points[i : i + 1]) for i, k in enumerate(leaf_of)]))
+        out_n.append(normals)
 
     # corners: three surfaces within reach, Newton on the three equations
     triple = np.flatnonzero(near.sum(axis=0) >= 3)
     corner_sets: dict[tuple[int, ...], list[np.ndarray]] = {}
-    for i in triple:
-        ids = tuple(np.argsort(distance[:, i])[:3])
-        x = _project_many(samples[i : i + 1], [leaves[k] for k in ids])
-        if abs(float(tree.evaluate(x)[0][0])) < tol and np.all(
-            np.abs(np.stack([leaves[k].distance(x) for k in ids])) < tol
-        ):
-            corner_sets.setdefault(tuple(sorted(ids)), []).append(x[0])
+    nearest = [tuple(np.argsort(distance[:, i])[:3]) for i in triple]
+    corner_of: dict[int, np.ndarray] = {}  # each sample's corner where its projection lands on all three
+    for ids in dict.fromkeys(nearest):  # the samples of each triple of surfaces projected at once
+        members = [i for i, other in zip(triple, nearest, strict=True) if other == ids]
+        x = _project_many(samples[members], [leaves[k] for k in ids])
+        on = (np.abs(tree.evaluate(x)[0]) < tol) & np.all(
+            np.abs(np.stack([leaves[k].distance(x) for k in ids])) < tol, axis=0
+        )
+        corner_of.update((i, row) for i, row, ok in zip(members, x, on, strict=True) if ok)
+    for i, ids in zip(triple, nearest, strict=True):  # in the samples' order, as found one by one
+        if i in corner_of:
+            corner_sets.setdefault(tuple(sorted(ids)), []).append(corner_of[i])
     for ids, found in corner_sets.items():
         found = np.array(found)
         keep = resolve(found, np.full(len(found), 0.25 * h_min))
