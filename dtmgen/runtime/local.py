@@ -44,7 +44,7 @@ from .methods.base import ScaledKernel, kernel_radius
 from .monomials import monomials
 from .neighbours import Neighbourhood, support_offsets
 from .symmetry import SharedClasses, basis_symmetries, pattern_classes
-from .threads import CHUNK, map_blocks
+from .threads import CHUNK, HELPERS, map_blocks
 
 
 @dataclass(frozen=True)
@@ -205,6 +205,38 @@ BLOCK_BYTES = 256 * 2**20
 MIN_BLOCK = 64
 
 
+def lattice_block_size(count: int, width: int, step: int) -> int:
+    """Nodes per block of a tensor grid's fits whose patterns come from the index differences and
+    share their mirror classes' fits (:func:`mirrored_lattice`): there the per-node arrays are the
+    index differences and their checks (about :data:`LATTICE_SLOT_BYTES` a neighbour), the basis
+    and the factorisations being per pattern, so the blocks are as large as those arrays and the
+    threads allow (each block finds its patterns and classes again: poisson3d at order 4 on 27 000
+    nodes found 1 096 patterns in blocks of 1 388 nodes, 441 in three blocks). The first block runs
+    alone, so the rest are split between the threads. Results do not depend on the blocks there
+    (the classes' canonical images are snapped to the lattice and fitted once for all blocks)."""
+    cap = min(CHUNK, max(MIN_BLOCK, BLOCK_BYTES // max(LATTICE_SLOT_BYTES * width, 1)))
+    return int(max(step, min(cap, -(-count // (HELPERS + 2)))))
+
+
+#: Bytes a block of lattice fits holds per neighbour slot of a node (:func:`lattice_block_size`).
+LATTICE_SLOT_BYTES = 32
+
+
+def mirrored_lattice(problem: FitProblem, settings: FitSettings, fitter: LocalMethod) -> bool:
+    """Whether every block of a tensor grid's fits maps its patterns' operators from mirror
+    classes shared by all blocks (what :func:`_fit_block` does on a whole lattice with mirror
+    sharing, a least-squares method, a node-independent basis and a symmetric basis and kernel)."""
+    return (
+        problem.whole_lattice
+        and settings.share_patterns
+        and settings.share_mirrors
+        and fitter.least_squares
+        and not problem.basis.per_node
+        and problem.scale is None
+        and basis_symmetries(problem.basis, problem.kernel) is not None
+    )
+
+
 def block_size(width: int, monomials: int, unknowns: int, fields: int) -> int:
     """Nodes per block of fits: :data:`CHUNK`, fewer where a block's per-node arrays (about
     ``width (monomials + 4 fields unknowns)`` doubles a node) would pass :data:`BLOCK_BYTES`."""
@@ -337,6 +369,9 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     if basis.per_node and fitter.node_dependent:
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
     on_lattice = problem.whole_lattice and lattice_patterns_apply(problem.lattice, nb.radius, problem.h)
+    if on_lattice and mirrored_lattice(problem, settings, fitter):
+        step = lattice_block_size(N, nb.index.shape[1], step)
+        starts = range(0, N, step)
     # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
     table = SharedClasses() if problem.whole_lattice and settings.share_mirrors and len(starts) > 1 else None
 

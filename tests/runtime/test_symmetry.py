@@ -347,3 +347,27 @@ def test_first_and_inverse_are_uniques(size):
     got_first, got_inverse = sym.first_and_inverse(values)
     assert np.array_equal(got_first, first) and np.array_equal(got_inverse, inverse.ravel())
     assert got_first.dtype == np.intp and got_inverse.dtype == np.int64
+
+
+def test_a_mirrored_grids_blocks_are_sized_by_its_per_node_arrays(monkeypatch):
+    """On a grid whose fits come from mirror classes the per-node arrays are the supports' index
+    differences, not the fits' work arrays: its blocks are split between the threads instead of
+    sized by the work arrays (every block finds its patterns and classes again); without the
+    mirror sharing the blocks stay as the work arrays size them."""
+    from dtmgen.runtime import local
+
+    monkeypatch.setattr(local, "HELPERS", 1, raising=False)  # two threads
+    monkeypatch.setattr(local, "BLOCK_BYTES", 2**22)  # work arrays of 4 MiB: small blocks
+    calls = []
+    block = local._fit_block
+
+    def counted(problem, settings, fitter, centers, *rest):
+        calls.append(centers)
+        return block(problem, settings, fitter, centers, *rest)
+
+    monkeypatch.setattr(local, "_fit_block", counted)
+    discretise("poisson3d", SolveOptions(method="dtm4", order=2, nodes=1000))
+    assert len(calls) == 3  # the first block, then one per thread
+    calls.clear()
+    discretise("poisson3d", SolveOptions(method="dtm4", order=2, nodes=1000, share_mirrors=False))
+    assert len(calls) > 3  # the work arrays' blocks (about 140 nodes each)
