@@ -442,7 +442,8 @@ def _fit_block(
     n = len(index)
     by_index, first, pattern_of = on_lattice and share and scale is None, None, None
     if by_index:  # a tensor grid's stencil supports: the patterns from the index differences, offsets of one node each
-        first, pattern_of = _lattice_patterns(index, nb.mask[centers], centers.start)
+        classes = None if nb.classes is None else nb.classes[centers]
+        first, pattern_of = _lattice_patterns(index, nb.mask[centers], centers.start, classes)
         if len(first) == n:  # nothing shared: every node in node order, as below
             by_index, first, pattern_of = False, None, None
             share = False
@@ -532,14 +533,28 @@ def _column_scale(basis, scale: np.ndarray) -> np.ndarray:
     return scale[:, None] ** -degree[None, :]
 
 
-def _lattice_patterns(index: np.ndarray, mask: np.ndarray, lo: int) -> tuple[np.ndarray, np.ndarray]:
+def _lattice_patterns(
+    index: np.ndarray, mask: np.ndarray, lo: int, classes: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """One node per distinct pattern and each node's pattern, for nodes ``lo, lo + 1, ...`` of a
     tensor grid numbered as its lattice whose supports come from its stencil
     (:func:`lattice_patterns_apply`): there equal index differences ``index[i] - i`` (padding
     apart) are equal integer offsets, so equal scaled offsets up to the coordinates' rounding,
     found without the offsets of every node (half the local work of a 10^5-node grid's
     higher orders). The first node of a pattern is the one :func:`_distinct_patterns` would
-    take, so the operators are the same."""
+    take, so the operators are the same. Given the supports' ``classes`` (:class:`Neighbourhood`),
+    only each class's first row is hashed: the same patterns in the same order, without the
+    rows of every node."""
+    if classes is not None:
+        _, first, of_class = np.unique(classes, return_index=True, return_inverse=True)
+        by_node = np.argsort(first)  # the classes in the order of their first nodes, as the rows come
+        first = first[by_node]
+        keys = index[first].astype(np.int64) - (lo + first)[:, None]
+        keys[~mask[first]] = np.iinfo(np.int64).max
+        order, rank = distinct_rows(keys)
+        slot = np.empty(len(by_node), dtype=np.int64)
+        slot[by_node] = np.arange(len(by_node))  # class number -> its place in node order
+        return first[order], rank[slot[of_class.ravel()]]
     keys = index.astype(np.int64) - np.arange(lo, lo + len(index))[:, None]
     keys[~mask] = np.iinfo(np.int64).max
     return distinct_rows(keys)

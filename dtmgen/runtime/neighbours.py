@@ -20,6 +20,10 @@ class Neighbourhood:
     index: np.ndarray  # (N, m) int (32-bit below INDEX32_LIMIT nodes), padded with the node itself
     mask: np.ndarray  # (N, m) bool
     radius: float
+    #: On a tensor grid's stencil supports, each node's support class ``(N,)``: nodes of one class
+    #: have the same row of index differences ``index[i] - i`` (padding apart), nodes of different
+    #: classes different ones (what the local fits find their patterns from); None elsewhere.
+    classes: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.index.dtype != index_dtype(len(self.index)):
@@ -76,7 +80,8 @@ def find_neighbours(points: np.ndarray, radius: float, lattice: Lattice | None =
         positions = lattice.positions()
         if not lattice.describes(points, positions):
             raise ValueError("the points are not the lattice's nodes in its order; search without the lattice")
-        return Neighbourhood(*_supports_on_lattice(lattice, positions, r), radius)
+        index, mask, classes = _supports_on_lattice(lattice, positions, r)
+        return Neighbourhood(index, mask, radius, classes)
     tree = cKDTree(points, **TREE_OPTIONS)
     index, mask = (_supports_by_pairs if n < KNN_FROM else _supports_by_nearest)(tree, n, r)
     columns = np.ascontiguousarray(points.T)  # by axis, for the offsets
@@ -197,11 +202,16 @@ def lattice_stencil(steps: tuple[float, ...], r: float, counts: tuple[int, ...])
     return inside[order]
 
 
-def _supports_on_lattice(lattice: Lattice, positions: list[np.ndarray], r: float) -> tuple[np.ndarray, np.ndarray]:
+def _supports_on_lattice(
+    lattice: Lattice, positions: list[np.ndarray], r: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A tensor grid's supports from its stencil, no search (``positions``: the nodes' integer
     positions by axis): node ``i``'s row is ``i`` plus the stencil's flat offsets where the whole
     stencil lies on the grid; the rows of nodes nearer a face than the stencil's reach keep the
-    offsets that stay on it (in the same order), padded with the node itself.
+    offsets that stay on it (in the same order), padded with the node itself. Returns the index,
+    the mask and each node's class (0 where the whole stencil lies on the grid, else one more than
+    its band class below: a class's offsets, along each axis at least to the reach both ways, tell
+    its capped distances, so different classes have different rows).
 
     Which offsets stay on the grid depends only on a node's distances to the faces, capped at the
     reach (per axis ``min(p, reach)`` below and ``min(count - 1 - p, reach)`` above): the nodes
@@ -238,6 +248,7 @@ def _supports_on_lattice(lattice: Lattice, positions: list[np.ndarray], r: float
     width = s if len(edge) < n else int(valid.sum(axis=1).max(initial=1))
     index = np.arange(n, dtype=dtype)[:, None] + flat[None, :width].astype(dtype)
     mask = np.ones((n, width), dtype=bool)
+    node_class = np.zeros(n, dtype=np.int32)
     if edge.size:  # per class, the offsets that stay on the grid first, in stencil order; padding (0) after
         order = np.argsort(~valid, axis=1, kind="stable")[:, :width]
         class_mask = np.take_along_axis(valid, order, axis=1)
@@ -247,4 +258,5 @@ def _supports_on_lattice(lattice: Lattice, positions: list[np.ndarray], r: float
         rows += edge.astype(dtype)[:, None]
         index[edge] = rows
         mask[edge] = class_mask[which]
-    return index, mask
+        node_class[edge] = which + 1
+    return index, mask, node_class

@@ -166,6 +166,16 @@ def test_lattice_supports_equal_the_kd_tree_search(scene, grid, rho):
     stencil = find_neighbours(nodes.points, rho * nodes.spacing, nodes.lattice)
     assert np.array_equal(searched.index, stencil.index)  # same nodes, same (canonical) order, same padding
     assert np.array_equal(searched.mask, stencil.mask)
+    _assert_classes_are_the_rows(stencil)
+
+
+def _assert_classes_are_the_rows(nb) -> None:
+    """The stencil supports' classes are the distinct rows of index differences, one to one."""
+    keys = nb.index.astype(np.int64) - np.arange(len(nb.index))[:, None]
+    keys[~nb.mask] = np.iinfo(np.int64).max
+    _, row = np.unique(keys, axis=0, return_inverse=True)
+    pairs = np.unique(np.stack([nb.classes, row.ravel()], axis=1), axis=0)
+    assert len(pairs) == len(np.unique(nb.classes)) == len(np.unique(row))
 
 
 @settings(max_examples=40, deadline=None)
@@ -183,6 +193,8 @@ def test_lattice_supports_equal_the_search_on_random_grids(scene_dim, counts, rh
     searched = find_neighbours(nodes.points, radius)
     stencil = find_neighbours(nodes.points, radius, nodes.lattice)
     assert np.array_equal(searched.index, stencil.index) and np.array_equal(searched.mask, stencil.mask)
+    _assert_classes_are_the_rows(stencil)
+    assert searched.classes is None  # a search knows no classes
 
 
 def test_a_support_far_wider_than_the_grid_costs_the_grid_and_keeps_each_node_first():
@@ -367,3 +379,21 @@ def test_a_library_solve_leaves_the_allocator_and_blas_threads_as_it_found_them(
     monkeypatch.setenv("DTMGEN_TUNE_MALLOC", "1")
     solve("poisson2d", SolveOptions(method="dtm3", order=2, spacing=0.5))
     assert calls == [1]  # opted in
+
+
+@pytest.mark.parametrize(
+    ("scene", "grid", "rho"), [("poisson3d", {"nodes": 3000}, 3.5), ("poisson2d", {"spacing": 0.25}, 5.1)]
+)
+def test_lattice_patterns_from_the_support_classes_equal_those_from_every_row(scene, grid, rho):
+    """One row hashed per support class: the same patterns, in the same order, with the same first
+    nodes as hashing every node's row, in any block of the grid."""
+    from dtmgen.runtime.local import _lattice_patterns
+
+    nodes = uniform_grid(load_scene(scene), **grid)
+    nb = find_neighbours(nodes.points, rho * nodes.spacing, nodes.lattice)
+    n = len(nb.index)
+    for lo, hi in [(0, n), (0, n // 3), (n // 3, n // 3 + 200), (n - 150, n)]:
+        rows = _lattice_patterns(nb.index[lo:hi], nb.mask[lo:hi], lo)
+        classes = _lattice_patterns(nb.index[lo:hi], nb.mask[lo:hi], lo, nb.classes[lo:hi])
+        assert len(rows[0]) > 1
+        assert np.array_equal(rows[0], classes[0]) and np.array_equal(rows[1], classes[1])
