@@ -7,92 +7,188 @@ default support (``runtime/support.py``: the first step of its ladder whose corn
 1.5 neighbour values per local unknown) and, in 3D, with the smaller supports that the same
 corner rule would pick if the ladder began below the thesis's rho = 4 (explicit ``rho`` with
 ``h_factor=1``): neighbours per node, distinct patterns, local work per node (kernel, local solves,
-assembly, best of ``rounds``), the whole solve per node (``dtmgen.runtime.solve`` from the scene:
-nodes, supports, local work, the global solve by ``auto`` and the local expansions, best of
-``rounds``) and the L2 error against the scene's exact solution. The figures: each case's local
-work and whole solve per node and error, and 3D's over 2D's per node at each order with the
-default support (the goal: 3D at the cost per node of 2D at the same order).
+assembly, best of ``rounds``, and each stage's best), the whole solve per node
+(``dtmgen.runtime.solve`` from the scene: nodes, supports, local work, the global solve by ``auto``
+and the local expansions, best of ``rounds``) and the L2 error against the scene's exact
+solution. The figures: each case's local work and whole solve per node and error, and 3D's over
+2D's per node at each order with the default support (the goal: 3D at the cost per node of 2D at
+the same order).
 
-    .venv/bin/python benchmarks/run.py perf_3d [--set nodes=27000] [--set rounds=3]
+With ``--set baseline=PATH`` (a checkout of another commit: ``git archive COMMIT | tar -x -C
+/tmp/base``) every case runs in fresh processes alternating between the two checkouts, each
+figure the least over ``rounds`` such pairs of processes (one measurement each), and the table
+shows both with the baseline's local work and whole solve over this checkout's.
+
+    .venv/bin/python benchmarks/run.py perf_3d [--set nodes=27000] [--set rounds=3] [--set baseline=PATH]
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
 import numpy as np
 
+from benchmarks.common.checkouts import checkouts
 from benchmarks.suite import Report
-from dtmgen import SolveOptions
-from dtmgen.runtime.solver import discretise, prepare, solve
-from dtmgen.runtime.support import corner_count, local_unknowns
-from dtmgen.scene import load_scene
 
 #: 3D's local work per node at most this many times 2D's at the same order.
 THREE_OVER_TWO = 1.0
 QUICK = "grids of about 10^3 nodes instead of 27 000 and block_cavity at spacing 0.25 instead of 0.1, one round"
+#: The stages of the local work (``discretise``'s timings).
+STAGES = ("kernel", "local_solve", "assembly")
 
 
-def measure(scene, rounds: int, **options):
+def cases(size: int, spacing: float) -> list[tuple[str, str, dict, float | None]]:
+    """``(label, scene, options, rho)``: rho None is the default support."""
+    out = []
+    for order in (2, 4):
+        out.append((f"poisson2d, order {order}", "poisson2d", dict(method="dtm4", order=order, nodes=size), None))
+        out.append((f"poisson3d, order {order}", "poisson3d", dict(method="dtm4", order=order, nodes=size), None))
+        for rho in (2.5, 3.0):
+            out.append((f"poisson3d, order {order}", "poisson3d", dict(method="dtm4", order=order, nodes=size), rho))
+    out.append(("block_cavity, order 2", "block_cavity", dict(method="dtm4", order=2, spacing=spacing), None))
+    out.append(("block_cavity, order 2", "block_cavity", dict(method="dtm4", order=2, spacing=spacing), 2.5))
+    return out
+
+
+def measure(scene_name: str, options: dict, rho: float | None, rounds: int) -> dict:
+    """One case in this process: its supports, the best of ``rounds`` of each stage and of the
+    local work per node (us), the best whole solve per node (us) and the error; ``skipped`` where
+    the corner support holds too few neighbours for an explicit ``rho``."""
+    from dtmgen import SolveOptions
+    from dtmgen.runtime.solver import discretise, prepare, solve
+    from dtmgen.runtime.support import corner_count, local_unknowns
+    from dtmgen.scene import load_scene
+
+    scene = load_scene(scene_name)
+    if rho is not None:
+        unknowns = local_unknowns(scene, options["order"], None, "dtm")
+        corner = corner_count(rho, scene.dimension)
+        if corner < 1.5 * unknowns:
+            return {"skipped": f"corner holds {corner} < 1.5 x {unknowns} unknowns"}
+        options = dict(options, rho=rho, h_factor=1.0)
     setup = prepare(scene, SolveOptions(**options))
-    best = np.inf
+    best = dict.fromkeys((*STAGES, "local"), np.inf)
     for _ in range(rounds):
         t = discretise(setup.scene, setup=setup).timings
-        best = min(best, t["kernel"] + t["local_solve"] + t["assembly"])
-    d = discretise(setup.scene, setup=setup)
+        for stage in STAGES:
+            best[stage] = min(best[stage], t[stage])
+        best["local"] = min(best["local"], sum(t[stage] for stage in STAGES))
+    patterns = discretise(setup.scene, setup=setup).fits.patterns.shape[0]
     whole = np.inf
     for _ in range(rounds):
         result = solve(scene, SolveOptions(**options))
         whole = min(whole, result.timings["total"] - result.timings["scene"] - result.timings["generate"])
-    neighbours = float(setup.neighbours.mask.sum(axis=1).mean())
-    return setup, best, whole, neighbours, d.fits.patterns.shape[0], result.l2_error_percent, result.extra["solver"]
+    n = setup.nodes.count
+    row = {k: 1e6 * v / n for k, v in best.items()}
+    return row | {
+        "nodes": n,
+        "support": f"rho {setup.kernel.parameter:g}, h {setup.h / setup.nodes.spacing:g}",
+        "neighbours": float(setup.neighbours.mask.sum(axis=1).mean()),
+        "patterns": int(patterns),
+        "whole": 1e6 * whole / n,
+        "error": float(result.l2_error_percent),
+        "solver": str(result.extra["solver"]),
+    }
 
 
-def run(report: Report, *, nodes: int = 27_000, rounds: int = 3) -> None:
-    """``nodes``: about how many grid nodes in 2D and 3D; ``rounds``: best of that many."""
+def _worker(source: Path, cache: str, case: tuple, rounds: int) -> dict:
+    """:func:`measure` in a fresh process running the checkout ``source`` (this file loaded by its
+    path, so the other checkout needs only its ``dtmgen``)."""
+    _, scene_name, options, rho = case
+    code = (
+        "import importlib.util, json; import dtmgen; "
+        f"spec = importlib.util.spec_from_file_location('perf_3d_worker', {str(Path(__file__).resolve())!r}); "
+        "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
+        f"out = m.measure({scene_name!r}, {options!r}, {rho!r}, {rounds}); out['dtmgen'] = dtmgen.__file__; "
+        "print(json.dumps(out))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(source), "DTMGEN_CACHE": cache}
+    done = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env, cwd=source)
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    if not Path(found.pop("dtmgen")).resolve().is_relative_to(Path(source).resolve()):
+        raise RuntimeError(f"the worker for {source} imported another dtmgen")
+    return found
+
+
+def _least(rows: list[dict]) -> dict:
+    """The least of each timing over rows of one case (the other entries from the first)."""
+    out = dict(rows[0])
+    for key in (*STAGES, "local", "whole"):
+        if key in out:
+            out[key] = min(row[key] for row in rows)
+    return out
+
+
+def run(report: Report, *, nodes: int = 27_000, rounds: int = 3, baseline: str = "") -> None:
+    """``nodes``: about how many grid nodes in 2D and 3D; ``rounds``: best of that many;
+    ``baseline``: another checkout, run beside this one in alternated processes."""
     rounds = 1 if report.quick else rounds
     size = 1_000 if report.quick else nodes
-    cases = []
-    for order in (2, 4):
-        cases.append((f"poisson2d, order {order}", "poisson2d", dict(method="dtm4", order=order, nodes=size), None))
-        cases.append((f"poisson3d, order {order}", "poisson3d", dict(method="dtm4", order=order, nodes=size), None))
-        for rho in (2.5, 3.0):
-            cases.append((f"poisson3d, order {order}", "poisson3d", dict(method="dtm4", order=order, nodes=size), rho))
     spacing = 0.25 if report.quick else 0.1
-    cases.append(("block_cavity, order 2", "block_cavity", dict(method="dtm4", order=2, spacing=spacing), None))
-    cases.append(("block_cavity, order 2", "block_cavity", dict(method="dtm4", order=2, spacing=spacing), 2.5))
+    sources = checkouts(baseline, report.quick)
+    all_cases = cases(size, spacing)
+    results: dict[str, list[dict]] = {label: [] for label in sources}
+    if len(sources) == 1:
+        results["this checkout"] = [measure(scene, options, rho, rounds) for _, scene, options, rho in all_cases]
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            for case in all_cases:
+                runs: dict[str, list[dict]] = {label: [] for label in sources}
+                for _ in range(rounds):  # one measurement a process, alternating: both see the machine as it is
+                    for label, source in sources.items():
+                        runs[label].append(_worker(source, os.path.join(tmp, label.replace(" ", "-")), case, 1))
+                for label in sources:
+                    results[label].append(_least(runs[label]))
     header = (
-        f"{'case':<24}{'support':>16}{'nodes':>8}{'neighbours':>11}{'patterns':>9}{'local us/node':>14}"
-        f"{'solve us/node':>14}{'solver':>8}{'L2 %':>11}"
+        f"{'case':<24}{'support':>22}{'source':>15}{'nodes':>7}{'nbrs':>5}{'patterns':>9}{'kernel':>8}{'local':>8}"
+        f"{'assembly':>9}{'local work':>11}{'solve':>8}{'solver':>7}{'L2 %':>10}"
     )
+    print("per node in us; local work = kernel + local solves + assembly; solve = the whole solve")
     print(header)
     per_node_default: dict[str, float] = {}
     whole_default: dict[str, float] = {}
-    for label, scene_name, options, rho in cases:
-        scene = load_scene(scene_name)
-        if rho is not None:
-            unknowns = local_unknowns(scene, options["order"], None, "dtm")
-            corner = corner_count(rho, scene.dimension)
-            if corner < 1.5 * unknowns:
-                print(f"{label:<24}{f'rho {rho:g}, h 1':>16}   corner holds {corner} < 1.5 x {unknowns} unknowns")
+    for k, (label, _, _, rho) in enumerate(all_cases):
+        for source in sources:
+            row = results[source][k]
+            if "skipped" in row:
+                print(f"{label:<24}{f'rho {rho:g}, h 1':>22}{source:>15}   {row['skipped']}")
                 continue
-            options = dict(options, rho=rho, h_factor=1.0)
-        setup, seconds, whole, neighbours, patterns, error, solver = measure(scene, rounds, **options)
-        support = f"rho {setup.kernel.parameter:g}, h {setup.h / setup.nodes.spacing:g}"
-        support += "" if rho is not None else " (default)"
-        per_node = 1e6 * seconds / setup.nodes.count
-        whole_per_node = 1e6 * whole / setup.nodes.count
-        print(
-            f"{label:<24}{support:>16}{setup.nodes.count:>8}{neighbours:>11.0f}{patterns:>9}{per_node:>14.1f}"
-            f"{whole_per_node:>14.1f}{solver:>8}{error:>11.3g}",
-            flush=True,
-        )
-        name = f"{label}, {'default support' if rho is None else f'rho {rho:g}'}"
-        note = f"{setup.nodes.count} nodes, {neighbours:.0f} neighbours, {patterns} patterns"
-        report.figure(f"{name}: local work per node", per_node, "us", f"{note}, best of {rounds}")
-        report.figure(f"{name}: whole solve per node", whole_per_node, "us", f"{note}, {solver}, best of {rounds}")
-        report.figure(f"{name}: L2 error", error, "%")
-        if rho is None:
-            per_node_default[label] = per_node
-            whole_default[label] = whole_per_node
+            support = row["support"] + ("" if rho is not None else " (default)")
+            print(
+                f"{label:<24}{support:>22}{source:>15}{row['nodes']:>7}{row['neighbours']:>5.0f}{row['patterns']:>9}"
+                f"{row['kernel']:>8.2f}{row['local_solve']:>8.2f}{row['assembly']:>9.2f}{row['local']:>11.2f}"
+                f"{row['whole']:>8.1f}{row['solver']:>7}{row['error']:>10.3g}",
+                flush=True,
+            )
+            if source != "this checkout":
+                continue
+            name = f"{label}, {'default support' if rho is None else f'rho {rho:g}'}"
+            note = f"{row['nodes']} nodes, {row['neighbours']:.0f} neighbours, {row['patterns']} patterns"
+            report.figure(f"{name}: local work per node", row["local"], "us", f"{note}, best of {rounds}")
+            for stage in STAGES:
+                report.figure(f"{name}: {stage} per node", row[stage], "us", f"best of {rounds}")
+            report.figure(f"{name}: whole solve per node", row["whole"], "us", f"{note}, {row['solver']}")
+            report.figure(f"{name}: L2 error", row["error"], "%")
+            if "baseline" in sources:
+                base = results["baseline"][k]
+                if base.get("error") != row["error"]:
+                    report.note(
+                        f"{name}: the error differs from the baseline's ({base.get('error')} vs {row['error']})"
+                    )
+                for key, what in (("local", "local work"), ("whole", "whole solve")):
+                    ratio = base[key] / row[key]
+                    report.figure(
+                        f"{name}: {what} per node, baseline / this checkout", ratio, "x", "alternated processes"
+                    )
+            if rho is None:
+                per_node_default[label] = row["local"]
+                whole_default[label] = row["whole"]
     for order in (2, 4):
         two, three = per_node_default[f"poisson2d, order {order}"], per_node_default[f"poisson3d, order {order}"]
         name = f"order {order}: 3D / 2D local work per node"
