@@ -15,11 +15,12 @@ solution. The figures: each case's local work and whole solve per node and error
 the same order).
 
 With ``--set baseline=PATH`` (a checkout of another commit: ``git archive COMMIT | tar -x -C
-/tmp/base``) every case runs in fresh processes alternating between the two checkouts, each
-figure the least over ``rounds`` such pairs of processes (one measurement each), and the table
+/tmp/base``) every case runs in fresh processes alternating between the two checkouts, ``pairs``
+times (the best of ``rounds`` in each process, then the least over the processes), and the table
 shows both with the baseline's local work and whole solve over this checkout's.
 
     .venv/bin/python benchmarks/run.py perf_3d [--set nodes=27000] [--set rounds=3] [--set baseline=PATH]
+        [--set pairs=2]
 """
 
 from __future__ import annotations
@@ -125,9 +126,10 @@ def _least(rows: list[dict]) -> dict:
     return out
 
 
-def run(report: Report, *, nodes: int = 27_000, rounds: int = 3, baseline: str = "") -> None:
-    """``nodes``: about how many grid nodes in 2D and 3D; ``rounds``: best of that many;
-    ``baseline``: another checkout, run beside this one in alternated processes."""
+def run(report: Report, *, nodes: int = 27_000, rounds: int = 3, baseline: str = "", pairs: int = 2) -> None:
+    """``nodes``: about how many grid nodes in 2D and 3D; ``rounds``: best of that many in a
+    process; ``baseline``: another checkout, run beside this one in ``pairs`` alternated pairs of
+    processes."""
     rounds = 1 if report.quick else rounds
     size = 1_000 if report.quick else nodes
     spacing = 0.25 if report.quick else 0.1
@@ -140,9 +142,9 @@ def run(report: Report, *, nodes: int = 27_000, rounds: int = 3, baseline: str =
         with tempfile.TemporaryDirectory() as tmp:
             for case in all_cases:
                 runs: dict[str, list[dict]] = {label: [] for label in sources}
-                for _ in range(rounds):  # one measurement a process, alternating: both see the machine as it is
+                for _ in range(pairs):  # alternating processes: both see the machine as it is
                     for label, source in sources.items():
-                        runs[label].append(_worker(source, os.path.join(tmp, label.replace(" ", "-")), case, 1))
+                        runs[label].append(_worker(source, os.path.join(tmp, label.replace(" ", "-")), case, rounds))
                 for label in sources:
                     results[label].append(_least(runs[label]))
     header = (
