@@ -7,7 +7,8 @@ interior buys the fits. Prints every figure; writes the node pictures of docs/ge
 Quality (docs/geometry.md): the unit square at spacing 0.025, as van der Sande & Fornberg (2019)
 compared Slak-Kosec's and Fornberg-Flyer's generators (their Table 1: N, packing density, mesh
 ratio). Throughput: nodes per second of generate_nodes, best of three, on an L-shaped polygon,
-against the targets of at least 10^5 nodes/s in 2D and 10^6 nodes in under 20 s. What the lattice
+against the targets of at least 10^5 nodes/s in 2D and 10^6 nodes in under 20 s, and on the 3D
+box minus a ball (block_cavity) with a lattice interior and with the front throughout. What the lattice
 buys: the local work (kernel, local solves, assembly) of lshape at spacing 0.005 on a lattice
 interior and on a front-filled one, against the target that scattered nodes' fits cost at most
 twice a lattice's at the same count.
@@ -117,13 +118,16 @@ def throughput(report: Report) -> None:
             )
             report.target(f"{name}: seconds per 10^6 nodes", "<", MILLION_SECONDS, "10^6 nodes in 2D in under 20 s")
     ball = load_scene("block_cavity")
-    h = 0.2 if report.quick else 0.1
-    seconds, nodes = best_of(lambda: generate_nodes(ball, h), 1)
-    label = f"3D box minus ball (lattice), {h:g}"
-    print(f"{label:<34}{nodes.count:>10}{seconds:>10.3f}{nodes.count / seconds:>12.3g}")
-    report.figure(f"block_cavity, spacing {h:g}: nodes", nodes.count, "")
-    report.figure(f"block_cavity, spacing {h:g}: seconds", seconds, "s", "one run")
-    report.figure(f"block_cavity, spacing {h:g}: nodes/s", nodes.count / seconds, "")
+    for h in (0.2,) if report.quick else (0.1, 0.05):
+        for fill in ("auto", "scattered"):
+            repeat = 1 if report.quick else 3
+            seconds, nodes = best_of(lambda h=h, fill=fill: generate_nodes(ball, h, fill=fill), repeat)
+            label = f"3D box minus ball ({'lattice' if fill == 'auto' else 'front'}), {h:g}"
+            print(f"{label:<34}{nodes.count:>10}{seconds:>10.3f}{nodes.count / seconds:>12.3g}")
+            name = f"block_cavity, {'lattice' if fill == 'auto' else 'front'}, spacing {h:g}"
+            report.figure(f"{name}: nodes", nodes.count, "")
+            report.figure(f"{name}: seconds", seconds, "s", f"best of {repeat}")
+            report.figure(f"{name}: nodes/s", nodes.count / seconds, "")
 
 
 def lattice_buys(report: Report) -> None:
