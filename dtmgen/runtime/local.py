@@ -205,16 +205,19 @@ BLOCK_BYTES = 256 * 2**20
 MIN_BLOCK = 64
 
 
-def lattice_block_size(count: int, width: int, step: int) -> int:
+def lattice_block_size(count: int, width: int, step: int, unknowns: int = 0, sources: int = 0) -> int:
     """Nodes per block of a tensor grid's fits whose patterns come from the index differences and
-    share their mirror classes' fits (:func:`mirrored_lattice`): there the per-node arrays are the
-    index differences and their checks (about :data:`LATTICE_SLOT_BYTES` a neighbour), the basis
-    and the factorisations being per pattern, so the blocks are as large as those arrays and the
-    threads allow (each block finds its patterns and classes again: poisson3d at order 4 on 27 000
-    nodes found 1 096 patterns in blocks of 1 388 nodes, 441 in three blocks). The first block runs
-    alone, so the rest are split between the threads. Results do not depend on the blocks there
-    (the classes' canonical images are snapped to the lattice and fitted once for all blocks)."""
-    cap = min(CHUNK, max(MIN_BLOCK, BLOCK_BYTES // max(LATTICE_SLOT_BYTES * width, 1)))
+    share their mirror classes' fits (:func:`mirrored_lattice`): there a node's arrays are its
+    support's mask and counts (about :data:`LATTICE_SLOT_BYTES` a neighbour) and its known part's
+    offsets (``unknowns`` free coefficients from ``sources`` source terms, each pattern's product
+    gathered per node), the basis and the factorisations being per pattern, so the blocks are as
+    large as those arrays (:data:`BLOCK_BYTES`) and the threads allow (each block finds its
+    patterns and classes again: poisson3d at order 4 on 27 000 nodes found 1 096 patterns in
+    blocks of 1 388 nodes, 441 in three blocks). The first block runs alone, so the rest are split
+    between the threads. Results do not depend on the blocks there (the classes' canonical images
+    are snapped to the lattice and fitted once for all blocks)."""
+    per_node = LATTICE_SLOT_BYTES * width + 8 * unknowns * (sources + 1)
+    cap = min(CHUNK, max(MIN_BLOCK, BLOCK_BYTES // max(per_node, 1)))
     return int(max(step, min(cap, -(-count // (HELPERS + 2)))))
 
 
@@ -370,7 +373,8 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
     on_lattice = problem.whole_lattice and lattice_patterns_apply(problem.lattice, nb.radius, problem.h)
     if on_lattice and mirrored_lattice(problem, settings, fitter):
-        step = lattice_block_size(N, nb.index.shape[1], step)
+        sources = 0 if problem.sources is None else problem.sources.shape[1]
+        step = lattice_block_size(N, nb.index.shape[1], step, basis.n_free, sources)
         starts = range(0, N, step)
     # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
     table = SharedClasses() if problem.whole_lattice and settings.share_mirrors and len(starts) > 1 else None
