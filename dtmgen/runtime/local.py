@@ -332,7 +332,8 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     :mod:`dtmgen.runtime.methods`).
 
     Nodes are fitted in blocks of :data:`CHUNK` (a method whose rows couple neighbouring fits,
-    DTM-II, in one block). Nodes whose scaled neighbour offsets agree to 2^-40 share one operator
+    DTM-II, in one block; fewer where :func:`block_size` or, on a grid fitted from mirror classes,
+    :func:`lattice_block_size` says). Nodes whose scaled neighbour offsets agree to 2^-40 share one operator
     (``share_patterns``); off, every node is fitted at its own offsets, which differs only at the
     level of the coordinates' rounding (measurable on 1D grids at the round-off floor,
     docs/methods.md). Where the nodes' spacing varies (``problem.scale``, each node's spacing over
