@@ -136,13 +136,16 @@ def _check(condition: np.ndarray, points, counts, limit: float, method: str, req
         )
 
 
-#: Elements of the largest temporary array a batch of distinct patterns may have (8 MiB of doubles):
+#: Elements of the largest temporary array a batch of distinct patterns may have (2 MiB of doubles):
 #: the fits of the patterns run in batches of that size, each writing its operators into the one
 #: output array, so the temporaries (basis values, weighted designs, QR factors, pseudo-inverses)
-#: stay a few times 8 MiB instead of several times the operators themselves (poisson3d at 729 nodes,
+#: stay a few times 2 MiB instead of several times the operators themselves (poisson3d at 729 nodes,
 #: dtm4 order 6: 1.1 GiB of temporaries for 139 MiB of operators). Each pattern's algebra is its
 #: own (batched LAPACK and matmul act on each matrix alone), so the results do not depend on it.
-PATTERN_BATCH_ELEMENTS = 1 << 20
+#: Against 8 MiB, scattered nodes' fits took 0.83-0.87 of the time warm (lshape's front at 26 851
+#: and 106 661 nodes, dtm3, dtm4 by QR and by the normal equations, ssph order 6) and block_cavity's
+#: first fits in a process touch half the fresh pages.
+PATTERN_BATCH_ELEMENTS = 1 << 18
 
 
 def pattern_batches(count: int, per_pattern: int) -> list[slice]:
