@@ -44,7 +44,7 @@ from .methods.base import ScaledKernel, kernel_radius
 from .monomials import monomials
 from .neighbours import Neighbourhood, support_offsets
 from .symmetry import SharedClasses, basis_symmetries, pattern_classes
-from .threads import CHUNK, map_blocks
+from .threads import CHUNK, HELPERS, map_blocks
 
 
 @dataclass(frozen=True)
@@ -205,6 +205,41 @@ BLOCK_BYTES = 256 * 2**20
 MIN_BLOCK = 64
 
 
+def lattice_block_size(count: int, width: int, step: int, unknowns: int = 0, sources: int = 0) -> int:
+    """Nodes per block of a tensor grid's fits whose patterns come from the index differences and
+    share their mirror classes' fits (:func:`mirrored_lattice`): there a node's arrays are its
+    support's mask and counts (about :data:`LATTICE_SLOT_BYTES` a neighbour) and its known part's
+    offsets (``unknowns`` free coefficients from ``sources`` source terms, each pattern's product
+    gathered per node), the basis and the factorisations being per pattern, so the blocks are as
+    large as those arrays (:data:`BLOCK_BYTES`) and the threads allow (each block finds its
+    patterns and classes again: poisson3d at order 4 on 27 000 nodes found 1 096 patterns in
+    blocks of 1 388 nodes, 441 in three blocks). The first block runs alone, so the rest are split
+    between the threads. Results do not depend on the blocks there (the classes' canonical images
+    are snapped to the lattice and fitted once for all blocks)."""
+    per_node = LATTICE_SLOT_BYTES * width + 8 * unknowns * (sources + 1)
+    cap = min(CHUNK, max(MIN_BLOCK, BLOCK_BYTES // max(per_node, 1)))
+    return int(max(step, min(cap, -(-count // (HELPERS + 2)))))
+
+
+#: Bytes a block of lattice fits holds per neighbour slot of a node (:func:`lattice_block_size`).
+LATTICE_SLOT_BYTES = 32
+
+
+def mirrored_lattice(problem: FitProblem, settings: FitSettings, fitter: LocalMethod) -> bool:
+    """Whether every block of a tensor grid's fits maps its patterns' operators from mirror
+    classes shared by all blocks (what :func:`_fit_block` does on a whole lattice with mirror
+    sharing, a least-squares method, a node-independent basis and a symmetric basis and kernel)."""
+    return (
+        problem.whole_lattice
+        and settings.share_patterns
+        and settings.share_mirrors
+        and fitter.least_squares
+        and not problem.basis.per_node
+        and problem.scale is None
+        and basis_symmetries(problem.basis, problem.kernel) is not None
+    )
+
+
 def block_size(width: int, monomials: int, unknowns: int, fields: int) -> int:
     """Nodes per block of fits: :data:`CHUNK`, fewer where a block's per-node arrays (about
     ``width (monomials + 4 fields unknowns)`` doubles a node) would pass :data:`BLOCK_BYTES`."""
@@ -297,7 +332,8 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     :mod:`dtmgen.runtime.methods`).
 
     Nodes are fitted in blocks of :data:`CHUNK` (a method whose rows couple neighbouring fits,
-    DTM-II, in one block). Nodes whose scaled neighbour offsets agree to 2^-40 share one operator
+    DTM-II, in one block; fewer where :func:`block_size` or, on a grid fitted from mirror classes,
+    :func:`lattice_block_size` says). Nodes whose scaled neighbour offsets agree to 2^-40 share one operator
     (``share_patterns``); off, every node is fitted at its own offsets, which differs only at the
     level of the coordinates' rounding (measurable on 1D grids at the round-off floor,
     docs/methods.md). Where the nodes' spacing varies (``problem.scale``, each node's spacing over
@@ -337,6 +373,10 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     if basis.per_node and fitter.node_dependent:
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
     on_lattice = problem.whole_lattice and lattice_patterns_apply(problem.lattice, nb.radius, problem.h)
+    if on_lattice and mirrored_lattice(problem, settings, fitter):
+        sources = 0 if problem.sources is None else problem.sources.shape[1]
+        step = lattice_block_size(N, nb.index.shape[1], step, basis.n_free, sources)
+        starts = range(0, N, step)
     # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
     table = SharedClasses() if problem.whole_lattice and settings.share_mirrors and len(starts) > 1 else None
 
@@ -407,7 +447,8 @@ def _fit_block(
     n = len(index)
     by_index, first, pattern_of = on_lattice and share and scale is None, None, None
     if by_index:  # a tensor grid's stencil supports: the patterns from the index differences, offsets of one node each
-        first, pattern_of = _lattice_patterns(index, nb.mask[centers], centers.start)
+        classes = None if nb.classes is None else nb.classes[centers]
+        first, pattern_of = _lattice_patterns(index, nb.mask[centers], centers.start, classes)
         if len(first) == n:  # nothing shared: every node in node order, as below
             by_index, first, pattern_of = False, None, None
             share = False
@@ -497,14 +538,28 @@ def _column_scale(basis, scale: np.ndarray) -> np.ndarray:
     return scale[:, None] ** -degree[None, :]
 
 
-def _lattice_patterns(index: np.ndarray, mask: np.ndarray, lo: int) -> tuple[np.ndarray, np.ndarray]:
+def _lattice_patterns(
+    index: np.ndarray, mask: np.ndarray, lo: int, classes: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """One node per distinct pattern and each node's pattern, for nodes ``lo, lo + 1, ...`` of a
     tensor grid numbered as its lattice whose supports come from its stencil
     (:func:`lattice_patterns_apply`): there equal index differences ``index[i] - i`` (padding
     apart) are equal integer offsets, so equal scaled offsets up to the coordinates' rounding,
     found without the offsets of every node (half the local work of a 10^5-node grid's
     higher orders). The first node of a pattern is the one :func:`_distinct_patterns` would
-    take, so the operators are the same."""
+    take, so the operators are the same. Given the supports' ``classes`` (:class:`Neighbourhood`),
+    only each class's first row is hashed: the same patterns in the same order, without the
+    rows of every node."""
+    if classes is not None:
+        _, first, of_class = np.unique(classes, return_index=True, return_inverse=True)
+        by_node = np.argsort(first)  # the classes in the order of their first nodes, as the rows come
+        first = first[by_node]
+        keys = index[first].astype(np.int64) - (lo + first)[:, None]
+        keys[~mask[first]] = np.iinfo(np.int64).max
+        order, rank = distinct_rows(keys)
+        slot = np.empty(len(by_node), dtype=np.int64)
+        slot[by_node] = np.arange(len(by_node))  # class number -> its place in node order
+        return first[order], rank[slot[of_class.ravel()]]
     keys = index.astype(np.int64) - np.arange(lo, lo + len(index))[:, None]
     keys[~mask] = np.iinfo(np.int64).max
     return distinct_rows(keys)
