@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "dtmgen needs Python 3.11 or newer"'
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,fast]'  # fast: numba, so the compiled local solve's tests run
 	@touch $(STAMP)
 
 demo: $(STAMP)  ## the main job: regenerate the shipped solvers, recompute the thesis tables beside its numbers

@@ -302,6 +302,7 @@ def _corrected_reference(
         with serial_blas():  # as in a solve: GMRES's small products on one BLAS thread
             correction = solve_correction(d.matrix, d.rhs, start, reuse["precondition"])
     if correction is None:  # the solve's preconditioner does not serve here: the reference's matrix solved whole
+        d.matrix.indices = d.matrix.indices.copy()  # product_rows may have taken the supports' index itself
         d.matrix.sum_duplicates()  # canonical rows (sorted, repeats summed) for a factorisation or AMG
         d.matrix.eliminate_zeros()  # the padding's and the pruned entries' zeros (product_rows.py keeps them)
         with serial_blas():

@@ -171,6 +171,7 @@ def nearest_on_lattice(
     dtype = index_dtype(n)
     index = np.empty((n, kept_width), dtype=dtype)
     mask = np.empty((n, kept_width), dtype=bool)
+    node_class = np.zeros(n, dtype=np.int32)  # each node's row of the class rows (Neighbourhood.classes)
     if interior:
         index[:] = row_flat[0].astype(dtype)
         index += np.arange(n, dtype=dtype)[:, None]
@@ -181,11 +182,13 @@ def nearest_on_lattice(
         rows += edge.astype(dtype)[:, None]
         index[edge] = rows
         mask[edge] = kept[which]
+        node_class[edge] = which
     if alone is not None and np.any(alone):
         ids = np.flatnonzero(alone)
         index[ids] = ids.astype(dtype)[:, None]
         mask[ids, 1:] = False
-    return Neighbourhood(index, mask, radius)
+        node_class[ids] = len(valid)  # one more class: the node itself
+    return Neighbourhood(index, mask, radius, node_class)
 
 
 def supports_rows_use(neighbours: Neighbourhood, required: np.ndarray) -> Neighbourhood:
@@ -202,4 +205,8 @@ def supports_rows_use(neighbours: Neighbourhood, required: np.ndarray) -> Neighb
     index, mask = neighbours.index.copy(), neighbours.mask.copy()
     index[off] = np.flatnonzero(off).astype(index.dtype)[:, None]  # padding is the node itself
     mask[off, 1:] = False
-    return Neighbourhood(index, mask, neighbours.radius)
+    classes = neighbours.classes
+    if classes is not None:  # the reduced nodes: one more class, their rows all the node itself
+        classes = classes.copy()
+        classes[off] = int(classes.max(initial=0)) + 1
+    return Neighbourhood(index, mask, neighbours.radius, classes)

@@ -28,8 +28,8 @@ every node every other's neighbour (``--shape-d 1000000``: ``m = N``), before an
 not after minutes of work or in the allocator. The need is the largest of the solve's and, where
 the result carries an error estimate, of its two reference solves (orders ``p + 1`` and ``p + 2``,
 their fits, operators and rows counted on the ball that holds as many neighbours as their nearest
-supports keep, and their default supports searched and held, except on a box's tensor grid, whose
-nearest supports are built from the stencil; with ``estimate_support="default"`` on the default
+supports keep, and their default supports searched and held, except on a box's tensor grid without
+fictitious nodes, whose nearest supports are built from the stencil; with ``estimate_support="default"`` on the default
 supports whole). The
 available memory is the kernel's ``MemAvailable`` (``/proc/meminfo``), at most the room under a
 control group's limit, else ``os.sysconf``'s available pages; where none can be read, nothing is
@@ -255,6 +255,7 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
 
     from ..expansion.limits import MAX_ORDER
     from ..scene.domains import Box
+    from .fictitious import fictitious_layers
     from .kernels import KERNELS
     from .nodes import grid_counts
     from .support import REFERENCE_NEIGHBOURS_PER_UNKNOWN, default_support, local_unknowns, module_unknowns
@@ -277,7 +278,8 @@ def estimate_solve(scene, options, module) -> list[MemoryNeed]:
     spacing = float(np.min(lengths / np.maximum(np.asarray(counts, dtype=float) - 1, 1)))
     fields, dim = len(scene.field_names), scene.dimension
     shared = not options.jitter and not curved
-    lattice = shared and isinstance(domain, Box)  # the nodes are a Lattice (runtime/nodes/grid.py)
+    # the nodes are a Lattice (runtime/nodes/grid.py): a box's grid without fictitious nodes
+    lattice = shared and isinstance(domain, Box) and fictitious_layers(scene) == 0
 
     def need(
         order: int, unknowns: int, exponents: int, rho, h_factor, releases: bool = False, nearest: bool = False

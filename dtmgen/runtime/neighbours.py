@@ -20,9 +20,10 @@ class Neighbourhood:
     index: np.ndarray  # (N, m) int (32-bit below INDEX32_LIMIT nodes), padded with the node itself
     mask: np.ndarray  # (N, m) bool
     radius: float
-    #: On a tensor grid's stencil supports, each node's support class ``(N,)``: nodes of one class
-    #: have the same row of index differences ``index[i] - i`` (padding apart), nodes of different
-    #: classes different ones (what the local fits find their patterns from); None elsewhere.
+    #: On a tensor grid's stencil supports (and the error estimate's cuts of them), each node's
+    #: support class ``(N,)``: nodes of one class have the same row of index differences
+    #: ``index[i] - i`` (padding apart); two classes may share a row (the local fits find their
+    #: patterns from one row per class, telling equal rows apart); None elsewhere.
     classes: np.ndarray | None = None
 
     def __post_init__(self) -> None:

@@ -39,13 +39,18 @@ from .nodes import NodeSet
 #: written entries are nonzero (a Dirichlet node's row is one entry of the support's width, and the
 #: nearest supports' rows vary in length), at 10^5 nodes in 2D 92 %, where the rows stay as written.
 COMPACT_BELOW = 0.75
+#: The rows' pointers and columns are 64-bit from this many written entries: the supports' 32-bit
+#: indices count nodes (below ``INDEX32_LIMIT``), the pointers entries, which pass 2^31 first (rows
+#: of 123-509 entries in 3D, F^2 times as many for F fields), as in assembly.py.
+ENTRIES32_LIMIT = 2**31
 
 
 @dataclass(frozen=True)
 class ProductSystem:
     """``matrix @ values.ravel() = rhs``, the rows equilibrated (each row's largest magnitude one),
-    the matrix for products only (rows of equal width, repeats and zeros kept); ``direct``: the rows
-    that set a nodal value directly (Dirichlet)."""
+    the matrix for products only (repeats and zeros kept: rows of the supports' width, or, where
+    they are mostly zeros, :data:`COMPACT_BELOW`, their nonzeros); ``direct``: the rows that set a
+    nodal value directly (Dirichlet)."""
 
     matrix: sps.csr_matrix
     rhs: np.ndarray
@@ -106,16 +111,24 @@ def product_system(
         columns = fits.index[node_of_row]
         if F > 1:  # node j's values T[j, f] are global columns j F + f, fields inner (assembly.py)
             columns = (columns[:, :, None] * F + np.arange(F, dtype=columns.dtype)).reshape(n_rows, width)
+    entries = entry_dtype(n_rows, width, columns.dtype)
     if np.count_nonzero(data) < COMPACT_BELOW * data.size:  # mostly zeros (3D supports, Dirichlet faces): dropped
         kept = data != 0
-        indptr = np.zeros(n_rows + 1, dtype=columns.dtype)
+        indptr = np.zeros(n_rows + 1, dtype=entries)
         np.cumsum(np.count_nonzero(kept, axis=1), out=indptr[1:])
-        matrix = sps.csr_matrix((data[kept], columns[kept], indptr), shape=(n_rows, n_rows), copy=False)
+        indices = columns[kept].astype(entries, copy=False)
+        matrix = sps.csr_matrix((data[kept], indices, indptr), shape=(n_rows, n_rows), copy=False)
         return ProductSystem(matrix, rhs * scale, direct)
-    indices = np.ascontiguousarray(columns).ravel()
-    indptr = np.arange(0, n_rows * width + 1, width, dtype=indices.dtype)
+    indices = np.ascontiguousarray(columns, dtype=entries).ravel()  # may be a view of the supports' index
+    indptr = np.arange(0, n_rows * width + 1, width, dtype=entries)
     matrix = sps.csr_matrix((data.ravel(), indices, indptr), shape=(n_rows, n_rows), copy=False)
     return ProductSystem(matrix, rhs * scale, direct)
+
+
+def entry_dtype(n_rows: int, width: int, index: np.dtype) -> np.dtype:
+    """The integer type of the pointers and columns of ``n_rows`` rows of ``width`` entries whose
+    columns are supports' indices of type ``index``: 64-bit from :data:`ENTRIES32_LIMIT` entries."""
+    return np.dtype(np.int64) if n_rows * width >= ENTRIES32_LIMIT else np.dtype(index)
 
 
 def _unit_rows(F: int, width: int) -> np.ndarray:

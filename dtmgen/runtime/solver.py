@@ -286,16 +286,14 @@ def prepare(
     h = h_factor * node_set.spacing
     ratio = _spacing_ratio(node_set, method, module, scene)
     nb = None if ratio is not None or supports is None else supports(node_set, ker.radius * h, module)
-    if nb is not None:
-        pass
-    elif ratio is None and neighbours is not None and _same_supports(neighbours, node_set, ker.radius * h):
-        nb = neighbours
-    elif ratio is None:
-        nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)
-    else:
+    if nb is None and ratio is not None:
         from .neighbours_varying import varying_neighbours
 
         nb = varying_neighbours(node_set.points, ker.radius * h * ratio)
+    elif nb is None and neighbours is not None and _same_supports(neighbours, node_set, ker.radius * h):
+        nb = neighbours
+    elif nb is None:
+        nb = find_neighbours(node_set.points, ker.radius * h, node_set.lattice)
     timings["neighbours"] = time.perf_counter() - tick
 
     # known functions are evaluated in the domain: a fictitious node (whose own fit no row uses) takes its

@@ -123,3 +123,17 @@ def test_pattern_labels_are_numpys_unique_without_a_sort():
         expected = np.unique(pattern, return_index=True, return_inverse=True)
         for got, want in zip(_labels(pattern, count), expected, strict=True):
             np.testing.assert_array_equal(got, want.ravel())
+
+
+def test_rows_past_the_32_bit_entry_count_get_64_bit_pointers():
+    """4.3 million rows of 509 entries (3D order 6 on the default supports) are 2.2e9 entries: the
+    pointers of 32-bit supports would wrap there, so they are 64-bit (SciPy keeps 32 bits only where
+    the values fit)."""
+    from dtmgen.runtime.product_rows import ENTRIES32_LIMIT, entry_dtype
+
+    assert entry_dtype(100_000, 27, np.int32) == np.int32
+    n_rows, width = 4_300_000, 509
+    dtype = entry_dtype(n_rows, width, np.int32)
+    assert dtype == np.int64 and n_rows * width >= ENTRIES32_LIMIT
+    pointers = np.arange(0, n_rows * width + 1, width, dtype=dtype)
+    assert pointers[-1] == n_rows * width and np.all(np.diff(pointers[-3:]) == width)

@@ -83,6 +83,18 @@ def test_a_lattices_nearest_supports_are_the_cut_of_its_default_supports(scene, 
     lean = estimate_supports.supports_rows_use(cut, setup.required)
     np.testing.assert_array_equal(alone.index, lean.index)
     np.testing.assert_array_equal(alone.mask, lean.mask)
+    for supports in (built, alone, estimate_supports.supports_rows_use(setup.neighbours, setup.required)):
+        _classes_hold(supports)
+
+
+def _classes_hold(supports) -> None:
+    """Every node of a support class has its class's row of index differences (padding apart)."""
+    assert supports.classes is not None and supports.classes.shape == (len(supports.index),)
+    rows = supports.index.astype(np.int64) - np.arange(len(supports.index))[:, None]
+    rows[~supports.mask] = -(2**40)
+    for c in np.unique(supports.classes):
+        members = rows[supports.classes == c]
+        np.testing.assert_array_equal(members, np.broadcast_to(members[0], members.shape))
 
 
 def test_nodes_off_a_lattice_or_supports_kept_whole_are_searched():

@@ -117,3 +117,23 @@ def test_support_counts_of_huge_radii_need_no_grid_of_candidates():
 def test_the_machine_says_what_it_has():
     available = available_memory()
     assert available is None or 0 < available < 2**60
+
+
+@pytest.mark.parametrize("scene, built", [("poisson2d", True), ("biharmonic2d", False), ("kirsch", False)])
+def test_references_hold_the_default_supports_unless_a_box_grid_builds_the_nearest(scene, built):
+    """A box's tensor grid builds its references' nearest supports from the stencil (nothing wider
+    held); fictitious nodes (a fourth-order equation) or a curved part take the grid off its
+    lattice, and the default supports are searched and held as with estimate_support="default"."""
+    order = 4
+    module = cached_module(scene, order)
+    nearest, default = (
+        estimate_solve(
+            as_scene(scene), SolveOptions(method="dtm4", order=order, spacing=0.05, estimate_support=s), module
+        )
+        for s in ("nearest", "default")
+    )
+    for near, whole in zip(nearest[1:], default[1:], strict=True):
+        if built:
+            assert near.parts["supports"] < whole.parts["supports"]
+        else:
+            assert near.parts["supports"] == whole.parts["supports"]
