@@ -20,13 +20,14 @@ class NpPrinter(NumPyPrinter):
 _PRINTER = NpPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
 
 
-def expression(expr: sp.Expr) -> str:
+def expression(expr: sp.Expr, with_printer: NpPrinter | None = None) -> str:
     """Numpy source for ``expr``; rationals stay exact fractions such as ``1/3``. An exact number
     in it that no double holds (``10**616``) is refused: numpy would raise an OverflowError on it,
-    or (below 2.2e-308) take it for zero."""
+    or (below 2.2e-308) take it for zero. ``with_printer``: another :class:`NpPrinter` (one that
+    prints shared subexpressions by name, :mod:`.shared`)."""
     for value in expr.atoms(sp.Rational):
         number(value)  # refuses a number outside double precision's range
-    return _PRINTER.doprint(expr)
+    return (with_printer or _PRINTER).doprint(expr)
 
 
 #: Digits to which an exact irrational number is evaluated before it is rounded to a double.

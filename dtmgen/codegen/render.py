@@ -15,6 +15,7 @@ from ..transform.taylor import node_symbols
 from . import printer
 from .hashing import generator_fingerprint, request_key, scene_hash
 from .seal import seal
+from .shared import shared_columns
 from .template import TEMPLATE_NAME, compiled_template, module_filename, template_text  # noqa: F401  (re-exported)
 
 OFFSET_NAMES = ("dx", "dy", "dz")
@@ -65,19 +66,19 @@ def _context(le: LocalExpansion) -> dict:
     for part, blocks in le.boundary.items():
         curved = any(b.curved for b in blocks)
         varying = any(b.varying for b in blocks)
-        index, kinds, data, entries = [], [], [], []
+        index, kinds, values, entries = [], [], [], []
         matrix = sp.Matrix.vstack(*(b.rows for b in blocks)) if blocks else sp.zeros(0, len(le.coefficients))
         for block in blocks:
             for rel, value in zip(block.relations, block.data, strict=True):
                 index.append(flat_index(rel.index))
                 kinds.append(block.kind)
-                data.append(column(value) + ",")
+                values.append(value)
+        data_temporaries, data = _data_columns(values, to_coords)
         temporaries = []
         if varying:
             temporaries, entries = _shared_entries(matrix, to_coords)
         elif curved:
             entries = _entries(matrix, column)
-        has_data = any(d != "0," for d in data)
         arguments = (coordinate_names if varying else []) + (normals if curved else [])
         boundary.append(
             {
@@ -85,7 +86,9 @@ def _context(le: LocalExpansion) -> dict:
                 "rows": [] if curved or varying else printer.matrix_rows(matrix),
                 "index": _tuple(index),
                 "kinds": _tuple(f'"{k}"' for k in kinds),
-                "data": data if has_data else [],
+                "data": data,
+                "data_temporaries": data_temporaries,
+                "data_count": len(values),
                 "curved": curved,
                 "varying": varying,
                 "function": curved or varying,
@@ -146,12 +149,31 @@ def _context(le: LocalExpansion) -> dict:
         "constraints": [] if varying else printer.matrix_rows(le.constraint_matrix),
         "constraint_sources": printer.matrix_rows(le.constraint_sources),
         "sources": [f"({int(s.key[3:])}, {flat_index(s.exponent)})" for s in le.sources],
-        "source_columns": [
-            f"{column(d)},  # {_source_name(s)}" for s, d in zip(le.sources, le.source_data, strict=True)
-        ],
+        **_source_context(le, to_coords),
         "boundary": boundary,
     }
     return context
+
+
+def _data_columns(values, to_coords) -> tuple[list[tuple[str, str]], list[tuple[int, str]]]:
+    """The nonzero columns of one data function, ``(j, numpy source)``, with the temporaries
+    their repeated subexpressions share (:func:`~dtmgen.codegen.shared.shared_columns`): each
+    column's value is the same double it is printed on its own."""
+    exprs = [sp.sympify(v).xreplace(to_coords) for v in values]
+    nonzero = [j for j, e in enumerate(exprs) if e != 0]
+    temporaries, texts = shared_columns([exprs[j] for j in nonzero])
+    return temporaries, list(zip(nonzero, texts, strict=True))
+
+
+def _source_context(le: LocalExpansion, to_coords) -> dict:
+    """``source_coefficients()``: its shared temporaries and its nonzero columns with their names."""
+    temporaries, columns = _data_columns(le.source_data, to_coords)
+    names = [_source_name(s) for s in le.sources]
+    return {
+        "source_temporaries": temporaries,
+        "source_columns": [(j, text, names[j]) for j, text in columns],
+        "source_count": len(names),
+    }
 
 
 def _eigen_context(le: LocalExpansion, to_coords) -> dict:
