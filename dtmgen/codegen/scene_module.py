@@ -6,7 +6,8 @@ its data expressions as numpy functions: the exact solution (the L2 error of Eq.
 Dirichlet values of each part (the corner check of :func:`dtmgen.drivers.estimate.corner_jumps`).
 The expressions are the parsed, checked ones (the eval-free reader of
 :mod:`dtmgen.scene.expressions`), printed by SymPy's numpy printer, the printer SymPy's
-``lambdify`` uses: the same operations in the same order, so the same doubles.
+``lambdify`` uses: the same operations in the same order, so the same doubles (the exact solution's
+repeated subexpressions computed once, as whole units: :mod:`.shared`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from .._version import __version__
 from ..scene.model import Scene
 from .hashing import generator_fingerprint, scene_hash
 from .seal import seal
+from .shared import SharedNames, shared_columns
 from .template import compiled_template, template_text
 
 SCENE_TEMPLATE = "scene.py.j2"
@@ -59,14 +61,29 @@ class _DataPrinter(NumPyPrinter):
         return "_" + text if text.startswith(("numpy.", "builtins.")) else text
 
 
+class _SharedDataPrinter(SharedNames, _DataPrinter):
+    """The data printer with shared subexpressions printed by name (:mod:`.shared`)."""
+
+
 _BUILTINS = re.compile(r"(?<![\w.])builtins\.")  # the printer writes builtins.sum itself
+_SETTINGS = {"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False}
 
 
 def data_expression(expr: sp.Expr) -> str:
     """Numpy source of a data expression, as lambdify would print it; a function numpy does not
     have raises :class:`~sympy.printing.codeprinter.PrintMethodNotImplementedError`."""
-    printer = _DataPrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+    return _data_text(_DataPrinter(_SETTINGS), expr)
+
+
+def _data_text(printer: NumPyPrinter, expr: sp.Expr) -> str:
     return _BUILTINS.sub("_builtins.", printer.doprint(sp.sympify(expr)))
+
+
+def shared_data(exprs: list[sp.Expr]) -> tuple[list[tuple[str, str]], list[str]]:
+    """The data expressions with each repeated subexpression computed once (``_t0 =
+    _numpy.arctan2(y, x)``): ``(temporaries, texts)``, every value the double of the expression
+    printed alone (:func:`~dtmgen.codegen.shared.shared_columns`)."""
+    return shared_columns(exprs, make_printer=lambda: _SharedDataPrinter(_SETTINGS), text=_data_text)
 
 
 def render_scene(scene: Scene) -> str:
@@ -84,10 +101,10 @@ def _context(scene: Scene) -> dict:
     parts = scene.domain.parts
     index = {id(bc): i for i, bc in enumerate(scene.boundary)}
     conditions = {part: tuple(index[id(bc)] for bc in scene.conditions_on(part)) for part in parts}
-    exact, reason = None, ""
+    exact, reason, temporaries = None, "", []
     if scene.exact and len(scene.exact) == len(scene.fields):
         try:
-            printed = [data_expression(scene.substitute_parameters(scene.exact[f])) for f in scene.fields]
+            temporaries, printed = shared_data([scene.substitute_parameters(scene.exact[f]) for f in scene.fields])
             exact = "(" + ", ".join(printed) + ",)"
         except PrintMethodNotImplementedError as exc:
             reason = str(exc).splitlines()[0]
@@ -108,7 +125,7 @@ def _context(scene: Scene) -> dict:
             name = functions.setdefault(body, f"_dirichlet_{len(functions)}")
             entries.append(f"({field}, {name})")
         dirichlet[part] = "(" + "".join(f"{e}, " for e in entries).rstrip() + ")"
-    bodies = [body for body in functions] + ([exact] if exact else [])
+    bodies = [body for body in functions] + ([exact, *(v for _, v in temporaries)] if exact else [])
     return {
         "scene_name": scene.name,
         "scene_hash": scene_hash(scene),
@@ -122,6 +139,7 @@ def _context(scene: Scene) -> dict:
         "conditions": [(part, _literal(conditions[part])) for part in parts],
         "arguments": ", ".join(c.name for c in scene.coordinates),
         "exact": exact,
+        "exact_temporaries": temporaries,
         "exact_reason": reason,
         "dirichlet_functions": [(name, body) for body, name in functions.items()],
         "dirichlet": list(dirichlet.items()),

@@ -16,42 +16,66 @@ the same to the last bit.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 
 import sympy as sp
 
 from . import printer
 
 
-class _SharedPrinter(printer.NpPrinter):
-    """The numpy printer with given subexpressions printed as their temporaries' names."""
+class SharedNames:
+    """A printer mixin: the subexpressions in ``names`` print as their temporaries' names (the
+    one being defined, ``root``, as its value)."""
 
-    def __init__(self, names: dict[sp.Expr, str]):
-        super().__init__({"fully_qualified_modules": True, "allow_unknown_functions": False})
-        self._names = names
-        self._root: sp.Expr | None = None
+    names: dict[sp.Expr, str] = {}
+    root: sp.Expr | None = None
 
     def _print(self, expr, **kwargs) -> str:
-        name = self._names.get(expr) if isinstance(expr, sp.Expr) else None
-        if name is not None and expr is not self._root:
+        name = self.names.get(expr) if isinstance(expr, sp.Expr) else None
+        if name is not None and expr is not self.root:
             return name
         return super()._print(expr, **kwargs)
 
-    def text(self, expr: sp.Expr, *, defining: bool = False) -> str:
-        """``expr`` as numpy source; ``defining``: the temporary's own value (its root printed out)."""
-        self._root = expr if defining else None
-        try:
-            return printer.expression(expr, self)
-        finally:
-            self._root = None
+    def parenthesize(self, item, level, *args, **kwargs) -> str:
+        name = self.names.get(item) if isinstance(item, sp.Expr) else None
+        if name is not None and item is not self.root:
+            return name  # a name needs no parentheses, whatever it stands for
+        return super().parenthesize(item, level, *args, **kwargs)
+
+
+class _SharedNpPrinter(SharedNames, printer.NpPrinter):
+    """The generated modules' numpy printer (``np.sin``) with shared names."""
+
+
+def _module_text(p: SharedNames, expr: sp.Expr) -> str:
+    return printer.expression(expr, p)  # refuses a number outside double precision's range
 
 
 def _shareable(expr: sp.Basic) -> bool:
     """A subexpression a temporary may stand for: node-dependent, not a bare name or number, and
-    printed as one unit wherever it occurs (a negative power prints as a division of its parent
-    product, ``2*x/y``, so it is not one)."""
+    printed as one unit wherever it occurs (a negative power is not: it prints as a division of its
+    parent product, ``2*x/y``; :func:`_printed` gives the unit there)."""
     if not isinstance(expr, sp.Expr) or expr.is_Atom or not expr.free_symbols:
         return False
+    if expr.is_Mul and len(expr.args) == 2 and expr.args[0] is sp.S.NegativeOne and expr.args[1].is_Atom:
+        return False  # -y: a negation costs nothing to repeat
     return not (expr.is_Pow and expr.exp.is_negative)
+
+
+def _printed(expr: sp.Basic, parent: sp.Basic | None) -> sp.Basic:
+    """The node the printer prints for ``expr``: in a product, a power of negative rational
+    exponent is written as a division by the power of the opposite exponent (``x*y**(-1/2)`` as
+    ``x/np.sqrt(y)``, SymPy's code printers' ``_print_Mul``), so that power is the unit."""
+    if (
+        isinstance(parent, sp.Mul)
+        and expr.is_Pow
+        and expr.is_commutative
+        and expr.exp.is_Rational
+        and expr.exp.is_negative
+        and expr.exp != -1
+    ):
+        return sp.Pow(expr.base, -expr.exp, evaluate=False)
+    return expr
 
 
 def _repeated(exprs: list[sp.Expr]) -> list[sp.Expr]:
@@ -61,27 +85,30 @@ def _repeated(exprs: list[sp.Expr]) -> list[sp.Expr]:
     seen: set[sp.Expr] = set()
     repeated: set[sp.Expr] = set()
 
-    def visit(expr: sp.Basic) -> None:
+    def visit(expr: sp.Basic, parent: sp.Basic | None = None, bound: frozenset = frozenset()) -> None:
+        expr = _printed(expr, parent)
         if not isinstance(expr, sp.Basic) or expr.is_Atom:
             return
-        if _shareable(expr):
+        if _shareable(expr) and not expr.free_symbols & bound:  # a sum's index stays in its sum
             if expr in seen:
                 repeated.add(expr)
                 return
             seen.add(expr)
+        inner = bound | frozenset(getattr(expr, "bound_symbols", ()))
         for arg in expr.args:
-            visit(arg)
+            visit(arg, expr, inner)
 
     for e in exprs:
         visit(e)
     ordered: list[sp.Expr] = []
     placed: set[sp.Expr] = set()
 
-    def place(expr: sp.Basic) -> None:  # postorder: a temporary's parts are defined before it
+    def place(expr: sp.Basic, parent: sp.Basic | None = None) -> None:  # postorder: parts defined first
+        expr = _printed(expr, parent)
         if not isinstance(expr, sp.Basic) or expr.is_Atom or expr in placed:
             return
         for arg in expr.args:
-            place(arg)
+            place(arg, expr)
         placed.add(expr)
         if expr in repeated:
             ordered.append(expr)
@@ -91,18 +118,35 @@ def _repeated(exprs: list[sp.Expr]) -> list[sp.Expr]:
     return ordered
 
 
-def shared_columns(exprs: list[sp.Expr], prefix: str = "_t") -> tuple[list[tuple[str, str]], list[str]]:
+def shared_columns(
+    exprs: list[sp.Expr],
+    prefix: str = "_t",
+    make_printer: Callable[[], SharedNames] | None = None,
+    text: Callable[[SharedNames, sp.Expr], str] = _module_text,
+) -> tuple[list[tuple[str, str]], list[str]]:
     """``(temporaries, columns)`` as numpy source: ``(name, value)`` of each subexpression met
     more than once among ``exprs`` (coordinates already in place of the node symbols), and each
     expression's text with those names in it. A temporary used only in the definition of one other
-    temporary is printed into it instead (no name for a single use)."""
+    temporary is printed into it instead (no name for a single use). ``make_printer`` and ``text``:
+    another printer with :class:`SharedNames` and how it prints an expression (the generated
+    modules' by default)."""
+    if make_printer is None:
+
+        def make_printer() -> SharedNames:
+            return _SharedNpPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
+
     exprs = [sp.sympify(e) for e in exprs]
     candidates = _repeated(exprs)
     while True:
         names = {e: f"{prefix}{i}" for i, e in enumerate(candidates)}
-        p = _SharedPrinter(names)
-        values = [(names[e], p.text(e, defining=True)) for e in candidates]
-        columns = [p.text(e) for e in exprs]
+        p = make_printer()
+        p.names = names
+        values = []
+        for e in candidates:
+            p.root = e
+            values.append((names[e], text(p, e)))
+        p.root = None
+        columns = [text(p, e) for e in exprs]
         used = _uses(names.values(), [v for _, v in values], columns, prefix)
         single = [e for e in candidates if used[names[e]] < 2]
         if not single:

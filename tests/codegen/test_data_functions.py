@@ -92,3 +92,28 @@ def test_a_temporary_used_once_is_printed_into_its_use():
     inner = sp.sin(x)
     temporaries, columns = shared_columns([inner * sp.cos(y), inner * sp.cos(y)])
     assert [v for _, v in temporaries] == ["np.sin(x)*np.cos(y)"] and columns == ["_t0", "_t0"]
+
+
+@pytest.mark.parametrize("name", ["kirsch", "laplace2d_closed"])
+def test_the_compiled_scene_s_exact_solution_shares_its_subexpressions_bit_for_bit(name):
+    """Kirsch's displacements compute their angle and radius once; laplace2d_closed's series keeps
+    its index inside the sum (a term of k is never hoisted out of it)."""
+    from dtmgen import load_scene
+    from dtmgen.codegen.scene_module import render_scene
+
+    scene = load_scene(name)
+    text = render_scene(scene)
+    body = text[text.index("def exact(") : text.index("\n\n\n", text.index("def exact("))]
+    namespace: dict = {}
+    exec(compile(text, f"{name}_scene", "exec"), namespace)  # noqa: S102 (the rendered module)
+    rng = np.random.default_rng(2)
+    lows, highs = scene.domain.float_bounds
+    points = (lows + (highs - lows) * rng.random((500, scene.dimension))).T
+    got = namespace["exact"](*points)
+    for f, value in zip(scene.fields, got, strict=True):
+        expected = sp.lambdify(scene.coordinates, scene.substitute_parameters(scene.exact[f]), "numpy")(*points)
+        assert np.array_equal(np.broadcast_to(value, expected.shape), expected)
+    if name == "kirsch":
+        assert body.count("arctan2") == 1 and body.count("_t0 = x**2 + y**2") == 1
+    else:
+        assert "for k in range" in body and not any("k" in line.split("=")[1] for line in body.splitlines()[2:-1])
