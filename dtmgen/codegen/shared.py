@@ -7,8 +7,9 @@ than once (``_t0 = np.sin(x)``) and prints every column with those names in its 
 
 Unlike :func:`sympy.cse`, it never regroups the factors of a product or the terms of a sum: a
 shared name stands only for a subexpression the column's own printed text evaluates as one unit (a
-function's value, a power, a parenthesised sum, a whole term), and the column is printed in the
-order the printer gives the original expression. Each column therefore performs the same
+function's value, a power or the power a product divides by, a parenthesised sum, a whole term; none
+that holds the index of a sum around it), and the column is printed in the order the printer gives
+the original expression. Each column therefore performs the same
 floating-point operations in the same order as its text without temporaries, and its values are
 the same to the last bit.
 """
