@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..runtime.neighbours import Neighbourhood, index_dtype, lattice_stencil
+from ..runtime.neighbours import Neighbourhood, index_dtype, lattice_bands
 from ..runtime.nodes import NodeSet
 from ..runtime.support import module_unknowns
 
@@ -115,28 +115,9 @@ def nearest_on_lattice(
     if not lattice.describes(nodes.points, positions):
         return None
     r = radius * (1 + 1e-9)  # find_neighbours' closed ball
-    stencil = lattice_stencil(lattice.steps, r, lattice.counts)
-    counts = np.asarray(lattice.counts, dtype=np.int64)
-    strides = np.cumprod(np.concatenate(([1], counts[:-1])))
-    flat = stencil @ strides
-    reach = np.abs(stencil).max(axis=0)
+    bands = lattice_bands(lattice, positions, r)
+    stencil, flat, edge, which, valid = bands.stencil, bands.flat, bands.edge, bands.which, bands.valid
     n, s = lattice.count, len(stencil)
-    band = np.zeros(n, dtype=bool)
-    for position, k, count in zip(positions, reach, counts, strict=True):
-        band |= (position < k) | (position >= count - k)
-    edge = np.flatnonzero(band)
-    key = np.zeros(len(edge), dtype=np.int64)  # each band node's class, as _supports_on_lattice numbers them
-    for position, k, count in zip(positions, reach, counts, strict=True):
-        at = position[edge]
-        key *= (k + 1) ** 2
-        key += np.minimum(at, k) * (k + 1) + np.minimum(count - 1 - at, k)
-    classes, which = np.unique(key, return_inverse=True)
-    valid = np.ones((len(classes), s), dtype=bool)
-    code = classes.copy()
-    for offsets, k in zip(stencil.T[::-1], reach[::-1], strict=True):  # decoded, last axis first
-        code, digits = np.divmod(code, (k + 1) ** 2)
-        low, high = np.divmod(digits, k + 1)
-        valid &= (offsets[None, :] >= -low[:, None]) & (offsets[None, :] <= high[:, None])
     interior = len(edge) < n
     width = s if interior else int(valid.sum(axis=1).max(initial=1))
     if keep >= width:

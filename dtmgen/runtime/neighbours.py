@@ -203,6 +203,50 @@ def lattice_stencil(steps: tuple[float, ...], r: float, counts: tuple[int, ...])
     return inside[order]
 
 
+@dataclass(frozen=True)
+class LatticeBands:
+    """A tensor grid's support stencil and the classes of its nodes near the faces
+    (:func:`lattice_bands`)."""
+
+    stencil: np.ndarray  # (s, d) integer offsets, in canonical order
+    flat: np.ndarray  # (s,) the offsets as flat index differences
+    edge: np.ndarray  # the nodes within the stencil's reach of a face
+    which: np.ndarray  # each edge node's class: a row of ``valid``
+    valid: np.ndarray  # (classes, s) the stencil's offsets that stay on the grid, per class
+
+
+def lattice_bands(lattice: Lattice, positions: list[np.ndarray], r: float) -> LatticeBands:
+    """The stencil of radius ``r`` of a tensor grid (``positions``: its nodes' integer positions by
+    axis) and the classes of the nodes whose stencil leaves the grid: which offsets stay depends
+    only on a node's distances to the faces capped at the stencil's reach, per axis ``min(p,
+    reach)`` below and ``min(count - 1 - p, reach)`` above, so a class is one such tuple (found
+    without a sort, by a table over every possible key) and its valid offsets are formed once."""
+    stencil = lattice_stencil(lattice.steps, r, lattice.counts)
+    counts = np.asarray(lattice.counts, dtype=np.int64)
+    strides = np.cumprod(np.concatenate(([1], counts[:-1])))
+    flat = stencil @ strides
+    reach = np.abs(stencil).max(axis=0)
+    band = np.zeros(lattice.count, dtype=bool)
+    for position, k, count in zip(positions, reach, counts, strict=True):
+        band |= (position < k) | (position >= count - k)
+    edge = np.flatnonzero(band)
+    key = np.zeros(len(edge), dtype=np.int64)  # each band node's class: per axis (capped distance below, above)
+    for position, k, count in zip(positions, reach, counts, strict=True):
+        at = position[edge]
+        key *= (k + 1) ** 2
+        key += np.minimum(at, k) * (k + 1) + np.minimum(count - 1 - at, k)
+    seen = np.zeros(int(np.prod((reach + 1) ** 2)), dtype=np.int64)
+    seen[key] = 1
+    classes = np.flatnonzero(seen)
+    valid = np.ones((len(classes), len(stencil)), dtype=bool)
+    code = classes.copy()
+    for offsets, k in zip(stencil.T[::-1], reach[::-1], strict=True):  # decoded, last axis first
+        code, digits = np.divmod(code, (k + 1) ** 2)
+        low, high = np.divmod(digits, k + 1)
+        valid &= (offsets[None, :] >= -low[:, None]) & (offsets[None, :] <= high[:, None])
+    return LatticeBands(stencil, flat, edge, (np.cumsum(seen) - 1)[key], valid)
+
+
 def _supports_on_lattice(
     lattice: Lattice, positions: list[np.ndarray], r: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -219,32 +263,10 @@ def _supports_on_lattice(
     near a face fall into a few dozen such classes however many they are, and each class's offsets
     and mask are formed once and copied to its nodes' rows (at 629 nodes and rho 5, 440 of the
     nodes are that near a face)."""
-    stencil = lattice_stencil(lattice.steps, r, lattice.counts)
-    counts = np.asarray(lattice.counts, dtype=np.int64)
-    strides = np.cumprod(np.concatenate(([1], counts[:-1])))
-    flat = stencil @ strides
-    reach = np.abs(stencil).max(axis=0)
+    band = lattice_bands(lattice, positions, r)
+    stencil, flat, edge, which, valid = band.stencil, band.flat, band.edge, band.which, band.valid
     n, s = lattice.count, len(stencil)
     dtype = index_dtype(n)
-    band = np.zeros(n, dtype=bool)
-    for position, k, count in zip(positions, reach, counts, strict=True):
-        band |= (position < k) | (position >= count - k)
-    edge = np.flatnonzero(band)
-    key = np.zeros(len(edge), dtype=np.int64)  # each band node's class: per axis (capped distance below, above)
-    for position, k, count in zip(positions, reach, counts, strict=True):
-        at = position[edge]
-        key *= (k + 1) ** 2
-        key += np.minimum(at, k) * (k + 1) + np.minimum(count - 1 - at, k)
-    # the band's classes, without a sort: a table over every possible key
-    seen = np.zeros(int(np.prod((reach + 1) ** 2)), dtype=np.int64)
-    seen[key] = 1
-    classes = np.flatnonzero(seen)
-    valid = np.ones((len(classes), s), dtype=bool)
-    code = classes.copy()
-    for offsets, k in zip(stencil.T[::-1], reach[::-1], strict=True):  # decoded, last axis first
-        code, digits = np.divmod(code, (k + 1) ** 2)
-        low, high = np.divmod(digits, k + 1)
-        valid &= (offsets[None, :] >= -low[:, None]) & (offsets[None, :] <= high[:, None])
     # some node has the whole stencil, or (a grid narrower than the support) the widest band row
     width = s if len(edge) < n else int(valid.sum(axis=1).max(initial=1))
     index = np.arange(n, dtype=dtype)[:, None] + flat[None, :width].astype(dtype)
@@ -254,7 +276,6 @@ def _supports_on_lattice(
         order = np.argsort(~valid, axis=1, kind="stable")[:, :width]
         class_mask = np.take_along_axis(valid, order, axis=1)
         class_flat = np.where(class_mask, flat[order], 0).astype(dtype)
-        which = (np.cumsum(seen) - 1)[key]
         rows = class_flat[which]
         rows += edge.astype(dtype)[:, None]
         index[edge] = rows
