@@ -130,6 +130,16 @@ class LinearSolve:
     precondition: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False, compare=False)
 
 
+#: What a singular global system means and what to change. Boundary conditions that leave a
+#: polynomial free (a Neumann condition on every part) are refused before anything is generated
+#: (expansion/determined.py), so here the rows themselves are degenerate or data leave a mode free.
+SINGULAR_ADVICE = (
+    "the rows do not determine the solution: the discretisation is degenerate here (try a finer --spacing, "
+    "another --order, a larger --rho or another --method) or the boundary conditions leave a mode free (a Neumann or "
+    "traction condition on every part: set a value somewhere)"
+)
+
+
 def solve_linear(
     matrix: sps.csr_matrix,
     rhs: np.ndarray,
@@ -626,10 +636,7 @@ def _direct_banded(matrix, rhs, banded, limit: float) -> tuple[np.ndarray, float
     with all_blas_threads() if work > BLAS_THREADED_WORK else nullcontext():
         lu, pivots, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
     if info > 0:
-        raise SolveError(
-            "the global system is singular (a zero pivot in its LU factorisation); the boundary conditions "
-            "do not determine the solution (a Neumann condition on every part leaves a constant free)"
-        )
+        raise SolveError(f"the global system is singular (a zero pivot in its LU factorisation); {SINGULAR_ADVICE}")
 
     def resolve(b: np.ndarray) -> np.ndarray:
         x, _ = lapack.dgbtrs(lu, kl, ku, b[permutation], pivots)
@@ -679,8 +686,7 @@ def _check_direct(values: np.ndarray, condition: float, limit: float) -> None:
     if not np.all(np.isfinite(values)) or not np.isfinite(condition) or condition > limit:
         raise SolveError(
             f"the global system is singular to working precision (condition estimate {condition:.3g}); "
-            "the boundary conditions do not determine the solution (a Neumann condition on every part "
-            "leaves a constant free) or the local fits are degenerate"
+            f"{SINGULAR_ADVICE}"
         )
 
 
@@ -694,10 +700,7 @@ def _direct(matrix, rhs, limit: float) -> tuple[np.ndarray, float, Callable]:
     try:
         lu = spla.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", options=SUPERLU_OPTIONS)
     except RuntimeError as exc:  # exactly singular
-        raise SolveError(
-            f"the global system is singular ({exc}); the boundary conditions do not determine the "
-            "solution (a Neumann condition on every part leaves a constant free)"
-        ) from None
+        raise SolveError(f"the global system is singular ({exc}); {SINGULAR_ADVICE}") from None
     values = lu.solve(rhs)
     n = matrix.shape[0]
     inverse = spla.LinearOperator((n, n), matvec=lu.solve, rmatvec=lambda v: lu.solve(v, trans="T"))

@@ -109,3 +109,13 @@ def test_both_banded_estimates_agree_and_refuse_singular_systems(monkeypatch, wo
     A[3, 4], A[4, 3], A[4, 4] = 1.0, 1.0, 1.0 + 1e-15  # rows 3 and 4 equal to rounding: cond ~ 4e15
     with pytest.raises(SolveError, match="singular to working precision"):
         linear.solve_linear(A.tocsr(), np.ones(50), "banded")
+
+
+def test_a_singular_global_system_says_what_to_change():
+    """The plate (0.2 high) at spacing 0.1 has three nodes across: its DTM-IV rows are singular. The
+    refusal names the finer spacing (and the other changes) rather than only the conditions."""
+    from dtmgen import solve
+
+    with pytest.raises(SolveError, match=r"singular to working precision.*finer --spacing.*--order.*--rho"):
+        solve("plate", SolveOptions(method="dtm4", order=4, spacing=0.1, estimate=False))
+    assert solve("plate", SolveOptions(method="dtm4", order=4, spacing=1 / 15, estimate=False)).l2_error_percent < 1e-6
