@@ -357,9 +357,28 @@ def _reference_system(setup, lean: bool):
         return discretise(scene, setup=setup, products_only=True)
     timings = setup.timings
     timings["assembly"] = time.perf_counter() - tick
-    parts = (scene, options.method, options.order, options.terms, setup.kernel, setup.h, setup.nodes, basis, fits)
-    rest = (setup.sources, setup.required, system.matrix, system.rhs, system.direct, timings, setup.module.FAMILY)
-    return Discretisation(*parts, *rest, options, setup.module, setup.neighbours, None, note)
+    return Discretisation(
+        scene=scene,
+        method=options.method,
+        order=options.order,
+        terms=options.terms,
+        kernel=setup.kernel,
+        h=setup.h,
+        nodes=setup.nodes,
+        basis=basis,
+        fits=fits,
+        sources=setup.sources,
+        required=setup.required,
+        matrix=system.matrix,
+        rhs=system.rhs,
+        direct=system.direct,
+        timings=timings,
+        family=setup.module.FAMILY,
+        options=options,
+        module=setup.module,
+        neighbours=setup.neighbours,
+        support_note=note,
+    )
 
 
 def corner_jumps(result: SolveResult, tolerance: float = 1e-6) -> list[str]:

@@ -207,6 +207,25 @@ def _shared_in_order(support, ids, first, which, per_pattern):
     return columns, arranged[which], own_slot, unsorted
 
 
+def pattern_rows(fits: LocalFits, row: np.ndarray, used: np.ndarray, in_place: slice | None = None) -> np.ndarray:
+    """A row ``row (n_free,)`` over the free coefficients applied to the operators of the patterns
+    ``used``: their weights ``(len(used), m F)``, gathered a batch at a time (``in_place``: the
+    same patterns as a slice, read without a gather). A row on one free coefficient (a DTM node's
+    own value) reads that coefficient's operator rows alone: the same values as the whole product,
+    whose other terms are exact zeros."""
+    nfree, width = fits.patterns.shape[1], int(np.prod(fits.patterns.shape[2:]))
+    out = np.empty((len(used), width))
+    term = np.flatnonzero(row)
+    if len(term) == 1:
+        rows_of = fits.patterns[:, term[0]].reshape(-1, width)
+        np.multiply(rows_of[used if in_place is None else in_place], row[term[0]], out=out)
+        return out
+    for batch in pattern_batches(len(used), nfree * width):
+        block = fits.patterns[used[batch]] if in_place is None else fits.patterns[in_place][batch]
+        out[batch] = row @ block.reshape(-1, nfree, width)
+    return out
+
+
 def _columns(support: np.ndarray, F: int) -> np.ndarray:
     """The global columns ``(n, m, F)`` of supports ``(n, m)``: ``node F + field`` (the supports
     themselves, not a copy, for one field)."""
@@ -426,7 +445,6 @@ def assemble(
             on_free, on_src = _coefficient_operator(basis, np.atleast_2d(L))  # (1 or n, n_free), (1 or n, n_s)
             known = None
         shared = on_free.shape[0] == 1 and fits.left is None
-        term = np.flatnonzero(on_free[0]) if shared else None  # the free coefficients a shared row takes
 
         def own(coeff: np.ndarray, slot: np.ndarray | int, lo: int, hi: int) -> None:
             """The diagonal onto the node's own value, at ``slot`` of each row ``lo:hi``."""
@@ -445,15 +463,7 @@ def assemble(
                 # a pattern per node, in node order: their operators read in place
                 run = which is None and pattern[-1] - pattern[0] == len(pattern) - 1
                 in_place = slice(pattern[0], pattern[-1] + 1) if run else None
-                per_pattern = np.empty((len(used), m * F))  # (k, m F), the used operators gathered a batch at a time
-                if len(term) == 1:  # one free coefficient (a DTM node's own value): its operator rows alone, read
-                    # once, the same values as the whole product (whose other terms are exact zeros)
-                    rows_of = fits.patterns[:, term[0]].reshape(-1, m * F)
-                    np.multiply(rows_of[used if in_place is None else in_place], on_free[0, term[0]], out=per_pattern)
-                else:
-                    for batch in pattern_batches(len(used), nfree * m * F):
-                        block = fits.patterns[used[batch]] if in_place is None else fits.patterns[in_place][batch]
-                        per_pattern[batch] = on_free[0] @ block.reshape(-1, nfree, m * F)
+                per_pattern = pattern_rows(fits, on_free[0], used, in_place)  # (k, m F)
                 if in_order and which is not None and SHARED_ORDER * len(used) <= len(ids):  # each pattern's order once
                     support, coeff, slot, unsorted = _shared_in_order(
                         fits.index[ids], ids, first, which, per_pattern.reshape(-1, m, F)

@@ -27,7 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
-from .assembly import DirectRows, FitRows, _coefficient_operator, _node_coefficient_operator, global_rows
+from .assembly import (
+    DirectRows,
+    FitRows,
+    _coefficient_operator,
+    _node_coefficient_operator,
+    global_rows,
+    pattern_rows,
+)
 from .linear import SolveError
 from .local import LocalFits, ScaledBasis
 from .local_algebra import pattern_batches
@@ -159,9 +166,7 @@ def _fit_rows(block: FitRows, basis: ScaledBasis, fits: LocalFits, sources, rhs,
     shared = on_free.shape[0] == 1 and fits.left is None and (F == 1 or np.all(field == field[0]))
     if shared:
         used, first, which = _labels(fits.pattern[node_ids], len(fits.patterns))
-        rows = np.empty((len(used), m * F))
-        for batch in pattern_batches(len(used), nfree * m * F):
-            rows[batch] = on_free[0] @ fits.patterns[used[batch]].reshape(-1, nfree, m * F)
+        rows = pattern_rows(fits, on_free[0], used)
         if neighbourhood is not None:  # before the diagonal and the scale: the rows' weights on the fits
             per_source = known_by_pattern(module, basis, fits, node_ids[first], rows, *neighbourhood)
         if diagonal:
