@@ -17,6 +17,7 @@ from ..scene.errors import SceneError
 from .allocator import keep_freed_memory, opted_in
 from .assembly import assemble
 from .consistency import reproduction_error
+from .extent import thin_axis_note
 from .fictitious import with_fictitious
 from .finite import check_boundary_values, check_sources
 from .kernels import KERNELS, Kernel
@@ -453,8 +454,10 @@ def _fits_within_support(setup: Setup, local_times: dict) -> tuple[Setup, Scaled
     try:
         return (setup, *_fit(setup, local_times), None)
     except LocalSystemError as exc:
-        if not exc.support_limited or setup.nodes.count > ADVICE_NODE_LIMIT:
+        if not exc.support_limited:
             raise
+        if setup.nodes.count > ADVICE_NODE_LIMIT:
+            raise _with_thin_axis(exc, setup) from None
         first = exc
     h_factor = setup.h / setup.nodes.spacing
     name = setup.kernel.spec.parameter  # "rho" or "d"
@@ -476,7 +479,22 @@ def _fits_within_support(setup: Setup, local_times: dict) -> tuple[Setup, Scaled
         raise LocalSystemError(
             f"{first}; {option} {hf if option == '--h-factor' else parameter:g} fits every node (checked)"
         ) from None
-    raise first
+    raise _with_thin_axis(first, setup) from None
+
+
+def _with_thin_axis(exc: LocalSystemError | SolveError, setup: Setup) -> LocalSystemError | SolveError:
+    """``exc`` with the note of :func:`~dtmgen.runtime.extent.thin_axis_note` where the nodes lie in
+    too few rows along an axis for the order (a refusal a finer spacing may cure), else ``exc``."""
+    nodes = setup.nodes
+    if nodes.local_spacing is not None:
+        return exc
+    coordinates = getattr(setup.module, "COORDINATES", ())
+    note = thin_axis_note(nodes.real().points, nodes.spacing, int(setup.module.ORDER), coordinates)
+    if note is None:
+        return exc
+    if isinstance(exc, LocalSystemError):
+        return LocalSystemError(f"{exc}; {note}", support_limited=exc.support_limited)
+    return type(exc)(f"{exc}; {note}")
 
 
 #: Above this many nodes a refused fit is not refitted on wider supports (each try is the whole local work).
@@ -549,16 +567,19 @@ def solve(
     consistency = fit_consistency(d)  # before the global solve, which a large solve makes without the supports
     with supports_released(setup, d):  # the peak of a large solve's memory: runtime/memory.py
         tick = time.perf_counter()
-        linear = solve_linear(
-            d.matrix,
-            d.rhs,
-            solver,
-            tol=min(1e-10, residual_tolerance / 100),
-            fields=d.basis.fields,
-            family=d.family,
-            band_order=d.band_order,
-            derivative_order=max(d.scene.field_orders),
-        )
+        try:
+            linear = solve_linear(
+                d.matrix,
+                d.rhs,
+                solver,
+                tol=min(1e-10, residual_tolerance / 100),
+                fields=d.basis.fields,
+                family=d.family,
+                band_order=d.band_order,
+                derivative_order=max(d.scene.field_orders),
+            )
+        except SolveError as exc:
+            raise _with_thin_axis(exc, setup) from None
         if d.exact_matrix is not None:  # residuals in extended precision, corrections by the same factors
             linear = refine_solution(d.exact_matrix, d.rhs, linear)
         timings["solve"] = time.perf_counter() - tick

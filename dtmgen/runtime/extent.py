@@ -1,0 +1,53 @@
+"""Whether the nodes lie in too few rows along an axis for the order asked for.
+
+A polynomial of degree ``p`` in one coordinate is fixed by its values at ``p + 1`` distinct values
+of that coordinate; where a node set holds fewer rows than that along an axis (a thin plate at a
+coarse spacing: the plate scene, 0.2 high, holds 3 rows at spacing 0.1), no support can take in
+enough distinct values, and the local fits turn rank-deficient or the global system singular
+whatever the support. :func:`thin_axis_note` names such an axis in a refusal, with the spacing that
+gives ``order + 2`` rows (a row more than a degree-``order`` fit along the axis needs, so that a
+boundary node's one-sided support has one to spare). The refusals that take it are those a finer
+spacing may cure: a local fit refused for its conditioning on every support tried, and a singular
+global system (:mod:`dtmgen.runtime.solver`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def node_rows(points: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """The extent of ``points`` along each axis and the rows it holds at ``spacing``
+    (``extent / spacing + 1``, rounded: a grid's node count along the axis)."""
+    extent = np.ptp(points, axis=0) if len(points) else np.zeros(points.shape[1])
+    rows = np.rint(extent / spacing).astype(int) + 1
+    return extent, rows
+
+
+def thin_axis_note(points: np.ndarray, spacing: float, order: int, coordinates: Sequence[str]) -> str | None:
+    """A clause naming the axis along which ``points`` (the nodes in the domain, at one
+    ``spacing``) lie in fewer than ``order + 2`` rows, and the spacing that gives that many; None
+    where every axis holds enough (module docstring)."""
+    if not spacing > 0 or len(points) < 2:
+        return None
+    extent, rows = node_rows(points, spacing)
+    need = order + 2
+    axis = int(np.argmin(rows))
+    if rows[axis] >= need or not extent[axis] > 0:
+        return None
+    name = coordinates[axis] if axis < len(coordinates) else f"axis {axis}"
+    finer = extent[axis] / (need - 1)
+    return (
+        f"the nodes lie in only {rows[axis]} rows along {name} (the domain is {extent[axis]:g} across at spacing "
+        f"{spacing:g}), fewer than order + 2 = {need}: --spacing {_below(finer)} or finer gives {need}, or lower "
+        "the --order"
+    )
+
+
+def _below(value: float) -> str:
+    """``value`` printed to three digits, rounded down (a spacing at most ``value``)."""
+    digits = 3 - int(np.floor(np.log10(value))) - 1
+    scale = 10.0**digits
+    return f"{np.floor(value * scale * (1 + 1e-12)) / scale:g}"
