@@ -255,6 +255,7 @@ def _corrected_reference(
     def nearest_found(nodes, radius, module):  # a lattice's nearest supports, without the default ones
         alone = ~fit_used(module, nodes) if lean else None  # supports_rows_use's, written at once
         found["nearest"] = nearest_on_lattice(nodes, radius, nearest_count(module, per_unknown), alone)
+        found["radius"] = radius  # the default supports' (the nearest's is that of their farthest kept neighbour)
         return found["nearest"]
 
     setup = prepare(
@@ -288,7 +289,7 @@ def _corrected_reference(
         except LocalSystemError:
             default = setup.neighbours
             if nearest is not None:  # the default supports themselves, searched now
-                default = find_neighbours(setup.nodes.points, default.radius, setup.nodes.lattice)
+                default = find_neighbours(setup.nodes.points, found["radius"], setup.nodes.lattice)
             d = _reference_system(replace(setup, neighbours=rows_use(default)), lean)
     for name in ("kernel", "local_solve", "assembly"):
         stage[name] = d.timings.get(name, 0.0)
