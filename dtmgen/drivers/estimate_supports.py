@@ -246,12 +246,16 @@ def _mirror_rows(lattice, positions, stencil: np.ndarray, lengths: np.ndarray, k
     members = np.flatnonzero(wanted)
     farthest = float(np.max(np.where(kept[np.unique(inverse[members])], lengths[None, :], 0.0), initial=0.0))
     order = np.argsort(~kept, axis=1, kind="stable")[:, :kept_width]  # each canonical class's kept first
+    # S's image of a canonical offset o, as its place in the box table: sum_i o_i sign_a box_a (a = source_i)
+    sign = np.where(np.take_along_axis(flip[members], source[members], axis=1), -1, 1)
+    weight = sign * box[source[members]]  # (members, dim)
+    at = np.full((len(members), kept_width), int(reach @ box), dtype=np.int64)
     offsets = stencil[order]  # (c, kept_width, dim)
-    inverse_source = np.argsort(source[members], axis=1)  # the class's axis a is canonical axis inverse_source[a]
-    mapped = np.take_along_axis(offsets[inverse[members]], inverse_source[:, None, :], axis=2)
-    mapped *= np.where(flip[members], -1, 1)[:, None, :]
-    at = table[(mapped + reach) @ box]  # stencil positions
-    at[~np.take_along_axis(kept, order, axis=1)[inverse[members]]] = s  # padding last
+    taken = inverse[members]
+    for i in range(dim):
+        at += offsets[taken, :, i] * weight[:, i, None]
+    at = table[at]  # stencil positions
+    at[~np.take_along_axis(kept, order, axis=1)[taken]] = s  # padding last
     at.sort(axis=1)
     flat = np.concatenate([stencil @ np.cumprod(np.concatenate(([1], counts[:-1]))), [0]])
     row_flat = np.zeros((u, kept_width), dtype=np.int64)
