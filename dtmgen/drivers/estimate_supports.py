@@ -232,10 +232,7 @@ def _mirror_rows(lattice, positions, stencil: np.ndarray, lengths: np.ndarray, k
     width = int(staying.max())
     if keep >= width:
         return None
-    full = staying >= keep
-    at_keep = np.argmax(np.cumsum(valid, axis=1) >= keep, axis=1)
-    last = np.where(full, lengths[at_keep], np.inf)
-    kept = valid & (lengths[None, :] <= last[:, None] * (1 + RING_EQUAL))
+    kept = _ring_cut_classes(valid, lengths, keep)
     sizes_kept = kept.sum(axis=1)
     kept_width = max(keep, int(sizes_kept.max()))
     if kept_width >= width:
@@ -269,6 +266,17 @@ def _mirror_rows(lattice, positions, stencil: np.ndarray, lengths: np.ndarray, k
     inner = int(np.dot(inner, radix)) if min(inner) >= 0 else None
     interior = inner if inner is not None and wanted[inner] else None
     return row_flat, row_mask, node_class, interior, farthest
+
+
+def _ring_cut_classes(valid: np.ndarray, lengths: np.ndarray, keep: int) -> np.ndarray:
+    """The kept offsets ``(classes, s)`` of classes whose offsets on the grid are ``valid``, on a
+    stencil whose rings stand apart in its order (:func:`_mirror_rows`): every offset up to the ring
+    of the ``keep``-th (of squared length within :data:`RING_EQUAL` of its), all of them in a class
+    with fewer."""
+    full = valid.sum(axis=1) >= keep
+    at_keep = np.argmax(np.cumsum(valid, axis=1) >= keep, axis=1)
+    last = np.where(full, lengths[at_keep], np.inf)
+    return valid & (lengths[None, :] <= last[:, None] * (1 + RING_EQUAL))
 
 
 def _swappable_axes(steps: np.ndarray, reach: np.ndarray) -> list[list[int]]:

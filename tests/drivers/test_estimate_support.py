@@ -85,6 +85,78 @@ def test_a_lattices_nearest_supports_are_the_cut_of_its_default_supports(scene, 
     np.testing.assert_array_equal(alone.mask, lean.mask)
     for supports in (built, alone, estimate_supports.supports_rows_use(setup.neighbours, setup.required)):
         _classes_hold(supports)
+    # the radius is the farthest kept neighbour's: every kept one within it, one of them at it
+    for supports in (built, alone):
+        distances = _distances(setup, supports)[supports.mask]
+        assert distances.max() <= supports.radius * (1 + 1e-12) and distances.max() >= supports.radius * (1 - 1e-12)
+    assert alone.radius <= built.radius
+    # these grids' rings are apart in the stencil's order: one cut per mirror class, the same rows as
+    # each class cut on its own
+    lattice, positions = setup.nodes.lattice, setup.nodes.lattice.positions()
+    r = setup.neighbours.radius * (1 + 1e-9)
+    stencil = estimate_supports.lattice_stencil(lattice.steps, r, lattice.counts)
+    physical = stencil * np.asarray(lattice.steps)
+    lengths = np.einsum("sd,sd->s", physical, physical)
+    mirrored = estimate_supports._mirror_rows(lattice, positions, stencil, lengths, keep, None)
+    own = estimate_supports._class_rows(lattice, positions, r, lengths, keep)
+    assert mirrored is not None and own is not None
+    _same_class_rows(mirrored, own)
+
+
+def _same_class_rows(mirrored, own) -> None:
+    """The two class tables of nearest_on_lattice give every node the same row and the same radius."""
+    (flat_a, mask_a, class_a, _, far_a), (flat_b, mask_b, class_b, _, far_b) = mirrored, own
+    np.testing.assert_array_equal(flat_a[class_a], flat_b[class_b])
+    np.testing.assert_array_equal(mask_a[class_a], mask_b[class_b])
+    assert far_a == far_b
+
+
+def test_the_mirror_classes_cut_each_class_once_and_fall_back_where_rings_are_close():
+    """A 9^3 grid at order 6 has 729 support classes (every node within the stencil's reach of a
+    face), 35 up to mirror images (20 among the 343 nodes with a fit); where two rings of the
+    stencil lie within RING_QUANTUM of each other (steps 1 and 1.0002) the cut depends on the
+    stencil's order, and each class is cut on its own."""
+    setup = _setup("poisson3d", 6, spacing=0.125)
+    lattice = setup.nodes.lattice
+    keep = estimate_supports.nearest_count(setup.module, 2.0)
+    r = setup.neighbours.radius * (1 + 1e-9)
+    stencil = estimate_supports.lattice_stencil(lattice.steps, r, lattice.counts)
+    physical = stencil * np.asarray(lattice.steps)
+    lengths = np.einsum("sd,sd->s", physical, physical)
+    cuts = []
+    real = estimate_supports._ring_cut_classes
+    estimate_supports._ring_cut_classes = lambda valid, *a: cuts.append(len(valid)) or real(valid, *a)
+    try:
+        rows = estimate_supports._mirror_rows(lattice, lattice.positions(), stencil, lengths, keep, setup.required)
+    finally:
+        estimate_supports._ring_cut_classes = real
+    assert rows is not None and cuts == [35]
+    flat, mask, node_class, _, _ = rows
+    assert len(flat) == 729 and len(np.unique(node_class)) == 729
+    assert np.count_nonzero(mask[:, 0]) == 343  # the rows of the classes with a fit, the others left to padding
+    # close rings: steps whose squared lengths 1 and 1.0002^2 differ by less than RING_QUANTUM
+    skewed = replace(lattice, steps=(lattice.steps[0], lattice.steps[1] * 1.0002, lattice.steps[2]))
+    stencil = estimate_supports.lattice_stencil(skewed.steps, r, skewed.counts)
+    physical = stencil * np.asarray(skewed.steps)
+    lengths = np.einsum("sd,sd->s", physical, physical)
+    assert estimate_supports._mirror_rows(skewed, skewed.positions(), stencil, lengths, keep, None) is None
+    assert estimate_supports._class_rows(skewed, skewed.positions(), r, lengths, keep) is not None
+
+
+def test_the_references_fits_find_their_patterns_from_index_differences(monkeypatch):
+    """On the 9^3 grid the order 6 reference's default stencil reaches five steps, more than half
+    way across the nine nodes, but its nearest supports reach less than four: with their radius
+    the fits' patterns come from the index differences (runtime/local.py), no offsets per node."""
+    from dtmgen.runtime import local
+
+    taken = []
+    real = local.lattice_patterns_apply
+    monkeypatch.setattr(local, "lattice_patterns_apply", lambda *a: taken.append(real(*a)) or taken[-1])
+    result = solve("poisson3d", SolveOptions(method="dtm4", order=4, spacing=0.125), keep_solver=True)
+    reuse, options = result.extra.pop("_reuse"), SolveOptions(**result.extra["options"])
+    taken.clear()
+    estimate_error(result, options, reuse)
+    assert taken == [True, True]  # orders 6 and 5
 
 
 def _classes_hold(supports) -> None:
