@@ -114,8 +114,9 @@ def nearest_on_lattice(
     Where the stencil's distances fall in separate rings in its order, a class's cut is the set of
     its offsets up to the ring of its ``keep``-th, which a mirror image of the grid maps to the
     mirror image's cut: the classes are cut once per mirror class (:func:`_mirror_rows`: on a 9^3
-    grid 20 cuts for the 343 classes of nodes with a fit, instead of 729 rows of the stencil's 509
-    offsets), else each class on its own (:func:`_class_rows`)."""
+    grid at order 6, 35 cuts of the stencil's 509 offsets for its 729 classes, whose rows are then
+    written for the 343 classes of nodes with a fit only), else each class on its own
+    (:func:`_class_rows`)."""
     lattice = nodes.lattice
     if lattice is None or lattice.count != nodes.count:
         return None
