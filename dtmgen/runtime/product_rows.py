@@ -227,7 +227,7 @@ def known_by_pattern(
     known = basis.known.reshape(F * n_e, n_s)
     columns = np.ascontiguousarray(points.T)
     nodes = np.asarray(nodes)
-    if steps is not None:  # a grid's few patterns at once: the temporaries are per distinct offset
+    if steps is not None and len(nodes):  # a grid's few patterns at once: the temporaries are per distinct offset
         offsets = support_offsets(columns, fits.index[nodes], nodes)
         offsets /= h
         weights = rows.reshape(len(nodes), m, F)

@@ -138,6 +138,8 @@ def test_a_grids_known_part_takes_the_monomials_once_per_lattice_offset(scene, o
     skewed = (steps[0] * (1 + 1e-9), *steps[1:])
     assert _lattice_known(setup.module, basis, offsets / h, weights, fits.index[nodes], nodes, skewed, h) is None
     np.testing.assert_array_equal(known_by_pattern(setup.module, basis, fits, nodes, rows, points, h, skewed), plain)
+    none = np.array([], dtype=np.int64)  # a block of rows with no pattern's (the effectivity study's mixed scene)
+    assert known_by_pattern(setup.module, basis, fits, none, rows[:0], points, h, steps).shape == (0, plain.shape[1])
 
 
 def test_pattern_labels_are_numpys_unique_without_a_sort():
