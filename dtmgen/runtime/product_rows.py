@@ -270,14 +270,34 @@ def _lattice_known(module, basis: ScaledBasis, offsets, weights, index, ids, ste
     seen[code] = True
     distinct = np.flatnonzero(seen)
     place = (np.cumsum(seen) - 1)[code]  # each offset's rank among the distinct ones
-    lattice = np.stack(np.unravel_index(distinct, tuple(sizes[::-1]))[::-1], axis=1) - reach  # first axis fastest
-    mono = basis.monomials(module, lattice * steps / h, (0,) * len(sizes))  # (k, n_e)
+    lattice = np.stack(np.unravel_index(distinct, tuple(sizes[::-1]))[::-1], axis=1)  # places, first axis fastest
+    mono = _lattice_monomials(np.asarray(module.EXPONENTS, dtype=np.int64), lattice, reach, steps, h)  # (k, n_e)
     real = np.ones((b, m), dtype=bool)
     real[:, 1:] = index[:, 1:] != ids[:, None]  # a support's padding is the node itself
     scattered = np.zeros((b, F, len(distinct)))
     rows, slots = np.nonzero(real)
     scattered[rows, :, place[rows, slots]] = weights[rows, slots, :]
     return (scattered.reshape(b * F, -1) @ mono).reshape(b, F * mono.shape[-1])
+
+
+def _lattice_monomials(exponents: np.ndarray, lattice: np.ndarray, reach: np.ndarray, steps, h: float) -> np.ndarray:
+    """The monomials ``(k, n_e)`` of ``exponents (n_e, dim)`` at the lattice offsets ``(lattice - reach)
+    steps / h`` (``lattice (k, dim)``: places in the box ``[0, 2 reach]``), from each axis's powers of
+    its ``2 reach + 1`` offsets gathered per monomial: the repeated products and the axis order of
+    :func:`~dtmgen.runtime.monomials.monomials`, so the same values bit for bit, without a plane
+    per monomial."""
+    out = None
+    for axis, k in enumerate(reach.tolist()):
+        offset = np.arange(-k, k + 1) * steps[axis] / h
+        top = int(exponents[:, axis].max(initial=0))
+        powers = np.ones((top + 1, len(offset)))
+        if top:
+            powers[1] = offset
+        for p in range(2, top + 1):
+            powers[p] = powers[p - 1] * offset
+        factor = powers[exponents[:, axis][:, None], lattice[None, :, axis]]  # (n_e, k)
+        out = factor if out is None else np.multiply(out, factor, out=out)
+    return out.T
 
 
 def _equilibrated(rows: np.ndarray, row_ids: np.ndarray) -> np.ndarray:

@@ -142,6 +142,21 @@ def test_a_grids_known_part_takes_the_monomials_once_per_lattice_offset(scene, o
     assert known_by_pattern(setup.module, basis, fits, none, rows[:0], points, h, steps).shape == (0, plain.shape[1])
 
 
+def test_the_lattice_monomials_are_the_runtimes_bit_for_bit():
+    """_lattice_monomials gathers each axis's powers of the lattice's offsets per monomial: the
+    values of runtime/monomials.py at those offsets, bit for bit (the same repeated products)."""
+    from dtmgen.runtime.monomials import monomials
+    from dtmgen.runtime.product_rows import _lattice_monomials
+
+    rng = np.random.default_rng(0)
+    for dim, degree in ((3, 6), (2, 8), (1, 5)):
+        exponents = np.array([e for e in np.ndindex(*(degree + 1,) * dim) if sum(e) <= degree])
+        reach, steps, h = rng.integers(1, 6, dim), rng.uniform(0.05, 0.2, dim), 0.13
+        places = np.stack([rng.integers(0, 2 * r + 1, 300) for r in reach], axis=1)
+        expected = monomials(exponents, (places - reach) * steps / h)
+        np.testing.assert_array_equal(_lattice_monomials(exponents, places, reach, steps, h), expected)
+
+
 def test_pattern_labels_are_numpys_unique_without_a_sort():
     from dtmgen.runtime.product_rows import _labels
 
