@@ -265,3 +265,46 @@ def test_the_nearest_supports_are_smaller_and_the_default_stays_whole():
         estimate_error(result, options, reuse, support="smallest")
     with pytest.raises(OptionError, match="estimate_support"):
         replace(options, estimate_support="smallest")
+
+
+def test_the_mirror_classes_rows_are_each_classs_own_on_random_grids():
+    """On random 1D-3D grids (equal and unequal steps, grids narrower than the stencil, a random
+    share of nodes without a fit), wherever the mirror classes apply their rows are those of each
+    class cut on its own, node by node, at the same width; the rings' check refuses some unequal
+    steps and none of the equal ones."""
+    from dtmgen.runtime.nodes.grid import Lattice
+
+    rng = np.random.default_rng(5)
+    compared = refused = 0
+    for _ in range(150):
+        dim = int(rng.integers(1, 4))
+        counts = tuple(int(c) for c in rng.integers(3, 12, dim))
+        equal = rng.random() < 0.5
+        steps = (float(rng.choice([0.1, 0.125, 1 / 7])),) * dim if equal else tuple(rng.uniform(0.05, 0.2, dim))
+        lattice = Lattice((0.0,) * dim, steps, counts)
+        r = float(rng.uniform(1.2, 5.5)) * min(steps) * (1 + 1e-9)
+        stencil = estimate_supports.lattice_stencil(lattice.steps, r, lattice.counts)
+        if len(stencil) < 3:
+            continue
+        keep = int(rng.integers(2, len(stencil)))
+        physical = stencil * np.asarray(steps)
+        lengths = np.einsum("sd,sd->s", physical, physical)
+        positions = lattice.positions()
+        need = rng.random(lattice.count) < 0.7 if rng.random() < 0.5 else None
+        mirrored = estimate_supports._mirror_rows(lattice, positions, stencil, lengths, keep, need)
+        own = estimate_supports._class_rows(lattice, positions, r, lengths, keep)
+        if own is None:  # the whole supports: the mirror classes say so too
+            assert mirrored is None
+            continue
+        if mirrored is None:
+            assert not equal  # only rings of unequal steps come too close
+            refused += 1
+            continue
+        (flat_a, mask_a, class_a, _, far_a), (flat_b, mask_b, class_b, _, far_b) = mirrored, own
+        rows = np.arange(lattice.count) if need is None else np.flatnonzero(need)
+        assert flat_a.shape[1] == flat_b.shape[1]
+        np.testing.assert_array_equal(flat_a[class_a[rows]], flat_b[class_b[rows]])
+        np.testing.assert_array_equal(mask_a[class_a[rows]], mask_b[class_b[rows]])
+        assert far_a == far_b if need is None else far_a <= far_b
+        compared += 1
+    assert compared > 60 and refused > 0
