@@ -351,7 +351,7 @@ def _reference_system(setup, lean: bool):
         tick = time.perf_counter()
         checked = setup.boundary_data
         data = checked[1] if checked is not None and checked[0] is nodes else None
-        neighbourhood = (nodes.points, setup.h, nodes.lattice.steps) if by_pattern else None
+        neighbourhood = (nodes.points, setup.h) if by_pattern else None
         system = product_system(module, basis, nodes, fits, sources, scene.conditions_needed, data, neighbourhood)
     setup = replace(setup, sources=sources)
     if system is None:  # DTM-II's coupled rows (never a reference's): assembled as a solve's

@@ -207,9 +207,7 @@ def _labels(pattern: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np
     return used, first[used], rank[pattern]
 
 
-def known_by_pattern(
-    module, basis: ScaledBasis, fits: LocalFits, nodes, rows, points, h: float, steps: tuple | None = None
-) -> np.ndarray:
+def known_by_pattern(module, basis: ScaledBasis, fits: LocalFits, nodes, rows, points, h: float) -> np.ndarray:
     """Each row's weights on the known functions' transforms at its node ``(len(rows), n_s)``:
     the rows' weights ``rows (n, m F)`` on the fits of ``nodes`` (one node of each row's pattern),
     times the monomials at that node's neighbours, times ``K~``. The fits' offsets are
@@ -217,27 +215,17 @@ def known_by_pattern(
     at its scaled offsets, :func:`~dtmgen.runtime.methods.base.known_offset`), so a row ``w_p =
     L U R~ H_p`` takes ``-(w_p mono_p) K~ s_i`` from them: per pattern, not per node and free
     coefficient, the same sum in another order (equal to the rounding). Batches of rows keep the
-    monomials' temporaries small. On a tensor grid of ``steps`` the patterns' offsets are the
-    lattice's (integer steps, to which the mirror classes' fits are snapped), so the monomials are
-    taken once per distinct offset (:func:`_lattice_known`)."""
+    monomials' temporaries small."""
     from .neighbours import support_offsets
 
     F, n_e, n_s = basis.fields, len(basis.exponents), basis.known.shape[-1]
     m = fits.index.shape[1]
     known = basis.known.reshape(F * n_e, n_s)
     columns = np.ascontiguousarray(points.T)
-    nodes = np.asarray(nodes)
-    if steps is not None and len(nodes):  # a grid's few patterns at once: the temporaries are per distinct offset
-        offsets = support_offsets(columns, fits.index[nodes], nodes)
-        offsets /= h
-        weights = rows.reshape(len(nodes), m, F)
-        on_known = _lattice_known(module, basis, offsets, weights, fits.index[nodes], nodes, steps, h)
-        if on_known is not None:
-            return on_known @ known
     zero = (0,) * points.shape[1]
     out = np.empty((len(nodes), n_s))
     for batch in pattern_batches(len(nodes), m * (n_e + F)):
-        ids = nodes[batch]
+        ids = np.asarray(nodes[batch])
         offsets = support_offsets(columns, fits.index[ids], ids)
         offsets /= h
         mono = basis.monomials(module, offsets, zero)  # (b, m, n_e)
@@ -245,59 +233,6 @@ def known_by_pattern(
         on_known = np.einsum("bjf,bje->bfe", weights, mono).reshape(len(ids), F * n_e)
         out[batch] = on_known @ known
     return out
-
-
-def _lattice_known(module, basis: ScaledBasis, offsets, weights, index, ids, steps, h: float) -> np.ndarray | None:
-    """``sum_j weights[b, j, f] mono(offsets[b, j])`` ``(b, F n_e)`` for offsets ``(b, m, dim)`` (over
-    ``h``) of a tensor grid's nodes ``ids`` (supports ``index``): the monomials of the distinct
-    lattice offsets (integer multiples of ``steps``, scaled as the offsets are) once, and one product
-    with the weights scattered onto them (padding, the node itself again after its first slot, left
-    out); the same sums as :func:`known_by_pattern`'s to their rounding. None where an offset is off
-    the lattice by more than 2^-40 of ``h`` (as the fits' patterns are told apart)."""
-    steps = np.asarray(steps, dtype=float)
-    integer = np.rint(offsets * (h / steps))
-    if np.abs(integer * steps / h - offsets).max(initial=0.0) > 2.0**-40:
-        return None
-    b, m, F = weights.shape
-    integer = integer.astype(np.int64)
-    reach = np.abs(integer).max(axis=(0, 1))
-    sizes = 2 * reach + 1
-    box = np.cumprod(np.concatenate(([1], sizes[:-1])))
-    code = np.zeros((b, m), dtype=np.int64)  # each offset's place in the box of offsets
-    for axis in range(len(sizes)):
-        code += (integer[..., axis] + reach[axis]) * box[axis]
-    seen = np.zeros(int(np.prod(sizes)), dtype=bool)
-    seen[code] = True
-    distinct = np.flatnonzero(seen)
-    place = (np.cumsum(seen) - 1)[code]  # each offset's rank among the distinct ones
-    lattice = np.stack(np.unravel_index(distinct, tuple(sizes[::-1]))[::-1], axis=1)  # places, first axis fastest
-    mono = _lattice_monomials(np.asarray(module.EXPONENTS, dtype=np.int64), lattice, reach, steps, h)  # (k, n_e)
-    real = np.ones((b, m), dtype=bool)
-    real[:, 1:] = index[:, 1:] != ids[:, None]  # a support's padding is the node itself
-    scattered = np.zeros((b, F, len(distinct)))
-    rows, slots = np.nonzero(real)
-    scattered[rows, :, place[rows, slots]] = weights[rows, slots, :]
-    return (scattered.reshape(b * F, -1) @ mono).reshape(b, F * mono.shape[-1])
-
-
-def _lattice_monomials(exponents: np.ndarray, lattice: np.ndarray, reach: np.ndarray, steps, h: float) -> np.ndarray:
-    """The monomials ``(k, n_e)`` of ``exponents (n_e, dim)`` at the lattice offsets ``(lattice - reach)
-    steps / h`` (``lattice (k, dim)``: places in the box ``[0, 2 reach]``), from each axis's powers of
-    its ``2 reach + 1`` offsets gathered per monomial: the repeated products and the axis order of
-    :func:`~dtmgen.runtime.monomials.monomials`, so the same values bit for bit, without a plane
-    per monomial."""
-    out = None
-    for axis, k in enumerate(reach.tolist()):
-        offset = np.arange(-k, k + 1) * steps[axis] / h
-        top = int(exponents[:, axis].max(initial=0))
-        powers = np.ones((top + 1, len(offset)))
-        if top:
-            powers[1] = offset
-        for p in range(2, top + 1):
-            powers[p] = powers[p - 1] * offset
-        factor = powers[exponents[:, axis][:, None], lattice[None, :, axis]]  # (n_e, k)
-        out = factor if out is None else np.multiply(out, factor, out=out)
-    return out.T
 
 
 def _equilibrated(rows: np.ndarray, row_ids: np.ndarray) -> np.ndarray:

@@ -114,49 +114,6 @@ def test_fitted_is_what_the_written_rows_are_made_from():
     np.testing.assert_allclose(system.matrix.toarray(), d.matrix.toarray(), rtol=0, atol=0)
 
 
-@pytest.mark.parametrize(
-    "scene, order, spacing", [("poisson3d", 6, 0.125), ("poisson3d", 5, 1 / 14), ("poisson2d", 6, 0.1)]
-)
-def test_a_grids_known_part_takes_the_monomials_once_per_lattice_offset(scene, order, spacing):
-    """known_by_pattern on a tensor grid (its steps given) evaluates the monomials at the distinct
-    lattice offsets only, the same sums per pattern to their rounding; offsets off the lattice by
-    more than 2^-40 of h (a wrong step) fall back to every pattern's own monomials."""
-    from dtmgen.runtime.product_rows import _lattice_known, known_by_pattern, pattern_rows
-
-    setup = prepare(scene, estimate_module.reference_options(SolveOptions(spacing=spacing), "dtm4", order))
-    setup = replace(setup, sources=None)
-    _, basis, fits, _ = fitted(setup)
-    row = np.random.default_rng(1).standard_normal(basis.n_free)  # a row's weights on the free coefficients
-    nodes = np.unique(fits.pattern, return_index=True)[1]  # one node of each pattern
-    rows = pattern_rows(fits, row, np.arange(len(fits.patterns)))
-    points, h, steps = setup.nodes.points, setup.h, setup.nodes.lattice.steps
-    plain = known_by_pattern(setup.module, basis, fits, nodes, rows, points, h)
-    grid = known_by_pattern(setup.module, basis, fits, nodes, rows, points, h, steps)
-    np.testing.assert_allclose(grid, plain, rtol=0, atol=1e-13 * np.abs(plain).max())
-    offsets = points[fits.index[nodes]] - points[nodes][:, None, :]
-    weights = rows.reshape(len(nodes), fits.index.shape[1], basis.fields)
-    skewed = (steps[0] * (1 + 1e-9), *steps[1:])
-    assert _lattice_known(setup.module, basis, offsets / h, weights, fits.index[nodes], nodes, skewed, h) is None
-    np.testing.assert_array_equal(known_by_pattern(setup.module, basis, fits, nodes, rows, points, h, skewed), plain)
-    none = np.array([], dtype=np.int64)  # a block of rows with no pattern's (the effectivity study's mixed scene)
-    assert known_by_pattern(setup.module, basis, fits, none, rows[:0], points, h, steps).shape == (0, plain.shape[1])
-
-
-def test_the_lattice_monomials_are_the_runtimes_bit_for_bit():
-    """_lattice_monomials gathers each axis's powers of the lattice's offsets per monomial: the
-    values of runtime/monomials.py at those offsets, bit for bit (the same repeated products)."""
-    from dtmgen.runtime.monomials import monomials
-    from dtmgen.runtime.product_rows import _lattice_monomials
-
-    rng = np.random.default_rng(0)
-    for dim, degree in ((3, 6), (2, 8), (1, 5)):
-        exponents = np.array([e for e in np.ndindex(*(degree + 1,) * dim) if sum(e) <= degree])
-        reach, steps, h = rng.integers(1, 6, dim), rng.uniform(0.05, 0.2, dim), 0.13
-        places = np.stack([rng.integers(0, 2 * r + 1, 300) for r in reach], axis=1)
-        expected = monomials(exponents, (places - reach) * steps / h)
-        np.testing.assert_array_equal(_lattice_monomials(exponents, places, reach, steps, h), expected)
-
-
 def test_pattern_labels_are_numpys_unique_without_a_sort():
     from dtmgen.runtime.product_rows import _labels
 

@@ -180,8 +180,7 @@ def test_nodes_off_a_lattice_or_supports_kept_whole_are_searched():
 def test_the_references_on_a_lattice_take_the_built_supports(monkeypatch):
     """The estimate's references on a grid prepare with the lattice's nearest supports, so no
     default support is searched (the solve's own supports aside), and the estimate is the one on
-    the cut supports (the same rows and fits; their known parts' sums by pattern, in the patterns'
-    order, to their rounding)."""
+    the cut supports, bit for bit."""
     searched = []
     real = solver_module.find_neighbours
     monkeypatch.setattr(solver_module, "find_neighbours", lambda *a, **k: searched.append(a[1]) or real(*a, **k))
@@ -193,9 +192,8 @@ def test_the_references_on_a_lattice_take_the_built_supports(monkeypatch):
     monkeypatch.setattr(estimate_module, "nearest_on_lattice", lambda *a: None)  # cut from the searched ones
     cut = estimate_error(result, options, reuse)
     assert len(searched) == 2
-    assert built.percent == pytest.approx(cut.percent, rel=1e-9)
-    assert built.by_order == pytest.approx(cut.by_order, rel=1e-9)
-    np.testing.assert_allclose(built.nodes, cut.nodes, rtol=0, atol=1e-9 * np.abs(built.nodes).max())
+    assert built.percent == cut.percent and built.by_order == cut.by_order
+    np.testing.assert_array_equal(built.nodes, cut.nodes)
 
 
 def _estimates(scene, **options):
