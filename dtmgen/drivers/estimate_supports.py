@@ -160,8 +160,10 @@ def nearest_on_lattice(
 
 
 def _mirror_rows(lattice, positions, stencil: np.ndarray, lengths: np.ndarray, keep: int, need: np.ndarray | None):
-    """The class rows of :func:`nearest_on_lattice` from one cut per mirror class, or None where the
-    stencil's order does not keep its rings apart (then each class is cut on its own).
+    """The class rows of :func:`nearest_on_lattice` from one cut per mirror class, ``(row_flat,
+    row_mask, node_class, interior, farthest)`` as :func:`_class_rows`' (the rows of classes
+    without a fit left empty); None where the stencil's order does not keep its rings apart (then
+    each class is cut on its own) or the nearest supports are the whole ones.
 
     A node's class is its pair ``(low, high)`` of capped distances to the faces on each axis, the
     grid a box, so the classes are every combination of each axis's pairs. A mirror image ``S``
@@ -190,7 +192,7 @@ def _mirror_rows(lattice, positions, stencil: np.ndarray, lengths: np.ndarray, k
     for count, k in zip(counts, reach, strict=True):
         p = np.arange(count)
         code = np.minimum(p, k) * (k + 1) + np.minimum(count - 1 - p, k)
-        codes, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+        _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
         pairs.append(np.stack([np.minimum(first, k), np.minimum(count - 1 - first, k)], axis=1))
         of_position.append(inverse.ravel())
     sizes = np.array([len(p) for p in pairs])
