@@ -34,8 +34,6 @@ def monomials(exponents: np.ndarray, offsets: np.ndarray, derivative: tuple[int,
     derivative = (0,) * dim if derivative is None else tuple(int(k) for k in derivative)
     if len(derivative) != dim:
         raise ValueError(f"derivative {derivative} must have one order per coordinate ({dim})")
-    if len(exponents) * offsets[..., 0].size <= SMALL_ENTRIES:
-        return _monomials_by_tables(exponents, offsets, derivative)
     out = np.empty((len(exponents),) + offsets.shape[:-1])  # one plane per monomial
     groups = _planes_of_each_power(exponents.tobytes(), exponents.shape)
     for axis, (count, powers) in enumerate(zip(derivative, groups, strict=True)):
@@ -62,47 +60,6 @@ def monomials(exponents: np.ndarray, offsets: np.ndarray, derivative: tuple[int,
                     out[e, ...] = factor
                 else:
                     out[e, ...] *= factor
-    return np.moveaxis(out, 0, -1)
-
-
-#: Up to this many entries (monomials times offsets) the monomials are formed from one table of
-#: each axis's factors per power, by one gather per axis (a copy of the result's size, so only for
-#: small arrays: a few dozen numpy calls instead of one per monomial and axis); the same products
-#: in the same order, so the same values bit for bit.
-SMALL_ENTRIES = 2**18
-
-
-def _monomials_by_tables(exponents: np.ndarray, offsets: np.ndarray, derivative: tuple[int, ...]) -> np.ndarray:
-    """:func:`monomials` of small arrays: per axis a table ``(top + 1, ...)`` of the factor each
-    power contributes (the one :func:`monomials` multiplies in), gathered by each monomial's power
-    and multiplied axis by axis; a plane differentiated more often than its power on an axis is set
-    to zero there (later axes multiply into it, as in :func:`monomials`)."""
-    shape = offsets.shape[:-1]
-    out = None
-    for axis, count in enumerate(derivative):
-        powers = exponents[:, axis]
-        top = int(powers.max(initial=0))
-        offset = offsets[..., axis]
-        table = np.empty((top + 1, *shape))
-        running = offset  # offset**k by repeated products, as monomials() forms them
-        for power in range(count, top + 1):
-            k = power - count
-            if k > 1:
-                running = running * offset
-            if count:
-                factor = float(np.prod(np.arange(power - count + 1, power + 1)))  # power! / (power - count)!
-                table[power] = factor if k == 0 else running * factor
-            else:
-                table[power] = 1.0 if k == 0 else running
-        table[:count] = 0.0
-        if out is None:
-            out = np.take(table, powers, axis=0)
-        elif count and powers.min() < count:  # zeroed, as monomials() writes them, whatever came before
-            with np.errstate(invalid="ignore"):  # inf * 0 where an offset overflowed: overwritten
-                out *= np.take(table, powers, axis=0)
-            out[powers < count] = 0.0
-        else:
-            out *= np.take(table, powers, axis=0)
     return np.moveaxis(out, 0, -1)
 
 

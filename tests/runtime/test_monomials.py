@@ -55,29 +55,3 @@ def test_a_derivative_beyond_the_power_is_zero_even_where_the_offset_overflows()
     with np.errstate(over="ignore"):
         got = monomials(exponents, offsets, (0, 2))
     assert got.tolist() == [[0.0, 2.0]]
-
-
-@settings(max_examples=40, deadline=None)
-@given(
-    dim=st.integers(1, 3),
-    order=st.integers(0, 9),
-    derivative=st.lists(st.integers(0, 4), min_size=3, max_size=3),
-    seed=st.integers(0, 2**16),
-)
-def test_small_arrays_by_power_tables_are_the_planes_bit_for_bit(dim, order, derivative, seed):
-    """Small arrays take one table of each axis's factors and a gather per axis: the same products
-    in the same order as the plane-by-plane path, so the same bits (signed zeros included)."""
-    from dtmgen.runtime import monomials as module
-
-    exponents = np.array(graded_exponents(dim, order))
-    rng = np.random.default_rng(seed)
-    offsets = rng.uniform(-1.5, 1.5, (5, 7, dim))
-    offsets[0, 0] = 0.0
-    offsets[1, 1] = -0.0
-    tables = monomials(exponents, offsets, tuple(derivative[:dim]))
-    small, module.SMALL_ENTRIES = module.SMALL_ENTRIES, -1
-    try:
-        planes = monomials(exponents, offsets, tuple(derivative[:dim]))
-    finally:
-        module.SMALL_ENTRIES = small
-    assert tables.shape == planes.shape and tables.tobytes() == planes.tobytes()
