@@ -274,7 +274,8 @@ def _supports_on_lattice(
     node_class = np.zeros(n, dtype=np.int32)
     if edge.size:  # per class, the offsets that stay on the grid first, in stencil order; padding (0) after
         order = np.argsort(~valid, axis=1, kind="stable")[:, :width]
-        class_mask = np.take_along_axis(valid, order, axis=1)
+        order_flat = order + (np.arange(len(valid)) * s)[:, None]  # a flat gather: take_along_axis's indices, cheaper
+        class_mask = np.take(valid, order_flat)
         class_flat = np.where(class_mask, flat[order], 0).astype(dtype)
         rows = class_flat[which]
         rows += edge.astype(dtype)[:, None]

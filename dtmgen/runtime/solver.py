@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -235,7 +236,7 @@ def prepare(
     if order > MAX_ORDER:
         raise OptionError(f"order {order} is above {MAX_ORDER}, the highest order dtmgen generates; lower the order")
     # what can be checked before generating (a high order can take seconds of symbolic work)
-    check_support(
+    _check_support(
         kernel,
         scene.dimension,
         local_unknowns(scene, order, terms, family),
@@ -311,6 +312,13 @@ def prepare(
     chosen = kernel in KERNELS and options.rho is None and options.h_factor is None
     parts = (scene, options, module, node_set, at, ker, h, nb, sources, required, timings, started, chosen, ratio)
     return Setup(*parts, boundary_data=boundary_data)
+
+
+@lru_cache(maxsize=256)
+def _check_support(kernel: str, dimension: int, unknowns: int, fields: int, rho, h_factor, order: int) -> None:
+    """:func:`~dtmgen.runtime.support.check_support` (a function of these numbers alone) once per
+    set of them: a refusal raises every time, a support that passes is not counted again."""
+    check_support(kernel, dimension, unknowns, fields, rho, h_factor, order)
 
 
 #: The (scene, module, options) whose estimated need is below memory.UNCHECKED_BYTES, by their ids

@@ -72,7 +72,7 @@ def test_uniform_grids_skip_the_coincidence_search_because_they_have_none(scene_
     real_classify = nodes_module.classify
     monkeypatch.setattr(nodes_module, "classify", lambda *a, **k: calls.append(k) or real_classify(*a, **k))
     grid = nodes_module.uniform_grid(scene, nodes=3000)
-    assert calls == [{"distinct": True}]
+    assert [k["distinct"] for k in calls] == [True]
     from scipy.spatial import cKDTree
 
     assert not cKDTree(grid.points).query_pairs(1e-9 * grid.spacing)  # the shortcut's claim, checked

@@ -139,11 +139,34 @@ class NodeSet:
         return NodeSet(self.points[:n], self.part[:n], self.parts, self.normals[:n], self.spacing, local_spacing=local)
 
 
+@dataclass(frozen=True)
+class _FloatBounds:
+    """A domain's bounds as floats, converted once per call from the exact numbers: the lows,
+    the highs and the lengths (each ``float(b - a)`` of the exact difference, not the floats')."""
+
+    lows: tuple[float, ...]
+    highs: tuple[float, ...]
+    lengths: tuple[float, ...]
+
+    @classmethod
+    def of(cls, domain) -> _FloatBounds:
+        bounds = domain.bounds
+        lows, highs = tuple(float(a) for a, _ in bounds), tuple(float(b) for _, b in bounds)
+        return cls(lows, highs, tuple(float(b - a) for a, b in bounds))
+
+
 def grid_counts(
-    scene: Scene, spacing: float | None = None, nodes: int | None = None, counts: tuple[int, ...] | None = None
+    scene: Scene,
+    spacing: float | None = None,
+    nodes: int | None = None,
+    counts: tuple[int, ...] | None = None,
+    *,
+    bounds: _FloatBounds | None = None,
 ) -> tuple[int, ...]:
-    """Nodes per axis: from a spacing (rounded to whole intervals), a total count, or given per axis."""
-    lengths = np.array([float(b - a) for a, b in scene.domain.bounds])
+    """Nodes per axis: from a spacing (rounded to whole intervals), a total count, or given per axis
+    (``bounds``: the domain's as floats, where the caller has them)."""
+    bounds = _FloatBounds.of(scene.domain) if bounds is None else bounds
+    lengths = np.array(bounds.lengths)
     if sum(v is not None for v in (spacing, nodes, counts)) != 1:
         raise NodeError("give exactly one of spacing, nodes or counts per axis")
     if counts is not None:
@@ -175,11 +198,12 @@ def uniform_grid(
     domain, or closer than half a spacing to a curved part, are dropped and the curved parts
     get nodes about one spacing apart along them.
     """
-    counts = grid_counts(scene, spacing, nodes, counts)
-    axes = [np.linspace(float(a), float(b), n) for (a, b), n in zip(scene.domain.bounds, counts, strict=True)]
+    bounds = _FloatBounds.of(scene.domain)
+    counts = grid_counts(scene, spacing, nodes, counts, bounds=bounds)
+    axes = [np.linspace(a, b, n) for a, b, n in zip(bounds.lows, bounds.highs, counts, strict=True)]
     mesh = np.meshgrid(*axes, indexing="ij")
     points = np.stack([m.ravel(order="F") for m in mesh], axis=-1)
-    steps = [float(b - a) / (n - 1) for (a, b), n in zip(scene.domain.bounds, counts, strict=True)]
+    steps = [length / (n - 1) for length, n in zip(bounds.lengths, counts, strict=True)]
     step = min(steps)
     curved = [p for p in scene.domain.parts if not scene.domain.is_planar(p)]
     if curved:
@@ -187,10 +211,10 @@ def uniform_grid(
     # a tensor grid of strictly increasing axis values has no coincident nodes: the KD-tree check
     # that classify makes for arbitrary points (0.5 s at 10^6 nodes) is needed only after carving
     distinct = not curved and all(np.all(np.diff(axis) > 0) for axis in axes)
-    nodes = classify(scene, points, step, distinct=distinct)
+    nodes = classify(scene, points, step, distinct=distinct, bounds=bounds)
     if not distinct:
         return nodes
-    lattice = Lattice(tuple(float(a) for a, _ in scene.domain.bounds), tuple(steps), tuple(counts))
+    lattice = Lattice(bounds.lows, tuple(steps), tuple(counts))
     # checked here, so a rounding this check did not foresee costs the stencil, never the solve
     return replace(nodes, lattice=lattice) if lattice.describes(nodes.points) else nodes
 
@@ -263,11 +287,14 @@ def _well_inside(scene: Scene, points: np.ndarray, boundary: np.ndarray, margin:
     return inside
 
 
-def classify(scene: Scene, points: np.ndarray, spacing: float, distinct: bool = False) -> NodeSet:
+def classify(
+    scene: Scene, points: np.ndarray, spacing: float, distinct: bool = False, *, bounds: _FloatBounds | None = None
+) -> NodeSet:
     """Validate points and give each its boundary part and normal.
 
     ``distinct=True`` skips the search for coincident nodes, for point sets distinct by
-    construction (an uncarved tensor grid)."""
+    construction (an uncarved tensor grid); ``bounds``: the domain's as floats, where the caller
+    has them."""
     points = np.asarray(points, dtype=float)
     dim = scene.dimension
     if points.ndim != 2 or points.shape[1] != dim:
@@ -275,8 +302,8 @@ def classify(scene: Scene, points: np.ndarray, spacing: float, distinct: bool = 
     bad = np.flatnonzero(~np.logical_and.reduce([np.isfinite(column) for column in points.T]))  # per axis: fast
     if bad.size:
         raise NodeError(f"node {bad[0]} has a non-finite coordinate {points[bad[0]].tolist()}")
-    lows = np.array([float(a) for a, _ in scene.domain.bounds])
-    highs = np.array([float(b) for _, b in scene.domain.bounds])
+    bounds = _FloatBounds.of(scene.domain) if bounds is None else bounds
+    lows, highs = np.array(bounds.lows), np.array(bounds.highs)
     tol = 1e-9 * max(1.0, float(np.max(highs - lows)))
     outside = np.flatnonzero(~scene.domain.contains(points, tol))
     if outside.size:
