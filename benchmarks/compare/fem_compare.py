@@ -2,11 +2,13 @@
 
 Same box [0, 4] x [0, 9], same source (-Lap T = 2 sin x cos y), same Dirichlet data, same error
 measure: the relative L2 error in percent over the solution's nodal values (FEM: all Lagrange
-degrees of freedom; meshless: all nodes). Times are wall seconds of mesh/nodes + assembly +
-solve in this process, after a warm-up run of each configuration (dtmgen: module cache warm;
-its ``total`` less scene loading and code generation, :func:`_dtmgen_wall`: what a warm call finds
-cached is its generated module, compiled scene and kernel derivatives, nothing of its node set or
-data, so every timed call makes its nodes, supports, fits, matrix and factors anew; the fastest
+degrees of freedom; meshless: all nodes). scikit-fem runs its fastest path found here
+(:data:`FEM_SOLVER_OPTIONS`: its own quadrature, SuperLU with the minimum degree ordering). Times
+are wall seconds of mesh/nodes + assembly + solve in this process, after a warm-up run of each
+configuration (dtmgen: module cache warm; its ``total`` less scene loading and code generation,
+:func:`_dtmgen_wall`: what a warm call finds cached is its generated module, compiled scene and
+kernel derivatives, nothing of its node set or data, so every timed call makes its nodes,
+supports, fits, matrix and factors anew; the fastest
 configuration's whole library call is printed beside it, :func:`_dtmgen_call`).
 Every family sweeps the same density of configurations: meshes of n x about 9/4 n squares (FEM,
 each split into two triangles) and grids of spacing 4 / n (dtmgen and RBF-FD: n + 1 nodes along x,
@@ -54,6 +56,11 @@ SMALLER_SUPPORTS = ((6, 4.5), (8, 4.0), (8, 4.5))
 FEM_DOF_LIMIT = 400_000
 #: The meshless grids go down to the spacing 4 / FINEST (1/32: 37 000 nodes).
 FINEST = 128
+#: scikit-fem's fastest path here: its direct solver (SciPy's SuperLU) with the minimum degree
+#: ordering of ``A^T + A`` for these symmetric matrices (SuperLU's default, COLAMD, took P4's solve
+#: about twice as long at 9 425 and 37 281 DOFs), on its default quadrature of order 2p (2p + 2
+#: gave the same errors to four digits in 10-25 % more time); docs/benchmarks.md, "Side by side".
+FEM_SOLVER_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A"}
 
 
 def exact(x, y):
@@ -73,6 +80,7 @@ def fem_runs(quick: bool) -> list[dict]:
         return 2 * np.sin(w.x[0]) * np.cos(w.x[1]) * v
 
     elements = {1: skfem.ElementTriP1, 2: skfem.ElementTriP2, 3: skfem.ElementTriP3, 4: skfem.ElementTriP4}
+    solver = skfem.solver_direct_scipy(**FEM_SOLVER_OPTIONS)
     sizes = {p: SIZES for p in elements}
     if quick:
         elements, sizes = {1: elements[1], 2: elements[2]}, {1: (8, 16), 2: (4, 8)}
@@ -85,11 +93,11 @@ def fem_runs(quick: bool) -> list[dict]:
             def run(n=n, element=element, p=p):
                 start = time.perf_counter()
                 mesh = skfem.MeshTri.init_tensor(np.linspace(0, 4, n + 1), np.linspace(0, 9, int(9 / 4 * n) + 1))
-                basis = skfem.Basis(mesh, element(), intorder=2 * p + 2)
+                basis = skfem.Basis(mesh, element())  # scikit-fem's own quadrature, of order 2p
                 A = laplace.assemble(basis)
                 b = load.assemble(basis)
                 x_d = exact(*basis.doflocs)
-                u = skfem.solve(*skfem.condense(A, b, x=x_d, D=basis.get_dofs()))
+                u = skfem.solve(*skfem.condense(A, b, x=x_d, D=basis.get_dofs()), solver=solver)
                 wall = time.perf_counter() - start
                 ref = exact(*basis.doflocs)
                 return wall, 100 * np.linalg.norm(u - ref) / np.linalg.norm(ref), basis.N
