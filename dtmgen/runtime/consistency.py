@@ -58,7 +58,7 @@ def reproduction_error(
         elif F == 1:  # one product over every node and neighbour on the monomials' planes, no copy of them
             planes = np.moveaxis(mono, -1, 0).reshape(n_e, -1)  # (n_e, n m), contiguous: monomials' own layout
             phi_t = (basis.reduction[0].T @ planes).reshape(n_free, len(ids), m)
-            phi_t[:, padded] = 0.0
+            phi_t *= ~padded  # zero at the padding (signed zeros: the largest magnitude below is the same)
             phi = phi_t.transpose(1, 2, 0)[:, :, None, :]  # (n, m, 1, n_free), a view
         else:  # one product per field over every node and neighbour
             flat = mono.reshape(-1, n_e)
@@ -72,6 +72,6 @@ def reproduction_error(
         if fits.left is not None:  # node-dependent: left factor per node times the pattern's right factor
             operators = (fits.left[ids] @ operators.reshape(len(ids), n_t, m * F)).reshape(len(ids), -1, m, F)
         product = operators.reshape(len(ids), -1, m * F) @ phi.reshape(len(ids), m * F, -1)
-        product -= np.eye(n_free)
+        product.reshape(len(ids), -1)[:, :: n_free + 1] -= 1.0  # the identity's diagonal only
         largest = max(largest, float(np.abs(product, out=product).max(initial=0.0)))
     return largest
