@@ -334,7 +334,11 @@ def _check_memory(scene: Scene, options: SolveOptions, module) -> None:
     the estimate stays below what is checked against the machine (a repeated small solve's
     estimate, 0.1-0.2 ms, is not made again)."""
     key = (id(scene), id(module), options)
-    kept = _small_needs.get(key)
+    try:
+        kept = _small_needs.get(key)
+    except TypeError:  # options holding an unhashable value (an initial guess by field): checked each call
+        check_solve_memory(scene, options, module)
+        return
     if kept is not None and kept[0] is scene and kept[1] is module:
         return
     needs = estimate_solve(scene, options, module)

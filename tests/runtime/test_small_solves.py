@@ -96,3 +96,8 @@ def test_a_repeated_small_solve_estimates_its_memory_once_a_large_one_every_time
     for _ in range(2):
         solver.prepare("poisson2d", replace(options, order=6))
     assert len(checked) == 2
+    monkeypatch.setattr(solver, "UNCHECKED_BYTES", memory.UNCHECKED_BYTES)
+    unhashable = replace(options, initial={"T": "0"})  # options that cannot be a key: checked every call
+    for _ in range(2):
+        solver.prepare("poisson2d", unhashable)
+    assert len(checked) == 4
