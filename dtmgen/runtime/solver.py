@@ -24,7 +24,7 @@ from .finite import check_boundary_values, check_sources
 from .kernels import KERNELS, Kernel
 from .linear import SolveError, solve_linear
 from .local import FitProblem, FitSettings, LocalFits, LocalSystemError, ScaledBasis, local_fits
-from .memory import UNCHECKED_BYTES, check_solve_memory, estimate_solve, supports_released
+from .memory import check_solve_memory, supports_released
 from .negligible import drop_negligible
 from .neighbours import find_neighbours
 from .nodes import INTERIOR, NodeSet, uniform_grid
@@ -265,7 +265,7 @@ def prepare(
     if options.precision == "extended" and method in COUPLED_ROWS:
         raise OptionError(f"--precision extended supports ssph, dtm3 and dtm4, not {method}")
     if node_set is None:  # before any node or support array is made (runtime/memory.py)
-        _check_memory(scene, options, module)
+        check_solve_memory(scene, options, module)
     tick = time.perf_counter()
     node_set = make_nodes(scene, options) if node_set is None else node_set
     if node_set.local_spacing is not None and max(scene.conditions_needed) > 1:
@@ -320,35 +320,6 @@ def _check_support(kernel: str, dimension: int, unknowns: int, fields: int, rho,
     """:func:`~dtmgen.runtime.support.check_support` (a function of these numbers alone) once per
     set of them: a refusal raises every time, a support that passes is not counted again."""
     check_support(kernel, dimension, unknowns, fields, rho, h_factor, order)
-
-
-#: The (scene, module, options) whose estimated need is below memory.UNCHECKED_BYTES, by their ids
-#: (the objects kept, so an id is not reused while its entry lives): a solve of the same scene and
-#: options is not estimated again (the estimate is a function of them alone, and below that bound
-#: it reads nothing of the machine). At most :data:`SMALL_NEEDS` entries, the oldest dropped first.
-_small_needs: dict[tuple, tuple] = {}
-SMALL_NEEDS = 64
-
-
-def _check_memory(scene: Scene, options: SolveOptions, module) -> None:
-    """:func:`~dtmgen.runtime.memory.check_solve_memory`, once per scene, module and options where
-    the estimate stays below what is checked against the machine (a repeated small solve's
-    estimate, 0.1-0.2 ms, is not made again)."""
-    key = (id(scene), id(module), options)
-    try:
-        kept = _small_needs.get(key)
-    except TypeError:  # options holding an unhashable value (an initial guess by field): checked each call
-        check_solve_memory(scene, options, module)
-        return
-    if kept is not None and kept[0] is scene and kept[1] is module:
-        return
-    needs = estimate_solve(scene, options, module)
-    if needs and max(n.bytes for n in needs) >= UNCHECKED_BYTES:
-        check_solve_memory(scene, options, module)
-        return
-    if len(_small_needs) >= SMALL_NEEDS:
-        del _small_needs[next(iter(_small_needs))]
-    _small_needs[key] = (scene, module)
 
 
 def _known_columns(module, known, count: int) -> np.ndarray | None:

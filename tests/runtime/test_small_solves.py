@@ -4,8 +4,6 @@ from one product ``A x - b`` are the ones computed each on its own."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 import scipy.sparse as sps
@@ -74,30 +72,3 @@ def test_a_solve_evaluates_each_parts_boundary_data_once_and_assembles_the_same_
     drop_negligible(matrix)
     assert (abs(matrix - d.matrix) > 0).nnz == 0
     assert np.array_equal(anew.rhs * scale, d.rhs)
-
-
-def test_a_repeated_small_solve_estimates_its_memory_once_a_large_one_every_time(monkeypatch):
-    """Below the bound checked against the machine the estimate is a function of the scene, the
-    module and the options alone: a repeated small solve does not make it again; above the bound
-    every solve checks it (the machine's memory can change between calls)."""
-    from dtmgen.runtime import memory, solver
-
-    made = []
-    estimate = memory.estimate_solve
-    monkeypatch.setattr(solver, "estimate_solve", lambda *a: made.append(1) or estimate(*a))
-    monkeypatch.setattr(solver, "_small_needs", {})
-    options = SolveOptions(method="dtm4", order=4, spacing=0.5, kernel="rsgf", rho=4.0)
-    for _ in range(3):
-        solver.prepare("poisson2d", options)
-    assert len(made) == 1
-    checked = []
-    monkeypatch.setattr(solver, "UNCHECKED_BYTES", 0)
-    monkeypatch.setattr(solver, "check_solve_memory", lambda *a: checked.append(1))
-    for _ in range(2):
-        solver.prepare("poisson2d", replace(options, order=6))
-    assert len(checked) == 2
-    monkeypatch.setattr(solver, "UNCHECKED_BYTES", memory.UNCHECKED_BYTES)
-    unhashable = replace(options, initial={"T": "0"})  # options that cannot be a key: checked every call
-    for _ in range(2):
-        solver.prepare("poisson2d", unhashable)
-    assert len(checked) == 4
