@@ -114,6 +114,46 @@ def test_offsets_applied_in_the_kernel_are_the_known_part_products():
         assert (c_cond[2:] >= NORMAL_CONDITION).all() and (c_cond[:2] < NORMAL_CONDITION).all()  # both paths
 
 
+@needs_numba
+@pytest.mark.parametrize("count", [1, 8, 19])
+def test_patterns_fitted_side_by_side_get_what_each_gets_alone(count):
+    """The kernel fits its patterns in groups of GROUP side by side: ``count`` distinct patterns
+    (one short group, whole groups, two groups and a short one), among them patterns the Cholesky
+    refuses (neighbours at one point) and patterns past NORMAL_CONDITION (squeezed towards a line)
+    inside groups, with their columns equilibrated, with the known part's offsets and with ``G``:
+    each pattern's operators, condition, offsets and ``G`` are bit for bit those it gets fitted on
+    its own, and the refused ones keep the normal path's answers."""
+    base, _, _ = _patterns("dtm", "dtm4")
+    rng = np.random.default_rng(7)
+    offsets = np.concatenate([base.offsets] * 10)[:count] * rng.uniform(0.9, 1.1, (count, 1, 2))
+    mask = np.concatenate([base.mask] * 10)[:count]
+    if count > 1:
+        offsets[count // 2] = np.where(mask[count // 2, :, None] > 0, 0.5, 0.0)  # C singular
+        offsets[-1] = offsets[-1] @ np.array([[1.0, 1.0], [0.0, 1e-2]])  # past NORMAL_CONDITION
+    sources = rng.standard_normal((count, base.basis.known.shape[-1]))
+    columns = rng.uniform(0.5, 2.0, (count, base.basis.n_free))
+    block = dataclasses.replace(base, offsets=offsets, mask=mask, columns=columns, local_solve="compiled")
+
+    def fit(rows, per_node: bool):
+        sub = block.rows(rows)
+        return compiled_fit.compiled_least_squares_patterns(
+            sub, True, least_squares_patterns, sources=sources[rows] if per_node else None
+        )
+
+    for per_node in (True, False):
+        together = fit(np.arange(count), per_node)
+        alone = [fit(np.array([n]), per_node) for n in range(count)]
+        for part, got in enumerate(together):
+            assert np.array_equal(got, np.concatenate([a[part] for a in alone]))
+        ops, cond, known = least_squares_patterns(dataclasses.replace(block, local_solve="normal"), True)
+        if per_node:
+            known = known_offset(known, block.basis.known, slice(None), sources)
+        assert _relative(together[0], ops) <= 1e-12 and _relative(together[2], known) <= 1e-12
+        assert np.allclose(together[1], cond, rtol=1e-12, atol=0)
+    refused = together[1] >= NORMAL_CONDITION
+    assert refused.sum() == (2 if count > 1 else 0) and np.isinf(together[1]).sum() == 0
+
+
 def _loaded_plate() -> str:
     """The plate (two fields) with body forces: a known part in both equations."""
     text = (resources.files("dtmgen.scenes") / "plate.toml").read_text()

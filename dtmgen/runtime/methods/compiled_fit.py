@@ -34,6 +34,11 @@ from .base import PatternBlock, kernel_rows, known_offset
 #: slots, not 64, and the kernel 0.88x the time (benchmarks/perf/perf_scattered.py's setting).
 LANES = 8
 
+#: Patterns whose small factorisations (Cholesky, ``R^-1``, conditions, ``C^-1``: a few hundred
+#: dependent divisions, square roots and short sums each) the kernel interleaves, each loop over
+#: the group's patterns side by side.
+GROUP = 8
+
 #: What a user runs to get the compiled fit.
 INSTALL = "pip install numba (or pip install 'dtmgen[fast]')"
 
@@ -141,221 +146,317 @@ def _fit_patterns(  # noqa: C901
     source transforms ``sources (b, n_s)`` and the known part's ``known_matrix (F, n_e, n_s)``
     (an array its mode does not use may be any of its dimension). A pattern whose Cholesky fails
     gets an infinite condition, one whose condition reaches ``limit`` keeps its condition and
-    unwritten operators (the caller solves both again)."""
+    unwritten operators (the caller solves both again).
+
+    Patterns go in groups of :data:`GROUP`, side by side: the group's weights, powers, monomials,
+    known part and weighted design each by one loop over all its patterns' neighbours (the slots
+    ``lane m' + j`` of pattern ``lane``, neighbour ``j``: long vector loops, not a short one per pattern),
+    then each pattern's ``C`` over its own slots, the group's small factorisations (Cholesky,
+    ``R^-1``, conditions, ``C^-1``: divisions, square roots and short sums that one pattern alone
+    runs in sequence) interleaved over its patterns, then each pattern's operator rows."""
     b, m, dim = off.shape
     fields, n_e, k = reduction.shape
     mp = -(-m // LANES) * LANES  # neighbours padded with zero weights: whole vector loops, no scalar remainders
     rows = mp * fields
+    slots = GROUP * mp
     order = 0
     for e in range(n_e):
         for a in range(dim):
             order = max(order, exponents[e, a])
-    powers = np.zeros((dim, max(order, 1) + 1, mp))  # the first power is written at every order
-    mono = np.empty((n_e, mp))
-    root = np.zeros(mp)
-    design = np.empty((k, rows))  # D^T: row c the basis column c over the rows (f, j) = f m + j
-    lower = np.zeros((k, k))  # the Cholesky factor L = R^T
-    inverse = np.zeros((k, k))  # L^-1 = R^-T
-    normal_inverse = np.empty((k, k))  # C^-1 = R^-1 R^-T
-    row = np.empty(rows)
-    kappa = np.zeros(rows)
     n_s = known_matrix.shape[2]
-    for n in range(b):
-        for j in range(m):
-            w = weight[n, j]
-            root[j] = np.sqrt(w) if w > 0.0 else (0.0 if w <= 0.0 else np.nan)  # a NaN weight reaches QR
-        for a in range(dim):
-            for j in range(mp):
-                powers[a, 0, j] = 1.0
+    powers3 = np.zeros((dim, max(order, 1) + 1, GROUP, mp))  # the first power is written at every order
+    powers = powers3.reshape((dim, max(order, 1) + 1, slots))  # the same by slot
+    for a in range(dim):
+        for s in range(slots):
+            powers[a, 0, s] = 1.0
+    # the group's arrays by pattern and neighbour (name3[..., lane, j]) and the same by slot (name[..., lane m' + j])
+    mono3 = np.empty((n_e, GROUP, mp))
+    root3 = np.zeros((GROUP, mp))
+    design3 = np.empty((k * fields, GROUP, mp))  # D^T: row (c, f) the basis column c of field f
+    kappa3 = np.zeros((fields, GROUP, mp))
+    mono = mono3.reshape((n_e, slots))
+    root = root3.reshape(slots)
+    design = design3.reshape((k * fields, slots))
+    coefficient = np.zeros((fields, n_e, GROUP))  # the known part's coefficients K s_n
+    scale = np.ones((GROUP, k))
+    lower = np.zeros((k, k, GROUP))  # C, then its Cholesky factor L = R^T; the group's patterns last
+    inverse = np.zeros((k, k, GROUP))  # L^-1 = R^-T
+    normal_inverse = np.empty((k, k, GROUP))  # C^-1 = R^-1 R^-T
+    factored = np.ones(GROUP, dtype=np.bool_)
+    cond = np.empty(GROUP)
+    norm_r = np.empty(GROUP)
+    norm_inverse = np.empty(GROUP)
+    acc = np.empty(GROUP)
+    ni = np.empty((k, k))  # one pattern's C^-1
+    own = np.empty((k * fields, mp))  # and its design, weights and known part
+    own_root = np.empty(mp)
+    own_kappa = np.empty(rows)
+    row = np.empty(rows)
+    for g in range(0, b, GROUP):
+        lanes = min(GROUP, b - g)
+        for lane in range(GROUP):  # a short last group repeats its last pattern
+            n = g + min(lane, lanes - 1)
             for j in range(m):
-                powers[a, 1, j] = off[n, j, a]
+                w = weight[n, j]
+                root3[lane, j] = np.sqrt(w * (w > 0.0))  # no weight where w <= 0; a NaN weight reaches QR
+            for a in range(dim):
+                for j in range(m):
+                    powers3[a, 1, lane, j] = off[n, j, a]
+            for c in range(k):
+                scale[lane, c] = columns[n, c] if scaled else 1.0
+            if known == 2:
+                for f in range(fields):
+                    for e in range(n_e):
+                        t0 = 0.0
+                        for q in range(n_s):
+                            t0 += known_matrix[f, e, q] * sources[n, q]
+                        coefficient[f, e, lane] = t0
+        for a in range(dim):
             for p in range(2, order + 1):
-                for j in range(mp):
-                    powers[a, p, j] = powers[a, p - 1, j] * powers[a, 1, j]
+                for s in range(slots):
+                    powers[a, p, s] = powers[a, p - 1, s] * powers[a, 1, s]
         for e in range(n_e):
             p0 = exponents[e, 0]
-            for j in range(mp):
-                mono[e, j] = powers[0, p0, j]
+            for s in range(slots):
+                mono[e, s] = powers[0, p0, s]
             for a in range(1, dim):
                 p = exponents[e, a]
                 if p > 0:
-                    for j in range(mp):
-                        mono[e, j] *= powers[a, p, j]
+                    for s in range(slots):
+                        mono[e, s] *= powers[a, p, s]
         if known == 2:  # the known part at the neighbours, kappa_(f, j) = sum_e M_j,e (K s_n)_(f, e)
             for f in range(fields):
-                for j in range(mp):
-                    kappa[f * mp + j] = 0.0
+                for lane in range(GROUP):
+                    for j in range(mp):
+                        kappa3[f, lane, j] = 0.0
                 for e in range(n_e):
-                    c = 0.0
-                    for q in range(n_s):
-                        c += known_matrix[f, e, q] * sources[n, q]
-                    if c != 0.0:
-                        for j in range(mp):
-                            kappa[f * mp + j] += c * mono[e, j]
+                    for lane in range(GROUP):
+                        t0 = coefficient[f, e, lane]
+                        if t0 != 0.0:
+                            for j in range(mp):
+                                kappa3[f, lane, j] += t0 * mono3[e, lane, j]
         # the weighted design D = sqrt(W) M R (columns scaled), transposed
         for c in range(k):
-            s = columns[n, c] if scaled else 1.0
             for f in range(fields):
-                for j in range(mp):
-                    design[c, f * mp + j] = 0.0
+                d = c * fields + f
+                for s in range(slots):
+                    design[d, s] = 0.0
                 for e in range(n_e):
                     r = reduction[f, e, c]
                     if r != 0.0:
+                        for s in range(slots):
+                            design[d, s] += r * mono[e, s]
+                if scaled:
+                    for lane in range(GROUP):
+                        t0 = scale[lane, c]
                         for j in range(mp):
-                            design[c, f * mp + j] += r * mono[e, j]
-                for j in range(mp):
-                    design[c, f * mp + j] *= root[j] * s
-        # C = D^T D (lower half), four entries a pass over row i (its loads shared), then its Cholesky factor
-        for i in range(k):
-            c = 0
-            while c + 4 <= i + 1:
-                t0 = 0.0
-                t1 = 0.0
-                t2 = 0.0
-                t3 = 0.0
-                for q in range(rows):
-                    v = design[i, q]
-                    t0 += v * design[c, q]
-                    t1 += v * design[c + 1, q]
-                    t2 += v * design[c + 2, q]
-                    t3 += v * design[c + 3, q]
-                lower[i, c] = t0
-                lower[i, c + 1] = t1
-                lower[i, c + 2] = t2
-                lower[i, c + 3] = t3
-                c += 4
-            while c <= i:
-                t0 = 0.0
-                for q in range(rows):
-                    t0 += design[i, q] * design[c, q]
-                lower[i, c] = t0
-                c += 1
-        factored = True
+                            design3[d, lane, j] *= root3[lane, j] * t0
+                else:
+                    for s in range(slots):
+                        design[d, s] *= root[s]
+        # each pattern's C = D^T D (lower half), four entries a pass over row i (its loads shared)
+        for lane in range(lanes):
+            for i in range(k):
+                c = 0
+                while c + 4 <= i + 1:
+                    t0 = 0.0
+                    t1 = 0.0
+                    t2 = 0.0
+                    t3 = 0.0
+                    for f in range(fields):
+                        di = i * fields + f
+                        d0 = c * fields + f
+                        d1 = d0 + fields
+                        d2 = d1 + fields
+                        d3 = d2 + fields
+                        for j in range(mp):
+                            v = design3[di, lane, j]
+                            t0 += v * design3[d0, lane, j]
+                            t1 += v * design3[d1, lane, j]
+                            t2 += v * design3[d2, lane, j]
+                            t3 += v * design3[d3, lane, j]
+                    lower[i, c, lane] = t0
+                    lower[i, c + 1, lane] = t1
+                    lower[i, c + 2, lane] = t2
+                    lower[i, c + 3, lane] = t3
+                    c += 4
+                while c <= i:
+                    t0 = 0.0
+                    for f in range(fields):
+                        di = i * fields + f
+                        d0 = c * fields + f
+                        for j in range(mp):
+                            t0 += design3[di, lane, j] * design3[d0, lane, j]
+                    lower[i, c, lane] = t0
+                    c += 1
+        # the group's Cholesky factors side by side; a pattern not positive definite is marked
+        # (its square roots then taken of 1, its factor unused)
+        for lane in range(GROUP):
+            factored[lane] = lane < lanes
         for i in range(k):
             for c in range(i + 1):
-                t = lower[i, c]
+                for lane in range(GROUP):
+                    acc[lane] = lower[i, c, lane]
                 for q in range(c):
-                    t -= lower[i, q] * lower[c, q]
+                    for lane in range(GROUP):
+                        acc[lane] -= lower[i, q, lane] * lower[c, q, lane]
                 if i == c:
-                    if not t > 0.0:
-                        factored = False
-                        break
-                    lower[i, i] = np.sqrt(t)
+                    for lane in range(GROUP):
+                        v = acc[lane]
+                        if not v > 0.0:
+                            factored[lane] = False
+                            v = 1.0
+                        lower[i, i, lane] = np.sqrt(v)
                 else:
-                    lower[i, c] = t / lower[c, c]
-            if not factored:
-                break
-        if not factored:
-            condition[n] = np.inf
-            continue
+                    for lane in range(GROUP):
+                        lower[i, c, lane] = acc[lane] / lower[c, c, lane]
         # L^-1 by forward substitution; ||R||_1 and ||R^-1||_1 are the largest row sums of L and L^-1
         for i in range(k):
-            inverse[i, i] = 1.0 / lower[i, i]
+            for lane in range(GROUP):
+                inverse[i, i, lane] = 1.0 / lower[i, i, lane]
             for c in range(i):
-                t = 0.0
+                for lane in range(GROUP):
+                    acc[lane] = 0.0
                 for q in range(c, i):
-                    t += lower[i, q] * inverse[q, c]
-                inverse[i, c] = -t * inverse[i, i]
-        norm_r = 0.0
-        norm_inverse = 0.0
+                    for lane in range(GROUP):
+                        acc[lane] += lower[i, q, lane] * inverse[q, c, lane]
+                for lane in range(GROUP):
+                    inverse[i, c, lane] = -acc[lane] * inverse[i, i, lane]
+        for lane in range(GROUP):
+            norm_r[lane] = 0.0
+            norm_inverse[lane] = 0.0
         for i in range(k):
-            t = 0.0
-            v = 0.0
-            for c in range(i + 1):
-                t += abs(lower[i, c])
-                v += abs(inverse[i, c])
-            norm_r = max(norm_r, t)
-            norm_inverse = max(norm_inverse, v)
-        cond = norm_r * norm_inverse
-        condition[n] = cond
-        if not cond < limit:
+            for lane in range(GROUP):
+                t0 = 0.0
+                t1 = 0.0
+                for c in range(i + 1):
+                    t0 += abs(lower[i, c, lane])
+                    t1 += abs(inverse[i, c, lane])
+                norm_r[lane] = max(norm_r[lane], t0)
+                norm_inverse[lane] = max(norm_inverse[lane], t1)
+        written = False
+        for lane in range(GROUP):
+            cond[lane] = norm_r[lane] * norm_inverse[lane] if factored[lane] else np.inf
+            written = written or cond[lane] < limit
+        for lane in range(lanes):
+            condition[g + lane] = cond[lane]
+        if not written:
             continue
         # C^-1 = L^-T L^-1
         for i in range(k):
             for c in range(i + 1):
-                t = 0.0
+                for lane in range(GROUP):
+                    acc[lane] = 0.0
                 for q in range(i, k):
-                    t += inverse[q, i] * inverse[q, c]
-                normal_inverse[i, c] = t
-                normal_inverse[c, i] = t
-        # H = C^-1 D^T, its rows scaled back by the columns and by sqrt(W): the operators. A first pass
-        # over the row takes the first k mod 4 terms (or four), each further pass four (the row loaded
-        # and stored a quarter as often), a last one scales the row and writes it out
-        first = k % 4 if k % 4 else 4
-        for i in range(k):
-            if first == 1:
-                t0 = normal_inverse[i, 0]
-                for q in range(rows):
-                    row[q] = t0 * design[0, q]
-            elif first == 2:
-                t0 = normal_inverse[i, 0]
-                t1 = normal_inverse[i, 1]
-                for q in range(rows):
-                    row[q] = t0 * design[0, q] + t1 * design[1, q]
-            elif first == 3:
-                t0 = normal_inverse[i, 0]
-                t1 = normal_inverse[i, 1]
-                t2 = normal_inverse[i, 2]
-                for q in range(rows):
-                    row[q] = t0 * design[0, q] + t1 * design[1, q] + t2 * design[2, q]
-            else:
-                t0 = normal_inverse[i, 0]
-                t1 = normal_inverse[i, 1]
-                t2 = normal_inverse[i, 2]
-                t3 = normal_inverse[i, 3]
-                for q in range(rows):
-                    row[q] = t0 * design[0, q] + t1 * design[1, q] + t2 * design[2, q] + t3 * design[3, q]
-            c = first
-            while c < k:
-                t0 = normal_inverse[i, c]
-                t1 = normal_inverse[i, c + 1]
-                t2 = normal_inverse[i, c + 2]
-                t3 = normal_inverse[i, c + 3]
-                for q in range(rows):
-                    row[q] += t0 * design[c, q] + t1 * design[c + 1, q] + t2 * design[c + 2, q] + t3 * design[c + 3, q]
-                c += 4
-            s = columns[n, i] if scaled else 1.0
-            if known == 2:  # the node's offset o_k = -sum_(j, f) H[k, j, f] kappa_(f, j), beside the write
-                t0 = 0.0
-                for f in range(fields):
-                    for j in range(m):
-                        v = row[f * mp + j] * (s * root[j])
-                        out[n, i, j, f] = v
-                        t0 += v * kappa[f * mp + j]
-                offset[n, i] = -t0
+                    for lane in range(GROUP):
+                        acc[lane] += inverse[q, i, lane] * inverse[q, c, lane]
+                for lane in range(GROUP):
+                    normal_inverse[i, c, lane] = acc[lane]
+                    normal_inverse[c, i, lane] = acc[lane]
+        for lane in range(lanes):
+            if not cond[lane] < limit:
                 continue
-            for f in range(fields):
+            n = g + lane
+            for i in range(k):
+                for c in range(k):
+                    ni[i, c] = normal_inverse[i, c, lane]
+            for d in range(k * fields):  # this pattern's design, contiguous (read k^2 / 4 times below)
                 for j in range(mp):
-                    row[f * mp + j] *= s * root[j]
-            if fields == 1:  # contiguous on both sides
-                for j in range(m):
-                    out[n, i, j, 0] = row[j]
-            else:
-                for j in range(m):
-                    for f in range(fields):
-                        out[n, i, j, f] = row[f * mp + j]
-            if known == 1:  # G[k, f, e] = sum_j H[k, j, f] M_j,e, four monomials a pass over the row
+                    own[d, j] = design3[d, lane, j]
+            for j in range(mp):
+                own_root[j] = root3[lane, j]
+            if known == 2:
                 for f in range(fields):
-                    e = 0
-                    while e + 4 <= n_e:
-                        t0 = 0.0
-                        t1 = 0.0
-                        t2 = 0.0
-                        t3 = 0.0
+                    for j in range(mp):
+                        own_kappa[f * mp + j] = kappa3[f, lane, j]
+            # H = C^-1 D^T, its rows scaled back by the columns and by sqrt(W): the operators. A first pass
+            # over the row takes the first k mod 4 terms (or four), each further pass four (the row loaded
+            # and stored a quarter as often), a last one scales the row and writes it out
+            first = k % 4 if k % 4 else 4
+            for i in range(k):
+                for f in range(fields):
+                    if first == 1:
+                        t0 = ni[i, 0]
                         for j in range(mp):
-                            v = row[f * mp + j]
-                            t0 += v * mono[e, j]
-                            t1 += v * mono[e + 1, j]
-                            t2 += v * mono[e + 2, j]
-                            t3 += v * mono[e + 3, j]
-                        G[n, i, f, e] = t0
-                        G[n, i, f, e + 1] = t1
-                        G[n, i, f, e + 2] = t2
-                        G[n, i, f, e + 3] = t3
-                        e += 4
-                    while e < n_e:
-                        t0 = 0.0
+                            row[f * mp + j] = t0 * own[f, j]
+                    elif first == 2:
+                        t0 = ni[i, 0]
+                        t1 = ni[i, 1]
                         for j in range(mp):
-                            t0 += row[f * mp + j] * mono[e, j]
-                        G[n, i, f, e] = t0
-                        e += 1
+                            row[f * mp + j] = t0 * own[f, j] + t1 * own[fields + f, j]
+                    elif first == 3:
+                        t0 = ni[i, 0]
+                        t1 = ni[i, 1]
+                        t2 = ni[i, 2]
+                        for j in range(mp):
+                            row[f * mp + j] = t0 * own[f, j] + t1 * own[fields + f, j] + t2 * own[2 * fields + f, j]
+                    else:
+                        t0 = ni[i, 0]
+                        t1 = ni[i, 1]
+                        t2 = ni[i, 2]
+                        t3 = ni[i, 3]
+                        for j in range(mp):
+                            row[f * mp + j] = (
+                                t0 * own[f, j]
+                                + t1 * own[fields + f, j]
+                                + t2 * own[2 * fields + f, j]
+                                + t3 * own[3 * fields + f, j]
+                            )
+                    c = first
+                    while c < k:
+                        t0 = ni[i, c]
+                        t1 = ni[i, c + 1]
+                        t2 = ni[i, c + 2]
+                        t3 = ni[i, c + 3]
+                        d0 = c * fields + f
+                        d1 = d0 + fields
+                        d2 = d1 + fields
+                        d3 = d2 + fields
+                        for j in range(mp):
+                            row[f * mp + j] += t0 * own[d0, j] + t1 * own[d1, j] + t2 * own[d2, j] + t3 * own[d3, j]
+                        c += 4
+                t0 = scale[lane, i]
+                if known == 2:  # the node's offset o_k = -sum_(j, f) H[k, j, f] kappa_(f, j), beside the write
+                    t1 = 0.0
+                    for f in range(fields):
+                        for j in range(m):
+                            v = row[f * mp + j] * (t0 * own_root[j])
+                            out[n, i, j, f] = v
+                            t1 += v * own_kappa[f * mp + j]
+                    offset[n, i] = -t1
+                    continue
+                for f in range(fields):
+                    for j in range(mp):
+                        row[f * mp + j] *= t0 * own_root[j]
+                if fields == 1:  # contiguous on both sides
+                    for j in range(m):
+                        out[n, i, j, 0] = row[j]
+                else:
+                    for j in range(m):
+                        for f in range(fields):
+                            out[n, i, j, f] = row[f * mp + j]
+                if known == 1:  # G[k, f, e] = sum_j H[k, j, f] M_j,e, four monomials a pass over the row
+                    for f in range(fields):
+                        e = 0
+                        while e + 4 <= n_e:
+                            t0 = 0.0
+                            t1 = 0.0
+                            t2 = 0.0
+                            t3 = 0.0
+                            for j in range(mp):
+                                v = row[f * mp + j]
+                                t0 += v * mono3[e, lane, j]
+                                t1 += v * mono3[e + 1, lane, j]
+                                t2 += v * mono3[e + 2, lane, j]
+                                t3 += v * mono3[e + 3, lane, j]
+                            G[n, i, f, e] = t0
+                            G[n, i, f, e + 1] = t1
+                            G[n, i, f, e + 2] = t2
+                            G[n, i, f, e + 3] = t3
+                            e += 4
+                        while e < n_e:
+                            t0 = 0.0
+                            for j in range(mp):
+                                t0 += row[f * mp + j] * mono3[e, lane, j]
+                            G[n, i, f, e] = t0
+                            e += 1
