@@ -27,11 +27,14 @@ most twice a grid's per node at the same count.
 
 from __future__ import annotations
 
+import cProfile
 import os
+import pstats
 import subprocess
 import sys
 import tempfile
 import time
+import types
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -39,7 +42,7 @@ from threadpoolctl import threadpool_limits
 from benchmarks.suite import Report
 from dtmgen import SolveOptions
 from dtmgen.codegen.cache import cached_module
-from dtmgen.runtime import assembly, jittered_grid
+from dtmgen.runtime import assembly, jittered_grid, threads
 from dtmgen.runtime.local import ScaledBasis
 from dtmgen.runtime.local_algebra import least_squares_pseudo_inverse, pattern_batches
 from dtmgen.runtime.methods import compiled_fit
@@ -88,6 +91,97 @@ def local_work(setup, parts: dict | None = None, rows_in_order: bool = True) -> 
     if parts is not None:
         parts.update({stage: t[stage] for stage in STAGES})
     return sum(t[stage] for stage in STAGES)
+
+
+#: The local work's stages in one thread, each the profiled cumulative time of the functions named
+#: (module path, function): the supports' offsets, the kernel's values, the search for shared
+#: patterns (and a grid's mirror classes), the fits (factorisations, operators and the known part,
+#: the kernel's values left out), of which the known part's products, the assembly of the rows, and
+#: the row scaling and dropping of negligible entries after it.
+STAGE_FUNCTIONS = {
+    "supports' offsets": [("runtime/neighbours.py", "support_offsets")],
+    "kernel values": [("runtime/local.py", "__call__")],
+    "pattern search": [
+        ("runtime/local.py", "_distinct_patterns"),
+        ("runtime/local.py", "_lattice_patterns"),
+        ("runtime/symmetry.py", "pattern_classes"),
+    ],
+    "fits": [("runtime/methods/least_squares.py", "fit")],
+    "  of which known part": [("runtime/methods/base.py", "known_offset")],
+    "assembly": [("runtime/assembly.py", "assemble")],
+    "row scaling, negligible": [
+        ("runtime/solver.py", "equilibrate_rows"),
+        ("runtime/negligible.py", "drop_negligible"),
+    ],
+}
+#: The rest of the local fits (the blocks' bookkeeping, neighbour counts, the radius check): what
+#: ``local_fits`` takes beyond the stages above it.
+REST = "other local-fit work"
+
+
+def stage_split(setup) -> dict[str, float]:
+    """The local work of ``setup`` in one thread (the pool's helpers off), profiled: seconds per
+    stage (:data:`STAGE_FUNCTIONS`, the fits without the kernel values inside them, and
+    :data:`REST`), and ``total`` (``discretise``'s kernel, local solves and assembly)."""
+    helpers, threads.HELPERS = threads.HELPERS, 0
+    profile = cProfile.Profile()
+    try:
+        profile.enable()
+        t = discretise(setup.scene, setup=setup).timings
+        profile.disable()
+    finally:
+        threads.HELPERS = helpers
+    cumulative = {}
+    for (filename, _, name), row in pstats.Stats(profile).stats.items():
+        key = (filename.replace(os.sep, "/"), name)
+        cumulative[key] = cumulative.get(key, 0.0) + row[3]
+
+    def seconds(functions):
+        return sum(t for (f, n), t in cumulative.items() for path, name in functions if f.endswith(path) and n == name)
+
+    out = {stage: seconds(functions) for stage, functions in STAGE_FUNCTIONS.items()}
+    out["fits"] -= out["kernel values"]  # the kernel is evaluated inside the fits
+    fitting = seconds([("runtime/local.py", "local_fits")])
+    out[REST] = fitting - out["supports' offsets"] - out["kernel values"] - out["pattern search"] - out["fits"]
+    out["total"] = sum(t[stage] for stage in STAGES)
+    return out
+
+
+def kernel_groups(setup, groups=(1, 8), repeats: int = 5) -> dict[int, float]:
+    """The compiled kernel alone on the first batch of ``setup``'s patterns (every node its own,
+    with its known part's offsets), compiled with :data:`~dtmgen.runtime.methods.compiled_fit.GROUP`
+    set to each of ``groups`` (1: one pattern at a time), alternated, best of ``repeats``: seconds a
+    node of the calling thread's CPU time."""
+    captured = []
+    kernel = compiled_fit.compiled_kernel()
+
+    def capture(*args):
+        if not captured:
+            captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
+        return kernel(*args)
+
+    compiled_fit._compiled, saved = capture, kernel
+    try:
+        discretise(setup.scene, setup=setup)
+    finally:
+        compiled_fit._compiled = saved
+    args = captured[0]
+    import numba
+
+    source = compiled_fit._fit_patterns
+    variants = {}
+    for group in groups:
+        scope = {**source.__globals__, "GROUP": group}
+        function = types.FunctionType(source.__code__, scope, source.__name__)
+        variants[group] = numba.njit(nogil=True, fastmath={"reassoc", "contract"})(function)
+        variants[group](*args)  # compiled here, not timed
+    best = dict.fromkeys(groups, np.inf)
+    for _ in range(repeats):
+        for group, fit in variants.items():
+            start = time.thread_time()
+            fit(*args)
+            best[group] = min(best[group], (time.thread_time() - start) / len(args[0]))
+    return best
 
 
 def normal_matrix_floor(count: int, rows: int, unknowns: int, repeats: int = 3) -> tuple[float, float]:
@@ -212,6 +306,46 @@ def compile_times() -> dict[str, float]:
     return {"import numba": min(r[0] for r in runs), "compile, fresh cache": runs[0][1], "load, warm cache": runs[1][1]}
 
 
+def stage_table(report: Report, name: str, runs: dict, rounds: int, count: int) -> None:
+    """The local work's stages (:func:`stage_split`) of the grid and the scattered nodes (by the
+    default QR and, where numba is installed, compiled) in one thread, alternated over ``rounds``
+    rounds, each variant's best round (by its total); per node against the grid's; then the
+    compiled kernel with its patterns one at a time against groups of eight."""
+    keys = [key for key in ("grid", "scattered", "scattered compiled") if key in runs]
+    best: dict[str, dict[str, float]] = {}
+    for _ in range(rounds):
+        for key in keys:
+            split = stage_split(runs[key])
+            if key not in best or split["total"] < best[key]["total"]:
+                best[key] = split
+    grid_nodes = runs["grid"].nodes.count
+    stages = [*STAGE_FUNCTIONS, REST, "total"]
+    print(f"  stages in one thread, seconds (best of {rounds}; per node over the grid's in brackets, load {load()})")
+    print(f"  {'stage':<26}" + "".join(f"{key + ' ' * 9:>21}" for key in keys))
+    for stage in stages:
+        cells = []
+        for key in keys:
+            t = best[key][stage]
+            grid = best["grid"][stage] * count / grid_nodes
+            cells.append(f"{t:>9.3f}" + (f" ({t / grid:>5.1f}x)" if key != "grid" and grid > 1e-4 else " " * 9))
+        print(f"  {stage:<26}" + "".join(f"{c:>21}" for c in cells))
+        for key in keys:
+            report.figure(f"{name}: one thread, {key}: {stage.strip()}", best[key][stage], "s", "profiled, best round")
+    if "scattered compiled" in runs:
+        groups = kernel_groups(runs["scattered compiled"], repeats=max(3, rounds))
+        print(
+            "  compiled kernel alone, one batch, CPU time a node: patterns one at a time "
+            f"{groups[1] * 1e6:.2f} us, in groups of {compiled_fit.GROUP} {groups[8] * 1e6:.2f} us: "
+            f"{groups[8] / groups[1]:.2f}x (load {load()})"
+        )
+        report.figure("compiled kernel: groups of eight / one pattern at a time", groups[8] / groups[1], "x")
+
+
+def load() -> str:
+    """The one-minute load average, for the figures beside it."""
+    return f"{os.getloadavg()[0]:.1f}"
+
+
 def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
     """``nodes``: about how many grid nodes; ``rounds``: alternated rounds, best of them."""
     rounds = 1 if report.quick else rounds
@@ -290,12 +424,12 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
                 "scattered fits by the compiled kernel at most twice a lattice's per node",
             )
             basis = ScaledBasis.from_module(scattered.module, scattered.h)
-            flops, written, read = compiled_costs(basis, width)
+            flops, written_bytes, read = compiled_costs(basis, width)
             floor_flops = 2.0 * width * basis.n_free**2
             fit = split["scattered compiled"]
             print(
                 f"  compiled kernel, per node: {flops:.0f} flops ({flops / floor_flops:.1f}x the D^T D floor's "
-                f"{floor_flops:.0f}), {written} bytes of operator written, {read} read back by the assembly's "
+                f"{floor_flops:.0f}), {written_bytes} bytes of operator written, {read} read back by the assembly's "
                 f"interior rows; kernel + local_solve {fit['kernel']:.3f} + {fit['local_solve']:.3f} s against "
                 f"the floors' {floor:.3f} + {written_s:.3f} s"
             )
@@ -316,6 +450,8 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
                 )
                 figure = f"{name}: {of} assembly, rows in order / SciPy's row sort"
                 report.figure(figure, ratio_sort, "x", "each its best round")
+        if method == "dtm4":
+            stage_table(report, name, runs, rounds, count)
         report.figure(f"{name}: local work per node, scattered / grid", ratio, "x", "side by side in one run")
         report.figure(
             f"{name}: floor, one normal matrix per node",
@@ -324,9 +460,9 @@ def run(report: Report, *, nodes: int = 100_000, rounds: int = 2) -> None:
             f"{count} designs {width} x {unknowns}, batched matmul at {rate:.1f} GFlop/s",
         )
         report.figure(
-            f"{name}: floor, one operator per node written", written, "s", f"{count} x {unknowns} x {width} doubles"
+            f"{name}: floor, one operator per node written", written_s, "s", f"{count} x {unknowns} x {width} doubles"
         )
-        floors = floor + written
+        floors = floor + written_s
         report.figure(f"{name}: scattered local work / floors", best["scattered"] / floors, "x", "both floors")
         report.figure(
             f"{name}: floors / grid local work", floors / best["grid"], "x", "the floors alone against the grid"
