@@ -34,7 +34,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import types
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -149,32 +148,26 @@ def stage_split(setup) -> dict[str, float]:
 
 def kernel_groups(setup, groups=(1, 8), repeats: int = 5) -> dict[int, float]:
     """The compiled kernel alone on the first batch of ``setup``'s patterns (every node its own,
-    with its known part's offsets), compiled with :data:`~dtmgen.runtime.methods.compiled_fit.GROUP`
-    set to each of ``groups`` (1: one pattern at a time), alternated, best of ``repeats``: seconds a
-    node of the calling thread's CPU time."""
+    with its known part's offsets), compiled with each of ``groups`` patterns side by side
+    (``compiled_kernel(group)``; 1: one pattern at a time), alternated, best of ``repeats``:
+    seconds a node of the calling thread's CPU time."""
     captured = []
-    kernel = compiled_fit.compiled_kernel()
+    kernel, public = compiled_fit.compiled_kernel(), compiled_fit.compiled_kernel
 
     def capture(*args):
         if not captured:
             captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
         return kernel(*args)
 
-    compiled_fit._compiled, saved = capture, kernel
+    compiled_fit.compiled_kernel = lambda: capture
     try:
         discretise(setup.scene, setup=setup)
     finally:
-        compiled_fit._compiled = saved
+        compiled_fit.compiled_kernel = public
     args = captured[0]
-    import numba
-
-    source = compiled_fit._fit_patterns
-    variants = {}
-    for group in groups:
-        scope = {**source.__globals__, "GROUP": group}
-        function = types.FunctionType(source.__code__, scope, source.__name__)
-        variants[group] = numba.njit(nogil=True, fastmath={"reassoc", "contract"})(function)
-        variants[group](*args)  # compiled here, not timed
+    variants = {group: compiled_fit.compiled_kernel(group) for group in groups}
+    for fit in variants.values():
+        fit(*args)  # compiled here, not timed
     best = dict.fromkeys(groups, np.inf)
     for _ in range(repeats):
         for group, fit in variants.items():

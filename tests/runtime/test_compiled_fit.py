@@ -154,6 +154,30 @@ def test_patterns_fitted_side_by_side_get_what_each_gets_alone(count):
     assert refused.sum() == (2 if count > 1 else 0) and np.isinf(together[1]).sum() == 0
 
 
+@needs_numba
+@pytest.mark.slow
+def test_the_kernel_compiled_for_one_pattern_at_a_time_gives_the_grouped_kernels_values():
+    """``compiled_kernel(1)`` (the comparison perf_scattered times, compiled afresh): the default
+    kernel's operators, conditions and offsets on 19 patterns to 1e-13, and not the cached kernel."""
+    base, _, _ = _patterns("dtm", "dtm4")
+    rng = np.random.default_rng(8)
+    offsets = np.concatenate([base.offsets] * 10)[:19] * rng.uniform(0.9, 1.1, (19, 1, 2))
+    mask = np.concatenate([base.mask] * 10)[:19]
+    block = dataclasses.replace(base, offsets=offsets, mask=mask, local_solve="compiled")
+    sources = rng.standard_normal((19, base.basis.known.shape[-1]))
+    grouped = compiled_fit.compiled_least_squares_patterns(block, True, least_squares_patterns, sources=sources)
+    single = compiled_fit.compiled_kernel(1)
+    assert single is not compiled_fit.compiled_kernel()
+    real = compiled_fit.compiled_kernel
+    try:
+        compiled_fit.compiled_kernel = lambda: single
+        alone = compiled_fit.compiled_least_squares_patterns(block, True, least_squares_patterns, sources=sources)
+    finally:
+        compiled_fit.compiled_kernel = real
+    for got, expected in zip(alone, grouped, strict=True):
+        assert _relative(got, expected) <= 1e-13
+
+
 def _loaded_plate() -> str:
     """The plate (two fields) with body forces: a known part in both equations."""
     text = (resources.files("dtmgen.scenes") / "plate.toml").read_text()

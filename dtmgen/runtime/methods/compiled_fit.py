@@ -21,6 +21,7 @@ compiled kernel is cached on disk (numba's ``cache=True``, beside this file's ``
 from __future__ import annotations
 
 import importlib.util
+import types
 from dataclasses import replace
 
 import numpy as np
@@ -50,17 +51,24 @@ def available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def compiled_kernel():
+def compiled_kernel(group: int = GROUP):
     """The compiled per-pattern kernel (:func:`_fit_patterns` through ``numba.njit``), compiled or
     loaded from numba's disk cache the first time; :class:`~dtmgen.options.OptionError` naming the
-    install where numba is missing."""
+    install where numba is missing. ``group``: the patterns it fits side by side; another than
+    :data:`GROUP` (1: one pattern at a time, for comparisons) is compiled afresh on each call and
+    not cached."""
     global _compiled
-    if _compiled is None:
-        try:
-            import numba
-        except ImportError as error:
-            raise OptionError(f"local_solve 'compiled' needs numba, which is not installed: {INSTALL}") from error
-        _compiled = numba.njit(cache=True, nogil=True, parallel=False, fastmath={"reassoc", "contract"})(_fit_patterns)
+    if group == GROUP and _compiled is not None:
+        return _compiled
+    try:
+        import numba
+    except ImportError as error:
+        raise OptionError(f"local_solve 'compiled' needs numba, which is not installed: {INSTALL}") from error
+    jit = numba.njit(cache=group == GROUP, nogil=True, parallel=False, fastmath={"reassoc", "contract"})
+    if group != GROUP:  # the same code with its GROUP global replaced (numba freezes globals when compiling)
+        scope = {**_fit_patterns.__globals__, "GROUP": int(group)}
+        return jit(types.FunctionType(_fit_patterns.__code__, scope, _fit_patterns.__name__))
+    _compiled = jit(_fit_patterns)
     return _compiled
 
 
