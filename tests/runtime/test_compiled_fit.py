@@ -157,7 +157,7 @@ def test_patterns_fitted_side_by_side_get_what_each_gets_alone(count):
 @needs_numba
 @pytest.mark.slow
 def test_the_kernel_compiled_for_one_pattern_at_a_time_gives_the_grouped_kernels_values():
-    """``compiled_kernel(1)`` (the comparison perf_scattered times, compiled afresh): the default
+    """``compiled_kernel(1)`` (the comparison perf_scattered times, compiled once a process): the default
     kernel's operators, conditions and offsets on 19 patterns to 1e-13, and not the cached kernel."""
     base, _, _ = _patterns("dtm", "dtm4")
     rng = np.random.default_rng(8)

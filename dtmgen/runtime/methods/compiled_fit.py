@@ -1,18 +1,18 @@
 """The weighted least-squares fit of distinct neighbour patterns by the normal equations, compiled
 (``local_solve="compiled"``, the optional dependency numba: ``pip install 'dtmgen[fast]'``).
 
-The same fit as ``local_solve="normal"`` (:func:`~dtmgen.runtime.local_algebra.least_squares_pseudo_inverse`,
-the thesis's ``C Q = D F``, Eq. 3.9), one pass per pattern instead of batched numpy passes over
-every pattern: from the pattern's scaled offsets, its kernel weights ``W`` (evaluated by the
-kernel's numpy code first) and the basis ``P = M R`` (the monomials at the offsets times the
+The same fit as ``local_solve="normal"``
+(:func:`~dtmgen.runtime.local_algebra.least_squares_pseudo_inverse`, the thesis's ``C Q = D F``, Eq.
+3.9), compiled loops over groups of :data:`GROUP` patterns side by side instead of batched numpy
+passes over every pattern: from the pattern's scaled offsets, its kernel weights ``W`` (evaluated by
+the kernel's numpy code first) and the basis ``P = M R`` (the monomials at the offsets times the
 module's reduction, Eq. 5.12; SSPH's is the identity), the weighted design ``D = sqrt(W) P``, the
-normal matrix ``C = D^T D``, its Cholesky factor ``C = R^T R``, ``R^-1`` by substitution, the
-1-norm condition ``||R||_1 ||R^-1||_1`` and the operator rows ``H = R^-1 R^-T D^T sqrt(W)``
-written directly into the output array, with the known part: on shared patterns their
-``G = sum_j H_j M_j``, where every node is its own pattern (scattered nodes) the node's offset
-``o = -H kappa`` from its known coefficients at its neighbours, ``kappa_j = M_j K s_n``, one
-product a neighbour instead of ``G``'s ``n_e``. A pattern
-whose ``C`` the Cholesky does not take, or whose condition reaches
+normal matrix ``C = D^T D``, its Cholesky factor ``C = R^T R``, ``R^-1`` by substitution, the 1-norm
+condition ``||R||_1 ||R^-1||_1`` and the operator rows ``H = R^-1 R^-T D^T sqrt(W)`` written
+directly into the output array, with the known part: on shared patterns their ``G = sum_j H_j M_j``,
+where every node is its own pattern (scattered nodes) the node's offset ``o = -H kappa`` from its
+known coefficients at its neighbours, ``kappa_j = M_j K s_n``, one product a neighbour instead of
+``G``'s ``n_e``. A pattern whose ``C`` the Cholesky does not take, or whose condition reaches
 :data:`~dtmgen.runtime.local_algebra.NORMAL_CONDITION`, is solved again by the numpy QR path, as
 ``normal`` does. numba is imported the first time this fit runs, never by ``import dtmgen``; the
 compiled kernel is cached on disk (numba's ``cache=True``, beside this file's ``__pycache__``).
@@ -44,6 +44,7 @@ GROUP = 8
 INSTALL = "pip install numba (or pip install 'dtmgen[fast]')"
 
 _compiled = None
+_variants: dict = {}  # the kernels compiled with another GROUP (compiled_kernel(group))
 
 
 def available() -> bool:
@@ -55,11 +56,13 @@ def compiled_kernel(group: int = GROUP):
     """The compiled per-pattern kernel (:func:`_fit_patterns` through ``numba.njit``), compiled or
     loaded from numba's disk cache the first time; :class:`~dtmgen.options.OptionError` naming the
     install where numba is missing. ``group``: the patterns it fits side by side; another than
-    :data:`GROUP` (1: one pattern at a time, for comparisons) is compiled afresh on each call and
-    not cached."""
+    :data:`GROUP` (1: one pattern at a time, for comparisons) is compiled the first time a process
+    asks for it, not cached on disk, and kept for the process."""
     global _compiled
     if group == GROUP and _compiled is not None:
         return _compiled
+    if group in _variants:
+        return _variants[group]
     try:
         import numba
     except ImportError as error:
@@ -67,7 +70,8 @@ def compiled_kernel(group: int = GROUP):
     jit = numba.njit(cache=group == GROUP, nogil=True, parallel=False, fastmath={"reassoc", "contract"})
     if group != GROUP:  # the same code with its GROUP global replaced (numba freezes globals when compiling)
         scope = {**_fit_patterns.__globals__, "GROUP": int(group)}
-        return jit(types.FunctionType(_fit_patterns.__code__, scope, _fit_patterns.__name__))
+        _variants[group] = jit(types.FunctionType(_fit_patterns.__code__, scope, _fit_patterns.__name__))
+        return _variants[group]
     _compiled = jit(_fit_patterns)
     return _compiled
 
