@@ -19,11 +19,17 @@ import numpy as np
 
 
 def node_rows(points: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """The extent of ``points`` along each axis and the rows it holds at ``spacing``
-    (``extent / spacing + 1``, rounded: a grid's node count along the axis)."""
-    extent = np.ptp(points, axis=0) if len(points) else np.zeros(points.shape[1])
+    """The extent of ``points`` along each axis and the rows they lie in: the distinct coordinate
+    values along the axis (to a millionth of ``spacing``), at most ``extent / spacing + 1`` (rounded,
+    what scattered nodes at that spacing hold). On a grid whose steps differ per axis (its
+    ``spacing`` the smallest) the distinct values are its node counts."""
+    if not len(points):
+        return np.zeros(points.shape[1]), np.zeros(points.shape[1], dtype=int)
+    extent = np.ptp(points, axis=0)
     rows = np.rint(extent / spacing).astype(int) + 1
-    return extent, rows
+    quantum = 1e-6 * spacing
+    distinct = [len(np.unique(np.rint((points[:, a] - points[:, a].min()) / quantum))) for a in range(points.shape[1])]
+    return extent, np.minimum(rows, distinct)
 
 
 def thin_axis_note(points: np.ndarray, spacing: float, order: int, coordinates: Sequence[str]) -> str | None:
@@ -39,10 +45,11 @@ def thin_axis_note(points: np.ndarray, spacing: float, order: int, coordinates: 
         return None
     name = coordinates[axis] if axis < len(coordinates) else f"axis {axis}"
     finer = extent[axis] / (need - 1)
+    apart = extent[axis] / (rows[axis] - 1)
     return (
-        f"the nodes lie in only {rows[axis]} rows along {name} (the domain is {extent[axis]:g} across at spacing "
-        f"{spacing:g}), fewer than order + 2 = {need}: --spacing {_below(finer)} or finer gives {need}, or lower "
-        "the --order"
+        f"the nodes lie in only {rows[axis]} rows along {name} (the domain is {extent[axis]:g} across, the rows "
+        f"{apart:.3g} apart), fewer than order + 2 = {need}: --spacing {_below(finer)} or finer gives {need}, or "
+        "lower the --order"
     )
 
 

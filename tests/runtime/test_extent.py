@@ -19,6 +19,9 @@ def test_rows_are_a_grids_node_counts():
     extent, rows = node_rows(_grid(11, 3, 0.1), 0.1)
     assert np.allclose(extent, [1.0, 0.2])
     assert rows.tolist() == [11, 3]
+    # scattered nodes: at most extent / spacing + 1 along each axis
+    points = np.random.default_rng(0).uniform([0, 0], [1, 0.2], size=(200, 2))
+    assert node_rows(points, 0.1)[1].tolist() == (np.rint(np.ptp(points, axis=0) / 0.1).astype(int) + 1).tolist()
 
 
 def test_note_names_the_thin_axis_and_a_spacing_that_gives_enough_rows():
@@ -28,7 +31,7 @@ def test_note_names_the_thin_axis_and_a_spacing_that_gives_enough_rows():
     # the printed spacing is rounded down, so that it gives the rows it promises
     note = thin_axis_note(_grid(26, 6, 0.04), 0.04, 6, ("x", "y"))
     spacing = float(note.split("--spacing ")[1].split()[0])
-    assert spacing <= 0.2 / 7 and node_rows(np.array([[0.0, 0.0], [1.0, 0.2]]), spacing)[1][1] >= 8
+    assert spacing <= 0.2 / 7 and np.rint(0.2 / spacing) + 1 >= 8
 
 
 def test_no_note_where_every_axis_holds_enough_rows():
@@ -38,7 +41,9 @@ def test_no_note_where_every_axis_holds_enough_rows():
 
 def test_a_singular_thin_plate_names_its_rows():
     # the plate is 0.2 high: spacing 0.1 leaves 3 rows, and its global system is singular
-    with pytest.raises(SolveError, match=r"singular.*only 3 rows along y .*--spacing 0\.05 or finer"):
+    with pytest.raises(
+        SolveError, match=r"singular.*only 3 rows along y .*the rows 0\.1 apart.*--spacing 0\.05 or finer"
+    ):
         dtmgen.solve("plate", SolveOptions(method="dtm4", order=3, spacing=0.1))
 
 
