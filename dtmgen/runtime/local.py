@@ -373,9 +373,12 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     if basis.per_node and fitter.node_dependent:
         left = np.empty((N, n_free, fitter.left_width(basis, nb.index.shape[1])))
     on_lattice = problem.whole_lattice and lattice_patterns_apply(problem.lattice, nb.radius, problem.h)
+    layout = None  # a tensor grid's patterns found and classified once, numbered as blocks of this many nodes
     if on_lattice and mirrored_lattice(problem, settings, fitter):
         sources = 0 if problem.sources is None else problem.sources.shape[1]
         step = lattice_block_size(N, nb.index.shape[1], step, basis.n_free, sources)
+        if nb.classes is not None:  # the supports' classes name the patterns: one pass for every node
+            layout, step = step, N
         starts = range(0, N, step)
     # a tensor grid's few distinct patterns: each class of mirror images fitted once for all blocks
     table = SharedClasses() if problem.whole_lattice and settings.share_mirrors and len(starts) > 1 else None
@@ -388,7 +391,7 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
         centers = slice(lo, min(N, lo + step))  # a view of each per-node array, no copies
         kernel = _TimedKernel(problem.kernel, block_timings)
         out = None if store is None else store[centers]
-        block = _fit_block(problem, settings, fitter, centers, kernel, columns, on_lattice, left, out, table)
+        block = _fit_block(problem, settings, fitter, centers, kernel, columns, on_lattice, left, out, table, layout)
         return block, block_timings.get("kernel", 0.0), time.perf_counter() - tick
 
     # The first block runs alone: it derives (SymPy, not thread-safe) and caches every kernel
@@ -433,12 +436,15 @@ def _fit_block(
     left_all: np.ndarray | None,
     out: np.ndarray | None = None,
     table: SharedClasses | None = None,
+    layout: int | None = None,
 ) -> BlockFit:
     """Fits of the nodes ``centers`` (a slice; coordinates by axis, ``coords (dim, N)``): their
     distinct neighbour patterns and the nodes that take them, fitted by the method ``fitter``
     (with a node-dependent basis its per-node left factors written into ``left_all``; the operators
     into ``out``, where given, its rows of the operators of all nodes; the classes of mirror-image
-    patterns, on a lattice, fitted once for all blocks through ``table``)."""
+    patterns, on a lattice, fitted once for all blocks through ``table``). With ``layout`` (a
+    tensor grid's nodes in one block, their patterns classified once) the operators are numbered
+    as blocks of that many nodes would number theirs (:func:`_block_layout`)."""
     nb, basis = problem.neighbours, problem.basis
     scale = None if problem.scale is None else problem.scale[centers]
     share = settings.share_patterns and problem.scale is None
@@ -460,7 +466,7 @@ def _fit_block(
         members = slice(None)
     offsets /= problem.h  # (n, m, dim), or (u, m, dim) on a lattice
     mask = nb.mask[centers][members].astype(float)
-    counts = nb.mask[centers].sum(axis=1)
+    counts = None if fitter.least_squares else nb.mask[centers].sum(axis=1)  # least squares: those of weight below
     if scale is not None:  # a varying spacing: each node's kernel in its own units
         if basis.per_node or not fitter.varying_spacing:
             raise LocalSystemError(
@@ -521,6 +527,11 @@ def _fit_block(
         mirrors = None if symmetries is None else pattern_classes(off_u, mask_u, symmetries, steps)
         if mirrors is not None and table is not None:
             mirrors = replace(mirrors, table=table)
+    if layout is not None and mirrors is not None:  # each block's patterns, mapped from the classes found once
+        ids, pattern_of = _block_layout(pattern_of, layout)
+        gather = pattern_of
+        off_u, mask_u = off_u[ids], mask_u[ids]
+        mirrors = replace(mirrors, of=mirrors.of[ids], element=mirrors.element[ids], neighbours=mirrors.neighbours[ids])
     sources = None if problem.sources is None else problem.sources[centers]
     nodes = BlockNodes(pattern_of, gather, where, counts, required, labels, sources, settings.max_condition, centers)
     if basis.per_node:  # coordinate-dependent coefficients: a factor per pattern and one per node
@@ -529,6 +540,30 @@ def _fit_block(
     columns = None if scale is None else _column_scale(basis, scale)  # (n, n_free), unshared nodes
     patterns = PatternBlock(problem.module, basis, off_u, mask_u, kernel, settings.local_solve, columns, out, mirrors)
     return fitter.fit(patterns, nodes)
+
+
+def _block_layout(pattern_of: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """The patterns of a tensor grid's nodes (``pattern_of (N,)``, numbered in the order of their
+    index differences' hashes, :func:`_lattice_patterns`) as blocks of ``step`` nodes number
+    theirs: each block's patterns in that order, the blocks one after the other. Returns which
+    pattern each of those is (``ids``) and each node's number among them. The same operators
+    then reach every node as from fits block by block (:func:`lattice_block_size`), and their
+    application to the nodal values (``coupling.apply_patterns``, a matrix product per pattern of
+    enough nodes) groups the nodes as before, so the local expansions keep their rounding: with
+    every block's patterns merged (poisson3d order 4, 27 000 nodes: 343 patterns instead of 441)
+    the nodes of a pattern cross that product's threshold together, and the expansions'
+    highest-degree coefficients move by up to 1e-9 of their largest."""
+    u = int(pattern_of.max(initial=-1)) + 1
+    ids, numbered = [], np.empty_like(pattern_of)
+    found = 0
+    for lo in range(0, len(pattern_of), step):
+        block = pattern_of[lo : lo + step]
+        present = np.bincount(block, minlength=u) > 0
+        rank = np.cumsum(present) - 1
+        numbered[lo : lo + len(block)] = rank[block] + found
+        ids.append(np.flatnonzero(present))
+        found += len(ids[-1])
+    return np.concatenate(ids), numbered
 
 
 def _column_scale(basis, scale: np.ndarray) -> np.ndarray:

@@ -240,3 +240,22 @@ def test_scattered_blocks_write_their_operators_in_place_as_one_block_would(monk
     assert np.array_equal(whole.fits.patterns, blocked.fits.patterns)
     assert np.array_equal(whole.fits.offset, blocked.fits.offset)
     assert np.array_equal(whole.fits.pattern, blocked.fits.pattern)
+
+
+def test_the_known_part_in_threaded_batches_is_each_nodes_own_product(monkeypatch):
+    # a grid's nodes in one pass: their offsets o_n = -G_p(n) K~ s_n in batches over the threads,
+    # each node's product the same as in one batch, bit for bit
+    from dtmgen.runtime.methods import base
+
+    rng = np.random.default_rng(3)
+    u, n_free, n_e, n_s, n = 7, 25, 35, 10, 1000
+    G_u = rng.standard_normal((u, n_free, 1, n_e))
+    known = rng.standard_normal((1, n_e, n_s))
+    gather = rng.integers(0, u, n)
+    sources = rng.standard_normal((n, n_s))
+    whole = base.known_offset(G_u, known, gather, sources)  # one batch
+    monkeypatch.setattr(base, "OFFSET_BATCH", 64)
+    got = base.known_offset(G_u, known, gather, sources)  # 16 batches over the threads
+    assert got.shape == (n, n_free) and np.array_equal(got, whole)
+    expected = -np.einsum("nkfe,fes,ns->nk", G_u[gather], known, sources)
+    assert np.allclose(got, expected, rtol=1e-13, atol=1e-13 * np.abs(expected).max())

@@ -351,10 +351,12 @@ def test_first_and_inverse_are_uniques(size):
 
 def test_a_mirrored_grids_blocks_are_sized_by_its_per_node_arrays(monkeypatch):
     """On a grid whose fits come from mirror classes the per-node arrays are the supports' index
-    differences, not the fits' work arrays: its blocks are split between the threads instead of
-    sized by the work arrays (every block finds its patterns and classes again); without the
-    mirror sharing the blocks stay as the work arrays size them."""
-    from dtmgen.runtime import local
+    differences, not the fits' work arrays: without the supports' classes its blocks are split
+    between the threads instead of sized by the work arrays (every block finds its patterns and
+    classes again); with them every node is fitted in one pass, its operators numbered as those
+    blocks number theirs, bit for bit; without the mirror sharing the blocks stay as the work
+    arrays size them."""
+    from dtmgen.runtime import local, neighbours
 
     monkeypatch.setattr(local, "HELPERS", 1, raising=False)  # two threads
     monkeypatch.setattr(local, "BLOCK_BYTES", 2**22)  # work arrays of 4 MiB: small blocks
@@ -366,8 +368,16 @@ def test_a_mirrored_grids_blocks_are_sized_by_its_per_node_arrays(monkeypatch):
         return block(problem, settings, fitter, centers, *rest)
 
     monkeypatch.setattr(local, "_fit_block", counted)
-    discretise("poisson3d", SolveOptions(method="dtm4", order=2, nodes=1000))
-    assert len(calls) == 3  # the first block, then one per thread
+    options = SolveOptions(method="dtm4", order=2, nodes=1000)
+    once = discretise("poisson3d", options).fits
+    assert len(calls) == 1  # the supports' classes: one pass
+    calls.clear()
+    supports = neighbours._supports_on_lattice
+    monkeypatch.setattr(neighbours, "_supports_on_lattice", lambda *a: (*supports(*a)[:2], None))
+    blocked = discretise("poisson3d", options).fits
+    assert len(calls) == 3  # no classes: the first block, then one per thread
+    for name in ("patterns", "pattern", "offset", "condition"):
+        assert np.array_equal(getattr(once, name), getattr(blocked, name)), name
     calls.clear()
     discretise("poisson3d", SolveOptions(method="dtm4", order=2, nodes=1000, share_mirrors=False))
     assert len(calls) > 3  # the work arrays' blocks (about 140 nodes each)

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from ..local_algebra import LocalSystemError, _check
+from ..threads import map_blocks
 
 if TYPE_CHECKING:
     from ..coupling import Coupling
@@ -160,14 +161,31 @@ class LocalMethod:
         return f"<local method {self.name}: {self.thesis}>"
 
 
+#: Nodes per batch of :func:`known_offset`'s per-node products on shared patterns (their gathered
+#: ``(n_free, n_s)`` factors: 2 MiB at 25 free coefficients from 10 sources).
+OFFSET_BATCH = 1024
+
+
 def known_offset(G_u: np.ndarray, known: np.ndarray, gather, sources: np.ndarray) -> np.ndarray:
     """``o_n = -sum_{f,e} G[p(n), :, f, e] c~_known[n, e, f]`` with ``c~_known = K~ s_n`` (the
     known part from node ``n``'s source transforms ``s_n``): each pattern's ``G`` and ``K~``
     combine once into ``(u, n_free, n_s)``, then one small product per node, with no per-node
-    copy of the known coefficients."""
+    copy of the known coefficients. Where the nodes share patterns (``gather`` an index) the
+    products run in batches of :data:`OFFSET_BATCH` nodes over the threads (a tensor grid's nodes
+    are fitted in one block); each node's product is the same either way, bit for bit."""
     u, k = G_u.shape[:2]
     per_source = (G_u.reshape(u * k, -1) @ known.reshape(-1, known.shape[-1])).reshape(u, k, -1)  # BLAS, not einsum
-    return -(per_source[gather] @ sources[:, :, None])[..., 0]
+    n = len(sources)
+    if isinstance(gather, slice) or n <= OFFSET_BATCH:
+        return -(per_source[gather] @ sources[:, :, None])[..., 0]
+    out = np.empty((n, k))
+
+    def batch(lo: int) -> None:
+        at = slice(lo, min(n, lo + OFFSET_BATCH))
+        np.negative((per_source[gather[at]] @ sources[at, :, None])[..., 0], out=out[at])
+
+    map_blocks(batch, range(0, n, OFFSET_BATCH))
+    return out
 
 
 class ScaledKernel:
