@@ -98,6 +98,92 @@ def measure(scene_name: str, options: dict, rho: float | None, rounds: int) -> d
     }
 
 
+#: The local solves of a tensor grid's mirrored fits, stage by stage (:func:`fit_stages`): the label,
+#: then ``(module, attribute)`` of each function whose wall seconds make the stage.
+FIT_STAGES = (
+    ("patterns", (("local", "_lattice_patterns"), ("local", "support_offsets"), ("local", "_block_layout"))),
+    ("classes", (("local", "pattern_classes"),)),
+    ("class fits", (("symmetry", "_fit_classes"),)),
+    ("operators", (("PatternClasses", "operators"),)),
+    ("G", (("PatternClasses", "known"),)),
+    ("known part", (("least_squares", "known_offset"),)),
+)
+
+
+def fit_stages(scene_name: str, options: dict, rounds: int) -> dict:
+    """The local fits of one case (``local_fits`` alone, after one warm call) split into the stages
+    of :data:`FIT_STAGES` and the rest, each the best of ``rounds`` in us a node: the wall seconds
+    of those functions, timed by wrapping them for the run (all of them run on the calling thread;
+    the known part's batches inside it over the threads)."""
+    import functools
+    import time
+
+    from dtmgen import SolveOptions
+    from dtmgen.runtime import local, symmetry
+    from dtmgen.runtime.local import FitSettings, ScaledBasis, local_fits
+    from dtmgen.runtime.methods import least_squares
+    from dtmgen.runtime.solver import prepare
+    from dtmgen.scene import load_scene
+
+    owners = {"local": local, "symmetry": symmetry, "least_squares": least_squares}
+    owners["PatternClasses"] = symmetry.PatternClasses
+    spent: dict[str, float] = {}
+    saved = []
+
+    def timed(function, stage):
+        @functools.wraps(function)
+        def wrapper(*args, **kwargs):
+            tick = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                spent[stage] = spent.get(stage, 0.0) + time.perf_counter() - tick
+
+        return wrapper
+
+    setup = prepare(load_scene(scene_name), SolveOptions(**options))
+    basis = ScaledBasis.from_module(setup.module, setup.h, setup.at, setup.sources, setup.required)
+    problem, settings = setup.fit_problem(basis), FitSettings.of(setup.options)
+    local_fits(problem, settings)  # warm: the kernel's derivatives
+    best: dict[str, float] = {}
+    try:
+        for stage, functions in FIT_STAGES:
+            for owner, name in functions:
+                if hasattr(owners[owner], name):
+                    saved.append((owners[owner], name, getattr(owners[owner], name)))
+                    setattr(owners[owner], name, timed(getattr(owners[owner], name), stage))
+        for _ in range(rounds):
+            spent.clear()
+            tick = time.perf_counter()
+            local_fits(problem, settings)
+            spent["local solves"] = time.perf_counter() - tick
+            spent["rest"] = spent["local solves"] - sum(v for k, v in spent.items() if k != "local solves")
+            for stage, seconds in spent.items():
+                best[stage] = min(best.get(stage, np.inf), seconds)
+    finally:
+        for owner, name, function in reversed(saved):
+            setattr(owner, name, function)
+    return {stage: 1e6 * seconds / setup.nodes.count for stage, seconds in best.items()}
+
+
+def print_fit_stages(report: Report, size: int, rounds: int) -> None:
+    """:func:`fit_stages` of the uniform grids at orders 2 and 4, 2D beside 3D, as a table and figures."""
+    labels = [stage for stage, _ in FIT_STAGES] + ["rest", "local solves"]
+    print("\nthe local solves of the uniform grids, stage by stage (us a node, best of each; default supports)")
+    print(f"{'stage':<14}" + "".join(f"{f'{d}D o{o}':>9}" for o in (2, 4) for d in (2, 3)) + f"{'3D/2D o4':>10}")
+    rows = {
+        (dim, order): fit_stages(f"poisson{dim}d", dict(method="dtm4", order=order, nodes=size), rounds)
+        for order in (2, 4)
+        for dim in (2, 3)
+    }
+    for stage in labels:
+        values = [rows[key].get(stage, 0.0) for key in ((2, 2), (3, 2), (2, 4), (3, 4))]
+        ratio = values[3] / values[2] if values[2] > 0 else float("nan")
+        print(f"{stage:<14}" + "".join(f"{v:>9.3f}" for v in values) + f"{ratio:>10.1f}")
+        for (dim, order), value in zip(((2, 2), (3, 2), (2, 4), (3, 4)), values, strict=True):
+            report.figure(f"poisson{dim}d, order {order}: local solves' {stage} per node", value, "us", "one pass")
+
+
 def _worker(source: Path, cache: str, case: tuple, rounds: int) -> dict:
     """:func:`measure` in a fresh process running the checkout ``source`` (this file loaded by its
     path, so the other checkout needs only its ``dtmgen``)."""
@@ -200,6 +286,7 @@ def run(report: Report, *, nodes: int = 27_000, rounds: int = 3, baseline: str =
         name = f"order {order}: 3D / 2D whole solve per node"
         report.figure(name, whole, "x", "uniform grids, default supports, the global solve by auto")
         report.target(name, "<=", THREE_OVER_TWO, "3D at the cost per node of 2D at the same order")
+    print_fit_stages(report, size, rounds)
     if "block_cavity, order 2" in per_node_default:
         ratio = per_node_default["block_cavity, order 2"] / per_node_default["poisson2d, order 2"]
         report.figure("order 2: block_cavity / poisson2d local work per node", ratio, "x", "default supports")

@@ -211,11 +211,13 @@ def lattice_block_size(count: int, width: int, step: int, unknowns: int = 0, sou
     support's mask and counts (about :data:`LATTICE_SLOT_BYTES` a neighbour) and its known part's
     offsets (``unknowns`` free coefficients from ``sources`` source terms, each pattern's product
     gathered per node), the basis and the factorisations being per pattern, so the blocks are as
-    large as those arrays (:data:`BLOCK_BYTES`) and the threads allow (each block finds its
-    patterns and classes again: poisson3d at order 4 on 27 000 nodes found 1 096 patterns in
-    blocks of 1 388 nodes, 441 in three blocks). The first block runs alone, so the rest are split
-    between the threads. Results do not depend on the blocks there (the classes' canonical images
-    are snapped to the lattice and fitted once for all blocks)."""
+    large as those arrays (:data:`BLOCK_BYTES`) and the threads allow (poisson3d at order 4 on
+    27 000 nodes: three blocks, 441 patterns among them, 343 distinct). The first block runs
+    alone, so the rest are split between the threads. Results do not depend on the blocks there
+    (the classes' canonical images are snapped to the lattice and fitted once for all blocks).
+    Where the supports carry their classes (``Neighbourhood.classes``) every node is fitted in one
+    pass instead, its patterns found and classified once, and these blocks only number the
+    operators (:func:`_block_layout`)."""
     per_node = LATTICE_SLOT_BYTES * width + 8 * unknowns * (sources + 1)
     cap = min(CHUNK, max(MIN_BLOCK, BLOCK_BYTES // max(per_node, 1)))
     return int(max(step, min(cap, -(-count // (HELPERS + 2)))))
@@ -409,7 +411,13 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
     # thread-seconds -> wall seconds: the kernel's share of the blocks' time, applied to their wall time
     busy = sum(r[2] for r in results)
     kernel_seconds = sum(r[1] for r in results) * (time.perf_counter() - start) / busy if busy > 0 else 0.0
-    for lo, (block, _, _) in zip(starts, results, strict=True):
+    one_pass = layout is not None and len(results) == 1  # a grid's one pass: its arrays are the nodes' own
+    if one_pass:
+        block = results[0][0]
+        pattern, offset, condition = block.pattern.astype(np.int64, copy=False), block.offset, block.condition
+        found = len(block.operators)
+        patterns.append(block.operators)
+    for lo, (block, _, _) in zip(starts, [] if one_pass else results, strict=False):
         centers = slice(lo, min(N, lo + step))
         patterns.append(block.operators)
         pattern[centers] = block.pattern + found

@@ -1,6 +1,7 @@
 """The local fits, the consistency self-check and the assembly run in batches of patterns, so a 3D
 solve's temporaries stay a small multiple of 8 MiB instead of several times its operators, with the
-same results bit for bit (runtime/local_algebra.py, ``PATTERN_BATCH_ELEMENTS``; benchmarks/perf/memory_3d.py)."""
+same results bit for bit (runtime/local_algebra.py, ``PATTERN_BATCH_ELEMENTS``; benchmarks/perf/memory_3d.py);
+the least-squares fits' batches run over the threads."""
 
 from __future__ import annotations
 

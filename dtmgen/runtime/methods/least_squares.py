@@ -13,6 +13,7 @@ import numpy as np
 
 from ..local_algebra import least_squares_pseudo_inverse, pattern_batches
 from ..symmetry import shared_fit
+from ..threads import map_blocks
 from .base import BlockFit, BlockNodes, LocalMethod, PatternBlock, kernel_rows, known_offset
 
 
@@ -68,10 +69,22 @@ def least_squares_patterns(patterns: PatternBlock, known: bool = False):
     G = np.empty((u, n_free, fields, n_e)) if known else None
     reduction = basis.reduction  # (F, n_e, n_free); SSPH's is the identity, which needs no product
     identity = fields == 1 and n_e == n_free and np.array_equal(reduction[0], np.eye(n_e))
-    for batch in pattern_batches(u, width * max(fields * n_free, n_e)):
+    batches = pattern_batches(u, width * max(fields * n_free, n_e))
+    # the kernel on this thread, batch by batch (a kernel may derive on its first call), so the
+    # batches' algebra can run over the threads
+    roots = None
+    if len(batches) > 1:
+        roots = np.empty((u, width))
+        for batch in batches:
+            roots[batch] = np.sqrt(np.maximum(kernel_rows(kernel, batch)(off_u[batch]) * mask_u[batch], 0.0))
+
+    def fit_batch(batch: slice) -> None:
         off, mask = off_u[batch], mask_u[batch]
         b = len(mask)
-        root = np.sqrt(np.maximum(kernel_rows(kernel, batch)(off) * mask, 0.0))  # (b, m)
+        if roots is None:
+            root = np.sqrt(np.maximum(kernel_rows(kernel, batch)(off) * mask, 0.0))  # (b, m)
+        else:
+            root = roots[batch]
         # sqrt(W) M, C-contiguous (the monomials come as planes): both products below run on it
         weighted = np.multiply(basis.monomials(module, off, zero), root[:, :, None], out=np.empty((b, width, n_e)))
         if identity:
@@ -91,5 +104,6 @@ def least_squares_patterns(patterns: PatternBlock, known: bool = False):
         if known:  # G[u, k, f, e] = sum_j operators[u, k, j, f] mono[u, j, e] = (pinv_f @ sqrt(W) M)[u, k, e]
             for f in range(fields):
                 G[batch, :, f, :] = pinv[:, :, :, f] @ weighted
-        del pinv
+
+    map_blocks(fit_batch, batches)  # each batch writes its own rows; serial inside a thread's block
     return operators, condition, G
