@@ -335,13 +335,15 @@ def local_fits(problem: FitProblem, settings: FitSettings, timings: dict | None 
 
     Nodes are fitted in blocks of :data:`CHUNK` (a method whose rows couple neighbouring fits,
     DTM-II, in one block; fewer where :func:`block_size` or, on a grid fitted from mirror classes,
-    :func:`lattice_block_size` says). Nodes whose scaled neighbour offsets agree to 2^-40 share one operator
-    (``share_patterns``); off, every node is fitted at its own offsets, which differs only at the
-    level of the coordinates' rounding (measurable on 1D grids at the round-off floor,
-    docs/methods.md). Where the nodes' spacing varies (``problem.scale``, each node's spacing over
-    ``h``'s) a node's kernel is taken at offsets over ``scale_i h`` (its support scales with it) and
-    its basis columns are equilibrated by ``scale_i^-degree`` for the factorisation, the operators
-    returned in the common scaling by ``h`` (:func:`_column_scale`). On a lattice
+    :func:`lattice_block_size` says; such a grid whose supports carry their classes in one pass,
+    its operators numbered as those blocks would number them, :func:`_block_layout`). Nodes whose
+    scaled neighbour offsets agree to 2^-40 share one operator (``share_patterns``); off, every
+    node is fitted at its own offsets, which differs only at the level of the coordinates' rounding
+    (measurable on 1D grids at the round-off floor, docs/methods.md). Where the nodes' spacing
+    varies (``problem.scale``, each node's spacing over ``h``'s) a node's kernel is taken at
+    offsets over ``scale_i h`` (its support scales with it) and its basis columns are equilibrated
+    by ``scale_i^-degree`` for the factorisation, the operators returned in the common scaling by
+    ``h`` (:func:`_column_scale`). On a lattice
     (``problem.lattice``) patterns are found from the index differences (:func:`_lattice_patterns`).
     Blocks after the first run over a thread pool. ``timings`` receives the wall seconds of the
     local work split into kernel evaluations (``kernel``: their share of the blocks'
