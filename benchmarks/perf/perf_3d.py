@@ -12,7 +12,8 @@ assembly, best of ``rounds``, and each stage's best), the whole solve per node
 and the local expansions, best of ``rounds``) and the L2 error against the scene's exact
 solution. The figures: each case's local work and whole solve per node and error, and 3D's over
 2D's per node at each order with the default support (the goal: 3D at the cost per node of 2D at
-the same order).
+the same order). Then the uniform grids' local solves alone, stage by stage (:func:`fit_stages`),
+2D beside 3D at orders 2 and 4.
 
 With ``--set baseline=PATH`` (a checkout of another commit: ``git archive COMMIT | tar -x -C
 /tmp/base``) every case runs in fresh processes alternating between the two checkouts, ``pairs``
