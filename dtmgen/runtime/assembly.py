@@ -258,7 +258,7 @@ def _node_coefficient_operator(basis: ScaledBasis, L: np.ndarray, node_ids: np.n
     known = (
         None
         if basis.node_known is None
-        else np.einsum("nc,nc->n", lu, basis.node_known[node_ids].reshape(len(node_ids), -1))
+        else np.einsum("nc,nc->n", lu, basis.node_known[node_ids].reshape(len(node_ids), F * ne))
     )
     return on_free, known
 
