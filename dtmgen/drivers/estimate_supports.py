@@ -131,7 +131,7 @@ def nearest_on_lattice(
     need = None if alone is None or not np.any(alone) else ~np.asarray(alone, dtype=bool)
     rows = _mirror_rows(lattice, positions, stencil, lengths, keep, need)
     if rows is None:
-        rows = _class_rows(lattice, positions, r, lengths, keep)
+        rows = _class_rows(lattice, positions, r, lengths, keep, need)
     if rows is None:
         return None
     row_flat, kept, node_class, interior, farthest = rows
@@ -290,10 +290,12 @@ def _swappable_axes(steps: np.ndarray, reach: np.ndarray) -> list[list[int]]:
     return [g for g in groups.values() if len(g) > 1]
 
 
-def _class_rows(lattice, positions, r: float, lengths: np.ndarray, keep: int):
+def _class_rows(lattice, positions, r: float, lengths: np.ndarray, keep: int, need: np.ndarray | None = None):
     """The class rows of :func:`nearest_on_lattice`, each class cut on its own (the interior's
     first, where there is one): ``(row_flat, row_mask, node_class, interior, farthest)``, or None
-    where the nearest supports are the whole ones."""
+    where the nearest supports are the whole ones. ``farthest``: the squared distance of the
+    farthest kept neighbour of the classes of nodes that ``need`` a fit (all, where None), as
+    :func:`_mirror_rows`' is."""
     bands = lattice_bands(lattice, positions, r)
     stencil, flat, edge, which, valid = bands.stencil, bands.flat, bands.edge, bands.which, bands.valid
     n, s = lattice.count, len(stencil)
@@ -319,7 +321,6 @@ def _class_rows(lattice, positions, r: float, lengths: np.ndarray, keep: int):
     kept_width = max(keep, int(np.max(np.where(kept, rank, 0))))
     if kept_width >= width:
         return None
-    farthest = float(np.max(np.where(kept, lengths[None, :], 0.0)))
     rows, at = np.nonzero(kept)
     columns = rank[rows, at] - 1
     row_mask = np.zeros((len(valid), kept_width), dtype=bool)
@@ -329,6 +330,8 @@ def _class_rows(lattice, positions, r: float, lengths: np.ndarray, keep: int):
     node_class = np.zeros(n, dtype=np.int64)  # each node's row of the class rows (Neighbourhood.classes)
     if edge.size:
         node_class[edge] = which.ravel() + (1 if interior else 0)
+    fitted = np.unique(node_class if need is None else node_class[need])
+    farthest = float(np.max(np.where(kept[fitted], lengths[None, :], 0.0), initial=0.0))
     return row_flat, row_mask, node_class, 0 if interior else None, farthest
 
 

@@ -1,14 +1,15 @@
 """Whether the nodes lie in too few rows along an axis for the order asked for.
 
 A polynomial of degree ``p`` in one coordinate is fixed by its values at ``p + 1`` distinct values
-of that coordinate; where a node set holds fewer rows than that along an axis (a thin plate at a
-coarse spacing: the plate scene, 0.2 high, holds 3 rows at spacing 0.1), no support can take in
-enough distinct values, and the local fits turn rank-deficient or the global system singular
-whatever the support. :func:`thin_axis_note` names such an axis in a refusal, with the spacing that
-gives ``order + 2`` rows (a row more than a degree-``order`` fit along the axis needs, so that a
-boundary node's one-sided support has one to spare). The refusals that take it are those a finer
-spacing may cure: a local fit refused for its conditioning on every support tried, and a singular
-global system (:mod:`dtmgen.runtime.solver`).
+of that coordinate; where a node set holds few rows along an axis (a thin plate at a coarse
+spacing: the plate scene, 0.2 high, holds 3 rows at spacing 0.1), a support has few distinct
+values along it to take in, a boundary node's one-sided support fewest, and the local fits may
+turn rank-deficient or the global system singular whatever the support. :func:`thin_axis_note`
+names an axis with fewer than ``order + 2`` rows in a refusal, with the spacing that gives that
+many. It is a note on a refusal a finer spacing may cure (too few neighbours for the unknowns, a
+fit refused for its conditioning on every support tried, a singular global system:
+:mod:`dtmgen.runtime.solver`), not a rule: DTM-IV's reduced basis solves some thin domains below
+``order + 2`` rows.
 """
 
 from __future__ import annotations

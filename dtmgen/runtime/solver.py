@@ -462,10 +462,9 @@ def _fits_within_support(setup: Setup, local_times: dict) -> tuple[Setup, Scaled
     try:
         return (setup, *_fit(setup, local_times), None)
     except LocalSystemError as exc:
-        if not exc.support_limited:
+        if not exc.support_limited or setup.nodes.count > ADVICE_NODE_LIMIT:
+            _add_thin_axis(exc, setup)
             raise
-        if setup.nodes.count > ADVICE_NODE_LIMIT:
-            raise _with_thin_axis(exc, setup) from None
         first = exc
     h_factor = setup.h / setup.nodes.spacing
     name = setup.kernel.spec.parameter  # "rho" or "d"
@@ -487,22 +486,21 @@ def _fits_within_support(setup: Setup, local_times: dict) -> tuple[Setup, Scaled
         raise LocalSystemError(
             f"{first}; {option} {hf if option == '--h-factor' else parameter:g} fits every node (checked)"
         ) from None
-    raise _with_thin_axis(first, setup) from None
+    _add_thin_axis(first, setup)
+    raise first
 
 
-def _with_thin_axis(exc: LocalSystemError | SolveError, setup: Setup) -> LocalSystemError | SolveError:
-    """``exc`` with the note of :func:`~dtmgen.runtime.extent.thin_axis_note` where the nodes lie in
-    too few rows along an axis for the order (a refusal a finer spacing may cure), else ``exc``."""
+def _add_thin_axis(exc: LocalSystemError | SolveError, setup: Setup) -> None:
+    """Append to ``exc``'s message the note of :func:`~dtmgen.runtime.extent.thin_axis_note` where
+    the nodes lie in too few rows along an axis for the order (a refusal a finer spacing may cure);
+    the exception itself, its type, attributes and traceback stay."""
     nodes = setup.nodes
     if nodes.local_spacing is not None:
-        return exc
+        return
     coordinates = getattr(setup.module, "COORDINATES", ())
     note = thin_axis_note(nodes.real().points, nodes.spacing, int(setup.module.ORDER), coordinates)
-    if note is None:
-        return exc
-    if isinstance(exc, LocalSystemError):
-        return LocalSystemError(f"{exc}; {note}", support_limited=exc.support_limited)
-    return type(exc)(f"{exc}; {note}")
+    if note is not None:
+        exc.args = (f"{exc}; {note}", *exc.args[1:])
 
 
 #: Above this many nodes a refused fit is not refitted on wider supports (each try is the whole local work).
@@ -587,7 +585,8 @@ def solve(
                 derivative_order=max(d.scene.field_orders),
             )
         except SolveError as exc:
-            raise _with_thin_axis(exc, setup) from None
+            _add_thin_axis(exc, setup)
+            raise
         if d.exact_matrix is not None:  # residuals in extended precision, corrections by the same factors
             linear = refine_solution(d.exact_matrix, d.rhs, linear)
         timings["solve"] = time.perf_counter() - tick

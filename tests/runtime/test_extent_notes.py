@@ -1,5 +1,6 @@
-"""The thin-axis note on a box grid whose steps differ per axis, and the refusals it rides on
-keeping their type and attributes."""
+"""The thin-axis note (runtime/extent.py): its row count on a box grid whose steps differ per
+axis, the refusals it rides on keeping their type and attributes, and a refusal a finer spacing
+alone cures (fewer neighbours than unknowns) that takes it too."""
 
 import pytest
 
@@ -27,3 +28,9 @@ def test_the_refusals_with_the_note_keep_their_type_and_attributes():
     with pytest.raises(SolveError, match="only 3 rows along y") as singular:
         dtmgen.solve("plate", SolveOptions(method="dtm4", order=2, spacing=0.1, estimate=False))
     assert type(singular.value) is SolveError
+
+
+def test_too_few_nodes_along_the_only_axis_names_a_finer_spacing():
+    with pytest.raises(LocalSystemError) as refused:
+        dtmgen.solve("bvp1d", SolveOptions(method="ssph", order=6, spacing=1.0, estimate=False))
+    assert "only 3 rows along x" in str(refused.value) and "--spacing" in str(refused.value)
