@@ -13,7 +13,9 @@ and the local expansions, best of ``rounds``) and the L2 error against the scene
 solution. The figures: each case's local work and whole solve per node and error, and 3D's over
 2D's per node at each order with the default support (the goal: 3D at the cost per node of 2D at
 the same order). Then the uniform grids' local solves alone, stage by stage (:func:`fit_stages`),
-2D beside 3D at orders 2 and 4.
+2D beside 3D at orders 2 and 4, and their global matrix's assembly stage by stage
+(:func:`assembly_stages`, us a node and ns an entry, beside the whole-matrix path), also at 10^5
+nodes in 2D and 125 000 in 3D at order 4.
 
 With ``--set baseline=PATH`` (a checkout of another commit: ``git archive COMMIT | tar -x -C
 /tmp/base``) every case runs in fresh processes alternating between the two checkouts, ``pairs``
@@ -185,6 +187,118 @@ def print_fit_stages(report: Report, size: int, rounds: int) -> None:
             report.figure(f"poisson{dim}d, order {order}: local solves' {stage} per node", value, "us", "one pass")
 
 
+#: The assembly of the global matrix, stage by stage (:func:`assembly_stages`): the label, then the
+#: functions of ``dtmgen.runtime.assembly`` (``"_RowBlocks.build"``: a method) whose wall seconds make it.
+ASSEMBLY_STAGES = (
+    ("rows", ("global_rows",)),
+    ("pattern rows", ("pattern_rows",)),
+    ("tables", ("final_pattern_rows",)),
+    ("support check", ("supports_at_offsets",)),
+    ("written rows", ("_RowBlocks.build",)),
+    ("their scaling", ("row_largest", "scale_rows", "drop_negligible")),
+    ("final rows", ("_place_final",)),
+)
+
+
+def assembly_stages(scene_name: str, options: dict, rounds: int) -> dict:
+    """The assembly of one case after its fits (``assemble(equilibrate=True)``, as ``discretise``
+    calls it) split into the stages of :data:`ASSEMBLY_STAGES` and the rest (the rows' coefficient
+    operators, right-hand sides, counts), each the best of ``rounds`` in us a node, and beside it
+    the whole-matrix path (``FUSED_ROWS = False``: every row written, then sorted, summed,
+    equilibrated and pruned over the whole matrix), timed in alternation; ``entries``: the
+    matrix's stored entries (after the pruning), the same on both paths."""
+    import functools
+    import time
+
+    from dtmgen import SolveOptions
+    from dtmgen.runtime import assembly
+    from dtmgen.runtime.negligible import drop_negligible
+    from dtmgen.runtime.solver import equilibrate_rows, fitted, prepare
+    from dtmgen.scene import load_scene
+
+    setup, basis, fits, _ = fitted(prepare(load_scene(scene_name), SolveOptions(**options)))
+    arguments = (setup.module, basis, setup.nodes, setup.neighbours, fits, setup.sources)
+    conditions = setup.scene.conditions_needed
+    spent: dict[str, float] = {}
+
+    def timed(function, stage):
+        @functools.wraps(function)
+        def wrapper(*args, **kwargs):
+            tick = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                spent[stage] = spent.get(stage, 0.0) + time.perf_counter() - tick
+
+        return wrapper
+
+    def whole_path():
+        saved = assembly.FUSED_ROWS
+        assembly.FUSED_ROWS = False
+        try:
+            system = assembly.assemble(*arguments, conditions)
+            matrix, _ = equilibrate_rows(system.matrix, basis.fields, in_place=True)
+            drop_negligible(matrix)
+        finally:
+            assembly.FUSED_ROWS = saved
+        return matrix
+
+    entries = assembly.assemble(*arguments, conditions, equilibrate=True).matrix.nnz  # warm
+    best: dict[str, float] = {}
+    saved = []
+    for _ in range(rounds):
+        tick = time.perf_counter()
+        whole_path()
+        best["whole-matrix path"] = min(best.get("whole-matrix path", np.inf), time.perf_counter() - tick)
+        try:
+            for stage, names in ASSEMBLY_STAGES:
+                for name in names:
+                    owner, attribute = (assembly._RowBlocks, "build") if "." in name else (assembly, name)
+                    saved.append((owner, attribute, getattr(owner, attribute)))
+                    setattr(owner, attribute, timed(getattr(owner, attribute), stage))
+            spent.clear()
+            tick = time.perf_counter()
+            assembly.assemble(*arguments, conditions, equilibrate=True)
+            spent["assembly"] = time.perf_counter() - tick
+        finally:
+            for owner, attribute, function in reversed(saved):
+                setattr(owner, attribute, function)
+            saved.clear()
+        spent["rest"] = spent["assembly"] - sum(v for k, v in spent.items() if k != "assembly")
+        for stage, seconds in spent.items():
+            best[stage] = min(best.get(stage, np.inf), seconds)
+    n = setup.nodes.count
+    return {stage: 1e6 * seconds / n for stage, seconds in best.items()} | {"entries": entries, "nodes": n}
+
+
+def print_assembly_stages(report: Report, cases: list[tuple[int, int, int]], rounds: int) -> None:
+    """:func:`assembly_stages` of poisson2d and poisson3d grids ``(dimension, order, nodes)``, as a
+    table (us a node and ns an entry) and figures."""
+    labels = [stage for stage, _ in ASSEMBLY_STAGES] + ["rest", "assembly", "whole-matrix path"]
+    rows = {
+        case: assembly_stages(f"poisson{case[0]}d", dict(method="dtm4", order=case[1], nodes=case[2]), rounds)
+        for case in cases
+    }
+    names = [f"{d}D o{o} {n // 1000}k" for d, o, n in cases]
+    print("\nthe assembly of the uniform grids' global matrix, stage by stage (best of each; default supports):")
+    print("us a node, and in brackets ns an entry of the equilibrated, pruned matrix")
+    print(f"{'stage':<18}" + "".join(f"{name:>19}" for name in names))
+    print(f"{'entries a row':<18}" + "".join(f"{rows[c]['entries'] / rows[c]['nodes']:>19.1f}" for c in cases))
+    for stage in labels:
+        cells = []
+        for case in cases:
+            us = rows[case].get(stage, 0.0)
+            ns = 1e3 * us * rows[case]["nodes"] / rows[case]["entries"]
+            cells.append(f"{us:>10.3f} ({ns:>5.2f})")
+        print(f"{stage:<18}" + "".join(f"{cell:>19}" for cell in cells))
+    for case, name in zip(cases, names, strict=True):
+        row = rows[case]
+        report.figure(f"{name}: assembly per node", row["assembly"], "us", f"best of {rounds}")
+        report.figure(f"{name}: assembly per entry", 1e3 * row["assembly"] * row["nodes"] / row["entries"], "ns")
+        ratio = row["whole-matrix path"] / row["assembly"]
+        report.figure(f"{name}: whole-matrix path / assembly", ratio, "x", "alternated rounds, one process")
+
+
 def _worker(source: Path, cache: str, case: tuple, rounds: int) -> dict:
     """:func:`measure` in a fresh process running the checkout ``source`` (this file loaded by its
     path, so the other checkout needs only its ``dtmgen``)."""
@@ -288,6 +402,10 @@ def run(report: Report, *, nodes: int = 27_000, rounds: int = 3, baseline: str =
         report.figure(name, whole, "x", "uniform grids, default supports, the global solve by auto")
         report.target(name, "<=", THREE_OVER_TWO, "3D at the cost per node of 2D at the same order")
     print_fit_stages(report, size, rounds)
+    large = [] if report.quick else [(3, 4, 125_000)]
+    print_assembly_stages(
+        report, [(2, 2, size), (3, 2, size), (2, 4, size), (3, 4, size), (2, 4, 100_000), *large], rounds
+    )
     if "block_cavity, order 2" in per_node_default:
         ratio = per_node_default["block_cavity, order 2"] / per_node_default["poisson2d, order 2"]
         report.figure("order 2: block_cavity / poisson2d local work per node", ratio, "x", "default supports")

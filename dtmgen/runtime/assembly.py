@@ -23,8 +23,10 @@ import numpy as np
 import scipy.sparse as sps
 
 from .fictitious import fictitious_of
+from .linear import SolveError
 from .local import CHUNK, LocalFits, ScaledBasis
 from .local_algebra import pattern_batches
+from .negligible import NEGLIGIBLE, drop_negligible, row_largest, scale_rows
 from .neighbours import Neighbourhood
 from .nodes import NodeSet
 from .refine import EXTENDED, consistent_weights, monomials_at_neighbours
@@ -50,6 +52,9 @@ class GlobalSystem:
     matrix: sps.csr_matrix
     rhs: np.ndarray
     direct: np.ndarray  # (N * F,) bool: rows that set a nodal value directly (Dirichlet)
+    #: ``assemble(equilibrate=True)``: each row's scale (the matrix is equilibrated and pruned, ``rhs``
+    #: not yet scaled); None: the matrix as assembled
+    scale: np.ndarray | None = None
 
 
 class _RowBlocks:
@@ -66,6 +71,7 @@ class _RowBlocks:
     def __init__(self, shape: tuple[int, int], dtype=np.float64):
         self.shape, self.dtype = shape, dtype
         self.blocks: list[tuple[np.ndarray, np.ndarray, Entries, int]] = []
+        self.final: list[tuple[np.ndarray, np.ndarray, np.ndarray, PatternTable]] = []
 
     def add(
         self,
@@ -101,6 +107,53 @@ class _RowBlocks:
         ones, each row from one block, adds its repeats without sorting its rows."""
         self.add_chunked(rows, lengths, entries, chunk)
         self.blocks[-1] = (*self.blocks[-1][:4], SORTED)
+
+    def add_final(self, rows: np.ndarray, nodes: np.ndarray, which: np.ndarray, table: PatternTable) -> None:
+        """Rows in their final form (equilibrated, pruned, canonical): row ``rows[k]`` is pattern
+        ``which[k]``'s row of ``table``, its columns offset by ``nodes[k]`` (one field)."""
+        self.final.append((np.asarray(rows, dtype=np.int64), nodes, which, table))
+
+    def build_equilibrated(self, fields: int = 1) -> tuple[sps.csr_matrix, np.ndarray]:
+        """The canonical matrix with its rows equilibrated and their negligible entries dropped,
+        and the rows' scales: the rows given as entries built, scaled and pruned as
+        :meth:`build`, :func:`~dtmgen.runtime.solver.equilibrate_rows` and
+        :func:`~dtmgen.runtime.negligible.drop_negligible` do the whole matrix, then the final
+        rows (:meth:`add_final`) written beside them from their tables, chunk by chunk."""
+        written = self.build(True)  # the final rows empty here
+        n_rows = self.shape[0]
+        row_max = row_largest(written)
+        final = np.zeros(n_rows, dtype=bool)
+        for rows, _, _, _ in self.final:
+            final[rows] = True
+        if np.any((row_max == 0) & ~final):
+            i = int(np.flatnonzero((row_max == 0) & ~final)[0])
+            raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
+        scale = np.empty(n_rows)
+        np.divide(1.0, row_max, out=scale, where=~final)
+        scale_rows(written, scale, written.data)
+        drop_negligible(written)
+        if not self.final:
+            return written, scale
+        counts = np.diff(written.indptr)
+        for rows, _, which, table in self.final:
+            counts[rows] = table.length[which]
+            scale[rows] = table.scale[which]
+        indptr = np.zeros(n_rows + 1, dtype=np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        index_dtype = np.int32 if max(indptr[-1], self.shape[1]) < 2**31 else np.int64
+        indices = np.empty(indptr[-1], dtype=index_dtype)
+        data = np.empty(indptr[-1], dtype=self.dtype)
+        if written.nnz:  # the written rows, each moved by its row's shift
+            lengths = np.diff(written.indptr)
+            at = np.repeat(indptr[:-1] - written.indptr[:-1], lengths)
+            at += np.arange(written.nnz)
+            indices[at] = written.indices
+            data[at] = written.data
+        for rows, nodes, which, table in self.final:
+            _place_final(rows, nodes, which, table, indptr, indices, data)
+        matrix = sps.csr_matrix((data, indices, indptr), shape=self.shape)
+        matrix.has_canonical_format = True
+        return matrix, scale
 
     def build(self, canonical: bool = True) -> sps.csr_matrix:
         """The CSR matrix; ``canonical=False`` leaves each row's entries as written (no sort, repeats
@@ -169,6 +222,42 @@ def _place(rows, lengths, entries: Entries, chunk: int, fill, indices, data) -> 
     map_blocks(write, range(0, len(rows), chunk))
 
 
+def _place_final(rows, nodes, which, table: PatternTable, indptr, indices, data) -> None:
+    """Write final rows pattern by pattern, over a thread pool: the rows of pattern ``p`` (in pieces
+    of at most :data:`CHUNK`) take its values and its offsets from their nodes as one 2-D scatter,
+    no index per entry beyond the rows' places."""
+    order = np.argsort(which, kind="stable")
+    bounds = np.searchsorted(which[order], np.arange(len(table.length) + 1))
+    pieces = [
+        (p, lo, min(lo + CHUNK, bounds[p + 1]))
+        for p in range(len(table.length))
+        for lo in range(bounds[p], bounds[p + 1], CHUNK)
+    ]
+
+    def write(piece: tuple[int, int, int]) -> None:
+        p, lo, hi = piece
+        length, start = table.length[p], table.start[p]
+        taken = order[lo:hi]
+        places = indptr[rows[taken]]
+        values = table.values[start : start + length]
+        offsets = table.offsets[start : start + length].astype(indices.dtype)
+        own = nodes[taken].astype(indices.dtype)
+        # runs of rows that follow each other (a grid's line of interior nodes): 2-D slices
+        breaks = np.flatnonzero(places[1:] != places[:-1] + length) + 1
+        if RUN_ROWS and len(breaks) * RUN_ROWS <= len(taken):
+            bounds = np.concatenate(([0], breaks, [len(taken)]))
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+                block = slice(places[a], places[a] + (b - a) * length)
+                data[block].reshape(b - a, length)[:] = values
+                np.add(own[a:b, None], offsets, out=indices[block].reshape(b - a, length))
+            return
+        at = places[:, None] + np.arange(length)
+        data[at] = values
+        indices[at] = own[:, None] + offsets
+
+    map_blocks(write, pieces)
+
+
 def ascending_supports(support: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each row of ``support (n, m)`` in non-decreasing order, and ``weights (n, m, ...)``
     permuted with it; a row's repeated indices (its padding) keep their order. One sort of
@@ -205,6 +294,74 @@ def _shared_in_order(support, ids, first, which, per_pattern):
     columns = np.take(support.ravel(), flat.ravel()).reshape(n, m)
     unsorted = np.flatnonzero((columns[:, 1:] < columns[:, :-1]).any(axis=1))
     return columns, arranged[which], own_slot, unsorted
+
+
+#: Rows on shared patterns (a grid's) are written equilibrated and pruned from a table per pattern
+#: (:func:`final_pattern_rows`) where ``assemble(equilibrate=True)``; False: every row as it comes,
+#: then sorted, summed, equilibrated and pruned over the whole matrix (the same matrix, bit for bit).
+FUSED_ROWS = True
+
+
+@dataclass(frozen=True)
+class PatternTable:
+    """Each pattern's final row: its columns' offsets from the node ``offsets`` and values
+    ``values`` (pattern ``p``'s at ``start[p] : start[p] + length[p]``, columns increasing) and the
+    row's scale ``scale[p]``."""
+
+    offsets: np.ndarray
+    values: np.ndarray
+    start: np.ndarray
+    length: np.ndarray
+    scale: np.ndarray
+
+
+def final_pattern_rows(weights: np.ndarray, lead: np.ndarray, diagonal: float) -> PatternTable | None:
+    """The rows of patterns whose weights ``(k, m)`` sit on the columns ``node + lead (k, m)`` in
+    their final form, the operations of the whole matrix's path one pattern at a time: the diagonal
+    added to the node's own slot (slot 0), the columns in order (a stable sort, the padding's
+    repeats in slot order), repeats summed left to right (SciPy's ``sum_duplicates``), the row
+    divided by its largest magnitude (one reciprocal, :func:`~dtmgen.runtime.solver.equilibrate_rows`)
+    and the entries at most :data:`~dtmgen.runtime.negligible.NEGLIGIBLE` dropped. None where a
+    row is empty (the whole matrix's path then names it)."""
+    k, m = lead.shape
+    order = np.argsort(lead, axis=1, kind="stable")
+    offsets = np.take_along_axis(lead, order, axis=1)
+    values = np.take_along_axis(weights, order, axis=1)
+    if diagonal:
+        values[np.arange(k), np.argmax(order == 0, axis=1)] += diagonal
+    repeat = offsets[:, 1:] == offsets[:, :-1]  # [p, j]: column j + 1 repeats column j
+    for j in np.flatnonzero(repeat.any(axis=0)):  # running sums, each group's at its last slot
+        at = repeat[:, j]
+        values[at, j + 1] = values[at, j] + values[at, j + 1]
+    last = np.ones((k, m), dtype=bool)
+    last[:, :-1] = ~repeat
+    largest = np.where(last, np.abs(values), 0.0).max(axis=1, initial=0.0)
+    if np.any(largest == 0):
+        return None
+    scale = 1.0 / largest
+    values *= scale[:, None]
+    keep = last & ~(np.abs(values) <= NEGLIGIBLE)
+    length = keep.sum(axis=1)
+    start = np.zeros(k, dtype=np.int64)
+    np.cumsum(length[:-1], out=start[1:])
+    return PatternTable(offsets[keep], values[keep], start, length, scale)
+
+
+def supports_at_offsets(index: np.ndarray, node_ids: np.ndarray, which: np.ndarray, lead: np.ndarray) -> np.ndarray:
+    """Whether each node's support ``index[node_ids[k]]`` is its node plus its pattern's offsets
+    ``lead[which[k]]`` (a lattice numbered as its lattice), a chunk at a time over the threads, in
+    the supports' own index type."""
+    same = np.ones(len(node_ids), dtype=bool)
+    narrow = lead.astype(index.dtype)
+
+    def check(lo: int) -> None:
+        at = slice(lo, lo + CHUNK)
+        offsets = index[node_ids[at]]
+        offsets -= node_ids[at, None].astype(offsets.dtype)
+        same[at] = (offsets == narrow[which[at]]).all(axis=1)
+
+    map_blocks(check, range(0, len(node_ids), CHUNK))
+    return same
 
 
 def pattern_rows(fits: LocalFits, row: np.ndarray, used: np.ndarray, in_place: slice | None = None) -> np.ndarray:
@@ -403,6 +560,7 @@ def assemble(
     rows: list[FitRows | DirectRows] | None = None,
     canonical: bool = True,
     boundary_data: dict[str, np.ndarray] | None = None,
+    equilibrate: bool = False,
 ) -> GlobalSystem:
     """The global system. ``conditions[f]`` is how many boundary conditions field ``f`` carries on
     each part (default one): the first is the boundary node's own row, the ``s``-th further one
@@ -415,7 +573,11 @@ def assemble(
     driver's rows with the eigenvalue's terms eliminated, :mod:`dtmgen.drivers.eigen`);
     ``boundary_data`` as for :func:`global_rows`. ``canonical=False``: each row's entries in its
     support's order, the padding's zeros kept, for products only (a preconditioned GMRES: the
-    error estimate's references), not a factorisation."""
+    error estimate's references), not a factorisation. ``equilibrate``: the matrix returned with
+    its rows equilibrated and their negligible entries dropped, and their scale (``rhs`` left
+    unscaled): bit for bit :func:`~dtmgen.runtime.solver.equilibrate_rows` and
+    :func:`~dtmgen.runtime.negligible.drop_negligible` of the assembled matrix, the rows of a
+    shared pattern written in their final form once per pattern (:func:`final_pattern_rows`)."""
     N, F = nodes.count, basis.fields
     nfree = basis.n_free
     extended = extended_h is not None
@@ -427,6 +589,9 @@ def assemble(
     # several, a padded support's repeats give columns s F, s F + 1, s F, ... (not in order), which
     # SciPy's sum_duplicates on rows flagged sorted would not add up
     in_order = canonical and not extended and fits.extra is None and ROWS_IN_ORDER and F == 1
+    # the equilibrated and pruned rows of a shared pattern written once per pattern (canonical rows
+    # in column order: one field, plain fits; not where any row may be summed from several blocks)
+    fuse = equilibrate and in_order and FUSED_ROWS
     coupled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # DTM-II rows (row, node, L)
     rhs = np.zeros(N * F)
     direct = np.zeros(N * F, dtype=bool)
@@ -446,13 +611,15 @@ def assemble(
             known = None
         shared = on_free.shape[0] == 1 and fits.left is None
 
-        def own(coeff: np.ndarray, slot: np.ndarray | int, lo: int, hi: int) -> None:
-            """The diagonal onto the node's own value, at ``slot`` of each row ``lo:hi``."""
+        def own(coeff: np.ndarray, slot: np.ndarray | int, sel) -> None:
+            """The diagonal onto the node's own value, at ``slot`` of each row ``sel`` of the block."""
             if diagonal:
-                coeff[np.arange(hi - lo), slot, row_ids[lo:hi] % F] += diagonal
+                coeff[np.arange(len(coeff)), slot, row_ids[sel] % F] += diagonal
 
-        def chunk_entries(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
-            ids = node_ids[lo:hi]
+        def chunk_entries(lo: int, hi: int, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+            """The entries of the block's rows ``lo:hi`` (``at``: of its rows ``at[lo:hi]``)."""
+            sel = slice(lo, hi) if at is None else at[lo:hi]
+            ids = node_ids[sel]
             pattern = fits.pattern[ids]
             if shared:  # the same row on the same pattern gives the same coefficients: once each
                 if len(pattern) and np.all(np.diff(pattern) > 0):  # a pattern per node (scattered nodes)
@@ -468,18 +635,18 @@ def assemble(
                     support, coeff, slot, unsorted = _shared_in_order(
                         fits.index[ids], ids, first, which, per_pattern.reshape(-1, m, F)
                     )
-                    own(coeff, slot, lo, hi)
+                    own(coeff, slot, sel)
                     if unsorted.size:  # rows the pattern's order does not sort (not on a lattice)
                         support[unsorted], coeff[unsorted] = ascending_supports(support[unsorted], coeff[unsorted])
                     return _columns(support, F), coeff
                 coeff = (per_pattern if which is None else per_pattern[which]).reshape(len(ids), m, F)
             else:
-                coeff = fits.row_weights(ids, on_free[lo:hi])
+                coeff = fits.row_weights(ids, on_free[sel])
             if extended:  # reproduce the node's basis at the exact offsets, in extended precision
                 mono = monomials_at_neighbours(module, nodes.points, fits.index, ids, fits.pattern, extended_h)
                 red = basis.reduction[ids] if basis.per_node else basis.reduction
-                coeff = consistent_weights(coeff, on_free[lo:hi], lambda d: fits.row_weights(ids, d), mono, red)
-            own(coeff, 0, lo, hi)
+                coeff = consistent_weights(coeff, on_free[sel], lambda d: fits.row_weights(ids, d), mono, red)
+            own(coeff, 0, sel)
             support = fits.index[ids]
             if in_order:
                 support, coeff = ascending_supports(support, coeff)
@@ -487,7 +654,12 @@ def assemble(
 
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is None:
-            (entries.add_sorted if in_order else entries.add_chunked)(row_ids, m * F, chunk_entries)
+            rest = final_rows(node_ids, row_ids, on_free[0], diagonal) if fuse and shared else None
+            add = entries.add_sorted if in_order else entries.add_chunked
+            if rest is None:
+                add(row_ids, m * F, chunk_entries)
+            elif rest.size:  # rows whose supports are not their pattern's offsets: written as they come
+                add(row_ids[rest], m * F, lambda lo, hi: chunk_entries(lo, hi, rest))
         else:  # DTM-II: these one-hop parts join the neighbour-derivative coupling's product below
             coupled.append((row_ids, node_ids, on_free, chunk_entries(0, len(node_ids))[1]))
         const = np.einsum("nk,nk->n", on_free, fits.offset[node_ids])
@@ -497,6 +669,23 @@ def assemble(
             const += known
         rhs[row_ids] = data - const
 
+    def final_rows(node_ids: np.ndarray, row_ids: np.ndarray, row: np.ndarray, diagonal: float) -> np.ndarray | None:
+        """Rows on shared patterns given to ``entries`` in their final form (a table per pattern);
+        returns the block's rows left to write as they come (supports that are not their pattern's
+        offsets), or None where the patterns are too few shared for a table."""
+        pattern = fits.pattern[node_ids]
+        used, first, which = np.unique(pattern, return_index=True, return_inverse=True)
+        if SHARED_ORDER * len(used) > len(node_ids):
+            return None
+        which = which.ravel()
+        lead = fits.index[node_ids[first]].astype(np.int64) - node_ids[first, None]
+        table = final_pattern_rows(pattern_rows(fits, row, used), lead, diagonal)
+        if table is None:
+            return None
+        same = supports_at_offsets(fits.index, node_ids, which, lead)
+        entries.add_final(row_ids[same], node_ids[same], which[same], table)
+        return np.flatnonzero(~same)
+
     def direct_rows(node_ids: np.ndarray, row_ids: np.ndarray, data: np.ndarray, fields: np.ndarray):
         entries.add(row_ids, node_ids * F + fields, np.ones(len(row_ids)), canonical=True)  # one entry a row
         rhs[row_ids] = data
@@ -504,6 +693,9 @@ def assemble(
 
     if rows is None:
         rows = global_rows(module, nodes, sources, conditions, collocation, boundary_data)
+    if fuse:  # a final row is written whole: every global row from one block
+        named = np.concatenate([block.row_ids for block in rows] or [np.zeros(0, dtype=np.int64)])
+        fuse = not named.size or np.bincount(named).max() <= 1
     for block in rows:
         if isinstance(block, DirectRows):
             direct_rows(block.node_ids, block.row_ids, block.data, block.fields)
@@ -516,4 +708,7 @@ def assemble(
         block = fits.extra.rows(node_ids, on_free, own, on_lattice=nodes.lattice is not None)
         entries.add(row_ids, block.indices, block.data, lengths=np.diff(block.indptr), canonical=True)
 
+    if equilibrate and canonical and not extended:
+        matrix, scale = entries.build_equilibrated(F)
+        return GlobalSystem(matrix, rhs, direct, scale)
     return GlobalSystem(entries.build(canonical), rhs, direct)

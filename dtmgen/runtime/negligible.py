@@ -22,6 +22,30 @@ import scipy.sparse as sps
 NEGLIGIBLE = 2.0**-53
 _ENTRY_BLOCK = 1 << 20  # entries tested at a time by drop_negligible
 _ROW_BLOCK = 4096  # rows pruned at a time by prune_negligible
+_SCALE_BLOCK = 1 << 16  # rows scaled at a time by scale_rows
+
+
+def row_largest(matrix: sps.csr_matrix) -> np.ndarray:
+    """Each row's largest magnitude of a CSR ``matrix`` (0 for an empty row), without a copy of
+    ``|data|``: the larger of the row's maximum and minus its minimum (exact, in any order)."""
+    counts = np.diff(matrix.indptr)
+    filled = counts > 0
+    row_max = np.zeros(matrix.shape[0])
+    if filled.any():
+        starts = matrix.indptr[:-1][filled]
+        largest, smallest = np.maximum.reduceat(matrix.data, starts), np.minimum.reduceat(matrix.data, starts)
+        row_max[filled] = np.maximum(largest, -smallest)
+    return row_max
+
+
+def scale_rows(matrix: sps.csr_matrix, scale: np.ndarray, out: np.ndarray) -> None:
+    """``out`` (the shape of ``matrix.data``, possibly ``matrix.data`` itself) set to each row's
+    entries times its ``scale``, a block of rows at a time (no temporary as large as the matrix)."""
+    counts = np.diff(matrix.indptr)
+    for lo in range(0, matrix.shape[0], _SCALE_BLOCK):
+        hi = lo + _SCALE_BLOCK
+        at = slice(matrix.indptr[lo], matrix.indptr[min(hi, matrix.shape[0])])
+        np.multiply(matrix.data[at], np.repeat(scale[lo:hi], counts[lo:hi]), out=out[at])
 
 
 def prune_negligible(rows: np.ndarray) -> np.ndarray:

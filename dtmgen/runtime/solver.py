@@ -25,7 +25,7 @@ from .kernels import KERNELS, Kernel
 from .linear import SolveError, solve_linear
 from .local import FitProblem, FitSettings, LocalFits, LocalSystemError, ScaledBasis, local_fits
 from .memory import check_solve_memory, supports_released
-from .negligible import drop_negligible
+from .negligible import drop_negligible, row_largest, scale_rows
 from .neighbours import find_neighbours
 from .nodes import INTERIOR, NodeSet, uniform_grid
 from .refine import available as refine_available
@@ -408,12 +408,16 @@ def discretise(
         extended_h=h if extended else None,
         canonical=not products_only,
         boundary_data=checked[1] if checked is not None and checked[0] is node_set else None,
+        equilibrate=not extended and not products_only,  # written equilibrated and pruned
     )
-    matrix, scale = equilibrate_rows(system.matrix, len(scene.field_names), in_place=True)  # kept only scaled
     exact_matrix = None
-    if extended:  # the extended rows stay for the refinement; the solver factors their rounding
-        exact_matrix, matrix = matrix, matrix.astype(np.float64)
-    drop_negligible(matrix)
+    if system.scale is not None:
+        matrix, scale = system.matrix, system.scale
+    else:
+        matrix, scale = equilibrate_rows(system.matrix, len(scene.field_names), in_place=True)  # kept only scaled
+        if extended:  # the extended rows stay for the refinement; the solver factors their rounding
+            exact_matrix, matrix = matrix, matrix.astype(np.float64)
+        drop_negligible(matrix)
     timings["assembly"] = time.perf_counter() - tick_assembly
     timings["assemble"] = time.perf_counter() - tick  # kernel + local_solve + assembly
     return Discretisation(
@@ -727,28 +731,16 @@ def equilibrate_rows(
     degenerate local fit) is an error naming its node. Rows are scaled a block at a time, so no
     temporary is as large as the matrix."""
     matrix = matrix if in_place and sps.isspmatrix_csr(matrix) else sps.csr_matrix(matrix)
-    counts = np.diff(matrix.indptr)
-    filled = counts > 0
-    row_max = np.zeros(matrix.shape[0])
-    if filled.any():  # the largest magnitude without a copy of |data|
-        starts = matrix.indptr[:-1][filled]
-        largest, smallest = np.maximum.reduceat(matrix.data, starts), np.minimum.reduceat(matrix.data, starts)
-        row_max[filled] = np.maximum(largest, -smallest)
+    row_max = row_largest(matrix)
     if np.any(row_max == 0):
         i = int(np.flatnonzero(row_max == 0)[0])
         raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
     scale = 1.0 / row_max
     data = matrix.data if in_place else np.empty_like(matrix.data)
-    for lo in range(0, matrix.shape[0], _ROW_BLOCK):
-        hi = lo + _ROW_BLOCK
-        at = slice(matrix.indptr[lo], matrix.indptr[min(hi, matrix.shape[0])])
-        np.multiply(matrix.data[at], np.repeat(scale[lo:hi], counts[lo:hi]), out=data[at])
+    scale_rows(matrix, scale, data)
     if in_place:
         return matrix, scale
     return sps.csr_matrix((data, matrix.indices, matrix.indptr), shape=matrix.shape), scale  # the pattern is shared
-
-
-_ROW_BLOCK = 1 << 16  # rows scaled at a time by equilibrate_rows
 
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:
