@@ -347,20 +347,48 @@ def final_pattern_rows(weights: np.ndarray, lead: np.ndarray, diagonal: float) -
     return PatternTable(offsets[keep], values[keep], start, length, scale)
 
 
-def supports_at_offsets(index: np.ndarray, node_ids: np.ndarray, which: np.ndarray, lead: np.ndarray) -> np.ndarray:
-    """Whether each node's support ``index[node_ids[k]]`` is its node plus its pattern's offsets
-    ``lead[which[k]]`` (a lattice numbered as its lattice), a chunk at a time over the threads, in
-    the supports' own index type."""
-    same = np.ones(len(node_ids), dtype=bool)
+def supports_at_offsets(
+    index: np.ndarray,
+    node_ids: np.ndarray,
+    which: np.ndarray,
+    lead: np.ndarray,
+    classes: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """Whether each node's row ``node_ids[k]`` is its pattern's row ``which[k]`` on the columns
+    ``node + lead[which[k]]``: its support is its node plus the pattern's offsets (a lattice
+    numbered as its lattice), checked a chunk at a time over the threads in the supports' own
+    index type. ``classes``: ``(class, mask, weights, lead_nodes)``, the supports' classes
+    (:class:`~dtmgen.runtime.neighbours.Neighbourhood`: nodes of one class have the same mask and
+    index differences on it, which the local fits' patterns rely on), their mask, the patterns'
+    weights ``(k, m)`` and each pattern's node of ``lead``: then one node of each class and pattern
+    is checked for all of them, on its mask, and off it (its padding) the pattern's weights must
+    be exact zeros (entries that the summed repeats and the pruning leave out wherever they point);
+    the others node by node."""
+    same = np.zeros(len(node_ids), dtype=bool)
+    todo = np.arange(len(node_ids))
+    if classes is not None:
+        of_class, mask, weights, lead_nodes = classes
+        pair = of_class[node_ids].astype(np.int64) * len(lead) + which
+        _, at, of_pair = np.unique(pair, return_index=True, return_inverse=True)
+        one, p = node_ids[at], which[at]
+        on = mask[one]
+        differences = index[one].astype(np.int64) - one[:, None]
+        agree = (on == mask[lead_nodes[p]]).all(axis=1)
+        agree &= ((differences == lead[p]) | ~on).all(axis=1)
+        agree &= ((weights[p] == 0) | on).all(axis=1)
+        same = agree[of_pair.ravel()]
+        todo = np.flatnonzero(~same)
+    if not todo.size:
+        return same
     narrow = lead.astype(index.dtype)
 
     def check(lo: int) -> None:
-        at = slice(lo, lo + CHUNK)
+        at = todo[lo : lo + CHUNK]
         offsets = index[node_ids[at]]
         offsets -= node_ids[at, None].astype(offsets.dtype)
         same[at] = (offsets == narrow[which[at]]).all(axis=1)
 
-    map_blocks(check, range(0, len(node_ids), CHUNK))
+    map_blocks(check, range(0, len(todo), CHUNK))
     return same
 
 
@@ -679,10 +707,13 @@ def assemble(
             return None
         which = which.ravel()
         lead = fits.index[node_ids[first]].astype(np.int64) - node_ids[first, None]
-        table = final_pattern_rows(pattern_rows(fits, row, used), lead, diagonal)
+        weights = pattern_rows(fits, row, used)
+        table = final_pattern_rows(weights, lead, diagonal)
         if table is None:
             return None
-        same = supports_at_offsets(fits.index, node_ids, which, lead)
+        by_class = nb.classes is not None and nb.index is fits.index and nb.mask.shape == fits.index.shape
+        classes = (nb.classes, nb.mask, weights, node_ids[first]) if by_class else None
+        same = supports_at_offsets(fits.index, node_ids, which, lead, classes)
         entries.add_final(row_ids[same], node_ids[same], which[same], table)
         return np.flatnonzero(~same)
 
