@@ -188,15 +188,15 @@ def print_fit_stages(report: Report, size: int, rounds: int) -> None:
 
 
 #: The assembly of the global matrix, stage by stage (:func:`assembly_stages`): the label, then the
-#: functions of ``dtmgen.runtime.assembly`` (``"_RowBlocks.build"``: a method) whose wall seconds make it.
+#: functions of ``dtmgen.runtime.assembly`` (``"RowBlocks.build"``: a method) whose wall seconds make it.
 ASSEMBLY_STAGES = (
     ("rows", ("global_rows",)),
     ("pattern rows", ("pattern_rows",)),
     ("tables", ("final_pattern_rows",)),
     ("support check", ("supports_at_offsets",)),
-    ("written rows", ("_RowBlocks.build",)),
+    ("written rows", ("RowBlocks.build",)),
     ("their scaling", ("row_largest", "scale_rows", "drop_negligible")),
-    ("final rows", ("_place_final",)),
+    ("final rows", ("place_final_rows",)),
 )
 
 
@@ -253,7 +253,7 @@ def assembly_stages(scene_name: str, options: dict, rounds: int) -> dict:
         try:
             for stage, names in ASSEMBLY_STAGES:
                 for name in names:
-                    owner, attribute = (assembly._RowBlocks, "build") if "." in name else (assembly, name)
+                    owner, attribute = (assembly.RowBlocks, "build") if "." in name else (assembly, name)
                     saved.append((owner, attribute, getattr(owner, attribute)))
                     setattr(owner, attribute, timed(getattr(owner, attribute), stage))
             spent.clear()

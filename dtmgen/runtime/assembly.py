@@ -57,7 +57,7 @@ class GlobalSystem:
     scale: np.ndarray | None = None
 
 
-class _RowBlocks:
+class RowBlocks:
     """Entries of a sparse matrix as blocks of whole rows, written once, straight into CSR.
 
     A block names its rows (distinct within the block) and their lengths up front and gives its
@@ -150,7 +150,7 @@ class _RowBlocks:
             indices[at] = written.indices
             data[at] = written.data
         for rows, nodes, which, table in self.final:
-            _place_final(rows, nodes, which, table, indptr, indices, data)
+            place_final_rows(rows, nodes, which, table, indptr, indices, data)
         matrix = sps.csr_matrix((data, indices, indptr), shape=self.shape)
         matrix.has_canonical_format = True
         return matrix, scale
@@ -187,6 +187,8 @@ class _RowBlocks:
         return matrix
 
 
+_RowBlocks = RowBlocks  # the name the row-order tests know
+
 #: A chunk's entries are copied run by run where its rows form runs of this many rows on average
 #: (0: never, every entry at its own place).
 RUN_ROWS = 16
@@ -222,7 +224,7 @@ def _place(rows, lengths, entries: Entries, chunk: int, fill, indices, data) -> 
     map_blocks(write, range(0, len(rows), chunk))
 
 
-def _place_final(rows, nodes, which, table: PatternTable, indptr, indices, data) -> None:
+def place_final_rows(rows, nodes, which, table: PatternTable, indptr, indices, data) -> None:
     """Write final rows pattern by pattern, over a thread pool: the rows of pattern ``p`` (in pieces
     of at most :data:`CHUNK`) take its values and its offsets from their nodes as one 2-D scatter,
     no index per entry beyond the rows' places."""
@@ -611,7 +613,7 @@ def assemble(
     extended = extended_h is not None
     if extended and fits.extra is not None:
         raise ValueError("extended precision needs plain fits (not DTM-II's coupled ones)")
-    entries = _RowBlocks((N * F, N * F), EXTENDED if extended else np.float64)
+    entries = RowBlocks((N * F, N * F), EXTENDED if extended else np.float64)
     # rows written in column order where the matrix is to be canonical (not for products only, not
     # in extended precision, whose corrected padding weights need not be zero), for one field: with
     # several, a padded support's repeats give columns s F, s F + 1, s F, ... (not in order), which
