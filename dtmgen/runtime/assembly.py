@@ -684,7 +684,8 @@ def assemble(
 
         on_free = np.broadcast_to(on_free, (len(node_ids), nfree))
         if fits.extra is None:
-            rest = final_rows(node_ids, row_ids, on_free[0], diagonal) if fuse and shared else None
+            tabled = fuse and shared and len(node_ids) > 0
+            rest = final_rows(node_ids, row_ids, on_free[0], diagonal) if tabled else None
             add = entries.add_sorted if in_order else entries.add_chunked
             if rest is None:
                 add(row_ids, m * F, chunk_entries)

@@ -38,12 +38,12 @@ def row_largest(matrix: sps.csr_matrix) -> np.ndarray:
     return row_max
 
 
-def scale_rows(matrix: sps.csr_matrix, scale: np.ndarray, out: np.ndarray) -> None:
+def scale_rows(matrix: sps.csr_matrix, scale: np.ndarray, out: np.ndarray, block: int = _SCALE_BLOCK) -> None:
     """``out`` (the shape of ``matrix.data``, possibly ``matrix.data`` itself) set to each row's
-    entries times its ``scale``, a block of rows at a time (no temporary as large as the matrix)."""
+    entries times its ``scale``, ``block`` rows at a time (no temporary as large as the matrix)."""
     counts = np.diff(matrix.indptr)
-    for lo in range(0, matrix.shape[0], _SCALE_BLOCK):
-        hi = lo + _SCALE_BLOCK
+    for lo in range(0, matrix.shape[0], block):
+        hi = lo + block
         at = slice(matrix.indptr[lo], matrix.indptr[min(hi, matrix.shape[0])])
         np.multiply(matrix.data[at], np.repeat(scale[lo:hi], counts[lo:hi]), out=out[at])
 

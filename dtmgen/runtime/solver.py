@@ -737,10 +737,13 @@ def equilibrate_rows(
         raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
     scale = 1.0 / row_max
     data = matrix.data if in_place else np.empty_like(matrix.data)
-    scale_rows(matrix, scale, data)
+    scale_rows(matrix, scale, data, _ROW_BLOCK)
     if in_place:
         return matrix, scale
     return sps.csr_matrix((data, matrix.indices, matrix.indptr), shape=matrix.shape), scale  # the pattern is shared
+
+
+_ROW_BLOCK = 1 << 16  # rows scaled at a time by equilibrate_rows
 
 
 def fit_used(module, nodes: NodeSet) -> np.ndarray:
