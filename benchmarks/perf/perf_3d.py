@@ -42,7 +42,10 @@ from benchmarks.suite import Report
 
 #: 3D's local work per node at most this many times 2D's at the same order.
 THREE_OVER_TWO = 1.0
-QUICK = "grids of about 10^3 nodes instead of 27 000 and block_cavity at spacing 0.25 instead of 0.1, one round"
+QUICK = (
+    "grids of about 10^3 nodes instead of 27 000 (and the assembly's not at 10^5 and 125 000) and block_cavity at "
+    "spacing 0.25 instead of 0.1, one round"
+)
 #: The stages of the local work (``discretise``'s timings).
 STAGES = ("kernel", "local_solve", "assembly")
 
@@ -402,10 +405,9 @@ def run(report: Report, *, nodes: int = 27_000, rounds: int = 3, baseline: str =
         report.figure(name, whole, "x", "uniform grids, default supports, the global solve by auto")
         report.target(name, "<=", THREE_OVER_TWO, "3D at the cost per node of 2D at the same order")
     print_fit_stages(report, size, rounds)
-    large = [] if report.quick else [(3, 4, 125_000)]
-    print_assembly_stages(
-        report, [(2, 2, size), (3, 2, size), (2, 4, size), (3, 4, size), (2, 4, 100_000), *large], rounds
-    )
+    large = [] if report.quick else [(2, 4, 100_000), (3, 4, 125_000)]
+    grids = dict.fromkeys([(2, 2, size), (3, 2, size), (2, 4, size), (3, 4, size), *large])  # each once
+    print_assembly_stages(report, list(grids), rounds)
     if "block_cavity, order 2" in per_node_default:
         ratio = per_node_default["block_cavity, order 2"] / per_node_default["poisson2d, order 2"]
         report.figure("order 2: block_cavity / poisson2d local work per node", ratio, "x", "default supports")
