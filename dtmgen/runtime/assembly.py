@@ -224,11 +224,31 @@ def _place(rows, lengths, entries: Entries, chunk: int, fill, indices, data) -> 
     map_blocks(write, range(0, len(rows), chunk))
 
 
+def _small(values: np.ndarray, count: int) -> np.ndarray:
+    """Integers below ``count`` in 16 bits where they fit: NumPy's stable sort of them is a radix
+    sort (a tenth of a merge sort's time on 10^5 nodes' patterns), the same order."""
+    return values.astype(np.uint16) if count <= 2**16 else values
+
+
+def distinct_values(values: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(values, return_index=True, return_inverse=True)`` of integers below ``count``
+    (the distinct values, each one's first place, each value's rank), by counting instead of a
+    sort of the values."""
+    present = np.zeros(count, dtype=bool)
+    present[values] = True
+    used = np.flatnonzero(present)
+    rank = np.cumsum(present) - 1
+    which = rank[values]
+    order = np.argsort(_small(which, len(used)), kind="stable")
+    first = order[np.searchsorted(which[order], np.arange(len(used)))]
+    return used, first, which
+
+
 def place_final_rows(rows, nodes, which, table: PatternTable, indptr, indices, data) -> None:
     """Write final rows pattern by pattern, over a thread pool: the rows of pattern ``p`` (in pieces
     of at most :data:`CHUNK`) take its values and its offsets from their nodes as one 2-D scatter,
     no index per entry beyond the rows' places."""
-    order = np.argsort(which, kind="stable")
+    order = np.argsort(_small(which, len(table.length)), kind="stable")
     bounds = np.searchsorted(which[order], np.arange(len(table.length) + 1))
     pieces = [
         (p, lo, min(lo + CHUNK, bounds[p + 1]))
@@ -705,10 +725,9 @@ def assemble(
         returns the block's rows left to write as they come (supports that are not their pattern's
         offsets), or None where the patterns are too few shared for a table."""
         pattern = fits.pattern[node_ids]
-        used, first, which = np.unique(pattern, return_index=True, return_inverse=True)
+        used, first, which = distinct_values(pattern, fits.patterns.shape[0])
         if SHARED_ORDER * len(used) > len(node_ids):
             return None
-        which = which.ravel()
         lead = fits.index[node_ids[first]].astype(np.int64) - node_ids[first, None]
         weights = pattern_rows(fits, row, used)
         table = final_pattern_rows(weights, lead, diagonal)

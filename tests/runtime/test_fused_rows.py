@@ -76,3 +76,14 @@ def test_grid_rows_take_the_tables_and_scattered_rows_do_not(monkeypatch):
     scene = load_scene("poisson2d")
     _, _, tables = _both(monkeypatch, "poisson2d", "dtm4", 4, node_set=jittered_grid(scene, 0.1, 0.2))
     assert not tables  # a pattern per node: no pattern is shared enough for a table
+
+
+def test_distinct_values_by_counting_are_numpys_unique():
+    from dtmgen.runtime.assembly import distinct_values
+
+    rng = np.random.default_rng(3)
+    for size, count in ((1, 1), (40, 3), (2000, 90), (3000, 70_000)):  # the last past 16 bits
+        values = rng.integers(0, count, size)
+        expected = np.unique(values, return_index=True, return_inverse=True)
+        for got, want in zip(distinct_values(values, count), expected, strict=True):
+            assert np.array_equal(got, want.ravel())
