@@ -8,7 +8,7 @@ import scipy.sparse._compressed as compressed
 
 from dtmgen import SolveOptions, load_scene
 from dtmgen.runtime import assembly, jittered_grid
-from dtmgen.runtime.assembly import _RowBlocks, ascending_supports
+from dtmgen.runtime.assembly import RowBlocks, ascending_supports
 from dtmgen.runtime.solver import discretise, prepare
 
 
@@ -44,7 +44,7 @@ def test_sorted_blocks_build_the_canonical_matrix_without_scipys_row_sort(sorts)
     vals = rng.normal(size=(20, 6))
     rows = rng.permutation(25)[:20]
     expected = sps.csr_matrix((vals.ravel(), (np.repeat(rows, 6), cols.ravel())), shape=(25, 30))
-    builder = _RowBlocks((25, 30))
+    builder = RowBlocks((25, 30))
     builder.add_sorted(rows, 6, lambda lo, hi: (cols[lo:hi], vals[lo:hi]), chunk=7)
     others = np.setdiff1d(np.arange(25), rows)  # one-entry canonical rows beside them
     builder.add(others, others[:, None], np.ones((len(others), 1)), canonical=True)

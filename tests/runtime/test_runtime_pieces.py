@@ -269,10 +269,10 @@ def test_neighbour_order_is_canonical_so_interior_patterns_repeat():
 def test_row_blocks_build_the_same_matrix_as_coo_triplets():
     import scipy.sparse as sps
 
-    from dtmgen.runtime.assembly import _RowBlocks
+    from dtmgen.runtime.assembly import RowBlocks
 
     rng = np.random.default_rng(4)
-    builder, rows_all, cols_all, vals_all = _RowBlocks((50, 40)), [], [], []
+    builder, rows_all, cols_all, vals_all = RowBlocks((50, 40)), [], [], []
     for length in (3, 1, 5):  # equal-length blocks, rows distinct within each, columns repeating
         rows = rng.permutation(50)[:20]
         cols = rng.integers(0, 40, size=(20, length))
