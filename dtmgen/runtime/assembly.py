@@ -187,7 +187,6 @@ class RowBlocks:
         return matrix
 
 
-
 #: A chunk's entries are copied run by run where its rows form runs of this many rows on average
 #: (0: never, every entry at its own place).
 RUN_ROWS = 16
