@@ -28,11 +28,13 @@ shows both with the baseline's local work and whole solve over this checkout's.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -116,13 +118,25 @@ FIT_STAGES = (
 )
 
 
+def timed(function, stage: str, spent: dict[str, float]):
+    """``function`` adding its seconds to ``spent[stage]`` at each call (a stage's time inside a solve)."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        tick = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            spent[stage] = spent.get(stage, 0.0) + time.perf_counter() - tick
+
+    return wrapper
+
+
 def fit_stages(scene_name: str, options: dict, rounds: int) -> dict:
     """The local fits of one case (``local_fits`` alone, after one warm call) split into the stages
     of :data:`FIT_STAGES` and the rest, each the best of ``rounds`` in us a node: the wall seconds
     of those functions, timed by wrapping them for the run (all of them run on the calling thread;
     the known part's batches inside it over the threads)."""
-    import functools
-    import time
 
     from dtmgen import SolveOptions
     from dtmgen.runtime import local, symmetry
@@ -136,17 +150,6 @@ def fit_stages(scene_name: str, options: dict, rounds: int) -> dict:
     spent: dict[str, float] = {}
     saved = []
 
-    def timed(function, stage):
-        @functools.wraps(function)
-        def wrapper(*args, **kwargs):
-            tick = time.perf_counter()
-            try:
-                return function(*args, **kwargs)
-            finally:
-                spent[stage] = spent.get(stage, 0.0) + time.perf_counter() - tick
-
-        return wrapper
-
     setup = prepare(load_scene(scene_name), SolveOptions(**options))
     basis = ScaledBasis.from_module(setup.module, setup.h, setup.at, setup.sources, setup.required)
     problem, settings = setup.fit_problem(basis), FitSettings.of(setup.options)
@@ -157,7 +160,7 @@ def fit_stages(scene_name: str, options: dict, rounds: int) -> dict:
             for owner, name in functions:
                 if hasattr(owners[owner], name):
                     saved.append((owners[owner], name, getattr(owners[owner], name)))
-                    setattr(owners[owner], name, timed(getattr(owners[owner], name), stage))
+                    setattr(owners[owner], name, timed(getattr(owners[owner], name), stage, spent))
         for _ in range(rounds):
             spent.clear()
             tick = time.perf_counter()
@@ -210,8 +213,6 @@ def assembly_stages(scene_name: str, options: dict, rounds: int) -> dict:
     the whole-matrix path (``FUSED_ROWS = False``: every row written, then sorted, summed,
     equilibrated and pruned over the whole matrix), timed in alternation; ``entries``: the
     matrix's stored entries (after the pruning), the same on both paths."""
-    import functools
-    import time
 
     from dtmgen import SolveOptions
     from dtmgen.runtime import assembly
@@ -223,17 +224,6 @@ def assembly_stages(scene_name: str, options: dict, rounds: int) -> dict:
     arguments = (setup.module, basis, setup.nodes, setup.neighbours, fits, setup.sources)
     conditions = setup.scene.conditions_needed
     spent: dict[str, float] = {}
-
-    def timed(function, stage):
-        @functools.wraps(function)
-        def wrapper(*args, **kwargs):
-            tick = time.perf_counter()
-            try:
-                return function(*args, **kwargs)
-            finally:
-                spent[stage] = spent.get(stage, 0.0) + time.perf_counter() - tick
-
-        return wrapper
 
     def whole_path():
         saved = assembly.FUSED_ROWS
@@ -258,7 +248,7 @@ def assembly_stages(scene_name: str, options: dict, rounds: int) -> dict:
                 for name in names:
                     owner, attribute = (assembly.RowBlocks, "build") if "." in name else (assembly, name)
                     saved.append((owner, attribute, getattr(owner, attribute)))
-                    setattr(owner, attribute, timed(getattr(owner, attribute), stage))
+                    setattr(owner, attribute, timed(getattr(owner, attribute), stage, spent))
             spent.clear()
             tick = time.perf_counter()
             assembly.assemble(*arguments, conditions, equilibrate=True)
