@@ -37,6 +37,7 @@ def _wait_for(path, proc, timeout: float = 120.0) -> None:
     time.sleep(0.5)
 
 
+@pytest.mark.slow
 def test_ctrl_c_exits_130_with_one_line_and_no_traceback(tmp_path):
     env = {**os.environ, "DTMGEN_CACHE": str(tmp_path / "cache")}
     # about 10 s of work at spacing 0.01 (3.6 x 10^5 nodes), so the signal lands while it runs

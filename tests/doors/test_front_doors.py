@@ -57,6 +57,7 @@ def test_solve_order_defaults_to_generates_rule(capsys):
     assert "dtm3 order 2 " in capsys.readouterr().out  # the PDE's order, at least 2
 
 
+@pytest.mark.slow
 def test_solve_summary_names_the_kernel_parameter_and_the_local_work(capsys):
     assert main(SOLVE) == 0
     out = capsys.readouterr().out

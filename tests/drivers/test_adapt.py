@@ -50,6 +50,7 @@ def test_adaptive_refinement_recovers_the_order_on_the_singular_corner():
     assert adaptive_rate > 1.5
 
 
+@pytest.mark.slow
 def test_every_finished_iteration_is_on_disk_when_the_run_is_interrupted(tmp_path):
     lines = []
 
@@ -116,6 +117,7 @@ def test_refusals_before_any_solve():
         dtmgen.adapt("lshape_corner", SolveOptions(method="dtm4", order=16, spacing=0.125), AdaptOptions(target=1))
 
 
+@pytest.mark.slow
 def test_a_target_out_of_reach_ends_with_the_best_result_and_what_to_try():
     run = dtmgen.adapt(
         "lshape_corner",

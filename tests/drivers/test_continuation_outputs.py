@@ -75,6 +75,7 @@ def test_the_branch_is_on_disk_after_every_point(tmp_path, monkeypatch, every_po
     assert seen == list(range(1, len(seen) + 1)) and len(seen) == len(_points(out))
 
 
+@pytest.mark.slow
 def test_a_killed_run_keeps_its_points_and_resumes_to_the_same_branch(tmp_path, monkeypatch, every_point):
     whole = tmp_path / "whole"
     assert main([*BRATU, "--out", str(whole)]) == 0

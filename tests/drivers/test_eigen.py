@@ -223,6 +223,7 @@ def test_the_estimate_tracks_the_error_and_multiple_eigenvalues_are_grouped():
     assert data["estimate"]["orders"] == [{"order": 7, "method": "dtm4"}, {"order": 8, "method": "dtm4"}]
 
 
+@pytest.mark.slow
 def test_the_disk_membrane_reaches_bessel_zeros_with_their_multiplicities():
     result = dtmgen.eigen(
         "membrane_disk", SolveOptions(method="dtm4", order=6, spacing=0.1, eigen=EigenOptions(count=6))
@@ -252,6 +253,7 @@ def test_coordinate_dependent_coefficients(tmp_path):
         assert abs(lam / exact - 1) < 1e-5
 
 
+@pytest.mark.slow
 def test_a_system_plane_stress_vibration(tmp_path):
     scene = scene_file(tmp_path, PLANE_STRESS)
     dilatation, shear = 1 / (1 - 0.09), 1 / 2.6
@@ -264,6 +266,7 @@ def test_a_system_plane_stress_vibration(tmp_path):
     assert [m["multiplicity"] for m in result.as_dict()["modes"]] == [1, 2, 2, 2, 2, 1]
 
 
+@pytest.mark.slow
 def test_fourth_order_beam_and_plate():
     beam = dtmgen.eigen("beam_modes", SolveOptions(method="dtm4", order=6, spacing=0.05, eigen=EigenOptions(count=3)))
     exact = np.array([12.36236336832619, 485.51881851337104, 3806.5462663914511])
@@ -364,6 +367,7 @@ value = "0"
 """
 
 
+@pytest.mark.slow
 def test_a_box_with_a_hole_and_a_cube(tmp_path):
     """No closed form with the hole: dtm4 and ssph agree within their estimated errors; the cube's
     6 pi^2 is a triple eigenvalue."""

@@ -84,6 +84,7 @@ def test_the_l_shapes_reentrant_corner_is_found():
     assert np.allclose(point, [1, 1]) and np.isclose(angle, 1.5 * np.pi)
 
 
+@pytest.mark.slow
 def test_the_l_shaped_membrane_on_uniform_and_on_graded_nodes():
     """Uniform nodes converge as h^(4/3) and the estimate misses most of the error (it is warned
     about); nodes graded towards the corner reach 1.1e-4 on 720 nodes, where uniform nodes stay at

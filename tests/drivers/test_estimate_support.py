@@ -224,6 +224,7 @@ def test_supports_too_small_for_the_unknowns_fall_back_to_the_default_supports(m
     assert fallen_back.order == default.order
 
 
+@pytest.mark.slow
 def test_kirsch_at_spacing_one_quarter_is_still_caught():
     """Orders 4, 5, 6 give 5.8, 22, 6.6 %: the order 6 reference alone agrees with the solve by
     chance; the estimate (with order 5's) stays above the true error and warns."""

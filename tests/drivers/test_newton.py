@@ -66,6 +66,7 @@ def test_bratu1d_converges_at_the_expansion_order(method, low):
     assert min(rates) > low, (errors, rates)
 
 
+@pytest.mark.slow
 def test_nonlinear_heat_and_minimal_surface_converge_to_their_exact_solutions():
     for scene, method in (("nonlinear_heat2d", "dtm3"), ("minimal_surface", "dtm4"), ("minimal_surface", "ssph")):
         coarse, fine = (

@@ -53,6 +53,7 @@ def _semi_discrete(scene, op, dt: float) -> np.ndarray:
     ).values
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("command", "error"), PROBE_CASES)
 def test_the_probes_silent_wrong_answers_warn_and_strict_exits_4(command, error, capsys, tmp_path):
     argv = ["solve", *command.split(), "--json", str(tmp_path / "r.json")]

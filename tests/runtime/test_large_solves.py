@@ -81,6 +81,7 @@ def test_amg_gmres_that_will_not_converge_stops_early_and_says_why():
         linear.solve_linear(A, b, "amg")
 
 
+@pytest.mark.slow
 def test_auto_falls_back_at_stagnation_with_the_reason(monkeypatch):
     rng = np.random.default_rng(0)
     A = (sps.random(3000, 3000, density=0.002, random_state=0) + sps.eye(3000)).tocsr()

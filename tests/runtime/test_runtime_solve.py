@@ -294,6 +294,7 @@ def test_the_grid_band_order_puts_the_axis_with_the_least_offset_fastest():
     assert fine_y[:3].tolist() == [0, 100, 200] and np.array_equal(np.sort(fine_y), np.arange(5000))
 
 
+@pytest.mark.slow
 def test_banded_and_sparse_lu_agree_and_direct_picks_by_band():
     import scipy.sparse as sps
 

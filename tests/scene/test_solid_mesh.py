@@ -122,6 +122,7 @@ def test_generated_nodes_keep_the_contracts(block):
     assert separation.min() > 0.9 * 0.2
 
 
+@pytest.mark.slow
 def test_dtmgen_nodes_prints_the_parts_and_quality(capsys):
     assert main(["nodes", "bored_block", "--spacing", "0.25"]) == 0
     out = capsys.readouterr().out
