@@ -125,11 +125,7 @@ class RowBlocks:
         final = np.zeros(n_rows, dtype=bool)
         for rows, _, _, _ in self.final:
             final[rows] = True
-        if np.any((row_max == 0) & ~final):
-            i = int(np.flatnonzero((row_max == 0) & ~final)[0])
-            raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
-        scale = np.empty(n_rows)
-        np.divide(1.0, row_max, out=scale, where=~final)
+        scale = equilibrating_scales(row_max, fields, settled=final)
         scale_rows(written, scale, written.data)
         drop_negligible(written)
         if not self.final:
@@ -185,6 +181,22 @@ class RowBlocks:
             matrix.has_sorted_indices = True  # true of every row: SciPy skips its row sort
         matrix.sum_duplicates()  # sorts each row's columns unless they are, and adds repeats (padding slots)
         return matrix
+
+
+def equilibrating_scales(row_max: np.ndarray, fields: int, settled: np.ndarray | None = None) -> np.ndarray:
+    """Each global row's equilibrating scale, the reciprocal of its largest magnitude ``row_max``;
+    an empty row (a degenerate local fit) is a :class:`SolveError` naming its node. Rows
+    ``settled`` (scaled elsewhere: the final rows of :meth:`RowBlocks.add_final`) are neither
+    checked nor given a scale (left unset)."""
+    empty = row_max == 0 if settled is None else (row_max == 0) & ~settled
+    if np.any(empty):
+        i = int(np.flatnonzero(empty)[0])
+        raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
+    if settled is None:
+        return 1.0 / row_max
+    scale = np.empty(len(row_max))
+    np.divide(1.0, row_max, out=scale, where=~settled)
+    return scale
 
 
 #: A chunk's entries are copied run by run where its rows form runs of this many rows on average

@@ -16,7 +16,7 @@ from ..expansion.limits import MAX_ORDER
 from ..options import OptionError, SolveOptions
 from ..scene.errors import SceneError
 from .allocator import keep_freed_memory, opted_in
-from .assembly import assemble
+from .assembly import assemble, equilibrating_scales
 from .consistency import reproduction_error
 from .extent import thin_axis_note
 from .fictitious import with_fictitious
@@ -730,11 +730,7 @@ def equilibrate_rows(
     degenerate local fit) is an error naming its node. Rows are scaled a block at a time, so no
     temporary is as large as the matrix."""
     matrix = matrix if in_place and sps.isspmatrix_csr(matrix) else sps.csr_matrix(matrix)
-    row_max = row_largest(matrix)
-    if np.any(row_max == 0):
-        i = int(np.flatnonzero(row_max == 0)[0])
-        raise SolveError(f"global row {i} (node {i // max(1, fields)}) is empty; its local fit is degenerate")
-    scale = 1.0 / row_max
+    scale = equilibrating_scales(row_largest(matrix), fields)
     data = matrix.data if in_place else np.empty_like(matrix.data)
     scale_rows(matrix, scale, data, _ROW_BLOCK)
     if in_place:
