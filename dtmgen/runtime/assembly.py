@@ -113,6 +113,10 @@ class RowBlocks:
         ``which[k]``'s row of ``table``, its columns offset by ``nodes[k]`` (one field)."""
         self.final.append((np.asarray(rows, dtype=np.int64), nodes, which, table))
 
+    def _index_dtype(self, indptr: np.ndarray):
+        """32-bit column indices where every entry's place and column fit in them, else 64-bit."""
+        return np.int32 if max(indptr[-1], self.shape[1]) < 2**31 else np.int64
+
     def build_equilibrated(self, fields: int = 1) -> tuple[sps.csr_matrix, np.ndarray]:
         """The canonical matrix with its rows equilibrated and their negligible entries dropped,
         and the rows' scales: the rows given as entries built, scaled and pruned as
@@ -136,7 +140,7 @@ class RowBlocks:
             scale[rows] = table.scale[which]
         indptr = np.zeros(n_rows + 1, dtype=np.int64)
         np.cumsum(counts, out=indptr[1:])
-        index_dtype = np.int32 if max(indptr[-1], self.shape[1]) < 2**31 else np.int64
+        index_dtype = self._index_dtype(indptr)
         indices = np.empty(indptr[-1], dtype=index_dtype)
         data = np.empty(indptr[-1], dtype=self.dtype)
         if written.nnz:  # the written rows, each moved by its row's shift
@@ -162,7 +166,7 @@ class RowBlocks:
             blocks_per_row[rows] += 1
         indptr = np.zeros(n_rows + 1, dtype=np.int64)
         np.cumsum(counts, out=indptr[1:])
-        index_dtype = np.int32 if max(indptr[-1], self.shape[1]) < 2**31 else np.int64
+        index_dtype = self._index_dtype(indptr)
         indices = np.empty(indptr[-1], dtype=index_dtype)
         data = np.empty(indptr[-1], dtype=self.dtype)
         fill = indptr[:-1].copy()
